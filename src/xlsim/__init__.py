@@ -1,0 +1,34 @@
+"""xlsim: the Geyer & Malen (2020) powertrain energy model for BEVs and series PHEVs.
+
+A vehicle is driven through a driving cycle second by second; xlsim reports the electricity or fuel
+it needs (MJ/100 km), its 0-60 mph time, and a motor resized to keep that time. The same model is
+written into a workbook as live Excel formulas (``xlsim new``, ``xlsim compute``).
+
+>>> import xlsim
+>>> result = xlsim.run("udds")                       # the compact preset, charge depleting
+>>> round(result.summary["ED_el_kWh_per_100km"], 1)  # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+from .errors import XlsimError
+from .params import PARAMETERS, Parameters
+from .presets import PRESETS, get_preset
+from .result import Result
+
+__version__ = "0.1.0"
+
+
+def run(cycle="udds", preset: str = "compact", mode: str = "cd", **overrides) -> Result:
+    """Run one vehicle (a preset with parameter overrides) on one cycle (bundled name, path or Cycle)."""
+    from .cycles import Cycle, load_cycle
+    from .simulate import default_data, simulate
+
+    pre = get_preset(preset)
+    params = pre.parameters(**overrides)
+    cyc = cycle if isinstance(cycle, Cycle) else load_cycle(cycle)
+    return simulate(params, cyc, default_data(pre.battery_table), mode)
+
+
+__all__ = ["PARAMETERS", "PRESETS", "Parameters", "Result", "XlsimError", "get_preset", "run",
+           "__version__"]

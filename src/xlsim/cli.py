@@ -1,0 +1,275 @@
+"""The ``xlsim`` command line: argument parsing and printing only.
+
+Every command turns xlsim's own errors into one line on stderr and exit status 2; nothing a user
+types produces a traceback (set XLSIM_DEBUG=1 to see one for an internal error).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+from typing import Callable
+
+from .errors import XlsimError
+
+EPILOG = """\
+examples:
+  xlsim run --cycle udds                         the compact BEV on UDDS, a readable table
+  xlsim run --cycle wltc_3b --preset midsize --json
+  xlsim run --cycle my_trip.csv --speed-unit km/h --set mass_kg=1650 --mode cs
+  xlsim resize --preset compact --set mass_kg=1400
+  xlsim cycles                                   the bundled driving cycles
+  xlsim params                                   every parameter with unit, default and range
+"""
+
+
+def _fmt(value, digits: int = 6) -> str:
+    if value is None:
+        return "n/a"
+    if isinstance(value, bool):
+        return str(value)
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, float):
+        if not math.isfinite(value):
+            return str(value)
+        return f"{value:.{digits}g}"
+    return str(value)
+
+
+def _print_table(rows: list[tuple], headers: tuple[str, ...], out=None) -> None:
+    out = out or sys.stdout
+    cells = [tuple(headers)] + [tuple(_fmt(c) for c in r) for r in rows]
+    widths = [max(len(r[i]) for r in cells) for i in range(len(headers))]
+    for n, r in enumerate(cells):
+        print("  ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip(), file=out)
+        if n == 0:
+            print("  ".join("-" * w for w in widths), file=out)
+
+
+def _warn(lines) -> None:
+    for line in lines:
+        print(f"xlsim: warning: {line}", file=sys.stderr)
+
+
+# -- shared options ------------------------------------------------------------------------------
+def _add_vehicle_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--preset", default="compact",
+                   help="vehicle preset: compact (the paper's reference BEV) or midsize "
+                        "(default: compact)")
+    p.add_argument("--set", dest="sets", action="append", default=[], metavar="NAME=VALUE",
+                   help="override a parameter, e.g. --set mass_kg=1400 (repeatable; "
+                        "`xlsim params` lists the names)")
+    p.add_argument("--motor-map", metavar="CSV", default=None,
+                   help="motor efficiency map CSV (torque_Nm rows x speed_rpm columns); its "
+                        "maximum-torque curve is read from <stem>_max_torque.csv")
+    p.add_argument("--generator-map", metavar="CSV", default=None,
+                   help="generator efficiency map CSV (same format as --motor-map)")
+    p.add_argument("--battery-table", metavar="CSV|NAME", default=None,
+                   help="battery voltage-drop table: compact, midsize or a CSV "
+                        "(power_W rows x soc columns); default: the preset's")
+
+
+def _vehicle(args):
+    from .params import parse_assignments
+    from .presets import get_preset
+    from .simulate import VehicleData
+
+    preset = get_preset(args.preset)
+    params = preset.parameters(**parse_assignments(args.sets))
+    data = VehicleData.load(args.motor_map, args.generator_map,
+                            args.battery_table or preset.battery_table)
+    return preset, params, data
+
+
+# -- commands -------------------------------------------------------------------------------------
+def cmd_run(args) -> int:
+    from .cycles import load_cycle
+    from .result import SUMMARY
+    from .simulate import simulate
+
+    _, params, data = _vehicle(args)
+    cycle = load_cycle(args.cycle, speed_unit=args.speed_unit)
+    result = simulate(params, cycle, data, args.mode)
+    _warn(result.warnings)
+    if args.json:
+        print(result.to_json())
+        return 0
+    print(f"xlsim: {args.preset} vehicle on {cycle.name}, "
+          f"{'charge depleting' if args.mode == 'cd' else 'charge sustaining'} mode")
+    rows = [(q.symbol or q.key, _fmt(result.summary[q.key]), q.unit, q.description)
+            for q in SUMMARY if q.key != "cycle"]
+    _print_table(rows, ("quantity", "value", "unit", "meaning"))
+    return 0
+
+
+def cmd_cycles(args) -> int:
+    from .cycles import cycle_table
+
+    rows = cycle_table()
+    if args.json:
+        print(json.dumps([dict(zip(("name", "duration_s", "distance_km", "max_speed_kmh",
+                                    "description"), r)) for r in rows]))
+        return 0
+    _print_table([(n, d, f"{km:.3f}", f"{v:.1f}", desc) for n, d, km, v, desc in rows],
+                 ("name", "duration_s", "distance_km", "top_km/h", "cycle"))
+    return 0
+
+
+def cmd_params(args) -> int:
+    from .params import PARAMETERS
+
+    if args.json:
+        print(json.dumps([{"name": s.name, "unit": s.unit, "default": s.default,
+                           "range": s.range_text(), "symbol": s.symbol, "section": s.section,
+                           "description": s.description} for s in PARAMETERS]))
+        return 0
+    _print_table([(s.name, s.unit, "(none)" if s.default is None else s.default, s.range_text(),
+                   s.symbol, s.section, s.description) for s in PARAMETERS],
+                 ("name", "unit", "default", "valid", "symbol", "paper", "description"))
+    return 0
+
+
+def cmd_resize(args) -> int:
+    from .params import parse_assignments
+    from .presets import get_preset
+    from .simulate import resize_motor
+
+    preset, changed, data = _vehicle(args)
+    baseline = preset.parameters(**parse_assignments(args.baseline_sets)).resolve_road_load()
+    changed = changed.resolve_road_load()
+    res = resize_motor(changed, data.motor, baseline=None if args.target_s else baseline,
+                       target_t_0_60_s=args.target_s)
+    out = res.to_dict()
+    if args.cycle:
+        from .cycles import load_cycle
+        from .simulate import simulate
+
+        cycle = load_cycle(args.cycle)
+        key = "ED_el_MJ_per_100km" if args.mode == "cd" else "ED_f_MJ_per_100km"
+        for label, p in (("baseline", baseline), ("changed", changed),
+                         ("resized", changed.replace(motor_torque_scale=res.torque_scale))):
+            out[f"{key}_{label}"] = simulate(p, cycle, data, args.mode).summary[key]
+    if args.json:
+        print(json.dumps(out))
+        return 0
+    t_base = "given" if args.target_s else f"baseline {preset.name}"
+    print(f"0-60 mph target ({t_base}):   {res.target_t_0_60_s:.4f} s")
+    print(f"changed vehicle, motor as is:  "
+          f"{'never reaches 60 mph' if res.t_0_60_before_s is None else f'{res.t_0_60_before_s:.4f} s'}"
+          f"  (motor_torque_scale {res.torque_scale_before:g})")
+    print(f"resized motor_torque_scale:    {res.torque_scale:.8f}"
+          f"  (peak torque {res.torque_scale * float(data.motor.max_torque_Nm.max()):.1f} N m)")
+    print(f"changed vehicle, resized:      {res.t_0_60_after_s:.4f} s"
+          f"  (goal seek tolerance {res.tolerance_s:g} s)")
+    if args.cycle:
+        for label in ("baseline", "changed", "resized"):
+            print(f"{key} on {args.cycle}, {label}: {out[f'{key}_{label}']:.4f}")
+    return 0
+
+
+# -- parser ---------------------------------------------------------------------------------------
+def build_parser() -> argparse.ArgumentParser:
+    from . import __version__
+
+    parser = argparse.ArgumentParser(
+        prog="xlsim",
+        description="Powertrain energy model for battery electric vehicles and series plug-in "
+                    "hybrids (Geyer & Malen 2020): energy demand per 100 km, 0-60 mph time, motor "
+                    "resizing, and the same model as a live Excel workbook.",
+        epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--version", action="version", version=f"xlsim {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+
+    p = sub.add_parser("run", help="drive a vehicle through a cycle and print the summary",
+                       description="Drive a vehicle through a driving cycle second by second "
+                                   "(paper 2.1-2.6) and print the summary.")
+    p.add_argument("--cycle", default="udds",
+                   help="bundled cycle name (see `xlsim cycles`) or a CSV path with time and speed "
+                        "columns (default: udds)")
+    p.add_argument("--speed-unit", choices=["m/s", "km/h", "mph"], default=None,
+                   help="unit of a CSV's speed column when its header does not name it")
+    p.add_argument("--mode", choices=["cd", "cs"], default="cd",
+                   help="cd: charge depleting, plug electricity (default); cs: charge sustaining "
+                        "(series PHEV), fuel")
+    p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
+    _add_vehicle_options(p)
+    p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser("cycles", help="list the bundled driving cycles")
+    p.add_argument("--json", action="store_true", help="print JSON")
+    p.set_defaults(func=cmd_cycles)
+
+    p = sub.add_parser("params", help="list every parameter with its unit, default and range")
+    p.add_argument("--json", action="store_true", help="print JSON")
+    p.set_defaults(func=cmd_params)
+
+    p = sub.add_parser(
+        "resize", help="find the motor torque scale that restores the baseline 0-60 mph time",
+        description="Motor resizing (paper 2.6): the baseline is the preset (with --baseline-set "
+                    "changes); the changed vehicle is the preset with --set changes. Prints both "
+                    "0-60 mph times and the torque scale that equalises them.")
+    _add_vehicle_options(p)
+    p.add_argument("--baseline-set", dest="baseline_sets", action="append", default=[],
+                   metavar="NAME=VALUE", help="change the baseline vehicle (repeatable)")
+    p.add_argument("--target-s", type=float, default=None,
+                   help="resize to this 0-60 mph time instead of the baseline's")
+    p.add_argument("--cycle", default=None,
+                   help="also report the energy demand on this cycle before and after resizing")
+    p.add_argument("--mode", choices=["cd", "cs"], default="cd", help="mode for --cycle")
+    p.add_argument("--json", action="store_true", help="print JSON")
+    p.set_defaults(func=cmd_resize)
+
+    for register in _EXTRA_COMMANDS:
+        register(sub)
+    return parser
+
+
+_EXTRA_COMMANDS: list[Callable] = []
+"""Registration functions of commands defined in other modules (workbook, analyses, batch)."""
+
+
+def _load_extra_commands() -> None:
+    import importlib
+
+    for name in ("xlsim.workbook.commands", "xlsim.analysis.commands", "xlsim.batch_commands"):
+        try:
+            mod = importlib.import_module(name)
+        except ModuleNotFoundError as exc:
+            if exc.name and name.startswith(exc.name):
+                continue  # that part of xlsim is not installed
+            raise
+        _EXTRA_COMMANDS.append(mod.register)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``xlsim`` console script; returns the exit status."""
+    _load_extra_commands()
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 0
+    try:
+        return int(args.func(args) or 0)
+    except XlsimError as exc:
+        print(f"xlsim: error: {exc.one_line()}", file=sys.stderr)
+        return exc.exit_code
+    except KeyboardInterrupt:
+        print("xlsim: interrupted", file=sys.stderr)
+        return 130
+    except BrokenPipeError:
+        return 0
+    except Exception as exc:  # noqa: BLE001 - the last line of defence: never a bare traceback
+        if os.environ.get("XLSIM_DEBUG"):
+            raise
+        print(f"xlsim: internal error: {type(exc).__name__}: {exc} "
+              f"(please report it; XLSIM_DEBUG=1 shows the traceback)", file=sys.stderr)
+        return 3
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,464 @@
+"""Driving cycles: speed traces at 1 s steps (MODEL.md 0), bundled or imported from CSV.
+
+A cycle is a speed trace v_i in m/s at t_i = i seconds, i = 0 .. N-1, with an optional road grade
+theta_i in radians. Its length is L_DC = sum(v_i) / 1000 km (the paper's rectangle rule). Traces at
+other sample rates are resampled to 1 Hz by linear interpolation on import, and every such change
+(resampling, unit conversion, time shift) is recorded in :attr:`Cycle.notes` for the user.
+
+CSV import (:func:`load_cycle`): a header is required; ``#`` lines and blank lines are skipped.
+
+* time column, s: ``time_s``, ``time``, ``t``, ``time_seconds``;
+* speed column: ``speed_mps``, ``speed_m_per_s``, ``speed_meters_per_second``, ``v_mps`` (m/s);
+  ``speed_kmh``, ``speed_kph``, ``speed_km_per_h`` (km/h); ``speed_mph`` (mph); or ``speed`` / ``v``
+  with the unit given as ``speed_unit`` ("m/s", "km/h", "mph"; the command line's --speed-unit);
+* optional grade: ``grade`` or ``grade_percent`` (percent, 100 tan(theta)) or ``grade_rad``.
+
+Header names are case-insensitive. 1 mph = 0.44704 m/s, 1 km/h = 1/3.6 m/s.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+import os
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from .errors import CycleError
+
+M_PER_S_PER_MPH = 0.44704
+"""One mile per hour in m/s (exact)."""
+M_PER_S_PER_KMH = 1.0 / 3.6
+"""One km/h in m/s."""
+
+MAX_POINTS = 10_000_000
+"""Most points a cycle may have after resampling to 1 Hz (about 116 days; protects memory)."""
+MAX_GRADE_RAD = math.pi / 4
+"""Steepest grade accepted, rad (45 degrees, 100 %)."""
+
+TIME_COLUMNS = ("time_s", "time", "t", "time_seconds")
+SPEED_COLUMNS = {
+    "speed_mps": "m/s", "speed_m_per_s": "m/s", "speed_meters_per_second": "m/s", "v_mps": "m/s",
+    "speed_kmh": "km/h", "speed_kph": "km/h", "speed_km_per_h": "km/h",
+    "speed_mph": "mph",
+    "speed": None, "v": None,
+}
+GRADE_COLUMNS = {"grade": "percent", "grade_percent": "percent", "grade_rad": "rad"}
+
+_UNIT_ALIASES = {
+    "m/s": "m/s", "mps": "m/s", "m_per_s": "m/s", "ms": "m/s",
+    "km/h": "km/h", "kmh": "km/h", "kph": "km/h", "km_per_h": "km/h", "kmph": "km/h",
+    "mph": "mph", "mi/h": "mph",
+}
+_MPS_PER_UNIT = {"m/s": 1.0, "km/h": M_PER_S_PER_KMH, "mph": M_PER_S_PER_MPH}
+
+BUNDLED_CYCLES = {
+    "udds": "EPA Urban Dynamometer Driving Schedule (FTP-72)",
+    "hwfet": "EPA Highway Fuel Economy Test",
+    "us06": "EPA US06 supplemental FTP",
+    "wltc_3b": "WLTC class 3b (UN GTR 15)",
+    "wltc_3a": "WLTC class 3a",
+    "nedc": "NEDC (ECE-15 x 4 + EUDC, UNECE R101)",
+    "artemis_urban": "Common Artemis Driving Cycle, urban",
+    "artemis_rural": "CADC rural road",
+    "artemis_motorway_130": "CADC motorway, 130 km/h variant",
+    "artemis_motorway_150": "CADC motorway, 150 km/h variant",
+}
+"""Bundled cycles (file stems in ``xlsim/data/cycles``) and their descriptions (PROVENANCE.md)."""
+
+
+@dataclass(frozen=True, eq=False)
+class Cycle:
+    """A driving cycle at 1 s steps (MODEL.md 0).
+
+    Attributes
+    ----------
+    name : str
+        Cycle name (bundled name or file stem).
+    speed_mps : 1-D array, read-only
+        Speed v_i, m/s, at t_i = i s; finite and >= 0.
+    grade_rad : 1-D array, read-only
+        Road grade theta_i, rad (zeros on a flat cycle), same length as ``speed_mps``.
+    source : str
+        Where it came from (bundled file or path).
+    notes : tuple of str
+        What was done on import (resampling, unit conversion, time shift), for the user.
+    """
+
+    name: str
+    speed_mps: np.ndarray
+    grade_rad: np.ndarray
+    source: str = ""
+    notes: tuple[str, ...] = field(default_factory=tuple)
+
+    @property
+    def duration_s(self) -> int:
+        """Number of 1 s points N (the trace spans N - 1 s; the rectangle rule counts N seconds)."""
+        return int(self.speed_mps.size)
+
+    @property
+    def time_s(self) -> np.ndarray:
+        """Times t_i = i, s."""
+        return np.arange(self.speed_mps.size, dtype=float)
+
+    @property
+    def distance_km(self) -> float:
+        """Cycle length L_DC = sum(v_i) / 1000, km (MODEL.md 0)."""
+        return float(np.sum(self.speed_mps) / 1000.0)
+
+    @property
+    def max_speed_kmh(self) -> float:
+        """Top speed, km/h."""
+        return float(np.max(self.speed_mps) * 3.6) if self.speed_mps.size else 0.0
+
+    @property
+    def has_grade(self) -> bool:
+        """True if any grade is non-zero."""
+        return bool(np.any(self.grade_rad != 0.0))
+
+
+# --- units -------------------------------------------------------------------------------------
+
+def normalize_speed_unit(unit: str, where: str = "speed unit") -> str:
+    """Canonical speed unit ("m/s", "km/h", "mph") of a user's spelling; CycleError if unknown."""
+    key = str(unit).strip().lower().replace(" ", "")
+    if key not in _UNIT_ALIASES:
+        raise CycleError(f"unknown speed unit {unit!r}, expected m/s, km/h or mph", where=where)
+    return _UNIT_ALIASES[key]
+
+
+def speed_to_mps(speed, unit: str):
+    """Speed in m/s from ``unit`` ("m/s", "km/h": / 3.6, "mph": * 0.44704)."""
+    return np.asarray(speed, dtype=float) * _MPS_PER_UNIT[normalize_speed_unit(unit)]
+
+
+def grade_rad_from_percent(grade_percent):
+    """theta = atan(grade / 100), rad, from a grade in percent (100 tan(theta))."""
+    return np.arctan(np.asarray(grade_percent, dtype=float) / 100.0)
+
+
+# --- building and validating -------------------------------------------------------------------
+
+def _at(where: str, point_where, k: int, time_value=None) -> str:
+    if point_where is not None:
+        return point_where[k]
+    if time_value is not None:
+        return f"{where} (t = {time_value:g} s)"
+    return f"{where} (point {k})"
+
+
+def _check_finite(values, what, where, point_where, time_s):
+    bad = np.flatnonzero(~np.isfinite(values))
+    if bad.size:
+        k = int(bad[0])
+        t = time_s[k] if what != "time" and np.isfinite(time_s[k]) else None
+        raise CycleError(f"{what} is {values[k]} (NaN or infinite), expected a finite number",
+                         where=_at(where, point_where, k, t))
+
+
+def _step_text(dt) -> str:
+    lo, hi = float(np.min(dt)), float(np.max(dt))
+    if math.isclose(lo, hi, rel_tol=1e-9, abs_tol=1e-12):
+        return f"{lo:g} s steps"
+    return f"irregular steps ({lo:g} .. {hi:g} s)"
+
+
+def cycle_from_arrays(time_s, speed, speed_unit: str = "m/s", grade=None,
+                      grade_unit: str = "percent", name: str = "cycle", where: str = "cycle",
+                      source: str | None = None, point_where: Sequence[str] | None = None,
+                      notes: Sequence[str] = ()) -> Cycle:
+    """Validate a speed trace, convert it to m/s and resample it to 1 Hz (MODEL.md 0).
+
+    Parameters
+    ----------
+    time_s : 1-D array
+        Sample times, s: finite, strictly increasing; need not start at 0 (shifted, with a note).
+    speed : 1-D array
+        Speeds in ``speed_unit`` ("m/s", "km/h", "mph"): finite and >= 0.
+    grade : 1-D array, optional
+        Road grade in ``grade_unit``: "percent" (100 tan(theta)) or "rad"; |theta| <= 45 degrees.
+    name, source : str
+        Cycle name and where it came from.
+    where : str
+        Location for messages (file or sheet).
+    point_where : sequence of str, optional
+        Location of each point (``file.csv:12``, ``Cycle!B14``) for messages.
+    notes : sequence of str
+        Notes to carry (e.g. from the reader).
+
+    Returns
+    -------
+    Cycle
+        At 1 Hz: t = 0, 1, ..., floor(t_end - t_0), linear interpolation where the input was not
+        already at integer seconds 0, 1, 2, ... (after the shift); a note says from what step.
+
+    Raises
+    ------
+    CycleError
+        Fewer than 2 points, NaN/inf, negative speed, time not strictly increasing, grade beyond
+        45 degrees, or more than :data:`MAX_POINTS` points after resampling.
+    """
+    notes = list(notes)
+    unit = normalize_speed_unit(speed_unit, where=where)
+    t = np.asarray(time_s, dtype=float).ravel()
+    v = np.asarray(speed, dtype=float).ravel()
+    if t.size != v.size:
+        raise CycleError(f"{t.size} times but {v.size} speeds, expected equal numbers", where=where)
+    if v.size < 2:
+        raise CycleError(f"the cycle has {v.size} point(s), expected at least 2", where=where)
+    _check_finite(t, "time", where, point_where, t)
+    _check_finite(v, "speed", where, point_where, t)
+    neg = np.flatnonzero(v < 0)
+    if neg.size:
+        k = int(neg[0])
+        raise CycleError(f"negative speed {v[k]:g} {unit}, expected >= 0",
+                         where=_at(where, point_where, k, t[k]))
+    dt = np.diff(t)
+    notinc = np.flatnonzero(dt <= 0)
+    if notinc.size:
+        k = int(notinc[0]) + 1
+        raise CycleError(f"time is not strictly increasing: {t[k - 1]:g} s then {t[k]:g} s",
+                         where=_at(where, point_where, k))
+
+    theta = None
+    if grade is not None:
+        g = np.asarray(grade, dtype=float).ravel()
+        if g.size != v.size:
+            raise CycleError(f"{g.size} grades but {v.size} speeds, expected equal numbers",
+                             where=where)
+        _check_finite(g, "grade", where, point_where, t)
+        gu = str(grade_unit).strip().lower()
+        if gu in ("percent", "%"):
+            theta = grade_rad_from_percent(g)
+        elif gu in ("rad", "radian", "radians"):
+            theta = g
+        else:
+            raise CycleError(f"unknown grade unit {grade_unit!r}, expected percent or rad",
+                             where=where)
+        steep = np.flatnonzero(np.abs(theta) > MAX_GRADE_RAD + 1e-12)
+        if steep.size:
+            k = int(steep[0])
+            raise CycleError(
+                f"grade {g[k]:g} {'%' if gu in ('percent', '%') else 'rad'} "
+                f"({math.degrees(theta[k]):.1f} degrees) is steeper than 45 degrees (100 %)",
+                where=_at(where, point_where, k, t[k]),
+                hint="grade columns 'grade'/'grade_percent' are in percent, 'grade_rad' in radians")
+
+    if unit != "m/s":
+        v = v * _MPS_PER_UNIT[unit]
+        notes.append(f"speed converted from {unit} to m/s")
+
+    if t[0] != 0.0:
+        notes.append(f"time shifted to start at 0 (the first time was {t[0]:g} s)")
+        t = t - t[0]
+
+    n_out = math.floor(t[-1]) + 1
+    if n_out > MAX_POINTS:
+        raise CycleError(f"the cycle lasts {t[-1]:g} s: {n_out} points at 1 Hz, more than the "
+                         f"limit of {MAX_POINTS}", where=where)
+    if not (t.size == n_out and np.array_equal(t, np.arange(n_out, dtype=float))):
+        if n_out < 2:
+            raise CycleError(f"the cycle lasts {t[-1]:g} s, shorter than one 1 s step",
+                             where=where)
+        t_new = np.arange(n_out, dtype=float)
+        notes.append(f"resampled from {_step_text(dt)} to 1 Hz by linear interpolation "
+                     f"({t.size} -> {n_out} points)")
+        v = np.interp(t_new, t, v)
+        if theta is not None:
+            theta = np.interp(t_new, t, theta)
+
+    v = np.array(v, dtype=float)
+    theta = np.zeros_like(v) if theta is None else np.array(theta, dtype=float)
+    v.setflags(write=False)
+    theta.setflags(write=False)
+    return Cycle(name=name, speed_mps=v, grade_rad=theta,
+                 source=source if source is not None else where, notes=tuple(notes))
+
+
+# --- CSV ---------------------------------------------------------------------------------------
+
+def _parse_header(cells, where, speed_unit):
+    """Column indices and units from a header: ``(i_time, i_speed, unit, i_grade, grade_unit)``."""
+    i_time = i_speed = i_grade = None
+    unit = grade_unit = None
+    accepted = (f"time: {', '.join(TIME_COLUMNS)}; speed: {', '.join(SPEED_COLUMNS)}; "
+                f"grade: {', '.join(GRADE_COLUMNS)}")
+    for k, raw in enumerate(cells):
+        col = raw.strip().lower()
+        if col in TIME_COLUMNS:
+            if i_time is not None:
+                raise CycleError(f"two time columns ({cells[i_time]!r} and {raw!r})", where=where)
+            i_time = k
+        elif col in SPEED_COLUMNS:
+            if i_speed is not None:
+                raise CycleError(f"two speed columns ({cells[i_speed]!r} and {raw!r})",
+                                 where=where)
+            i_speed, unit = k, SPEED_COLUMNS[col]
+        elif col in GRADE_COLUMNS:
+            if i_grade is not None:
+                raise CycleError(f"two grade columns ({cells[i_grade]!r} and {raw!r})",
+                                 where=where)
+            i_grade, grade_unit = k, GRADE_COLUMNS[col]
+        else:
+            try:
+                float(col)
+                looks_numeric = True
+            except ValueError:
+                looks_numeric = False
+            if looks_numeric:
+                raise CycleError(f"no header: the first line holds numbers ({','.join(cells)!r}), "
+                                 "expected column names such as time_s,speed_mps", where=where)
+            raise CycleError(f"unknown column {raw!r} in the header", where=where,
+                             hint=f"accepted names are {accepted}")
+    if i_time is None:
+        raise CycleError(f"no time column in the header, expected one of {', '.join(TIME_COLUMNS)}",
+                         where=where)
+    if i_speed is None:
+        raise CycleError("no speed column in the header, expected e.g. speed_mps, speed_kmh or "
+                         "speed_mph", where=where)
+    if unit is None:
+        if speed_unit is None:
+            raise CycleError(f"the speed column {cells[i_speed]!r} does not say its unit",
+                             where=where,
+                             hint="name the unit in the header (speed_mps, speed_kmh, speed_mph) "
+                                  "or pass --speed-unit m/s|km/h|mph")
+        unit = normalize_speed_unit(speed_unit, where="--speed-unit")
+    elif speed_unit is not None and normalize_speed_unit(speed_unit, "--speed-unit") != unit:
+        raise CycleError(f"the header says the speed is in {unit} ({cells[i_speed]!r}) but the "
+                         f"speed unit {speed_unit!r} was given", where=where,
+                         hint="drop --speed-unit or rename the column to plain 'speed'")
+    return i_time, i_speed, unit, i_grade, grade_unit
+
+
+class _FileLines:
+    """``file:line`` of data point k, built only when a message needs it."""
+
+    def __init__(self, source: str, linenos: list[int]):
+        self.source = source
+        self.linenos = linenos
+
+    def __len__(self):
+        return len(self.linenos)
+
+    def __getitem__(self, k):
+        return f"{self.source}:{self.linenos[k]}"
+
+
+def cycle_from_csv_text(text: str, source: str, name: str, speed_unit: str | None = None) -> Cycle:
+    """Parse cycle CSV text (format: module docstring); ``source`` names the file in messages."""
+    header = None
+    times, speeds, grades, lines = [], [], [], []
+    for lineno, line in enumerate(io.StringIO(text), start=1):
+        stripped = line.strip()
+        if not stripped or stripped.startswith("#"):
+            continue
+        cells = [c.strip() for c in next(csv.reader([stripped]))]
+        where = f"{source}:{lineno}"
+        if header is None:
+            header = cells
+            i_time, i_speed, unit, i_grade, grade_unit = _parse_header(cells, where, speed_unit)
+            continue
+        if len(cells) != len(header):
+            raise CycleError(f"{len(cells)} cells, expected {len(header)} like the header "
+                             f"({','.join(header)})", where=where)
+        values = []
+        for k in (i_time, i_speed) + ((i_grade,) if i_grade is not None else ()):
+            cell = cells[k]
+            try:
+                values.append(float(cell))
+            except ValueError:
+                what = "empty cell" if cell == "" else f"text {cell!r}"
+                raise CycleError(f"{what} in column {header[k]!r}, expected a number",
+                                 where=where) from None
+        times.append(values[0])
+        speeds.append(values[1])
+        if i_grade is not None:
+            grades.append(values[2])
+        lines.append(lineno)
+        if len(lines) > MAX_POINTS:
+            raise CycleError(f"more than {MAX_POINTS} data rows, the limit", where=source)
+    if header is None:
+        raise CycleError("the file is empty, expected a header such as time_s,speed_mps and "
+                         "data rows", where=source)
+    if not lines:
+        raise CycleError("no data rows after the header", where=source)
+    return cycle_from_arrays(times, speeds, speed_unit=unit,
+                             grade=grades if i_grade is not None else None,
+                             grade_unit=grade_unit or "percent", name=name, where=source,
+                             source=source, point_where=_FileLines(source, lines))
+
+
+# --- bundled cycles and loading ----------------------------------------------------------------
+
+def bundled_cycles() -> list[str]:
+    """Names of the bundled cycles (file stems in ``xlsim/data/cycles``), in README order."""
+    return list(BUNDLED_CYCLES)
+
+
+def _normalize_name(spec: str) -> str:
+    return spec.strip().lower().replace("-", "_")
+
+
+def load_cycle(spec: str | os.PathLike, speed_unit: str | None = None) -> Cycle:
+    """A cycle by bundled name (case-insensitive, '-' for '_': "UDDS", "wltc-3b") or CSV path.
+
+    ``speed_unit`` ("m/s", "km/h", "mph") is needed only when a file's speed column is plain
+    ``speed`` or ``v``.
+    """
+    if isinstance(spec, str) and _normalize_name(spec) in BUNDLED_CYCLES:
+        key = _normalize_name(spec)
+        file_name = f"{key}.csv"
+        try:
+            text = resources.files("xlsim.data").joinpath("cycles").joinpath(file_name).read_text(
+                encoding="utf-8-sig")
+        except (FileNotFoundError, ModuleNotFoundError, OSError):
+            raise CycleError("bundled cycle is missing from the installation",
+                             where=f"xlsim/data/cycles/{file_name}") from None
+        return cycle_from_csv_text(text, f"xlsim/data/cycles/{file_name}", key, speed_unit)
+    p = Path(spec)
+    if not p.exists():
+        if p.suffix == "" and "/" not in str(spec) and os.sep not in str(spec):
+            raise CycleError(f"unknown cycle {str(spec)!r}: not a bundled cycle and no such file",
+                             where=str(spec),
+                             hint=f"bundled cycles are {', '.join(BUNDLED_CYCLES)}; or give a "
+                                  "path to a CSV")
+        raise CycleError("file not found", where=str(p))
+    if not p.is_file():
+        raise CycleError("not a file", where=str(p))
+    try:
+        text = p.read_text(encoding="utf-8-sig")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise CycleError(f"cannot read the file: {exc}", where=str(p)) from None
+    return cycle_from_csv_text(text, str(p), p.stem, speed_unit)
+
+
+def describe(cycle: Cycle) -> str:
+    """One line about a cycle: name, points, km, top speed, and the notes of its import."""
+    text = (f"{cycle.name}: {cycle.duration_s} s, {cycle.distance_km:.3f} km, "
+            f"top {cycle.max_speed_kmh:.1f} km/h")
+    if cycle.has_grade:
+        text += ", graded"
+    if cycle.notes:
+        text += " (" + "; ".join(cycle.notes) + ")"
+    return text
+
+
+def cycle_table() -> list[tuple[str, int, float, float, str]]:
+    """Rows ``(name, duration_s, distance_km, max_speed_kmh, description)`` of the bundled cycles."""
+    rows = []
+    for name, description in BUNDLED_CYCLES.items():
+        c = load_cycle(name)
+        rows.append((name, c.duration_s, c.distance_km, c.max_speed_kmh, description))
+    return rows
+
+
+__all__ = [
+    "Cycle", "bundled_cycles", "load_cycle", "cycle_from_arrays", "cycle_from_csv_text",
+    "cycle_table", "describe", "speed_to_mps", "grade_rad_from_percent", "normalize_speed_unit",
+    "M_PER_S_PER_MPH", "M_PER_S_PER_KMH", "MAX_POINTS",
+]

@@ -1,0 +1,278 @@
+"""The parameter table, declared once (MODEL.md 1-8; paper sections 2.1-2.6).
+
+Every vehicle input xlsim knows is one row of :data:`PARAMETERS`: its name (used verbatim by the
+command line's ``--set``, by the workbook's Inputs sheet and defined names, and by batch tables), its
+unit, its default (the ``compact`` reference vehicle of paper 3.2), its valid range, the paper's
+symbol and the section that uses it. :class:`Parameters` is built from this table and validates every
+value on construction, so an invalid vehicle cannot exist.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from typing import Any, Iterable, Mapping
+
+from .errors import ParameterError
+
+GRAVITY_MPS2 = 9.81
+"""Acceleration of gravity g, m/s2 (MODEL.md 1)."""
+
+MPH_MPS = 0.44704
+"""One mile per hour in m/s (exact)."""
+
+MJ_PER_KWH = 3.6
+"""One kWh in MJ."""
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    """One row of the parameter table.
+
+    ``low``/``high`` bound the valid range; ``low_open``/``high_open`` say whether the bound itself
+    is excluded. ``optional`` parameters may be left empty (None).
+    """
+
+    name: str
+    unit: str
+    default: float | None
+    low: float
+    high: float
+    symbol: str
+    section: str
+    description: str
+    low_open: bool = False
+    high_open: bool = False
+    optional: bool = False
+    group: str = "vehicle"
+
+    def range_text(self) -> str:
+        lo = "(" if self.low_open else "["
+        hi = ")" if self.high_open else "]"
+        return f"{lo}{self.low:g}, {self.high:g}{hi}"
+
+    def check(self, value: Any) -> float | None:
+        """Return ``value`` as a float, or raise :class:`ParameterError` saying what was expected."""
+        if value is None or (isinstance(value, str) and value.strip() == ""):
+            if self.optional:
+                return None
+            raise ParameterError(f"a value is required ({self.unit}, {self.range_text()})",
+                                 where=self.name)
+        if isinstance(value, bool):
+            raise ParameterError(f"expected a number in {self.unit}, got {value!r}", where=self.name)
+        if isinstance(value, str):
+            try:
+                value = float(value.strip())
+            except ValueError:
+                raise ParameterError(f"expected a number in {self.unit}, got {value!r}",
+                                     where=self.name) from None
+        try:
+            x = float(value)
+        except (TypeError, ValueError):
+            raise ParameterError(f"expected a number in {self.unit}, got {value!r}",
+                                 where=self.name) from None
+        if not math.isfinite(x):
+            raise ParameterError(f"expected a finite number, got {x}", where=self.name)
+        too_low = x <= self.low if self.low_open else x < self.low
+        too_high = x >= self.high if self.high_open else x > self.high
+        if too_low or too_high:
+            raise ParameterError(
+                f"{x:g} {self.unit} is out of range: expected a value in {self.range_text()} "
+                f"({self.description})", where=self.name)
+        return x
+
+
+def _p(name, unit, default, low, high, symbol, section, description, **kw) -> ParamSpec:
+    return ParamSpec(name, unit, default, low, high, symbol, section, description, **kw)
+
+
+PARAMETERS: tuple[ParamSpec, ...] = (
+    # 2.1 force at the tire patch
+    _p("mass_kg", "kg", 1500.0, 0, 100000, "M", "2.1", "vehicle test mass", low_open=True),
+    _p("frontal_area_m2", "m2", 2.4, 0, 50, "A_F", "2.1", "frontal area", low_open=True),
+    _p("drag_coefficient", "-", 0.31, 0, 5, "c_D", "2.1", "aerodynamic drag coefficient"),
+    _p("rolling_resistance", "-", 0.0085, 0, 0.5, "f_R", "2.1",
+       "tire rolling resistance coefficient"),
+    _p("tire_radius_m", "m", 0.308, 0, 5, "r", "2.1", "tire rolling radius", low_open=True),
+    _p("rotational_inertia_factor", "-", 0.03, 0, 5, "k_rot", "2.1",
+       "rotational inertia as a fraction of the vehicle mass"),
+    _p("spin_loss_N_per_mps", "N s/m", 2.0, 0, 10000, "c_spin", "2.1",
+       "spin loss, a force linear in speed"),
+    _p("air_density_kg_per_m3", "kg/m3", 1.2, 0, 10, "rho", "2.1", "density of air",
+       low_open=True),
+    # 2.2 driveline
+    _p("differential_ratio", "-", 4.5, 0, 100, "R_D", "2.2", "differential gear ratio",
+       low_open=True),
+    _p("differential_efficiency", "-", 0.97, 0, 1, "eta_D", "2.2", "differential efficiency",
+       low_open=True),
+    _p("transmission_ratio", "-", 1.0, 0, 100, "R_G", "2.2",
+       "transmission gear ratio (1 = no transmission, as in the paper)", low_open=True),
+    _p("transmission_efficiency", "-", 1.0, 0, 1, "eta_G", "2.2",
+       "transmission efficiency (1 = no transmission)", low_open=True),
+    # 2.3 / 2.6 motor
+    _p("motor_torque_scale", "-", 1.0, 0, 100, "k = T_resized/T_base", "2.6",
+       "scale of the motor map's torque axis (motor resizing)", low_open=True),
+    # 2.5 battery
+    _p("battery_voltage_V", "V", 363.0, 0, 5000, "V_nominal", "2.5", "nominal pack voltage",
+       low_open=True),
+    _p("battery_capacity_Ah", "Ah", 60.0, 0, 1e6, "Q_0", "2.5", "pack capacity",
+       low_open=True),
+    _p("soc_initial", "-", 0.95, 0, 1, "SOC_0", "2.5",
+       "state of charge at the start, and after each stationary recharge", low_open=True),
+    _p("depth_of_discharge", "-", 0.9, 0, 1, "DOD", "2.5",
+       "usable depth of discharge; the battery is recharged below SOC_min = 1 - DOD",
+       low_open=True),
+    _p("charging_power_W", "W", 6600.0, 0, 1e7, "P_min", "2.5",
+       "stationary charging power (for the stationary charging losses SCL)", low_open=True),
+    _p("aux_power_W", "W", 0.0, 0, 1e6, "P_aux", "2.5", "auxiliary electric load"),
+    _p("charger_efficiency", "-", 1.0, 0, 1, "eta_chg", "2.5",
+       "efficiency of the stationary charger (plug to battery terminals)", low_open=True),
+    # 2.4 regenerative braking
+    _p("regen_max_fraction", "-", 0.98, 0, 1, "SF_max", "2.4",
+       "highest share of braking torque that is regenerative (0 switches regeneration off)"),
+    _p("regen_a", "-", 500.0, 0, 1e12, "a", "2.4", "speed factor SF = SF_max/(1 + a exp(-b (v_mph + 1)))"),
+    _p("regen_b", "1/mph", 0.99, 0, 100, "b", "2.4", "speed factor steepness"),
+    # 2.5 charge sustaining (series PHEV)
+    _p("engine_efficiency", "-", 0.36, 0, 1, "eta_engine", "2.5",
+       "engine efficiency at its best point (charge sustaining)", low_open=True),
+    _p("cs_generator_efficiency", "-", 0.93, 0, 1, "eta_generator", "2.5",
+       "efficiency of the engine's generator (charge sustaining)", low_open=True),
+    _p("cs_gear_efficiency", "-", 0.97, 0, 1, "eta_gears", "2.5",
+       "efficiency of the gears between engine and generator (charge sustaining)", low_open=True),
+    # 1, alternative: coast-down road-load coefficients, F = A + B v + C v^2
+    _p("road_load_A_N", "N", None, 0, 1e5, "A", "2.1",
+       "coast-down A (replaces M g f_R at this mass; give A, B and C together)", optional=True,
+       group="road load"),
+    _p("road_load_B_N_per_mps", "N s/m", None, 0, 1e4, "B", "2.1",
+       "coast-down B (replaces c_spin)", optional=True, group="road load"),
+    _p("road_load_C_N_per_mps2", "N s2/m2", None, 0, 100, "C", "2.1",
+       "coast-down C (replaces 0.5 rho c_D A_F)", optional=True, group="road load"),
+)
+
+SPECS: dict[str, ParamSpec] = {s.name: s for s in PARAMETERS}
+NAMES: tuple[str, ...] = tuple(SPECS)
+ROAD_LOAD_NAMES = ("road_load_A_N", "road_load_B_N_per_mps", "road_load_C_N_per_mps2")
+
+
+class _ParametersMethods:
+    """Methods of :class:`Parameters` (the fields come from :data:`PARAMETERS`)."""
+
+    def __post_init__(self):
+        for spec in PARAMETERS:
+            object.__setattr__(self, spec.name, spec.check(getattr(self, spec.name)))
+        given = [n for n in ROAD_LOAD_NAMES if getattr(self, n) is not None]
+        if given and len(given) != 3:
+            missing = [n for n in ROAD_LOAD_NAMES if n not in given]
+            raise ParameterError(
+                f"road-load coefficients A, B and C go together: {', '.join(given)} given, "
+                f"{', '.join(missing)} missing", where=missing[0])
+        if 1.0 - self.depth_of_discharge >= self.soc_initial:
+            raise ParameterError(
+                f"SOC_min = 1 - depth_of_discharge = {1 - self.depth_of_discharge:g} must be below "
+                f"soc_initial = {self.soc_initial:g}", where="depth_of_discharge")
+
+    # -- road load, resolved (MODEL.md 1) ------------------------------------------------------
+    @property
+    def uses_road_load(self) -> bool:
+        """True when coast-down coefficients A, B, C replace f_R, c_spin and c_D A_F."""
+        return self.road_load_A_N is not None
+
+    @property
+    def rolling_resistance_used(self) -> float:
+        """f_R used by the model: ``A / (M g)`` when A is given, else ``rolling_resistance``."""
+        if self.uses_road_load:
+            return self.road_load_A_N / (self.mass_kg * GRAVITY_MPS2)
+        return self.rolling_resistance
+
+    @property
+    def spin_loss_used_N_per_mps(self) -> float:
+        """c_spin used by the model, N s/m: ``B`` when given."""
+        return self.road_load_B_N_per_mps if self.uses_road_load else self.spin_loss_N_per_mps
+
+    @property
+    def drag_area_m2(self) -> float:
+        """c_D A_F used by the model, m2: ``C / (0.5 rho)`` when C is given."""
+        if self.uses_road_load:
+            return self.road_load_C_N_per_mps2 / (0.5 * self.air_density_kg_per_m3)
+        return self.drag_coefficient * self.frontal_area_m2
+
+    @property
+    def soc_min(self) -> float:
+        """SOC_min = 1 - DOD, the state of charge below which the battery is recharged (2.5)."""
+        return 1.0 - self.depth_of_discharge
+
+    @property
+    def battery_energy_kWh(self) -> float:
+        """Nominal pack energy V_nom Q_0 / 1000, kWh."""
+        return self.battery_voltage_V * self.battery_capacity_Ah / 1000.0
+
+    # -- copies ----------------------------------------------------------------------------------
+    def replace(self, **changes) -> "Parameters":
+        """A validated copy with some parameters changed (unknown names raise ParameterError)."""
+        check_names(changes)
+        return dataclasses.replace(self, **changes)
+
+    def resolve_road_load(self) -> "Parameters":
+        """An equivalent parameter set without A, B, C: ``f_R = A/(M g)``, ``c_spin = B``,
+        ``c_D = C / (0.5 rho A_F)``. Analyses that change the mass call this first, so that a lighter
+        vehicle also rolls with less force (f_R is held, not A)."""
+        if not self.uses_road_load:
+            return self
+        return dataclasses.replace(
+            self, rolling_resistance=self.rolling_resistance_used,
+            spin_loss_N_per_mps=self.spin_loss_used_N_per_mps,
+            drag_coefficient=self.drag_area_m2 / self.frontal_area_m2,
+            road_load_A_N=None, road_load_B_N_per_mps=None, road_load_C_N_per_mps2=None)
+
+    def to_dict(self) -> dict[str, float | None]:
+        """All parameters by name, in the table's order."""
+        return {n: getattr(self, n) for n in NAMES}
+
+
+Parameters = dataclasses.make_dataclass(
+    "Parameters",
+    [(s.name, float | None, dataclasses.field(default=s.default)) for s in PARAMETERS],
+    bases=(_ParametersMethods,), frozen=True,
+)
+Parameters.__module__ = __name__
+Parameters.__doc__ = (
+    "A validated vehicle parameter set; fields are the names of PARAMETERS, SI units as named.\n\n"
+    "Build with keywords (``Parameters(mass_kg=1400)``, the rest take the compact defaults) or\n"
+    "``Parameters.from_mapping``. Out-of-range or non-numeric values raise ParameterError naming\n"
+    "the parameter and its valid range."
+)
+
+
+def check_names(names: Iterable[str], where: str | None = None) -> None:
+    """Raise :class:`ParameterError` for any name not in the parameter table, suggesting the nearest."""
+    import difflib
+
+    for name in names:
+        if name not in SPECS:
+            near = difflib.get_close_matches(name, NAMES, n=1)
+            hint = f"did you mean {near[0]}?" if near else "`xlsim params` lists them"
+            raise ParameterError(f"unknown parameter {name!r}", where=where or name, hint=hint)
+
+
+def from_mapping(values: Mapping[str, Any], base: "Parameters | None" = None) -> "Parameters":
+    """Parameters from a mapping of names to values (strings are parsed), over ``base``."""
+    check_names(values)
+    base = base if base is not None else Parameters()
+    return dataclasses.replace(base, **dict(values))
+
+
+Parameters.from_mapping = staticmethod(from_mapping)
+
+
+def parse_assignments(items: Iterable[str]) -> dict[str, float | None]:
+    """Parse ``NAME=VALUE`` strings of ``--set`` into a dict (values checked by their spec)."""
+    out: dict[str, float | None] = {}
+    for item in items:
+        if "=" not in item:
+            raise ParameterError(f"expected NAME=VALUE, got {item!r}", where="--set")
+        name, _, value = item.partition("=")
+        name = name.strip()
+        check_names([name], where=f"--set {name}")
+        out[name] = SPECS[name].check(value)
+    return out

@@ -1,0 +1,133 @@
+"""Vehicle performance and motor resizing (paper 2.6; MODEL.md 6).
+
+0-60 mph is the sum of 60 one-mph increments: for x = 0 .. 59 the step x -> x+1 mph takes
+``dt_x = M (1 + k_rot) dv / (F_max(v) - F_R - F_D(v) - F_S(v))`` with v the increment's mean speed,
+dv = 0.44704 m/s and ``F_max = k T_max(Omega_B) eta R / r`` the force of the motor's full torque at
+the wheels. Resizing scales the motor's torque axis by k; :func:`resize_torque_scale` finds the k
+that gives a target 0-60 time (the paper's Excel goal seek).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..params import GRAVITY_MPS2, MPH_MPS
+from .maps import RAD_PER_S_PER_RPM, linear
+
+INCREMENTS_MPH = np.arange(60, dtype=float)
+"""Lower ends x of the 60 one-mph increments x -> x + 1 mph."""
+
+MEAN_SPEED_MPS = (INCREMENTS_MPH + 0.5) * MPH_MPS
+"""Mean speed of each increment, m/s."""
+
+DEFAULT_RESIZE_TOLERANCE_S = 1e-9
+"""Goal-seek tolerance on the 0-60 mph time, s (the torque scale is then exact to ~1e-10)."""
+
+
+@dataclass(frozen=True)
+class Acceleration:
+    """The 60 increments of the 0-60 mph run (paper 2.6), one entry per increment."""
+
+    speed_from_mph: np.ndarray
+    mean_speed_mps: np.ndarray
+    machine_speed_rpm: np.ndarray
+    max_torque_Nm: np.ndarray
+    max_force_N: np.ndarray
+    rolling_N: np.ndarray
+    drag_N: np.ndarray
+    spin_N: np.ndarray
+    net_force_N: np.ndarray
+    dt_s: np.ndarray
+
+    @property
+    def reached(self) -> bool:
+        """False when the net force is not positive in some increment: 60 mph is never reached."""
+        return bool(np.all(self.net_force_N > 0))
+
+    @property
+    def t_0_60_s(self) -> float | None:
+        """Time from 0 to 60 mph, s, or None when 60 mph is never reached."""
+        return float(np.sum(self.dt_s)) if self.reached else None
+
+    @property
+    def stall_speed_mph(self) -> float | None:
+        """Lowest increment (mph) where the net force is not positive, None if 60 mph is reached."""
+        bad = np.flatnonzero(self.net_force_N <= 0)
+        return float(self.speed_from_mph[bad[0]]) if bad.size else None
+
+
+def acceleration_run(mass_kg, rotational_inertia_factor, rolling_resistance, air_density_kg_per_m3,
+                     drag_area_m2, spin_loss_N_per_mps, tire_radius_m, ratio, efficiency,
+                     max_torque_speed_rpm, max_torque_Nm, torque_scale=1.0) -> Acceleration:
+    """The 0-60 mph run increment by increment (paper 2.6).
+
+    ``max_torque_speed_rpm``/``max_torque_Nm`` is the motor's maximum-torque curve at scale 1,
+    ``ratio`` = R_D R_G and ``efficiency`` = eta_D eta_G. Flat road; rolling resistance acts from the
+    first increment (the vehicle is moving).
+    """
+    v = MEAN_SPEED_MPS
+    rpm = v / tire_radius_m * ratio / RAD_PER_S_PER_RPM
+    t_max = torque_scale * linear(max_torque_speed_rpm, max_torque_Nm, rpm)
+    f_max = t_max * efficiency * ratio / tire_radius_m
+    f_r = np.full_like(v, mass_kg * GRAVITY_MPS2 * rolling_resistance)
+    f_d = 0.5 * air_density_kg_per_m3 * drag_area_m2 * v * v
+    f_s = spin_loss_N_per_mps * v
+    net = f_max - f_r - f_d - f_s
+    with np.errstate(divide="ignore", invalid="ignore"):
+        dt = np.where(net > 0, mass_kg * (1.0 + rotational_inertia_factor) * MPH_MPS / net, np.nan)
+    return Acceleration(INCREMENTS_MPH, v, rpm, t_max, f_max, f_r, f_d, f_s, net, dt)
+
+
+def time_0_60_s(torque_scale, inertial_mass_kg, max_force_at_scale_1_N, resisting_force_N):
+    """t_0-60(k) = sum_x M (1 + k_rot) dv / (k F_max,x - F_res,x), s; inf where not reached.
+
+    The fast form used by the goal seek: F_max at scale 1 and the resisting forces do not depend on k.
+    """
+    net = torque_scale * max_force_at_scale_1_N - resisting_force_N
+    if np.any(net <= 0):
+        return float("inf")
+    return float(np.sum(inertial_mass_kg * MPH_MPS / net))
+
+
+def resize_torque_scale(target_t_0_60_s, run_at_scale_1: Acceleration, inertial_mass_kg,
+                        tolerance_s=DEFAULT_RESIZE_TOLERANCE_S, max_iterations=200) -> float:
+    """The torque scale k with t_0-60(k) = target (paper 2.6's goal seek; MODEL.md 6).
+
+    ``run_at_scale_1`` is the changed vehicle's 0-60 run at k = 1 and ``inertial_mass_kg`` its
+    M (1 + k_rot). t_0-60 falls monotonically with k, from infinity at the k where the net force of
+    some increment reaches 0. The root is bracketed there and above and found by bisection safeguarded
+    Newton steps until |t_0-60(k) - target| <= ``tolerance_s``. Raises ValueError when the target
+    is not positive.
+    """
+    if not target_t_0_60_s > 0:
+        raise ValueError("the target 0-60 mph time must be positive")
+    f1 = run_at_scale_1.max_force_N
+    res = run_at_scale_1.rolling_N + run_at_scale_1.drag_N + run_at_scale_1.spin_N
+    lo = float(np.max(res / f1))  # t is infinite at and below this k
+    hi = max(2.0 * lo, 1.0)
+    while time_0_60_s(hi, inertial_mass_kg, f1, res) > target_t_0_60_s:
+        lo, hi = hi, 2.0 * hi
+        if hi > 1e12:
+            raise ValueError("no torque scale reaches the target 0-60 mph time")
+    k = hi
+    for _ in range(max_iterations):
+        net = k * f1 - res
+        t = float(np.sum(inertial_mass_kg * MPH_MPS / net)) if np.all(net > 0) else float("inf")
+        err = t - target_t_0_60_s
+        if abs(err) <= tolerance_s:
+            return k
+        if err > 0:
+            lo = k
+        else:
+            hi = k
+        if np.isfinite(t):
+            slope = -float(np.sum(inertial_mass_kg * MPH_MPS * f1 / (net * net)))
+            k_new = k - err / slope
+        else:
+            k_new = 0.5 * (lo + hi)
+        if not lo < k_new < hi:
+            k_new = 0.5 * (lo + hi)
+        k = k_new
+    raise ValueError("the torque-scale goal seek did not converge")

@@ -1,0 +1,265 @@
+"""One run of the model: parameters + cycle + data tables -> physics in the paper's order -> Result.
+
+The order is the paper's: 2.1 forces at the tire patch, 2.2 driveline, 2.3 motor, 2.4 regenerative
+braking, 2.5 battery, 2.6 performance. Every per-second quantity is kept (see
+:data:`xlsim.result.PER_SECOND`), so the workbook can be checked against it cell by cell.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import XlsimError
+from .params import MJ_PER_KWH, Parameters
+from .physics import battery as bat
+from .physics import driveline, motor, regen, road_load
+from .physics.battery import VoltageDropTable
+from .physics.maps import MachineMap, rpm_from_rad_per_s
+from .physics.performance import Acceleration, acceleration_run
+from .result import SUMMARY_KEYS, Result
+
+MODES = ("cd", "cs")
+"""Charge depleting (plug electricity, BEV or PHEV on its battery) and charge sustaining (PHEV)."""
+
+
+@dataclass(frozen=True)
+class VehicleData:
+    """The data tables of a vehicle: motor map, generator map, battery voltage-drop table."""
+
+    motor: MachineMap
+    generator: MachineMap
+    battery: VoltageDropTable
+
+    @classmethod
+    def load(cls, motor: str | None = None, generator: str | None = None,
+             battery: str = "compact") -> "VehicleData":
+        """Tables by bundled name or CSV path (None or "default": the bundled default maps)."""
+        from . import tables
+
+        return cls(tables.machine_map_from(motor, "motor"),
+                   tables.machine_map_from(generator, "generator"),
+                   tables.voltage_drop_table_from(battery))
+
+
+_DEFAULT_DATA: dict[str, VehicleData] = {}
+
+
+def default_data(battery: str = "compact") -> VehicleData:
+    """The bundled default tables (cached): default motor and generator, the named battery table."""
+    if battery not in _DEFAULT_DATA:
+        _DEFAULT_DATA[battery] = VehicleData.load(None, None, battery)
+    return _DEFAULT_DATA[battery]
+
+
+def acceleration_for(params: Parameters, motor_map: MachineMap, torque_scale: float | None = None
+                     ) -> Acceleration:
+    """The 0-60 mph run (paper 2.6) of a vehicle with this motor map at its (or the given) scale."""
+    p = params
+    return acceleration_run(
+        p.mass_kg, p.rotational_inertia_factor, p.rolling_resistance_used,
+        p.air_density_kg_per_m3, p.drag_area_m2, p.spin_loss_used_N_per_mps, p.tire_radius_m,
+        driveline.overall_ratio(p.differential_ratio, p.transmission_ratio),
+        driveline.overall_efficiency(p.differential_efficiency, p.transmission_efficiency),
+        motor_map.max_torque_speed_rpm, motor_map.max_torque_Nm,
+        p.motor_torque_scale if torque_scale is None else torque_scale)
+
+
+def per_second(params: Parameters, speed_mps, grade_rad=None, data: VehicleData | None = None
+               ) -> dict[str, np.ndarray]:
+    """Paper 2.1-2.4 for every second: forces, torques, speeds, motor and regeneration (no battery)."""
+    p = params
+    data = data or default_data()
+    v = np.asarray(speed_mps, dtype=float)
+    n = v.size
+    k = p.motor_torque_scale
+    # 2.1 tire patch
+    a = road_load.acceleration_mps2(v)
+    f_r = road_load.rolling_resistance_force_N(p.mass_kg, p.rolling_resistance_used, v, grade_rad)
+    f_d = road_load.aerodynamic_drag_force_N(p.air_density_kg_per_m3, p.drag_area_m2, v)
+    f_s = road_load.spin_loss_force_N(p.spin_loss_used_N_per_mps, v)
+    f_a = road_load.inertial_force_N(p.mass_kg, p.rotational_inertia_factor, a)
+    f_t = road_load.tractive_force_N(f_r, f_d, f_a, f_s)
+    p_t = road_load.traction_power_W(f_t, v)
+    t_t = road_load.wheel_torque_Nm(f_t, p.tire_radius_m)
+    w_t = road_load.wheel_speed_rad_per_s(v, p.tire_radius_m)
+    # 2.2 driveline
+    ratio = driveline.overall_ratio(p.differential_ratio, p.transmission_ratio)
+    eff = driveline.overall_efficiency(p.differential_efficiency, p.transmission_efficiency)
+    w_b = driveline.machine_speed_rad_per_s(w_t, ratio)
+    n_b = rpm_from_rad_per_s(w_b)
+    t_b = driveline.machine_torque_Nm(t_t, ratio, eff)
+    # 2.3 motor
+    m = data.motor
+    t_max = m.max_torque_at(n_b, k)
+    eta_m = m.efficiency_at(np.maximum(t_b, 0.0), n_b, k)
+    over = motor.over_capability(t_b, t_max, n_b, m.max_speed_rpm)
+    ed_m = motor.motor_power_W(w_b, t_b, eta_m)
+    # 2.4 regeneration
+    g = data.generator
+    sf = regen.speed_factor(v, p.regen_max_fraction, p.regen_a, p.regen_b)
+    t_max_gen = g.max_torque_at(n_b, k)
+    t_reg = regen.regen_torque_Nm(t_b, sf, t_max_gen)
+    eta_gen = g.efficiency_at(t_reg, n_b, k)
+    e_regen = regen.regen_power_W(w_b, t_reg, eta_gen)
+    grade = np.zeros(n) if grade_rad is None else np.asarray(grade_rad, dtype=float)
+    return {
+        "t_s": np.arange(n, dtype=float), "v_mps": v, "grade_rad": grade, "a_mps2": a,
+        "F_R_N": f_r, "F_D_N": f_d, "F_S_N": f_s, "F_A_N": f_a, "F_T_N": f_t, "P_T_W": p_t,
+        "T_T_Nm": t_t, "Omega_T_rad_per_s": w_t, "Omega_B_rad_per_s": w_b, "n_B_rpm": n_b,
+        "T_B_Nm": t_b, "T_max_Nm": t_max, "over_capability": over.astype(float), "eta_m": eta_m,
+        "ED_m_W": ed_m, "SF": sf, "T_max_gen_Nm": t_max_gen, "T_reg_Nm": t_reg,
+        "eta_gen": eta_gen, "E_regen_W": e_regen,
+    }
+
+
+def simulate(params: Parameters, cycle, data: VehicleData | None = None, mode: str = "cd"
+             ) -> Result:
+    """Drive ``params`` through ``cycle`` (an :class:`xlsim.cycles.Cycle`) and report (MODEL.md 0-6).
+
+    ``mode`` is "cd" (charge depleting: plug electricity ED_el) or "cs" (charge sustaining, series
+    PHEV: fuel ED_f; the battery's charge throughput is the same, the engine puts it back).
+    """
+    if mode not in MODES:
+        raise XlsimError(f"unknown mode {mode!r}: expected 'cd' (charge depleting) or 'cs' "
+                         f"(charge sustaining)", where="mode")
+    p = params
+    data = data or default_data()
+    v = np.asarray(cycle.speed_mps, dtype=float)
+    if v.size == 0:
+        raise XlsimError("the cycle has no points", where=getattr(cycle, "name", "cycle"))
+    grade = getattr(cycle, "grade_rad", None)
+    if grade is not None and not np.any(grade):
+        grade = None
+    cols = per_second(p, v, grade, data)
+    # 2.5 battery
+    power = bat.battery_power_W(cols["ED_m_W"], cols["E_regen_W"], p.aux_power_W)
+    trace = bat.simulate_battery(power, data.battery, p.battery_voltage_V, p.battery_capacity_Ah,
+                                 p.soc_initial, p.soc_min)
+    cols.update({"P_W": power, "SOC": trace.soc, "Q_Ah": trace.charge_Ah,
+                 "dV_V": trace.voltage_drop_V, "V_V": trace.voltage_V, "A_A": trace.current_A,
+                 "dQ_Ah": trace.dQ_Ah, "SOC_end": trace.soc_end_of_second,
+                 "recharge": trace.recharge, "SOC_next": trace.soc_next})
+    acc = acceleration_for(p, data.motor)
+    summary, warnings = summarise(p, cycle, cols, trace, acc, data, mode)
+    return Result(cols, summary, acc, mode, p, warnings,
+                  extras={"battery_iterations": trace.iterations})
+
+
+def summarise(p: Parameters, cycle, cols, trace, acc: Acceleration, data: VehicleData, mode: str):
+    """The summary of one run (keys of :data:`xlsim.result.SUMMARY`) and the user's warnings."""
+    warnings = list(getattr(cycle, "notes", ()))
+    distance = float(road_load.cycle_distance_km(cols["v_mps"]))
+    dq_total = float(np.sum(trace.dQ_Ah))
+    n = trace.recharges
+    soc_end = trace.soc_end
+    over = int(np.sum(cols["over_capability"]))
+    if over:
+        warnings.append(
+            f"the vehicle cannot follow the cycle in {over} s: the motor's maximum torque (or speed "
+            f"range) is exceeded there; those seconds are computed with the clamped efficiency")
+    p_max = float(np.max(np.abs(cols["P_W"]))) if cols["P_W"].size else 0.0
+    if p_max > data.battery.power_W[-1]:
+        beyond = int(np.sum(np.abs(cols["P_W"]) > data.battery.power_W[-1]))
+        warnings.append(
+            f"battery power exceeds the voltage-drop table ({data.battery.power_W[-1] / 1000:g} kW) "
+            f"in {beyond} s (peak {p_max / 1000:.1f} kW); the table's edge value is used there")
+    if acc.t_0_60_s is None:
+        warnings.append(
+            f"the vehicle never reaches 60 mph: the net force is not positive from "
+            f"{acc.stall_speed_mph:g} mph on")
+    scl = float(bat.stationary_charging_losses_kWh(
+        data.battery, p.charging_power_W, p.soc_initial, p.soc_min, soc_end, p.battery_capacity_Ah,
+        n)) if mode == "cd" else 0.0
+
+    def per_100km(total_W_s):
+        return total_W_s / (0.01 * distance) / 1e6 if distance > 0 else None
+
+    ed_t = per_100km(float(np.sum(cols["P_T_W"])))
+    ed_m = per_100km(float(np.sum(cols["ED_m_W"])))
+    e_regen = per_100km(float(np.sum(cols["E_regen_W"])))
+    ed_el_kwh = ed_f = None
+    if distance > 0:
+        if mode == "cd":
+            ed_el_kwh = float(bat.plug_energy_kWh_per_100km(
+                p.battery_voltage_V, dq_total, scl, distance, p.charger_efficiency))
+            ed_f = 0.0
+        else:
+            ed_el_kwh = 0.0
+            ed_f = MJ_PER_KWH * float(bat.fuel_energy_kWh_per_100km(
+                p.battery_voltage_V, dq_total, distance, p.cs_generator_efficiency,
+                p.cs_gear_efficiency, p.engine_efficiency))
+    else:
+        warnings.append("the cycle covers no distance: values per 100 km are undefined (null)")
+    ed_el = None if ed_el_kwh is None else MJ_PER_KWH * ed_el_kwh
+    ed = ed_el if mode == "cd" else ed_f
+    efficiency = ed_t / ed if (ed_t is not None and ed) else None
+    traction = ed_t / ed_m if (ed_t is not None and ed_m) else None
+    range_km = None
+    if mode == "cd" and dq_total > 0 and distance > 0:
+        range_km = (p.soc_initial - p.soc_min) * p.battery_capacity_Ah / dq_total * distance
+    summary = dict(zip(SUMMARY_KEYS, (
+        getattr(cycle, "name", "cycle"), distance, ed_t, ed_m, e_regen, dq_total, n, scl, ed_el,
+        ed_el_kwh, ed_f, efficiency, traction, range_km, over, acc.t_0_60_s)))
+    return summary, warnings
+
+
+@dataclass(frozen=True)
+class Resizing:
+    """Result of a motor resizing (paper 2.6): the torque scale that restores a 0-60 mph time."""
+
+    target_t_0_60_s: float
+    t_0_60_before_s: float | None
+    torque_scale_before: float
+    torque_scale: float
+    t_0_60_after_s: float
+    tolerance_s: float
+
+    def to_dict(self) -> dict:
+        return {"target_t_0_60_s": self.target_t_0_60_s,
+                "t_0_60_before_s": self.t_0_60_before_s,
+                "motor_torque_scale_before": self.torque_scale_before,
+                "motor_torque_scale": self.torque_scale,
+                "t_0_60_after_s": self.t_0_60_after_s,
+                "tolerance_s": self.tolerance_s}
+
+
+def resize_motor(changed: Parameters, motor_map: MachineMap, *, baseline: Parameters | None = None,
+                 target_t_0_60_s: float | None = None,
+                 tolerance_s: float | None = None) -> Resizing:
+    """Find motor_torque_scale for ``changed`` so that its 0-60 mph time equals the baseline's.
+
+    Paper 2.6: "use the Excel goal seek function to set the 0-60 mph time back to the baseline value
+    by changing the torque scaling factor". The target is ``baseline``'s 0-60 time, or
+    ``target_t_0_60_s`` directly. The goal seek (safeguarded Newton on a bracket, see
+    :func:`xlsim.physics.performance.resize_torque_scale`) stops when the time is within
+    ``tolerance_s`` (default 1e-9 s) of the target.
+    """
+    from .errors import PerformanceError
+    from .physics.performance import DEFAULT_RESIZE_TOLERANCE_S, resize_torque_scale
+
+    tol = DEFAULT_RESIZE_TOLERANCE_S if tolerance_s is None else tolerance_s
+    if target_t_0_60_s is None:
+        if baseline is None:
+            raise ValueError("give a baseline vehicle or a target 0-60 mph time")
+        base_run = acceleration_for(baseline, motor_map)
+        if base_run.t_0_60_s is None:
+            raise PerformanceError(
+                f"the baseline vehicle never reaches 60 mph (net force not positive from "
+                f"{base_run.stall_speed_mph:g} mph): there is no 0-60 time to restore",
+                where="baseline")
+        target_t_0_60_s = base_run.t_0_60_s
+    elif not target_t_0_60_s > 0:
+        raise PerformanceError(f"the target 0-60 mph time must be positive, got {target_t_0_60_s:g}",
+                               where="target_t_0_60_s")
+    before = acceleration_for(changed, motor_map)
+    at_one = acceleration_for(changed, motor_map, torque_scale=1.0)
+    inertial = changed.mass_kg * (1.0 + changed.rotational_inertia_factor)
+    try:
+        k = resize_torque_scale(target_t_0_60_s, at_one, inertial, tol)
+    except ValueError as exc:
+        raise PerformanceError(str(exc), where="motor_torque_scale") from None
+    after = acceleration_for(changed, motor_map, torque_scale=k)
+    return Resizing(target_t_0_60_s, before.t_0_60_s, changed.motor_torque_scale, k,
+                    after.t_0_60_s, tol)
