@@ -141,6 +141,11 @@ def cmd_resize(args) -> int:
     preset, changed, data = _vehicle(args)
     baseline = preset.parameters(**parse_assignments(args.baseline_sets)).resolve_road_load()
     changed = changed.resolve_road_load()
+    if args.target_s is not None and not (math.isfinite(args.target_s) and args.target_s > 0):
+        from .errors import ParameterError
+
+        raise ParameterError(f"expected a positive finite time in s, got {args.target_s}",
+                             where="--target-s")
     res = resize_motor(changed, data.motor, baseline=None if args.target_s else baseline,
                        target_t_0_60_s=args.target_s)
     out = res.to_dict()
@@ -223,31 +228,33 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print JSON")
     p.set_defaults(func=cmd_resize)
 
-    for register in _EXTRA_COMMANDS:
+    for register in _extra_commands():
         register(sub)
     return parser
 
 
-_EXTRA_COMMANDS: list[Callable] = []
-"""Registration functions of commands defined in other modules (workbook, analyses, batch)."""
+EXTRA_COMMAND_MODULES = ("xlsim.workbook.commands", "xlsim.analysis.commands",
+                         "xlsim.batch_commands")
+"""Modules that add commands (workbook, analyses, batch): each defines ``register(subparsers)``."""
 
 
-def _load_extra_commands() -> None:
+def _extra_commands() -> list[Callable]:
     import importlib
 
-    for name in ("xlsim.workbook.commands", "xlsim.analysis.commands", "xlsim.batch_commands"):
+    out = []
+    for name in EXTRA_COMMAND_MODULES:
         try:
             mod = importlib.import_module(name)
         except ModuleNotFoundError as exc:
             if exc.name and name.startswith(exc.name):
                 continue  # that part of xlsim is not installed
             raise
-        _EXTRA_COMMANDS.append(mod.register)
+        out.append(mod.register)
+    return out
 
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``xlsim`` console script; returns the exit status."""
-    _load_extra_commands()
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):

@@ -1,0 +1,346 @@
+"""``xlsim erv`` and ``xlsim sweep``: the paper's Tables 1-2 and Figs 4-5 on the command line.
+
+Loaded by :mod:`xlsim.cli` (``register(subparsers)``). Every output goes to the terminal as a table,
+and optionally to ``--csv [FILE]``, ``--json [FILE]`` (stdout without FILE, instead of the table),
+``--xlsx FILE`` (a sheet per table with native Excel charts) and ``--plot FILE.png``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import re
+import sys
+
+from ..errors import ParameterError, XlsimError
+
+ERV_EPILOG = """\
+examples:
+  xlsim erv                                    Table 1 for the compact vehicle, CD and CS
+  xlsim erv --preset midsize --decompose       Tables 1 and 2 for the midsize vehicle
+  xlsim erv --decompose --plot erv.png --xlsx erv.xlsx
+  xlsim erv --delta-mass-kg 200 --cycles udds,hwfet,us_combined --modes cd --json
+"""
+
+SWEEP_EPILOG = """\
+examples:
+  xlsim sweep --plot fig4.png                  Fig. 4: M, A_F, f_R at -40 ... +40 %
+  xlsim sweep --vary mass,frontal_area,rolling_resistance --steps -40,-30,-20,-10,0,10,20,30,40 \\
+              --cycles nedc,artemis_urban,artemis_rural --plot fig4.png
+  xlsim sweep --mass-range 1100:1900:100 --cycles udds,hwfet,us06,nedc,wltc_3b --plot fig5.png
+  xlsim sweep --range differential_ratio=3.5:6:0.5 --cycles us06 --csv
+  xlsim sweep --vary drag_coefficient --steps=-20,0,20 --modes cd,cs --xlsx sweep.xlsx
+"""
+
+_NEGATIVE_LIST = re.compile(r"^-[0-9.]")
+"""A word starting with a minus and a digit is a value (``--steps -40,-30``): no option does."""
+
+
+def _negative_list_parser(base):
+    """A parser class that reads ``-40,-30,...`` as a value, not as an option (for --steps)."""
+
+    class Parser(base):
+        def _parse_optional(self, arg_string):
+            if _NEGATIVE_LIST.match(arg_string):
+                return None
+            return super()._parse_optional(arg_string)
+
+    return Parser
+
+
+def _add_parser(sub, name: str, **kw):
+    old = sub._parser_class
+    sub._parser_class = _negative_list_parser(old)
+    try:
+        return sub.add_parser(name, formatter_class=argparse.RawDescriptionHelpFormatter, **kw)
+    finally:
+        sub._parser_class = old
+
+
+def _split(text: str | None) -> list[str] | None:
+    if text is None:
+        return None
+    items = [t.strip() for t in str(text).split(",") if t.strip()]
+    if not items:
+        raise XlsimError("expected a comma-separated list", where=str(text))
+    return items
+
+
+def _add_outputs(p) -> None:
+    p.add_argument("--csv", nargs="?", const="-", default=None, metavar="FILE",
+                   help="write the table as CSV to FILE (stdout without FILE, instead of the table)")
+    p.add_argument("--json", nargs="?", const="-", default=None, metavar="FILE",
+                   help="write JSON to FILE (stdout without FILE, instead of the table)")
+    p.add_argument("--xlsx", metavar="FILE", default=None,
+                   help="write an Excel workbook: the tables and native Excel charts")
+    p.add_argument("--plot", metavar="FILE.png", default=None,
+                   help="draw the figure with matplotlib (png, also pdf/svg by extension)")
+    p.add_argument("--no-progress", action="store_true",
+                   help="never show a progress bar (by default it appears on a terminal after 1 s)")
+
+
+def register(subparsers) -> None:
+    """Add ``erv`` and ``sweep`` to the ``xlsim`` command line."""
+    from ..cli import _add_vehicle_options
+
+    p = _add_parser(
+        subparsers, "erv",
+        help="energy reduction values for a mass reduction (paper Tables 1 and 2)",
+        description="Energy reduction value ERV = (ED_1 - ED_2) / ((M_1 - M_2)/100 kg) in "
+                    "MJ/(100 km 100 kg) per cycle (paper 3.3, Table 1): vehicle 2 is vehicle 1 "
+                    "--delta-mass-kg lighter, with the motor as it is and resized to the same "
+                    "0-60 mph time; charge depleting (plug electricity) and charge sustaining "
+                    "(series PHEV, fuel). US combined = 0.55 UDDS + 0.45 HWFET. --decompose adds "
+                    "Table 2: ERV = (ED_T1 - ED_T2)/eta_1 + ED_T2 (1/eta_1 - 1/eta_2).",
+        epilog=ERV_EPILOG)
+    _add_vehicle_options(p)
+    p.add_argument("--delta-mass-kg", type=float, default=100.0, metavar="KG",
+                   help="mass reduction M_1 - M_2, kg (default 100)")
+    p.add_argument("--cycles", default=None, metavar="LIST",
+                   help="comma-separated cycles or CSV paths; us_combined is 0.55 UDDS + 0.45 "
+                        "HWFET (default: udds,hwfet,us_combined,us06,nedc,wltc_3b,artemis_urban,"
+                        "artemis_rural,artemis_motorway_130)")
+    p.add_argument("--modes", "--mode", default="cd,cs", metavar="cd,cs",
+                   help="cd: charge depleting; cs: charge sustaining, reading the vehicle as a "
+                        "series PHEV (default: both)")
+    p.add_argument("--decompose", action="store_true",
+                   help="also print Table 2, the decomposition into tire-patch and efficiency "
+                        "terms")
+    _add_outputs(p)
+    p.set_defaults(func=cmd_erv)
+
+    p = _add_parser(
+        subparsers, "sweep",
+        help="energy demand and 0-60 mph time against vehicle characteristics (Figs 4 and 5)",
+        description="Sweep vehicle characteristics, the motor not resized (paper 3.1-3.2). "
+                    "--vary NAMES with --steps in percent of the baseline gives Fig. 4 (the "
+                    "default: mass, frontal_area, rolling_resistance at -40 ... +40 %); "
+                    "--mass-range lo:hi:step (kg) or --range NAME=lo:hi:step gives Fig. 5: "
+                    "energy demand and 0-60 mph time against the value. NAMES are mass, "
+                    "frontal_area, rolling_resistance, drag_coefficient or any parameter of "
+                    "`xlsim params`.",
+        epilog=SWEEP_EPILOG)
+    _add_vehicle_options(p)
+    p.add_argument("--vary", default=None, metavar="NAMES",
+                   help="comma-separated characteristics to vary in percent (default: mass,"
+                        "frontal_area,rolling_resistance unless a range is given)")
+    p.add_argument("--steps", default=None, metavar="PCT",
+                   help="steps in percent of the baseline (default -40,-30,-20,-10,0,10,20,30,40)")
+    p.add_argument("--mass-range", default=None, metavar="LO:HI:STEP",
+                   help="sweep the mass over LO..HI kg by STEP (Fig. 5)")
+    p.add_argument("--range", dest="ranges", action="append", default=[],
+                   metavar="NAME=LO:HI:STEP", help="sweep any parameter over values (repeatable)")
+    p.add_argument("--cycles", default=None, metavar="LIST",
+                   help="comma-separated cycles or CSV paths (default: nedc,artemis_urban,"
+                        "artemis_rural,artemis_motorway_130 for --vary; udds,hwfet,us06,nedc,"
+                        "wltc_3b for a range)")
+    p.add_argument("--modes", "--mode", default="cd", metavar="cd,cs",
+                   help="cd: plug electricity ED_el (default); cs: fuel ED_f; cd,cs: both")
+    _add_outputs(p)
+    p.set_defaults(func=cmd_sweep)
+
+
+def _check_outputs(args) -> None:
+    if args.csv == "-" and args.json == "-":
+        raise XlsimError("--csv and --json cannot both go to stdout: give one a FILE",
+                         where="--csv/--json")
+    for flag, path in (("--csv", args.csv), ("--json", args.json), ("--xlsx", args.xlsx),
+                       ("--plot", args.plot)):
+        if path not in (None, "-"):
+            from .output import _check_target
+
+            _check_target(path, flag)
+
+
+def _quiet(args) -> bool:
+    return args.csv == "-" or args.json == "-"
+
+
+def _progress(args):
+    return False if args.no_progress else None
+
+
+def _warn(lines) -> None:
+    for line in lines:
+        print(f"xlsim: warning: {line}", file=sys.stderr)
+
+
+# -- erv ------------------------------------------------------------------------------------------
+def cmd_erv(args) -> int:
+    from ..cli import _vehicle
+    from .erv import ERV_UNIT, erv, table1, table2
+    from .output import csv_text, format_table, json_text, write_text
+
+    _check_outputs(args)
+    preset, params, data = _vehicle(args)
+    a = erv(preset, params=params, data=data, delta_mass_kg=args.delta_mass_kg,
+            cycles=_split(args.cycles), modes=_split(args.modes), progress=_progress(args))
+    _warn(a.warnings)
+    t1, t2 = table1(a.rows), table2(a.rows)
+    if args.csv is not None:
+        write_text(csv_text(a.rows), args.csv, "--csv")
+    if args.json is not None:
+        write_text(json_text(a.to_dict()), args.json, "--json")
+    if args.xlsx:
+        _erv_xlsx(args.xlsx, a, t1, t2, args.decompose)
+    if args.plot:
+        from ..plots import plot_erv
+
+        plot_erv(a.rows, args.plot, decompose=args.decompose)
+    if _quiet(args):
+        return 0
+    m1 = float(a.rows["M_1_kg"].iloc[0])
+    print(f"xlsim erv: {a.preset} vehicle, M_1 {m1:g} kg -> M_2 {m1 - a.delta_mass_kg:g} kg "
+          f"(paper 3.3)")
+    print()
+    v = a.vehicle[["quantity", "value", "unit"]]
+    print(format_table(v, index=False, title="Vehicle characteristics"))
+    print()
+    print(format_table(t1, title=f"Table 1: ERV in {ERV_UNIT} (ED_el in CD, ED_f in CS)"))
+    r = a.resizing
+    print(f"\nresized: motor_torque_scale {r.torque_scale_before:g} -> {r.torque_scale:.6f}, "
+          f"0-60 mph {r.t_0_60_after_s:.4f} s (target {r.target_t_0_60_s:.4f} s, goal seek "
+          f"tolerance {r.tolerance_s:g} s); us_combined = 0.55 UDDS + 0.45 HWFET")
+    if args.decompose:
+        print()
+        print(format_table(
+            t2, title=f"Table 2: ERV = (ED_T1-ED_T2)/eta_1 + ED_T2(1/eta_1-1/eta_2), terms in "
+                      f"{ERV_UNIT}; ED_T in MJ/100 km; eta = ED_T/ED (above 1 with regeneration)"))
+    for flag, path in (("csv", args.csv), ("json", args.json), ("xlsx", args.xlsx),
+                       ("plot", args.plot)):
+        if path not in (None, "-"):
+            print(f"wrote {path}", file=sys.stderr)
+    return 0
+
+
+def _erv_xlsx(path, a, t1, t2, decompose: bool) -> None:
+    from .erv import ERV_UNIT
+    from .output import Chart, Sheet, write_xlsx
+
+    t1f = t1.reset_index()
+    series = [c for c in t1f.columns if c != "cycle"]
+    sheets = [Sheet("Table 1", t1f,
+                    title=f"ERV in {ERV_UNIT}, {a.preset} vehicle, delta M {a.delta_mass_kg:g} kg",
+                    charts=[Chart(f"Energy reduction values ({a.preset})", "cycle", series,
+                                  "driving cycle", f"ERV ({ERV_UNIT})", kind="column")],
+                    notes=["ERV = (ED_1 - ED_2) / ((M_1 - M_2)/100 kg); ED = ED_el in CD, ED_f in "
+                           "CS; us_combined = 0.55 UDDS + 0.45 HWFET",
+                           f"resized: motor_torque_scale {a.resizing.torque_scale:.8f} restores "
+                           f"0-60 mph {a.resizing.target_t_0_60_s:.4f} s"]),
+              Sheet("Vehicle", a.vehicle, title="Basic vehicle characteristics")]
+    if decompose:
+        t2f = t2.reset_index()
+        t2f.insert(0, "case", t2f["mode"] + " " + t2f["resizing"] + " " + t2f["cycle"])
+        sheets.insert(1, Sheet(
+            "Table 2", t2f, title="Decomposition: ERV = (ED_T1-ED_T2)/eta_1 + "
+                                  "ED_T2(1/eta_1-1/eta_2), per 100 kg",
+            charts=[Chart("Decomposition of the ERV", "case",
+                          ["(ED_T1-ED_T2)/eta_1", "ED_T2(1/eta_1-1/eta_2)", "sum = ERV"],
+                          "mode, resizing, cycle", f"term ({ERV_UNIT})", kind="column")],
+            notes=["eta = ED_T/ED can exceed 1 in CD mode: ED_T counts traction only, ED_el is "
+                   "net of what regeneration recovered"]))
+    sheets.append(Sheet("Data", a.rows, title="Every ERV row (long table)"))
+    write_xlsx(path, sheets)
+
+
+# -- sweep ----------------------------------------------------------------------------------------
+def cmd_sweep(args) -> int:
+    from ..cli import _vehicle
+    from . import sweep as sw
+    from .output import csv_text, format_table, json_text, write_text
+    from .erv import records
+
+    _check_outputs(args)
+    preset, params, data = _vehicle(args)
+    modes = _split(args.modes)
+    ranges: list[tuple[str, list[float]]] = []
+    if args.mass_range is not None:
+        ranges.append(("mass_kg", sw.parse_range(args.mass_range, where="--mass-range")))
+    for text in args.ranges:
+        ranges.append(sw.parse_named_range(text))
+    if ranges and (args.vary is not None or args.steps is not None):
+        raise ParameterError("give either --vary/--steps (percent of the baseline) or "
+                             "--mass-range/--range (values), not both", where="--vary")
+    progress = _progress(args)
+    if ranges:
+        kind = "range"
+        cycles = _split(args.cycles) or list(sw.FIG5_CYCLES)
+        import pandas as pd
+
+        frames = [sw.parameter_sweep(preset, parameter=name, values=vals, cycles=cycles,
+                                     modes=modes, params=params, data=data, progress=progress)
+                  for name, vals in ranges]
+        frame = pd.concat(frames, ignore_index=True)
+    else:
+        kind = "percent"
+        vary = _split(args.vary) or list(sw.DEFAULT_VARY)
+        steps = sw.parse_steps(args.steps) if args.steps is not None else sw.DEFAULT_STEPS_PCT
+        cycles = _split(args.cycles) or list(sw.FIG4_CYCLES)
+        frame = sw.sensitivity(preset, vary=vary, steps_pct=steps, cycles=cycles, modes=modes,
+                               params=params, data=data, progress=progress)
+    over = frame[frame["seconds_over_capability"] > 0]
+    if len(over):
+        worst = over.sort_values("seconds_over_capability").iloc[-1]
+        _warn([f"{len(over)} of {len(frame)} runs cannot follow their cycle everywhere (the "
+               f"motor's maximum torque or speed is exceeded; worst: {worst['parameter']} = "
+               f"{worst['value']:g} on {worst['cycle']}, {int(worst['seconds_over_capability'])} "
+               f"s); see seconds_over_capability"])
+    if frame["t_0_60_s"].isna().any():
+        _warn(["some vehicles never reach 60 mph: their t_0_60_s is empty"])
+    table = sw.wide(frame)
+    if args.csv is not None:
+        write_text(csv_text(frame), args.csv, "--csv")
+    if args.json is not None:
+        write_text(json_text({"preset": preset.name, "kind": kind, "modes": list(
+            dict.fromkeys(frame["mode"])), "rows": records(frame)}), args.json, "--json")
+    if args.xlsx:
+        _sweep_xlsx(args.xlsx, frame, table, kind)
+    if args.plot:
+        from ..plots import plot_parameter_sweep, plot_sensitivity
+
+        (plot_sensitivity if kind == "percent" else plot_parameter_sweep)(frame, args.plot)
+    if _quiet(args):
+        return 0
+    ed = {"cd": "ED_el", "cs": "ED_f"}
+    mode_text = ", ".join(f"{ed[m]} ({m.upper()})" for m in dict.fromkeys(frame["mode"]))
+    print(f"xlsim sweep: {preset.name} vehicle, {mode_text} in MJ/100 km and 0-60 mph in s; "
+          f"motor not resized")
+    for name, block in table.groupby("parameter", sort=False):
+        g = frame[frame["parameter"] == name]
+        base, unit = g["baseline"].iloc[0], g["unit"].iloc[0]
+        b = block.drop(columns=["parameter"]).rename(
+            columns={"value": f"{name} ({unit})", "step_pct": "change %"})
+        print()
+        print(format_table(b, index=False, title=f"{name}: baseline {base:g} {unit}"))
+    for flag, path in (("csv", args.csv), ("json", args.json), ("xlsx", args.xlsx),
+                       ("plot", args.plot)):
+        if path not in (None, "-"):
+            print(f"wrote {path}", file=sys.stderr)
+    return 0
+
+
+def _sweep_xlsx(path, frame, table, kind: str) -> None:
+    from .output import Chart, Sheet, write_xlsx
+
+    modes = list(dict.fromkeys(frame["mode"]))
+    y_title = ("ED_el (MJ/100 km)" if modes == ["cd"] else
+               "ED_f (MJ/100 km)" if modes == ["cs"] else "ED (MJ/100 km)")
+    sheets = []
+    for name, block in table.groupby("parameter", sort=False):
+        g = frame[frame["parameter"] == name]
+        base, unit = g["baseline"].iloc[0], g["unit"].iloc[0]
+        b = block.drop(columns=["parameter"]).reset_index(drop=True)
+        if kind == "percent":
+            b.insert(0, "pct_of_baseline", 100.0 + b["step_pct"])
+            x, x_title = "pct_of_baseline", f"{name} in % of baseline (100 % = {base:g} {unit})"
+        else:
+            x, x_title = "value", f"{name} ({unit})"
+        series = [c for c in b.columns if c.startswith("ED ")]
+        charts = [Chart(f"Energy demand against {name}", x, series, x_title, y_title,
+                        names=[c[3:] for c in series])]
+        if kind == "range":
+            charts.append(Chart(f"0-60 mph time against {name}", x, ["t_0_60_s"], x_title,
+                                "0-60 mph time (s)", names=["0-60 mph"]))
+        sheets.append(Sheet(name, b, title=f"{name}: baseline {base:g} {unit}; motor not resized",
+                            charts=charts))
+    sheets.append(Sheet("Data", frame, title="Every run (long table)"))
+    write_xlsx(path, sheets)

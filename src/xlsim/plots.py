@@ -1,0 +1,203 @@
+"""Pictures of the analyses (paper Figs 4 and 5, Table 1 as bars), drawn with matplotlib (Agg).
+
+* :func:`plot_sensitivity` - Fig. 4: one panel per varied characteristic, energy demand against the
+  characteristic in % of its baseline, one line per cycle.
+* :func:`plot_parameter_sweep` - Fig. 5: energy demand against the parameter's value, one line per
+  cycle, and the 0-60 mph time against the same axis in a panel below.
+* :func:`plot_erv` - Table 1 as grouped bars: ERV per cycle without and with motor resizing, a panel
+  per mode; with ``decompose`` a second column of panels shows Table 2's two terms.
+
+Every figure is saved at 150 dpi, atomically (a temporary file, then os.replace).
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+from .errors import XlsimError
+
+DPI = 150
+ED_LABELS = {"cd": "ED_el, plug electricity", "cs": "ED_f, fuel (charge sustaining)"}
+LINESTYLES = {"cd": "-", "cs": "--"}
+MARKERS = ("o", "s", "^", "D", "v", "P", "X", "*", "<", ">")
+
+
+def _plt():
+    try:
+        import matplotlib
+    except ImportError as exc:  # pragma: no cover - depends on the environment
+        raise XlsimError("--plot needs matplotlib: pip install matplotlib") from exc
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _save(fig, path) -> None:
+    from .analysis.output import atomic_path
+
+    plt = _plt()
+    ext = os.path.splitext(os.fspath(path))[1].lower().lstrip(".") or "png"
+    try:
+        with atomic_path(path, "--plot") as tmp:
+            fig.savefig(tmp, dpi=DPI, format=ext, bbox_inches="tight")
+    except ValueError as exc:  # unknown image format
+        raise XlsimError(str(exc), where=f"--plot {path}") from None
+    finally:
+        plt.close(fig)
+
+
+def _label(name: str) -> str:
+    from .params import SPECS
+
+    spec = SPECS.get(name)
+    if spec is None:
+        return name
+    return f"{spec.description} {spec.symbol} ({spec.unit})"
+
+
+def _symbol(name: str) -> str:
+    from .params import SPECS
+
+    spec = SPECS.get(name)
+    return spec.symbol if spec else name
+
+
+def _ed_axis_label(modes) -> str:
+    if list(modes) == ["cd"]:
+        return "ED_el (MJ/100 km)"
+    if list(modes) == ["cs"]:
+        return "ED_f, fuel (MJ/100 km)"
+    return "ED (MJ/100 km): CD plug electricity solid, CS fuel dashed"
+
+
+def _colors(cycles):
+    import matplotlib
+
+    cmap = matplotlib.colormaps["tab10"]
+    return {c: cmap(i % 10) for i, c in enumerate(cycles)}
+
+
+def plot_sensitivity(frame, path, title: str | None = None) -> None:
+    """Paper Fig. 4 from :func:`xlsim.analysis.sweep.sensitivity`'s table, saved to ``path``."""
+    plt = _plt()
+    params = list(dict.fromkeys(frame["parameter"]))
+    cycles = list(dict.fromkeys(frame["cycle"]))
+    modes = list(dict.fromkeys(frame["mode"]))
+    colors = _colors(cycles)
+    n = len(params)
+    fig, axes = plt.subplots(1, n, figsize=(4.6 * n + 0.8, 4.6), sharey=True, squeeze=False)
+    for ax, name in zip(axes[0], params):
+        g = frame[frame["parameter"] == name]
+        base = g["baseline"].iloc[0]
+        for i, cname in enumerate(cycles):
+            for mode in modes:
+                s = g[(g["cycle"] == cname) & (g["mode"] == mode)].sort_values("step_pct")
+                label = cname if len(modes) == 1 else f"{cname} {mode.upper()}"
+                ax.plot(100.0 + s["step_pct"], s["ED_MJ_per_100km"], LINESTYLES[mode],
+                        marker=MARKERS[i % len(MARKERS)], ms=4, color=colors[cname], label=label)
+        unit = g["unit"].iloc[0]
+        unit = "" if unit in ("-", "") else f" {unit}"
+        ax.set_xlabel(f"{_symbol(name)} in % of baseline (100 % = {base:g}{unit})")
+        ax.set_title(_label(name).split(" (")[0])
+        ax.grid(True, alpha=0.3)
+    axes[0][0].set_ylabel(_ed_axis_label(modes))
+    handles, labels = axes[0][0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="center left", bbox_to_anchor=(1.0, 0.5), frameon=False,
+               title="cycle")
+    preset = frame["preset"].iloc[0] if len(frame) else ""
+    fig.suptitle(title or f"Energy demand against vehicle characteristics ({preset}, motor not "
+                          f"resized)")
+    fig.tight_layout()
+    _save(fig, path)
+
+
+def plot_parameter_sweep(frame, path, title: str | None = None) -> None:
+    """Paper Fig. 5 from :func:`xlsim.analysis.sweep.parameter_sweep`'s table: energy demand per
+    cycle (top) and 0-60 mph time (bottom) against the parameter's value, one column per parameter."""
+    plt = _plt()
+    params = list(dict.fromkeys(frame["parameter"]))
+    cycles = list(dict.fromkeys(frame["cycle"]))
+    modes = list(dict.fromkeys(frame["mode"]))
+    colors = _colors(cycles)
+    n = len(params)
+    fig, axes = plt.subplots(2, n, figsize=(5.6 * n + 0.8, 6.8), squeeze=False,
+                             gridspec_kw={"height_ratios": [2.2, 1]}, sharex="col")
+    for j, name in enumerate(params):
+        g = frame[frame["parameter"] == name]
+        ax, axt = axes[0][j], axes[1][j]
+        for i, cname in enumerate(cycles):
+            for mode in modes:
+                s = g[(g["cycle"] == cname) & (g["mode"] == mode)].sort_values("value")
+                label = cname if len(modes) == 1 else f"{cname} {mode.upper()}"
+                ax.plot(s["value"], s["ED_MJ_per_100km"], LINESTYLES[mode],
+                        marker=MARKERS[i % len(MARKERS)], ms=4, color=colors[cname], label=label)
+        t = g.drop_duplicates(subset=["value"]).sort_values("value")
+        axt.plot(t["value"], t["t_0_60_s"], "-o", ms=4, color="black", label="0-60 mph")
+        ax.set_ylabel(_ed_axis_label(modes))
+        ax.grid(True, alpha=0.3)
+        axt.set_ylabel("0-60 mph time (s)")
+        axt.set_xlabel(_label(name))
+        axt.grid(True, alpha=0.3)
+        ax.legend(title="cycle", fontsize=8, ncol=2 if len(cycles) * len(modes) > 6 else 1)
+    preset = frame["preset"].iloc[0] if len(frame) else ""
+    what = " and ".join(_label(p).split(" (")[0] for p in params)
+    fig.suptitle(title or f"Energy demand and 0-60 mph time against {what} ({preset}, motor not "
+                          f"resized)")
+    fig.tight_layout()
+    _save(fig, path)
+
+
+def plot_erv(rows, path, decompose: bool = False, title: str | None = None) -> None:
+    """ERVs (Table 1) as grouped bars per cycle, without and with resizing, one panel per mode;
+    with ``decompose``, Table 2's two terms beside them."""
+    plt = _plt()
+    modes = list(dict.fromkeys(rows["mode"]))
+    cycles = list(dict.fromkeys(rows["cycle"]))
+    ncols = 2 if decompose else 1
+    fig, axes = plt.subplots(len(modes), ncols, figsize=(7.5 * ncols, 3.9 * len(modes)),
+                             squeeze=False)
+    x = np.arange(len(cycles))
+    width = 0.38
+    colors = {False: "#4c72b0", True: "#dd8452"}
+    for i, mode in enumerate(modes):
+        ax = axes[i][0]
+        for k, resized in enumerate((False, True)):
+            s = rows[(rows["mode"] == mode) & (rows["resized"] == resized)].set_index("cycle")
+            vals = s.loc[cycles, "ERV_MJ_per_100km_100kg"].to_numpy(float)
+            bars = ax.bar(x + (k - 0.5) * width, vals, width, color=colors[resized],
+                          label="motor resized (same 0-60 mph)" if resized else "motor as is")
+            ax.bar_label(bars, fmt="%.2f", fontsize=6.5, padding=1)
+        ax.set_xticks(x, cycles, rotation=30, ha="right")
+        ax.set_ylabel("ERV (MJ / (100 km 100 kg))")
+        ax.set_title(f"{'charge depleting, plug electricity' if mode == 'cd' else 'charge sustaining (series PHEV), fuel'}")
+        ax.grid(True, axis="y", alpha=0.3)
+        ax.legend(fontsize=8, loc="lower right")
+        if decompose:
+            axd = axes[i][1]
+            w = 0.2
+            for k, resized in enumerate((False, True)):
+                s = rows[(rows["mode"] == mode) & (rows["resized"] == resized)].set_index("cycle")
+                tire = s.loc[cycles, "tire_term_MJ_per_100km_100kg"].to_numpy(float)
+                eff = s.loc[cycles, "eta_term_MJ_per_100km_100kg"].to_numpy(float)
+                tag = "resized" if resized else "as is"
+                axd.bar(x + (2 * k - 1.5) * w, tire, w, color=colors[resized],
+                        label=f"(ED_T1-ED_T2)/eta_1, {tag}")
+                axd.bar(x + (2 * k - 0.5) * w, eff, w, color=colors[resized], hatch="///",
+                        alpha=0.55, label=f"ED_T2 (1/eta_1-1/eta_2), {tag}")
+            axd.axhline(0, color="black", lw=0.8)
+            axd.set_xticks(x, cycles, rotation=30, ha="right")
+            axd.set_ylabel("term (MJ / (100 km 100 kg))")
+            axd.set_title("decomposition: tire-patch term and efficiency term")
+            axd.grid(True, axis="y", alpha=0.3)
+            lo, hi = axd.get_ylim()
+            axd.set_ylim(lo, hi + 0.45 * (hi - lo))
+            axd.legend(fontsize=7, ncol=2, loc="upper left")
+    preset = rows["preset"].iloc[0] if len(rows) else ""
+    dm = float(rows["M_1_kg"].iloc[0] - rows["M_2_kg"].iloc[0]) if len(rows) else 0.0
+    m1 = float(rows["M_1_kg"].iloc[0]) if len(rows) else 0.0
+    fig.suptitle(title or f"Energy reduction values, {preset} vehicle, {m1:g} kg -> {m1 - dm:g} kg")
+    fig.tight_layout()
+    _save(fig, path)

@@ -1,0 +1,300 @@
+"""``xlsim audit``: cell-by-cell comparison of workbooks, and of a workbook with an independent
+recalculation of its own formulas and with the engine.
+
+A parity check proves something only if the evaluator really computed: the workbook is handed to
+LibreOffice (or the ``formulas`` package) with its cached values *removed*, recalculation forced.
+"""
+
+from __future__ import annotations
+
+import json
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from ..errors import WorkbookError
+from ..simulate import acceleration_for
+from . import layout as L
+from .recalc import (Difference, compare_values, find_soffice, poison_cached_values,
+                     read_formulas, read_values, recalc_formulas, recalc_libreoffice)
+
+DEFAULT_REL_TOL = 1e-9
+DEFAULT_ABS_FLOOR = 1e-9
+
+
+@dataclass
+class AuditReport:
+    """Differences found, by comparison ("cached", "engine", "values", "formulas", "mapped")."""
+
+    differences: dict[str, list[Difference]] = field(default_factory=dict)
+    checked: dict[str, int] = field(default_factory=dict)
+    evaluator: str = ""
+    notes: list[str] = field(default_factory=list)
+
+    @property
+    def total(self) -> int:
+        return sum(len(v) for v in self.differences.values())
+
+    def lines(self, limit: int = 50) -> list[str]:
+        out = []
+        for what, diffs in self.differences.items():
+            for d in diffs[:limit]:
+                out.append(f"{d.sheet}!{d.cell}: [{what}] expected {d.expected!r}, "
+                           f"found {d.actual!r}" + (f" ({d.kind})" if d.kind != "value" else ""))
+            if len(diffs) > limit:
+                out.append(f"... and {len(diffs) - limit} more [{what}] differences")
+        return out
+
+    def summary(self) -> str:
+        parts = [f"{what}: {self.checked.get(what, 0)} cells checked, {len(d)} different"
+                 for what, d in self.differences.items()]
+        head = "no differences" if self.total == 0 else f"{self.total} difference(s)"
+        ev = f" (evaluator: {self.evaluator})" if self.evaluator else ""
+        return f"audit: {head}{ev}; " + "; ".join(parts)
+
+
+# -- lookup helpers: (index i, fraction f) and (i + 1, f - 1) name the same point ----------------
+def _pairs() -> list[tuple[str, int, int]]:
+    """(sheet, index column, fraction column) of every lookup helper pair (0-based columns)."""
+    out = []
+    pairs = [("m_j", "m_fn"), ("m_i", "m_fT"), ("m_cj", "m_cf"), ("g_cj", "g_cf"),
+             ("g_j", "g_fn"), ("g_i", "g_fT"), ("b_i", "b_fP"), ("b_j", "b_fS")]
+    for a, b in pairs:
+        out.append((L.CALC, L.CALC_COL_OF[a], L.CALC_COL_OF[b]))
+    for off in (0, L.BASE_FIRST_COL):
+        out.append((L.ACCEL, L.ACCEL_COL_OF["cj"] + off, L.ACCEL_COL_OF["cf"] + off))
+    return out
+
+
+def _result_pairs() -> list[tuple[int, int]]:
+    rows = L.RESULT_ROW_OF
+    out = [(rows["scl_i"], rows["scl_fP"])]
+    for tag in ("SOC_0", "SOC_min", "SOC_end"):
+        out.append((rows[f"scl_j_{tag}"], rows[f"scl_f_{tag}"]))
+    return out
+
+
+def drop_equivalent_lookups(diffs: list[Difference], expected: dict, actual: dict
+                            ) -> list[Difference]:
+    """Remove differences of index/fraction helpers that name the same point of an axis.
+
+    At a grid point, (i, f = 1) and (i + 1, f = 0) are the same lookup; spreadsheet programs round
+    differently there (LibreOffice computes 1 - 0.9 as exactly 0.1).
+    """
+    if not diffs:
+        return diffs
+    from openpyxl.utils.cell import coordinate_from_string, column_index_from_string
+
+    pair_of: dict[tuple[str, int], tuple[int, int]] = {}
+    for sheet, ci, cf in _pairs():
+        pair_of[(sheet, ci)] = (ci, cf)
+        pair_of[(sheet, cf)] = (ci, cf)
+    rpair_of = {}
+    for ri, rf in _result_pairs():
+        rpair_of[ri] = (ri, rf)
+        rpair_of[rf] = (ri, rf)
+
+    def ok(sheet, cells):
+        (ki, kf) = cells
+        try:
+            a = float(actual.get((sheet, ki))) + float(actual.get((sheet, kf)))
+            e = float(expected.get((sheet, ki))) + float(expected.get((sheet, kf)))
+        except (TypeError, ValueError):
+            return False
+        return abs(a - e) <= 1e-9 * max(1.0, abs(e))
+
+    kept = []
+    for d in diffs:
+        col, row = coordinate_from_string(d.cell)
+        c0, r0 = column_index_from_string(col) - 1, row - 1
+        if d.sheet in (L.CALC, L.ACCEL) and (d.sheet, c0) in pair_of:
+            ci, cf = pair_of[(d.sheet, c0)]
+            if ok(d.sheet, (L.cell(r0, ci), L.cell(r0, cf))):
+                continue
+        if d.sheet == L.RESULTS and c0 == L.RESULT_VALUE_COL and r0 in rpair_of:
+            ri, rf = rpair_of[r0]
+            if ok(d.sheet, (L.cell(ri, c0), L.cell(rf, c0))):
+                continue
+        kept.append(d)
+    return kept
+
+
+# -- recalculation ----------------------------------------------------------------------------
+def recalculate(path: Path, evaluator: str = "auto", workdir: Path | None = None
+                ) -> tuple[dict, str]:
+    """Values of every cell after an independent recalculation with cached values removed."""
+    if evaluator == "auto":
+        evaluator = "libreoffice" if find_soffice() else "formulas"
+    with tempfile.TemporaryDirectory(prefix="xlsim-audit-") as tmp:
+        tmp = Path(workdir) if workdir else Path(tmp)
+        blank = tmp / "blank.xlsx"
+        poison_cached_values(path, blank, L.SHEETS, mode="remove")
+        if evaluator == "libreoffice":
+            out = recalc_libreoffice(blank, tmp / "lo")
+            return read_values(out, L.SHEETS), "LibreOffice (recalculation forced)"
+        if evaluator == "formulas":
+            try:
+                import formulas  # noqa: F401
+            except ImportError:
+                raise WorkbookError("no independent evaluator: install LibreOffice "
+                                    "(apt-get install libreoffice-calc) or the formulas package "
+                                    "(pip install formulas)") from None
+            values = recalc_formulas(blank)
+            # constants are not formulas: take them from the workbook itself
+            for key, v in read_values(path, L.SHEETS).items():
+                values.setdefault(key, v)
+            return values, "formulas package"
+    raise WorkbookError(f"unknown evaluator {evaluator!r}: expected libreoffice or formulas")
+
+
+def audit_model(path: str | Path, evaluator: str = "auto", rel_tol: float = DEFAULT_REL_TOL,
+                abs_floor: float = DEFAULT_ABS_FLOOR) -> AuditReport:
+    """Recalculate a model workbook independently; compare with its cached values and with the
+    engine run on the inputs it holds (cell by cell, through the layout)."""
+    from .reader import read_workbook
+    from .writer import expected_cells
+    from ..simulate import simulate
+
+    path = Path(path)
+    model = read_workbook(path)
+    result = simulate(model.params, model.cycle, model.data, model.mode)
+    baseline = acceleration_for(model.baseline_params(), model.data.motor)
+    engine = expected_cells(model, result, baseline)
+    formulas = read_formulas(path, L.SHEETS)
+    cached = {k: v for k, v in read_values(path, L.SHEETS).items() if k in formulas}
+    for k in formulas:
+        cached.setdefault(k, None)
+    recalculated, name = recalculate(path, evaluator)
+    report = AuditReport(evaluator=name)
+    if model.cycle.duration_s != sum(1 for (s, c) in formulas if s == L.CALC and
+                                     c.startswith("A") and c[1:].isdigit()):
+        report.notes.append("Calc's rows do not match the chosen cycle's length: run xlsim "
+                            "compute to lay Calc out anew")
+    recal_f = {k: recalculated.get(k) for k in formulas}
+    d1 = compare_values(cached, recal_f, rel_tol, abs_floor)
+    report.differences["cached"] = drop_equivalent_lookups(d1, cached, recal_f)
+    report.checked["cached"] = len(formulas)
+    recal_e = {k: recalculated.get(k) for k in engine}
+    d2 = compare_values(engine, recal_e, rel_tol, abs_floor)
+    report.differences["engine"] = drop_equivalent_lookups(d2, engine, recal_e)
+    report.checked["engine"] = len(engine)
+    missing = [k for k in engine if k not in formulas]
+    if missing:
+        report.differences["engine"].extend(
+            Difference(s, c, "a formula", None, "missing") for s, c in missing)
+    return report
+
+
+def compare_workbooks(a: str | Path, b: str | Path, rel_tol: float = DEFAULT_REL_TOL,
+                      abs_floor: float = DEFAULT_ABS_FLOOR) -> AuditReport:
+    """Two workbooks cell by cell: values within tolerance, formulas as text, on every sheet."""
+    from .reader import check_workbook_file
+
+    a, b = check_workbook_file(a), check_workbook_file(b)
+    report = AuditReport()
+    va, vb = read_values(a), read_values(b)
+    report.differences["values"] = compare_values(va, {k: vb.get(k) for k in set(va) | set(vb)},
+                                                  rel_tol, abs_floor)
+    extra = [k for k in vb if k not in va]
+    for s, c in extra:
+        if not any(d.sheet == s and d.cell == c for d in report.differences["values"]):
+            report.differences["values"].append(Difference(s, c, None, vb[(s, c)], "missing"))
+    report.checked["values"] = len(set(va) | set(vb))
+    fa, fb = read_formulas(a), read_formulas(b)
+    fdiff = []
+    for key in sorted(set(fa) | set(fb)):
+        x, y = fa.get(key), fb.get(key)
+        if _norm_formula(x) != _norm_formula(y):
+            fdiff.append(Difference(key[0], key[1], x, y, "formula"))
+    report.differences["formulas"] = fdiff
+    report.checked["formulas"] = len(set(fa) | set(fb))
+    return report
+
+
+def _norm_formula(f):
+    return None if f is None else str(f).replace(" ", "").upper()
+
+
+# -- foreign workbooks ------------------------------------------------------------------------
+def audit_mapped(map_path: str | Path, workbook: str | Path, rel_tol: float = 1e-6,
+                 abs_floor: float = DEFAULT_ABS_FLOOR) -> AuditReport:
+    """Compare a foreign workbook's outputs with the engine run on its inputs, via a mapping file.
+
+    The mapping (JSON)::
+
+        {"preset": "compact", "mode": "cd", "cycle": "udds",
+         "inputs": {"mass_kg": "Data!C4", ...},          # parameter -> Sheet!Cell
+         "outputs": {"ED_el_MJ_per_100km": "Out!F12"},  # summary key -> Sheet!Cell
+         "rel_tol": 1e-6}
+
+    ``cycle`` and ``mode`` may also be {"cell": "Sheet!A1"}. Parameters not mapped take the
+    preset's values. Outputs are read as the workbook's cached values.
+    """
+    from ..cycles import load_cycle
+    from ..errors import ParameterError
+    from ..params import SPECS, check_names
+    from ..presets import get_preset
+    from ..result import SUMMARY_KEYS
+    from ..simulate import VehicleData, simulate
+    from .reader import check_workbook_file
+
+    map_path = Path(map_path)
+    try:
+        mapping = json.loads(map_path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise WorkbookError("no such mapping file", where=str(map_path)) from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise WorkbookError(f"not valid JSON: {exc}", where=str(map_path)) from None
+    if not isinstance(mapping, dict) or not isinstance(mapping.get("outputs"), dict):
+        raise WorkbookError("expected a JSON object with 'inputs' and 'outputs' (see xlsim audit "
+                            "--help)", where=str(map_path))
+    inputs = mapping.get("inputs", {})
+    check_names(inputs, where=f"{map_path.name}: inputs")
+    for key in mapping["outputs"]:
+        if key not in SUMMARY_KEYS:
+            raise WorkbookError(f"unknown output {key!r}: expected one of {', '.join(SUMMARY_KEYS)}",
+                                where=f"{map_path.name}: outputs")
+    workbook = check_workbook_file(workbook)
+    values = read_values(workbook)
+
+    def at(ref: str, what: str):
+        if not isinstance(ref, str) or "!" not in ref:
+            raise WorkbookError(f"{what}: expected 'Sheet!A1', got {ref!r}", where=map_path.name)
+        sheet, c = ref.rsplit("!", 1)
+        sheet = sheet.strip("'")
+        return values.get((sheet, c.replace("$", "").upper())), ref
+
+    preset = get_preset(mapping.get("preset", "compact"))
+    overrides = {}
+    for name, ref in inputs.items():
+        v, where = at(ref, name)
+        try:
+            overrides[name] = SPECS[name].check(v)
+        except ParameterError as exc:
+            raise ParameterError(exc.message, where=f"{where} ({name})") from None
+    params = preset.parameters(**overrides)
+
+    def setting(key, default):
+        s = mapping.get(key, default)
+        if isinstance(s, dict):
+            v, _ = at(s.get("cell"), key)
+            return str(v)
+        return s
+
+    cycle = load_cycle(setting("cycle", "udds"))
+    mode = setting("mode", "cd")
+    data = VehicleData.load(mapping.get("motor_map"), mapping.get("generator_map"),
+                            mapping.get("battery_table", preset.battery_table))
+    result = simulate(params, cycle, data, mode)
+    expected, actual = {}, {}
+    for key, ref in mapping["outputs"].items():
+        v, where = at(ref, key)
+        sheet, c = where.rsplit("!", 1)
+        cell_key = (sheet.strip("'"), c.replace("$", "").upper())
+        expected[cell_key] = result.summary[key]
+        actual[cell_key] = v
+    tol = float(mapping.get("rel_tol", rel_tol))
+    report = AuditReport(evaluator="engine on the mapped inputs")
+    report.differences["mapped"] = compare_values(expected, actual, tol, abs_floor)
+    report.checked["mapped"] = len(expected)
+    return report

@@ -1,0 +1,701 @@
+"""The workbook, declared once: sheets, defined names, rows of Inputs, columns of Calc and Accel,
+rows of Results, with each cell's paper symbol, unit, Excel formula template and the engine value it
+must equal. The writer, the reader and the audit all read this module; none of them invents a cell.
+
+Formula templates
+-----------------
+A Calc or Accel template is Excel formula text in which ``{key}`` stands for the cell of column
+``key`` in the same row and ``{key:prev}`` for the row above; everything else is literal Excel:
+defined names of the Inputs sheet (``mass_kg``), of the map sheets (``motor_eff``) and functions.
+The bilinear map lookups are spelt out in visible helper columns: an index (``MATCH``) and a
+fraction per axis, then the interpolation with ``INDEX``. Results formulas use ``{calc:key}`` for
+the whole Calc column of ``key`` and ``{accel:key}`` / ``{base:key}`` for Accel columns.
+"""
+
+from __future__ import annotations
+
+import string
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from ..params import PARAMETERS, SPECS
+from ..physics.maps import axis_cell
+
+# -- sheets -----------------------------------------------------------------------------------------
+INPUTS, CYCLES, MOTOR, GENERATOR, BATTERY, CALC, ACCEL, RESULTS = (
+    "Inputs", "Cycles", "MotorMap", "GeneratorMap", "Battery", "Calc", "Accel", "Results")
+SHEETS = (INPUTS, CYCLES, MOTOR, GENERATOR, BATTERY, CALC, ACCEL, RESULTS)
+"""xlsim's sheets, in workbook order. Inputs, Cycles and the map sheets are read; all are written."""
+INPUT_SHEETS = (INPUTS, CYCLES, MOTOR, GENERATOR, BATTERY)
+COMPUTED_SHEETS = (CALC, ACCEL, RESULTS)
+
+
+def col_letter(index0: int) -> str:
+    """Excel column letters of a 0-based column index (0 -> A, 26 -> AA)."""
+    s = ""
+    n = index0 + 1
+    while n:
+        n, r = divmod(n - 1, 26)
+        s = chr(65 + r) + s
+    return s
+
+
+def cell(row0: int, col0: int, absolute: bool = False) -> str:
+    """A1 reference of a 0-based (row, column)."""
+    if absolute:
+        return f"${col_letter(col0)}${row0 + 1}"
+    return f"{col_letter(col0)}{row0 + 1}"
+
+
+def area(sheet: str, row0: int, col0: int, row1: int, col1: int) -> str:
+    """Absolute reference ``Sheet!$A$1:$B$2`` of a 0-based inclusive rectangle."""
+    return f"{sheet}!{cell(row0, col0, True)}:{cell(row1, col1, True)}"
+
+
+# -- Inputs -------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class InputRow:
+    """One row of the Inputs sheet: a defined name in column A, its value or formula in B."""
+
+    name: str
+    unit: str
+    symbol: str
+    section: str
+    description: str
+    kind: str  # "param", "run", "resize", "constant", "derived", "info"
+    default: object = None
+    formula: str | None = None  # for kind == "derived"
+    valid: str = ""
+
+
+INPUTS_HEADER_ROW = 3  # 0-based: row 4 in Excel
+INPUTS_COLUMNS = ("name", "value", "unit", "symbol", "paper", "description", "valid range")
+
+
+def _input_rows() -> list[tuple[str | None, InputRow | None]]:
+    rows: list[tuple[str | None, InputRow | None]] = [("Vehicle parameters", None)]
+    for s in PARAMETERS:
+        rows.append((None, InputRow(s.name, s.unit, s.symbol, s.section, s.description, "param",
+                                    s.default, valid=s.range_text() + (" or empty" if s.optional
+                                                                       else ""))))
+    rows += [
+        ("Run", None),
+        (None, InputRow("cycle_name", "", "", "2", "driving cycle: a column name of the Cycles sheet",
+                        "run", "udds", valid="a name in Cycles row 1")),
+        (None, InputRow("run_mode", "", "", "2.5", "cd: charge depleting (plug electricity); cs: charge "
+                        "sustaining (series PHEV, fuel)", "run", "cd", valid="cd or cs")),
+        ("Motor resizing (paper 2.6): fill in a baseline mass or a target time, then run "
+         "`xlsim compute`, which sets motor_torque_scale", None),
+        (None, InputRow("baseline_mass_kg", "kg", "M_1", "2.6",
+                        "mass of the baseline vehicle whose 0-60 mph time is restored (empty: same "
+                        "as mass_kg)", "resize", None, valid="> 0 or empty")),
+        (None, InputRow("baseline_motor_torque_scale", "-", "k_1", "2.6",
+                        "motor torque scale of the baseline vehicle", "resize", 1.0, valid="> 0")),
+        (None, InputRow("target_t_0_60_s", "s", "t_0-60", "2.6",
+                        "0-60 mph time to resize to (empty: the baseline vehicle's)", "resize",
+                        None, valid="> 0 or empty")),
+        (None, InputRow("motor_torque_scale_before_resize", "-", "k", "2.6",
+                        "motor_torque_scale before the last resizing (recorded by xlsim compute)",
+                        "resize", None, valid="written by xlsim")),
+        ("Constants", None),
+        (None, InputRow("g_mps2", "m/s2", "g", "2.1", "acceleration of gravity", "constant", 9.81)),
+        (None, InputRow("mph_mps", "m/s", "", "2.4", "one mile per hour", "constant", 0.44704)),
+        (None, InputRow("MJ_per_kWh", "MJ/kWh", "", "2.5", "one kWh in MJ", "constant", 3.6)),
+        ("Derived (formulas)", None),
+        (None, InputRow("f_R_used", "-", "f_R", "2.1", "rolling resistance used: A/(M g) when "
+                        "road_load_A_N is given", "derived", formula=(
+                            '=IF(ISNUMBER(road_load_A_N),road_load_A_N/(mass_kg*g_mps2),'
+                            'rolling_resistance)'))),
+        (None, InputRow("c_spin_used", "N s/m", "c_spin", "2.1", "spin loss used: B when given",
+                        "derived", formula=(
+                            '=IF(ISNUMBER(road_load_A_N),road_load_B_N_per_mps,'
+                            'spin_loss_N_per_mps)'))),
+        (None, InputRow("drag_area_used", "m2", "c_D A_F", "2.1",
+                        "drag area used: C/(0.5 rho) when given", "derived", formula=(
+                            '=IF(ISNUMBER(road_load_A_N),road_load_C_N_per_mps2/'
+                            '(0.5*air_density_kg_per_m3),drag_coefficient*frontal_area_m2)'))),
+        (None, InputRow("drive_ratio", "-", "R_D R_G", "2.2", "overall ratio motor : wheel",
+                        "derived", formula="=differential_ratio*transmission_ratio")),
+        (None, InputRow("drive_efficiency", "-", "eta_D eta_G", "2.2",
+                        "overall driveline efficiency", "derived",
+                        formula="=differential_efficiency*transmission_efficiency")),
+        (None, InputRow("soc_min", "-", "SOC_min", "2.5", "recharge threshold 1 - DOD", "derived",
+                        formula="=1-depth_of_discharge")),
+        (None, InputRow("motor_speed_limit_rpm", "rpm", "n_max", "2.3",
+                        "highest speed of the motor map and its max-torque curve", "derived",
+                        formula="=MIN(MAX(motor_speed_axis),MAX(motor_tmax_speed))")),
+        (None, InputRow("cycle_column", "-", "", "2", "column of the chosen cycle in Cycles",
+                        "derived", formula="=MATCH(cycle_name,cycle_names,0)")),
+        (None, InputRow("cycle_grade_column", "-", "", "2.1",
+                        "column of the chosen cycle's grade in Cycles (0: flat)", "derived",
+                        formula='=IFERROR(MATCH(cycle_name&".grade",cycle_names,0),0)')),
+        (None, InputRow("cycle_length_s", "s", "N", "2",
+                        "points of the chosen cycle (Calc must have as many rows)", "derived",
+                        formula="=COUNT(INDEX(cycle_data,0,cycle_column))")),
+        (None, InputRow("baseline_mass_used", "kg", "M_1", "2.6", "baseline mass used", "derived",
+                        formula="=IF(ISNUMBER(baseline_mass_kg),baseline_mass_kg,mass_kg)")),
+        ("Data tables", None),
+        (None, InputRow("motor_map_source", "", "", "2.3", "where the MotorMap sheet came from",
+                        "info", "default")),
+        (None, InputRow("generator_map_source", "", "", "2.4",
+                        "where the GeneratorMap sheet came from", "info", "default")),
+        (None, InputRow("battery_table_source", "", "", "2.5",
+                        "where the Battery sheet came from", "info", "compact")),
+    ]
+    return rows
+
+
+INPUT_LAYOUT = _input_rows()
+"""(heading, None) or (None, InputRow) per Inputs row after the header, in order."""
+
+INPUT_ROW_OF: dict[str, int] = {}
+"""0-based sheet row of each Inputs name."""
+_r = INPUTS_HEADER_ROW + 1
+for _heading, _row in INPUT_LAYOUT:
+    if _row is not None:
+        INPUT_ROW_OF[_row.name] = _r
+    _r += 1
+INPUT_ROWS: dict[str, InputRow] = {r.name: r for h, r in INPUT_LAYOUT if r is not None}
+INPUT_VALUE_COL = 1
+
+
+def input_ref(name: str) -> str:
+    """Absolute reference of an Inputs value cell (the destination of its defined name)."""
+    return f"{INPUTS}!{cell(INPUT_ROW_OF[name], INPUT_VALUE_COL, True)}"
+
+
+# -- Cycles ---------------------------------------------------------------------------------------
+CYCLES_NAME_ROW, CYCLES_UNIT_ROW, CYCLES_SOURCE_ROW, CYCLES_FIRST_DATA_ROW = 0, 1, 2, 3
+CYCLES_FIRST_COL = 1  # column A holds t (s)
+CYCLES_SPARE_COLUMNS = 4
+"""Empty columns inside the named range, for a user's own cycles."""
+SPEED_UNIT_LABEL = "v (m/s)"
+GRADE_UNIT_LABEL = "theta (rad)"
+GRADE_SUFFIX = ".grade"
+
+# -- map sheets ------------------------------------------------------------------------------------
+MAP_AXIS_ROW = 2  # 0-based row of the speed axis; torques in column A below it
+MAP_CURVE_GAP = 1  # empty columns between the efficiency table and the max-torque curve
+
+
+@dataclass(frozen=True)
+class MapSheet:
+    """Geometry and names of a machine map sheet."""
+
+    sheet: str
+    prefix: str  # defined-name prefix: motor / generator
+    title: str
+
+    def names(self, n_torque: int, n_speed: int, n_curve: int) -> dict[str, str]:
+        r0 = MAP_AXIS_ROW
+        cc = 1 + n_speed + MAP_CURVE_GAP
+        return {
+            f"{self.prefix}_speed_axis": area(self.sheet, r0, 1, r0, n_speed),
+            f"{self.prefix}_torque_axis": area(self.sheet, r0 + 1, 0, r0 + n_torque, 0),
+            f"{self.prefix}_eff": area(self.sheet, r0 + 1, 1, r0 + n_torque, n_speed),
+            f"{self.prefix}_tmax_speed": area(self.sheet, r0 + 1, cc, r0 + n_curve, cc),
+            f"{self.prefix}_tmax_torque": area(self.sheet, r0 + 1, cc + 1, r0 + n_curve, cc + 1),
+        }
+
+
+MOTOR_SHEET = MapSheet(MOTOR, "motor", "Motor map (paper 2.3): efficiency eta_motor by torque "
+                       "(rows, N m, at torque scale 1) and speed (columns, rpm); right: the "
+                       "maximum-torque curve")
+GENERATOR_SHEET = MapSheet(GENERATOR, "generator", "Generator map (paper 2.4): efficiency eta_gen "
+                           "by torque (rows, N m, at torque scale 1) and speed (columns, rpm); "
+                           "right: the maximum-torque curve")
+BATTERY_AXIS_ROW = 2
+
+
+def battery_names(n_power: int, n_soc: int) -> dict[str, str]:
+    r0 = BATTERY_AXIS_ROW
+    return {
+        "battery_soc_axis": area(BATTERY, r0, 1, r0, n_soc),
+        "battery_power_axis": area(BATTERY, r0 + 1, 0, r0 + n_power, 0),
+        "battery_dV": area(BATTERY, r0 + 1, 1, r0 + n_power, n_soc),
+    }
+
+
+# -- Calc and Accel columns ---------------------------------------------------------------------
+@dataclass(frozen=True)
+class Column:
+    """One column of Calc or Accel.
+
+    ``result_key`` names the engine quantity the column must equal (a key of
+    :data:`xlsim.result.PER_SECOND`, or of the Accel table); ``value`` computes a helper column's
+    cached value from the engine's columns (dict) and the data tables (lookup arithmetic only).
+    """
+
+    key: str
+    symbol: str
+    unit: str
+    section: str
+    description: str
+    formula: str
+    first: str | None = None
+    result_key: str | None = None
+    value: Callable | None = field(default=None, compare=False)
+
+    @property
+    def header(self) -> str:
+        return f"{self.symbol} ({self.unit})" if self.unit else self.symbol
+
+
+def _idx_row(axis: str, x: str) -> str:
+    """1-based lower index of x on a one-row axis range, clamped (MATCH type 1)."""
+    return f"=MIN(MATCH(MIN(MAX({x},MIN({axis})),MAX({axis})),{axis},1),COUNT({axis})-1)"
+
+
+def _frac_row(axis: str, x: str, j: str) -> str:
+    return (f"=(MIN(MAX({x},MIN({axis})),MAX({axis}))-INDEX({axis},1,{j}))/"
+            f"(INDEX({axis},1,{j}+1)-INDEX({axis},1,{j}))")
+
+
+def _frac_col(axis: str, x: str, i: str) -> str:
+    return (f"=(MIN(MAX({x},MIN({axis})),MAX({axis}))-INDEX({axis},{i}))/"
+            f"(INDEX({axis},{i}+1)-INDEX({axis},{i}))")
+
+
+def _bilinear(table: str, i: str, fi: str, j: str, fj: str) -> str:
+    z0 = f"(INDEX({table},{i},{j})+{fj}*(INDEX({table},{i},{j}+1)-INDEX({table},{i},{j})))"
+    z1 = (f"(INDEX({table},{i}+1,{j})+{fj}*(INDEX({table},{i}+1,{j}+1)-"
+          f"INDEX({table},{i}+1,{j})))")
+    return f"={z0}+{fi}*({z1}-{z0})"
+
+
+def _curve(curve: str, j: str, f: str, scale: str) -> str:
+    return f"={scale}*(INDEX({curve},{j})+{f}*(INDEX({curve},{j}+1)-INDEX({curve},{j})))"
+
+
+def _cell_value(which: int, axis_of, x_of):
+    """Helper-column value: 1-based index (which=0) or fraction (which=1) of x on an axis."""
+
+    def value(cols, data):
+        i, f = axis_cell(axis_of(data), x_of(cols, data))
+        return (i + 1.0) if which == 0 else f
+
+    return value
+
+
+_M = lambda d: d.motor  # noqa: E731
+_G = lambda d: d.generator  # noqa: E731
+
+
+def _calc_columns() -> tuple[Column, ...]:
+    k = "motor_torque_scale"
+    C = Column
+    cols = [
+        C("t", "t", "s", "2", "time", "={t:prev}+1", "=0", "t_s"),
+        C("v", "v", "m/s", "2", "speed of the chosen cycle (Cycles sheet)",
+          "=INDEX(cycle_data,{t}+1,cycle_column)", None, "v_mps"),
+        C("theta", "theta", "rad", "2.1", "road grade (0 unless the cycle has a .grade column)",
+          "=IF(cycle_grade_column=0,0,INDEX(cycle_data,{t}+1,cycle_grade_column))", None,
+          "grade_rad"),
+        C("a", "a", "m/s2", "2.1", "acceleration, backward difference", "={v}-{v:prev}", "=0",
+          "a_mps2"),
+        C("F_R", "F_R", "N", "2.1", "rolling resistance (and grade), 0 at standstill",
+          "=IF({v}>0,mass_kg*g_mps2*(f_R_used*COS({theta})+SIN({theta})),0)", None, "F_R_N"),
+        C("F_D", "F_D", "N", "2.1", "aerodynamic drag 0.5 rho c_D A_F v^2",
+          "=0.5*air_density_kg_per_m3*drag_area_used*{v}*{v}", None, "F_D_N"),
+        C("F_S", "F_S", "N", "2.1", "spin loss c_spin v", "=c_spin_used*{v}", None, "F_S_N"),
+        C("F_A", "F_A", "N", "2.1", "acceleration force M (1 + k_rot) a",
+          "=mass_kg*(1+rotational_inertia_factor)*{a}", None, "F_A_N"),
+        C("F_T", "F_T", "N", "2.1", "net force at the tire patch F_R + F_D + F_A + F_S",
+          "={F_R}+{F_D}+{F_A}+{F_S}", None, "F_T_N"),
+        C("P_T", "F_T v", "W", "2.1", "traction power where F_T > 0 (sums to ED_T)",
+          "=IF({F_T}>0,{F_T}*{v},0)", None, "P_T_W"),
+        C("T_T", "T_T", "N m", "2.1", "axle torque r F_T", "=tire_radius_m*{F_T}", None,
+          "T_T_Nm"),
+        C("Omega_T", "Omega_T", "rad/s", "2.1", "tire speed v / r", "={v}/tire_radius_m", None,
+          "Omega_T_rad_per_s"),
+        C("Omega_B", "Omega_B", "rad/s", "2.2", "motor speed R_D R_G Omega_T",
+          "=drive_ratio*{Omega_T}", None, "Omega_B_rad_per_s"),
+        C("n_B", "n_B", "rpm", "2.2", "motor speed in rpm", "={Omega_B}*30/PI()", None,
+          "n_B_rpm"),
+        C("T_B", "T_B", "N m", "2.2",
+          "motor torque: T_T/(eta R) when driving, T_T eta/R when braking",
+          "=IF({T_T}>0,{T_T}/(drive_efficiency*drive_ratio),{T_T}*drive_efficiency/drive_ratio)",
+          None, "T_B_Nm"),
+        # 2.3 motor map lookup
+        C("m_j", "j_n", "-", "2.3", "motor map: speed column index (MATCH, clamped)",
+          _idx_row("motor_speed_axis", "{n_B}"),
+          value=_cell_value(0, lambda d: d.motor.speed_rpm, lambda c, d: c["n_B_rpm"])),
+        C("m_fn", "f_n", "-", "2.3", "motor map: fraction between speed columns",
+          _frac_row("motor_speed_axis", "{n_B}", "{m_j}"),
+          value=_cell_value(1, lambda d: d.motor.speed_rpm, lambda c, d: c["n_B_rpm"])),
+        C("m_i", "i_T", "-", "2.3", "motor map: torque row index of max(T_B, 0)/k",
+          _idx_col_f("motor_torque_axis", f"MAX({{T_B}},0)/{k}"),
+          value=_cell_value(0, lambda d: d.motor.torque_Nm,
+                            lambda c, d: np.maximum(c["T_B_Nm"], 0) / d.k)),
+        C("m_fT", "f_T", "-", "2.3", "motor map: fraction between torque rows",
+          _frac_col("motor_torque_axis", f"MAX({{T_B}},0)/{k}", "{m_i}"),
+          value=_cell_value(1, lambda d: d.motor.torque_Nm,
+                            lambda c, d: np.maximum(c["T_B_Nm"], 0) / d.k)),
+        C("eta_m", "eta_motor", "-", "2.3", "motor efficiency, bilinear in the map",
+          _bilinear("motor_eff", "{m_i}", "{m_fT}", "{m_j}", "{m_fn}"), None, "eta_m"),
+        C("m_cj", "j_c", "-", "2.3", "max-torque curve: speed index",
+          _idx_col_f("motor_tmax_speed", "{n_B}"),
+          value=_cell_value(0, lambda d: d.motor.max_torque_speed_rpm,
+                            lambda c, d: c["n_B_rpm"])),
+        C("m_cf", "f_c", "-", "2.3", "max-torque curve: fraction",
+          _frac_col("motor_tmax_speed", "{n_B}", "{m_cj}"),
+          value=_cell_value(1, lambda d: d.motor.max_torque_speed_rpm,
+                            lambda c, d: c["n_B_rpm"])),
+        C("T_max", "T_max", "N m", "2.3", "maximum motor torque at n_B, times k",
+          _curve("motor_tmax_torque", "{m_cj}", "{m_cf}", k), None, "T_max_Nm"),
+        C("over", "over", "1/0", "2.3", "1 where T_B > T_max or n_B beyond the map: the vehicle "
+          "cannot follow the cycle", "=IF(OR({T_B}>{T_max},{n_B}>motor_speed_limit_rpm),1,0)",
+          None, "over_capability"),
+        C("ED_m", "ED_m,i", "W", "2.3", "motor electricity Omega_B T_B / eta_motor where T_B > 0",
+          "=IF({T_B}>0,{Omega_B}*{T_B}/{eta_m},0)", None, "ED_m_W"),
+        # 2.4 regeneration
+        C("SF", "SF", "-", "2.4", "speed factor SF_max/(1 + a exp(-b (v_mph + 1)))",
+          "=regen_max_fraction/(1+regen_a*EXP(-regen_b*({v}/mph_mps+1)))", None, "SF"),
+        C("g_cj", "j_c,gen", "-", "2.4", "generator max-torque curve: speed index",
+          _idx_col_f("generator_tmax_speed", "{n_B}"),
+          value=_cell_value(0, lambda d: d.generator.max_torque_speed_rpm,
+                            lambda c, d: c["n_B_rpm"])),
+        C("g_cf", "f_c,gen", "-", "2.4", "generator max-torque curve: fraction",
+          _frac_col("generator_tmax_speed", "{n_B}", "{g_cj}"),
+          value=_cell_value(1, lambda d: d.generator.max_torque_speed_rpm,
+                            lambda c, d: c["n_B_rpm"])),
+        C("T_max_gen", "T_Max-Gen", "N m", "2.4", "generator capacity at n_B, times k",
+          _curve("generator_tmax_torque", "{g_cj}", "{g_cf}", k), None, "T_max_gen_Nm"),
+        C("T_reg", "|T_Reg-B|", "N m", "2.4", "regenerative torque min(SF |T_B|, T_Max-Gen) "
+          "where T_B < 0", "=IF({T_B}<0,MIN({SF}*(-{T_B}),{T_max_gen}),0)", None, "T_reg_Nm"),
+        C("g_j", "j_n,gen", "-", "2.4", "generator map: speed column index",
+          _idx_row("generator_speed_axis", "{n_B}"),
+          value=_cell_value(0, lambda d: d.generator.speed_rpm, lambda c, d: c["n_B_rpm"])),
+        C("g_fn", "f_n,gen", "-", "2.4", "generator map: fraction between speed columns",
+          _frac_row("generator_speed_axis", "{n_B}", "{g_j}"),
+          value=_cell_value(1, lambda d: d.generator.speed_rpm, lambda c, d: c["n_B_rpm"])),
+        C("g_i", "i_T,gen", "-", "2.4", "generator map: torque row index of |T_reg|/k",
+          _idx_col_f("generator_torque_axis", f"{{T_reg}}/{k}"),
+          value=_cell_value(0, lambda d: d.generator.torque_Nm,
+                            lambda c, d: c["T_reg_Nm"] / d.k)),
+        C("g_fT", "f_T,gen", "-", "2.4", "generator map: fraction between torque rows",
+          _frac_col("generator_torque_axis", f"{{T_reg}}/{k}", "{g_i}"),
+          value=_cell_value(1, lambda d: d.generator.torque_Nm,
+                            lambda c, d: c["T_reg_Nm"] / d.k)),
+        C("eta_gen", "eta_gen", "-", "2.4", "generator efficiency, bilinear in the map",
+          _bilinear("generator_eff", "{g_i}", "{g_fT}", "{g_j}", "{g_fn}"), None, "eta_gen"),
+        C("E_regen", "E_regen,i", "W", "2.4", "recovered electricity Omega_B |T_reg| eta_gen",
+          "={Omega_B}*{T_reg}*{eta_gen}", None, "E_regen_W"),
+        # 2.5 battery
+        C("P", "P_i", "W", "2.5", "battery power ED_m,i - E_regen,i + P_aux (step 1)",
+          "={ED_m}-{E_regen}+aux_power_W", None, "P_W"),
+        C("Q", "Q_i", "Ah", "2.5", "charge at the start of the second (after a recharge: "
+          "SOC_0 Q_0)", "=IF({rc:prev}=1,soc_initial*battery_capacity_Ah,{Q_end:prev})",
+          "=soc_initial*battery_capacity_Ah", "Q_Ah"),
+        C("SOC", "SOC_i", "-", "2.5", "state of charge at the start of the second Q_i / Q_0",
+          "={Q}/battery_capacity_Ah", None, "SOC"),
+        C("b_i", "i_P", "-", "2.5", "voltage-drop table: power row index of |P_i|",
+          _idx_col_f("battery_power_axis", "ABS({P})"),
+          value=_cell_value(0, lambda d: d.battery.power_W, lambda c, d: np.abs(c["P_W"]))),
+        C("b_fP", "f_P", "-", "2.5", "voltage-drop table: fraction between power rows",
+          _frac_col("battery_power_axis", "ABS({P})", "{b_i}"),
+          value=_cell_value(1, lambda d: d.battery.power_W, lambda c, d: np.abs(c["P_W"]))),
+        C("b_j", "j_SOC", "-", "2.5", "voltage-drop table: SOC column index",
+          _idx_row("battery_soc_axis", "{SOC}"),
+          value=_cell_value(0, lambda d: d.battery.soc, lambda c, d: c["SOC"])),
+        C("b_fS", "f_SOC", "-", "2.5", "voltage-drop table: fraction between SOC columns",
+          _frac_row("battery_soc_axis", "{SOC}", "{b_j}"),
+          value=_cell_value(1, lambda d: d.battery.soc, lambda c, d: c["SOC"])),
+        C("dV", "dV_i", "V", "2.5", "voltage drop / over-potential f(|P_i|, SOC_i) (step 2)",
+          _bilinear("battery_dV", "{b_i}", "{b_fP}", "{b_j}", "{b_fS}"), None, "dV_V"),
+        C("V", "V_i", "V", "2.5", "terminal voltage V_nominal - sign(P_i) dV_i (step 3)",
+          "=battery_voltage_V-SIGN({P})*{dV}", None, "V_V"),
+        C("A", "A_i", "A", "2.5", "current P_i / V_i (step 4)", "={P}/{V}", None, "A_A"),
+        C("dQ", "dQ_i", "Ah", "2.5", "charge removed A_i / 3600 (step 5)", "={A}/3600", None,
+          "dQ_Ah"),
+        C("Q_end", "Q_i+1", "Ah", "2.5", "charge at the end of the second Q_i - dQ_i (step 6)",
+          "={Q}-{dQ}", value=lambda c, d: c["Q_Ah"] - c["dQ_Ah"]),
+        C("SOC_end", "Q_i+1/Q_0", "-", "2.5", "state of charge at the end of the second (step 7)",
+          "={Q_end}/battery_capacity_Ah", None, "SOC_end"),
+        C("rc", "recharge", "1/0", "2.5", "1 where SOC < SOC_min: stationary recharge (step 8)",
+          "=IF({SOC_end}<soc_min,1,0)", None, "recharge"),
+        C("SOC_next", "SOC_i+1", "-", "2.5", "state of charge at the start of the next second",
+          "=IF({rc}=1,soc_initial,{SOC_end})", None, "SOC_next"),
+    ]
+    return tuple(cols)
+
+
+def _idx_col_f(axis: str, x: str) -> str:
+    """1-based lower index of x on a one-column axis range, clamped."""
+    return f"=MIN(MATCH(MIN(MAX({x},MIN({axis})),MAX({axis})),{axis},1),COUNT({axis})-1)"
+
+
+CALC_HEADER_ROWS = 2  # row 1: symbol (unit); row 2: section and description
+CALC_FIRST_ROW = CALC_HEADER_ROWS  # 0-based first data row
+CALC_COLUMNS = _calc_columns()
+CALC_COL_OF = {c.key: i for i, c in enumerate(CALC_COLUMNS)}
+
+
+def _accel_columns(mass: str, scale: str, tag: str) -> tuple[Column, ...]:
+    C = Column
+    b = "" if not tag else tag
+    return (
+        C("x", "x", "mph", "2.6", "increment x -> x+1 mph", "={x:prev}+1", "=0", "speed_from_mph"),
+        C("v", "v", "m/s", "2.6", "mean speed of the increment (x + 0.5) mph",
+          "=({x}+0.5)*mph_mps", None, "mean_speed_mps"),
+        C("n", "n_B", "rpm", "2.6", "motor speed", "={v}/tire_radius_m*drive_ratio*30/PI()", None,
+          "machine_speed_rpm"),
+        C("cj", "j_c", "-", "2.6", "max-torque curve: speed index",
+          _idx_col_f("motor_tmax_speed", "{n}"),
+          value=_cell_value(0, lambda d: d.motor.max_torque_speed_rpm,
+                            lambda c, d: c["machine_speed_rpm"])),
+        C("cf", "f_c", "-", "2.6", "max-torque curve: fraction",
+          _frac_col("motor_tmax_speed", "{n}", "{cj}"),
+          value=_cell_value(1, lambda d: d.motor.max_torque_speed_rpm,
+                            lambda c, d: c["machine_speed_rpm"])),
+        C("T_max", "T_max", "N m", "2.6", f"maximum torque at n_B times {scale}",
+          _curve("motor_tmax_torque", "{cj}", "{cf}", scale), None, "max_torque_Nm"),
+        C("F_max", "F_max", "N", "2.6", "force of full torque at the tire patch T_max eta R / r",
+          "={T_max}*drive_efficiency*drive_ratio/tire_radius_m", None, "max_force_N"),
+        C("F_R", "F_R", "N", "2.6", f"rolling resistance {mass} g f_R",
+          f"={mass}*g_mps2*f_R_used", None, "rolling_N"),
+        C("F_D", "F_D", "N", "2.6", "aerodynamic drag",
+          "=0.5*air_density_kg_per_m3*drag_area_used*{v}*{v}", None, "drag_N"),
+        C("F_S", "F_S", "N", "2.6", "spin loss", "=c_spin_used*{v}", None, "spin_N"),
+        C("F_net", "F_net", "N", "2.6", "net force F_max - F_R - F_D - F_S",
+          "={F_max}-{F_R}-{F_D}-{F_S}", None, "net_force_N"),
+        C("dt", "dt", "s", "2.6", f"time of the increment {mass} (1 + k_rot) dv / F_net "
+          "(#N/A: not reached)",
+          f"=IF({{F_net}}>0,{mass}*(1+rotational_inertia_factor)*mph_mps/{{F_net}},NA())", None,
+          "dt_s"),
+    )
+
+
+ACCEL_HEADER_ROWS = 3  # row 1: block title; row 2: symbol (unit); row 3: description
+ACCEL_FIRST_ROW = ACCEL_HEADER_ROWS
+ACCEL_ROWS = 60
+ACCEL_COLUMNS = _accel_columns("mass_kg", "motor_torque_scale", "")
+BASE_COLUMNS = _accel_columns("baseline_mass_used", "baseline_motor_torque_scale", "base")
+ACCEL_GAP = 1
+BASE_FIRST_COL = len(ACCEL_COLUMNS) + ACCEL_GAP
+
+
+# -- Results --------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class ResultRow:
+    """One row of the Results sheet: a defined name ``r_<key>``, formula, unit, symbol.
+
+    ``result_key`` is the engine summary key it must equal (None for helper rows, whose value comes
+    from ``value``); ``none_text`` is what the formula shows where the engine reports None.
+    """
+
+    key: str
+    symbol: str
+    unit: str
+    section: str
+    description: str
+    formula: str
+    result_key: str | None = None
+    none_text: str = "n/a"
+    value: Callable | None = field(default=None, compare=False)
+
+
+def _soc_lookup(tag: str, soc_expr: str) -> list[ResultRow]:
+    """Helper rows: dV(P_chg, SOC) for the stationary charging losses (2.5)."""
+    R = ResultRow
+    return [
+        R(f"scl_j_{tag}", f"j_SOC({tag})", "-", "2.5", f"SOC column index of {soc_expr}",
+          _idx_row("battery_soc_axis", soc_expr), value=("soc_index", tag)),
+        R(f"scl_f_{tag}", f"f_SOC({tag})", "-", "2.5", f"fraction between SOC columns",
+          _frac_row("battery_soc_axis", soc_expr, f"r_scl_j_{tag}"), value=("soc_frac", tag)),
+        R(f"scl_dV_{tag}", f"dV(P_chg, {tag})", "V", "2.5",
+          f"over-potential at the charging power and {soc_expr}",
+          _bilinear("battery_dV", "r_scl_i", "r_scl_fP", f"r_scl_j_{tag}", f"r_scl_f_{tag}"),
+          value=("dV", tag)),
+    ]
+
+
+def _result_rows() -> tuple[list[ResultRow], list[tuple[str, list[ResultRow]]]]:
+    R = ResultRow
+    L = "r_distance_km"
+    main = [
+        R("cycle", "cycle", "", "2", "driving cycle", "=cycle_name", "cycle"),
+        R("distance_km", "L_DC", "km", "2.3", "cycle length sum(v)/1000", "=SUM({calc:v})/1000",
+          "distance_km"),
+        R("ED_T_MJ_per_100km", "ED_T", "MJ/100 km", "2.1", "energy demand at the tire patch",
+          f"=IF({L}>0,SUM({{calc:P_T}})/(0.01*{L})/1000000,\"n/a\")", "ED_T_MJ_per_100km"),
+        R("ED_m_MJ_per_100km", "ED_m", "MJ/100 km", "2.3", "motor electricity demand",
+          f"=IF({L}>0,SUM({{calc:ED_m}})/(0.01*{L})/1000000,\"n/a\")", "ED_m_MJ_per_100km"),
+        R("E_regen_MJ_per_100km", "E_regen", "MJ/100 km", "2.4", "electricity recovered",
+          f"=IF({L}>0,SUM({{calc:E_regen}})/(0.01*{L})/1000000,\"n/a\")",
+          "E_regen_MJ_per_100km"),
+        R("dQ_total_Ah", "dQ_total", "Ah", "2.5", "net charge removed", "=SUM({calc:dQ})",
+          "dQ_total_Ah"),
+        R("recharges", "n", "-", "2.5", "stationary recharges within the cycle",
+          "=SUM({calc:rc})", "recharges"),
+        R("SCL_kWh", "SCL", "kWh", "2.5",
+          "stationary charging losses n (dV0 + dVmin)/2 (SOC_0 - SOC_min) Q_0/1000 + "
+          "(dV0 + dVend)/2 (SOC_0 - SOC_end) Q_0/1000",
+          '=IF(run_mode="cd",r_recharges*(r_scl_dV_SOC_0+r_scl_dV_SOC_min)/2*(soc_initial-soc_min)'
+          '*battery_capacity_Ah/1000+(r_scl_dV_SOC_0+r_scl_dV_SOC_end)/2*(soc_initial-r_soc_end)'
+          '*battery_capacity_Ah/1000,0)', "SCL_kWh"),
+        R("ED_el_MJ_per_100km", "ED_el", "MJ/100 km", "2.5", "plug electricity (CD)",
+          f"=IF({L}>0,MJ_per_kWh*r_ED_el_kWh_per_100km,\"n/a\")", "ED_el_MJ_per_100km"),
+        R("ED_el_kWh_per_100km", "ED_el", "kWh/100 km", "2.5",
+          "(V_nominal dQ_total/1000 + SCL)/(0.01 L_DC)/eta_chg",
+          f'=IF({L}>0,IF(run_mode="cd",(battery_voltage_V*r_dQ_total_Ah/1000+r_SCL_kWh)/'
+          f'(0.01*{L})/charger_efficiency,0),"n/a")', "ED_el_kWh_per_100km"),
+        R("ED_f_MJ_per_100km", "ED_f", "MJ/100 km", "2.5",
+          "fuel (CS): V_nominal dQ_total/(1000 eta_gen eta_gears eta_engine 0.01 L_DC)",
+          f'=IF({L}>0,IF(run_mode="cs",MJ_per_kWh*battery_voltage_V*r_dQ_total_Ah/(1000*'
+          f'cs_generator_efficiency*cs_gear_efficiency*engine_efficiency*0.01*{L}),0),"n/a")',
+          "ED_f_MJ_per_100km"),
+        R("efficiency", "eta = ED_T/ED", "-", "3.1", "powertrain efficiency (can exceed 1 with "
+          "regeneration)", '=IFERROR(r_ED_T_MJ_per_100km/IF(run_mode="cd",r_ED_el_MJ_per_100km,'
+          'r_ED_f_MJ_per_100km),"n/a")', "efficiency"),
+        R("traction_efficiency", "ED_T/ED_m", "-", "3.1", "traction efficiency",
+          '=IFERROR(r_ED_T_MJ_per_100km/r_ED_m_MJ_per_100km,"n/a")', "traction_efficiency"),
+        R("range_km", "range", "km", "2.5", "(SOC_0 - SOC_min) Q_0 / dQ_total L_DC (CD only)",
+          f'=IF(AND(run_mode="cd",r_dQ_total_Ah>0,{L}>0),(soc_initial-soc_min)*battery_capacity_Ah/'
+          f'r_dQ_total_Ah*{L},"n/a")', "range_km"),
+        R("seconds_over_capability", "over", "s", "2.3", "seconds the motor cannot follow",
+          "=SUM({calc:over})", "seconds_over_capability"),
+        R("t_0_60_s", "t_0-60", "s", "2.6", "0-60 mph time (sum of Accel dt)",
+          '=IF(COUNTIF({accel:F_net},"<=0")>0,"not reached",SUM({accel:dt}))', "t_0_60_s",
+          none_text="not reached"),
+    ]
+    scl = [
+        R("soc_end", "SOC_end", "-", "2.5", "SOC at the end of the cycle, before the final "
+          "recharge", "={calc_last:SOC_next}", value=("soc_end", None)),
+        R("scl_i", "i_P(P_chg)", "-", "2.5", "power row index of the charging power",
+          _idx_col_f("battery_power_axis", "charging_power_W"), value=("power_index", None)),
+        R("scl_fP", "f_P(P_chg)", "-", "2.5", "fraction between power rows",
+          _frac_col("battery_power_axis", "charging_power_W", "r_scl_i"),
+          value=("power_frac", None)),
+        *_soc_lookup("SOC_0", "soc_initial"),
+        *_soc_lookup("SOC_min", "soc_min"),
+        *_soc_lookup("SOC_end", "r_soc_end"),
+    ]
+    resize = [
+        R("t_0_60_baseline_s", "t_0-60,1", "s", "2.6",
+          "0-60 mph time of the baseline vehicle (Accel, right block)",
+          '=IF(COUNTIF({base:F_net},"<=0")>0,"not reached",SUM({base:dt}))',
+          none_text="not reached", value=("baseline_t", None)),
+        R("t_0_60_target_s", "t_0-60,target", "s", "2.6",
+          "the time resizing restores: target_t_0_60_s, else the baseline's",
+          "=IF(ISNUMBER(target_t_0_60_s),target_t_0_60_s,r_t_0_60_baseline_s)",
+          none_text="not reached", value=("target_t", None)),
+        R("t_0_60_gap_s", "t_0-60 - target", "s", "2.6",
+          "0 after resizing (within the goal seek's tolerance)",
+          '=IFERROR(r_t_0_60_s-r_t_0_60_target_s,"n/a")', value=("gap_t", None)),
+        R("cycle_rows_ok", "Calc rows = cycle length", "", "2",
+          "FALSE: the cycle changed, run xlsim compute to lay Calc out anew",
+          "=COUNT({calc:t})=cycle_length_s", value=("rows_ok", None)),
+    ]
+    return main, [("Stationary charging losses: over-potential lookups (2.5)", scl),
+                  ("Motor resizing (2.6) and checks", resize)]
+
+
+RESULT_MAIN, RESULT_BLOCKS = _result_rows()
+RESULTS_HEADER_ROW = 2
+RESULTS_COLUMNS = ("quantity", "value", "unit", "symbol", "paper", "description")
+
+
+def results_rows() -> list[tuple[str | None, ResultRow | None]]:
+    """(heading, None) or (None, row) per Results row after the header."""
+    rows: list[tuple[str | None, ResultRow | None]] = [(None, r) for r in RESULT_MAIN]
+    for title, block in RESULT_BLOCKS:
+        rows.append((None, None))
+        rows.append((title, None))
+        rows += [(None, r) for r in block]
+    return rows
+
+
+RESULT_ROW_OF: dict[str, int] = {}
+_r = RESULTS_HEADER_ROW + 1
+for _h, _row in results_rows():
+    if _row is not None:
+        RESULT_ROW_OF[_row.key] = _r
+    _r += 1
+RESULT_VALUE_COL = 1
+
+
+# -- template expansion -------------------------------------------------------------------------
+class _RowFormatter(string.Formatter):
+    """Expands ``{key}`` / ``{key:prev}`` to cells of a row, and ``{calc:key}``-style ranges."""
+
+    def __init__(self, col_of: dict[str, int], row0: int, col_offset: int = 0,
+                 ranges: dict[str, str] | None = None):
+        self.col_of, self.row0, self.off, self.ranges = col_of, row0, col_offset, ranges or {}
+
+    def get_field(self, field_name, args, kwargs):
+        if ":" in field_name:  # never happens: ':' is the format spec separator
+            raise KeyError(field_name)
+        return field_name, field_name
+
+    def format_field(self, value, format_spec):
+        if value in ("calc", "accel", "base", "calc_last"):
+            return self.ranges[f"{value}:{format_spec}"]
+        col = self.col_of[value] + self.off
+        if format_spec == "prev":
+            return cell(self.row0 - 1, col)
+        if format_spec:
+            raise ValueError(f"unknown template spec {format_spec!r}")
+        return cell(self.row0, col)
+
+
+def expand(template: str, col_of: dict[str, int], row0: int, col_offset: int = 0,
+           ranges: dict[str, str] | None = None) -> str:
+    """The Excel formula of ``template`` in 0-based sheet row ``row0``."""
+    return _RowFormatter(col_of, row0, col_offset, ranges).format(template)
+
+
+def compile_template(template: str, col_of: dict[str, int], col_offset: int = 0):
+    """A fast row formatter: ``f(row0) -> formula`` (the writer calls it once per cell)."""
+    parts: list = []
+    for literal, fname, spec, _conv in string.Formatter().parse(template):
+        if literal:
+            parts.append(literal)
+        if fname is None:
+            continue
+        letter = col_letter(col_of[fname] + col_offset)
+        parts.append((letter, -1 if spec == "prev" else 0))
+    # precompute a %-format string
+    fmt = "".join(p.replace("%", "%%") if isinstance(p, str) else f"{p[0]}%d" for p in parts)
+    offsets = tuple(p[1] + 1 for p in parts if not isinstance(p, str))
+
+    def f(row0: int) -> str:
+        return fmt % tuple(row0 + o for o in offsets)
+
+    return f
+
+
+def column_range(sheet: str, col_of: dict[str, int], key: str, first_row0: int, n: int,
+                 col_offset: int = 0) -> str:
+    c = col_of[key] + col_offset
+    return area(sheet, first_row0, c, first_row0 + n - 1, c)
+
+
+ACCEL_COL_OF = {c.key: i for i, c in enumerate(ACCEL_COLUMNS)}
+
+
+def result_ranges(n_rows: int) -> dict[str, str]:
+    """The ``{calc:key}``, ``{calc_last:key}``, ``{accel:key}`` and ``{base:key}`` references."""
+    out = {}
+    for key in CALC_COL_OF:
+        out[f"calc:{key}"] = column_range(CALC, CALC_COL_OF, key, CALC_FIRST_ROW, n_rows)
+        out[f"calc_last:{key}"] = (f"{CALC}!"
+                                   f"{cell(CALC_FIRST_ROW + n_rows - 1, CALC_COL_OF[key], True)}")
+    for key in ACCEL_COL_OF:
+        out[f"accel:{key}"] = column_range(ACCEL, ACCEL_COL_OF, key, ACCEL_FIRST_ROW, ACCEL_ROWS)
+        out[f"base:{key}"] = column_range(ACCEL, ACCEL_COL_OF, key, ACCEL_FIRST_ROW, ACCEL_ROWS,
+                                          BASE_FIRST_COL)
+    return out
+
+
+def defined_names_fixed() -> dict[str, str]:
+    """Defined names that do not depend on data sizes: Inputs values and Results values."""
+    names = {name: input_ref(name) for name in INPUT_ROW_OF}
+    for key, row in RESULT_ROW_OF.items():
+        names[f"r_{key}"] = f"{RESULTS}!{cell(row, RESULT_VALUE_COL, True)}"
+    return names
+
+
+assert set(SPECS) <= set(INPUT_ROW_OF)

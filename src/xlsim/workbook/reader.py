@@ -1,0 +1,463 @@
+"""Read a model workbook's inputs with openpyxl: Inputs, Cycles, MotorMap, GeneratorMap, Battery.
+
+Every value is found through :mod:`xlsim.workbook.layout` (defined names for Inputs, the declared
+geometry for the other sheets) and validated by the same code as the command line's inputs
+(:mod:`xlsim.params`, :mod:`xlsim.cycles`, :mod:`xlsim.tables`); every error names the sheet and
+cell and says what was expected.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import re
+import zipfile
+from pathlib import Path
+
+import numpy as np
+
+from ..cycles import cycle_from_arrays
+from ..errors import CycleError, DataError, ParameterError, WorkbookError, XlsimError
+from ..params import PARAMETERS, Parameters
+from ..simulate import MODES, VehicleData
+from ..tables import machine_map_from_arrays, voltage_drop_table_from_arrays
+from . import layout as L
+from .model import WorkbookModel
+
+MAX_WORKBOOK_BYTES = 200 * 1024 * 1024
+"""Largest workbook file xlsim opens (uncompressed parts are bounded separately)."""
+MAX_UNCOMPRESSED_BYTES = 1024 * 1024 * 1024
+"""Largest total uncompressed size of a workbook's parts (zip-bomb guard)."""
+
+
+def check_workbook_file(path: str | Path) -> Path:
+    """Refuse what is not a readable .xlsx/.xlsm package, before openpyxl sees it."""
+    path = Path(path)
+    if not path.exists():
+        raise WorkbookError("no such file", where=str(path))
+    if path.is_dir():
+        raise WorkbookError("is a folder, expected a workbook file (.xlsx)", where=str(path))
+    size = path.stat().st_size
+    if size > MAX_WORKBOOK_BYTES:
+        raise WorkbookError(f"the file is {size / 2**20:.0f} MiB, more than xlsim reads "
+                            f"({MAX_WORKBOOK_BYTES / 2**20:.0f} MiB)", where=str(path))
+    try:
+        with zipfile.ZipFile(path) as z:
+            infos = z.infolist()
+            names = {i.filename for i in infos}
+            total = sum(i.file_size for i in infos)
+    except zipfile.BadZipFile:
+        raise WorkbookError("not a workbook: the file is not an .xlsx (zip) package; xlsim reads "
+                            "Excel 2007+ .xlsx files (save .xls or .ods as .xlsx first)",
+                            where=str(path)) from None
+    except OSError as exc:
+        raise WorkbookError(f"cannot read the file: {exc.strerror or exc}", where=str(path)) \
+            from None
+    if "xl/workbook.xml" not in names:
+        raise WorkbookError("not an Excel workbook: the package has no xl/workbook.xml",
+                            where=str(path))
+    if total > MAX_UNCOMPRESSED_BYTES:
+        raise WorkbookError(f"the workbook unpacks to {total / 2**20:.0f} MiB, more than xlsim "
+                            f"reads ({MAX_UNCOMPRESSED_BYTES / 2**20:.0f} MiB): refusing a "
+                            f"possible zip bomb", where=str(path))
+    return path
+
+
+def _open(path: Path):
+    import warnings
+
+    import openpyxl
+
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            return openpyxl.load_workbook(path, read_only=True, data_only=False,
+                                          keep_links=False)
+    except XlsimError:
+        raise
+    except Exception as exc:  # openpyxl raises many types on broken packages
+        raise WorkbookError(f"cannot read the workbook ({type(exc).__name__}: {exc})",
+                            where=str(path)) from None
+
+
+def _sheet_cells(ws, max_rows: int | None = None) -> dict[tuple[int, int], object]:
+    """All non-empty cells of a read-only sheet: {(row0, col0): value}."""
+    out = {}
+    for r, row in enumerate(ws.iter_rows(values_only=True)):
+        if max_rows is not None and r >= max_rows:
+            break
+        for c, v in enumerate(row):
+            if v is not None:
+                out[(r, c)] = v
+    return out
+
+
+def _require_sheets(wb, path: Path) -> None:
+    present = wb.sheetnames
+    lower = {s.lower(): s for s in present}
+    for sheet in L.INPUT_SHEETS:
+        if sheet not in present:
+            near = lower.get(sheet.lower())
+            hint = (f"a sheet {near!r} exists: rename it to {sheet!r}" if near else
+                    "create the workbook with `xlsim new` and copy your inputs into it")
+            raise WorkbookError(f"sheet {sheet!r} is missing (sheets found: "
+                                f"{', '.join(present)})", where=str(path.name), hint=hint)
+
+
+def _name_cell(wb, name: str) -> tuple[str, int, int]:
+    """(sheet, row0, col0) of a single-cell defined name; WorkbookError if missing or a range."""
+    from openpyxl.utils.cell import coordinate_from_string, column_index_from_string
+
+    expected = L.input_ref(name) if name in L.INPUT_ROW_OF else ""
+    try:
+        dn = wb.defined_names[name]
+    except KeyError:
+        raise WorkbookError(f"the defined name {name!r} is missing (expected at {expected})",
+                            where=f"{L.INPUTS}!{name}",
+                            hint="restore the name in the Name Manager, or rebuild the workbook "
+                                 "with `xlsim new`") from None
+    dests = list(dn.destinations)
+    if len(dests) != 1 or ":" in dests[0][1]:
+        raise WorkbookError(f"the defined name {name!r} should refer to one cell, refers to "
+                            f"{dn.attr_text}", where=name)
+    sheet, coord = dests[0]
+    col, row = coordinate_from_string(coord.replace("$", ""))
+    return sheet, row - 1, column_index_from_string(col) - 1
+
+
+def _a1(row0: int, col0: int) -> str:
+    return L.cell(row0, col0)
+
+
+def _number_or_none(value, where: str, what: str, optional: bool):
+    if value is None or (isinstance(value, str) and value.strip() == ""):
+        if optional:
+            return None
+        raise WorkbookError(f"empty, expected {what}", where=where)
+    if isinstance(value, str) and value.startswith("="):
+        raise WorkbookError(f"holds the formula {value[:60]!r}, expected {what} (xlsim reads the "
+                            f"values of input cells: type the number)", where=where)
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise WorkbookError(f"holds {str(value)[:60]!r}, expected {what}", where=where)
+    if not math.isfinite(float(value)):
+        raise WorkbookError(f"holds {value}, expected a finite number", where=where)
+    return float(value)
+
+
+def read_workbook(path: str | Path) -> WorkbookModel:
+    """The model a workbook describes (Inputs, Cycles, maps, battery table), validated.
+
+    Raises :class:`~xlsim.errors.XlsimError` subclasses naming ``Sheet!Cell`` and what was expected.
+    """
+    path = check_workbook_file(path)
+    wb = _open(path)
+    try:
+        _require_sheets(wb, path)
+        sheets: dict[str, dict] = {}
+
+        def cells_of(sheet):
+            if sheet not in sheets:
+                if sheet not in wb.sheetnames:
+                    raise WorkbookError(f"sheet {sheet!r} is missing", where=path.name)
+                sheets[sheet] = _sheet_cells(wb[sheet])
+            return sheets[sheet]
+
+        def value_of(name):
+            sheet, r, c = _name_cell(wb, name)
+            return cells_of(sheet).get((r, c)), f"{sheet}!{_a1(r, c)}"
+
+        values = {}
+        for spec in PARAMETERS:
+            raw, where = value_of(spec.name)
+            num = _number_or_none(raw, f"{where} ({spec.name})", f"a number in {spec.unit}",
+                                  spec.optional)
+            try:
+                values[spec.name] = spec.check(num)
+            except ParameterError as exc:
+                raise ParameterError(exc.message, where=f"{where} ({spec.name})") from None
+        try:
+            params = Parameters(**values)
+        except ParameterError as exc:
+            raise ParameterError(exc.message, where=f"{L.INPUTS} ({exc.where})") from None
+
+        raw, where = value_of("run_mode")
+        mode = str(raw).strip().lower() if raw is not None else ""
+        if mode not in MODES:
+            raise WorkbookError(f"holds {raw!r}, expected cd (charge depleting) or cs (charge "
+                                f"sustaining)", where=f"{where} (run_mode)")
+        raw, where_cycle = value_of("cycle_name")
+        if raw is None or str(raw).strip() == "":
+            raise WorkbookError("empty, expected the name of a cycle in the Cycles sheet",
+                                where=f"{where_cycle} (cycle_name)")
+        cycle_name = str(raw).strip()
+
+        resize = {}
+        for name, optional in (("baseline_mass_kg", True), ("baseline_motor_torque_scale", False),
+                               ("target_t_0_60_s", True),
+                               ("motor_torque_scale_before_resize", True)):
+            raw, where = value_of(name)
+            v = _number_or_none(raw, f"{where} ({name})", "a positive number", optional)
+            if v is not None and not v > 0:
+                raise WorkbookError(f"{v:g} is not positive", where=f"{where} ({name})")
+            resize[name] = v
+        sources = {}
+        for name in ("motor_map_source", "generator_map_source", "battery_table_source"):
+            raw, _ = value_of(name)
+            sources[name] = str(raw) if raw is not None else ""
+
+        cycles = _read_cycles(cells_of(L.CYCLES))
+        if cycle_name not in cycles:
+            raise CycleError(f"no cycle {cycle_name!r} in the Cycles sheet (its row 1 names: "
+                             f"{', '.join(list(cycles)[:12])}{' ...' if len(cycles) > 12 else ''})",
+                             where=f"{where_cycle} (cycle_name)")
+        motor = _read_map(cells_of(L.MOTOR), L.MOTOR_SHEET, "motor", sources["motor_map_source"])
+        generator = _read_map(cells_of(L.GENERATOR), L.GENERATOR_SHEET, "generator",
+                              sources["generator_map_source"])
+        battery = _read_battery(cells_of(L.BATTERY), sources["battery_table_source"])
+        foreign = _foreign_content(path, wb, sheets)
+    finally:
+        wb.close()
+    return WorkbookModel(params=params, cycle_name=cycle_name, mode=mode, cycles=cycles,
+                         data=VehicleData(motor, generator, battery),
+                         baseline_mass_kg=resize["baseline_mass_kg"],
+                         baseline_motor_torque_scale=resize["baseline_motor_torque_scale"],
+                         target_t_0_60_s=resize["target_t_0_60_s"],
+                         motor_torque_scale_before_resize=resize["motor_torque_scale_before_resize"],
+                         sources=sources, foreign=foreign)
+
+
+# -- Cycles ---------------------------------------------------------------------------------------
+def _read_cycles(cells: dict) -> dict:
+    by_col: dict[int, dict[int, object]] = {}
+    for (r, c), v in cells.items():
+        if c >= L.CYCLES_FIRST_COL:
+            by_col.setdefault(c, {})[r] = v
+    speeds: dict[str, tuple] = {}
+    grades: dict[str, tuple] = {}
+    for c in sorted(by_col):
+        col = by_col[c]
+        name = col.get(L.CYCLES_NAME_ROW)
+        letter = L.col_letter(c)
+        data_rows = sorted(r for r in col if r >= L.CYCLES_FIRST_DATA_ROW)
+        if name is None or str(name).strip() == "":
+            if data_rows:
+                raise CycleError("this column holds speeds but no cycle name in row 1",
+                                 where=f"{L.CYCLES}!{letter}1", hint="name the cycle in row 1")
+            continue
+        name = str(name).strip()
+        if name.startswith("="):
+            raise CycleError(f"a formula {name[:40]!r} where a cycle name belongs",
+                             where=f"{L.CYCLES}!{letter}1")
+        if len(name) > 64 or not re.fullmatch(r"[A-Za-z0-9_.\- ]+", name):
+            raise CycleError(f"cycle name {name[:40]!r} should be at most 64 letters, digits, "
+                             f"spaces or _ . -", where=f"{L.CYCLES}!{letter}1")
+        if name in speeds or name in grades:
+            raise CycleError(f"the cycle name {name!r} appears twice", where=f"{L.CYCLES}!{letter}1")
+        is_grade = name.endswith(L.GRADE_SUFFIX)
+        unit = str(col.get(L.CYCLES_UNIT_ROW, "")).strip()
+        expected_unit = L.GRADE_UNIT_LABEL if is_grade else L.SPEED_UNIT_LABEL
+        if unit != expected_unit:
+            raise CycleError(f"unit {unit!r}, expected {expected_unit!r} (xlsim's Cycles sheet "
+                             f"holds {'grades in radians' if is_grade else 'speeds in m/s'} at "
+                             f"1 s steps; convert other units before pasting, or import a CSV "
+                             f"with `xlsim new --cycle FILE`)", where=f"{L.CYCLES}!{letter}2")
+        if not data_rows:
+            raise CycleError("the cycle has no values (expected numbers from row 4 down)",
+                             where=f"{L.CYCLES}!{letter}4")
+        first, last = data_rows[0], data_rows[-1]
+        if first != L.CYCLES_FIRST_DATA_ROW or len(data_rows) != last - first + 1:
+            gap = next((r for r in range(L.CYCLES_FIRST_DATA_ROW, last) if r not in col), first)
+            raise CycleError("empty cell inside the cycle (a cycle is a contiguous column from "
+                             "row 4)", where=f"{L.CYCLES}!{letter}{gap + 1}")
+        vals = np.empty(len(data_rows))
+        for k, r in enumerate(data_rows):
+            v = col[r]
+            if isinstance(v, bool) or not isinstance(v, (int, float)):
+                raise CycleError(f"holds {str(v)[:40]!r}, expected a number "
+                                 f"({'rad' if is_grade else 'm/s'})",
+                                 where=f"{L.CYCLES}!{letter}{r + 1}")
+            vals[k] = v
+        entry = (vals, c, str(col.get(L.CYCLES_SOURCE_ROW, "") or ""))
+        (grades if is_grade else speeds)[name.removesuffix(L.GRADE_SUFFIX) if is_grade
+                                          else name] = entry
+    for g, (vals, c, _) in grades.items():
+        if g not in speeds:
+            raise CycleError(f"grade column for {g!r}, but no cycle of that name",
+                             where=f"{L.CYCLES}!{L.col_letter(c)}1")
+        if vals.size != speeds[g][0].size:
+            raise CycleError(f"the grade has {vals.size} values, the cycle {g!r} "
+                             f"{speeds[g][0].size}", where=f"{L.CYCLES}!{L.col_letter(c)}1")
+    cycles = {}
+    for name, (vals, c, source) in speeds.items():
+        letter = L.col_letter(c)
+        point_where = [f"{L.CYCLES}!{letter}{L.CYCLES_FIRST_DATA_ROW + 1 + k}"
+                       for k in range(vals.size)]
+        grade = grades.get(name, (None,))[0]
+        cycles[name] = cycle_from_arrays(np.arange(vals.size, dtype=float), vals, "m/s",
+                                         grade=grade, grade_unit="rad", name=name,
+                                         where=f"{L.CYCLES}!{letter}1",
+                                         source=source or f"{L.CYCLES} sheet",
+                                         point_where=point_where)
+    if not cycles:
+        raise CycleError("no cycles: expected cycle names in row 1 from column B",
+                         where=f"{L.CYCLES}!B1")
+    return cycles
+
+
+# -- maps -----------------------------------------------------------------------------------------
+class _SheetWhere:
+    """Locations of a table on a sheet, in the interface of xlsim.tables' validators."""
+
+    def __init__(self, sheet: str, header_row0: int, first_row0: int):
+        self.prefix, self.h, self.r0 = sheet, header_row0, first_row0
+
+    def header(self) -> str:
+        return f"{self.prefix}!{self.h + 1}:{self.h + 1}"
+
+    def row(self, i: int) -> str:
+        return f"{self.prefix}!A{self.r0 + i + 1}"
+
+
+def _axis_run(cells, r, c, dr, dc, sheet) -> list[float]:
+    """Numbers from (r, c) along (dr, dc) until an empty or non-numeric cell."""
+    out = []
+    while True:
+        v = cells.get((r, c))
+        if v is None or isinstance(v, bool) or not isinstance(v, (int, float)):
+            break
+        out.append(float(v))
+        r, c = r + dr, c + dc
+    return out
+
+
+def _matrix(cells, sheet, r0, n_rows, n_cols, what) -> np.ndarray:
+    m = np.empty((n_rows, n_cols))
+    for i in range(n_rows):
+        for j in range(n_cols):
+            v = cells.get((r0 + 1 + i, 1 + j))
+            where = f"{sheet}!{L.cell(r0 + 1 + i, 1 + j)}"
+            if v is None:
+                raise DataError(f"empty cell in the {what} table, expected a number", where=where)
+            if isinstance(v, str) and v.startswith("="):
+                raise DataError(f"a formula {v[:40]!r} in the {what} table, expected a number",
+                                where=where)
+            if isinstance(v, bool) or not isinstance(v, (int, float)):
+                raise DataError(f"holds {str(v)[:40]!r}, expected a number", where=where)
+            m[i, j] = v
+    return m
+
+
+def _read_map(cells, ms: L.MapSheet, kind: str, source: str):
+    sheet, r0 = ms.sheet, L.MAP_AXIS_ROW
+    speed = _axis_run(cells, r0, 1, 0, 1, sheet)
+    torque = _axis_run(cells, r0 + 1, 0, 1, 0, sheet)
+    if len(speed) < 2 or len(torque) < 2:
+        raise DataError(f"expected the speed axis (rpm) in row {r0 + 1} from column B and the "
+                        f"torque axis (N m) in column A from row {r0 + 2}, at least 2 values each",
+                        where=f"{sheet}!A{r0 + 1}")
+    eff = _matrix(cells, sheet, r0, len(torque), len(speed), f"{kind} efficiency")
+    cc = None
+    for c in range(1 + len(speed), 1 + len(speed) + 200):
+        v = cells.get((r0, c))
+        if isinstance(v, str) and v.strip() == "n (rpm)":
+            cc = c
+            break
+    if cc is None:
+        raise DataError(f"no maximum-torque curve: expected the headers 'n (rpm)' and 'T_max "
+                        f"(N m)' in row {r0 + 1} to the right of the map", where=f"{sheet}!{r0 + 1}")
+    mt_speed = _axis_run(cells, r0 + 1, cc, 1, 0, sheet)
+    mt_torque = [cells.get((r0 + 1 + k, cc + 1)) for k in range(len(mt_speed))]
+    for k, v in enumerate(mt_torque):
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            raise DataError(f"holds {v!r}, expected a maximum torque in N m",
+                            where=f"{sheet}!{L.cell(r0 + 1 + k, cc + 1)}")
+    return machine_map_from_arrays(
+        torque, speed, eff, mt_speed, mt_torque, name=source or sheet, where_prefix=sheet,
+        kind=kind, map_where=_SheetWhere(sheet, r0, r0 + 1),
+        max_torque_where=_CurveWhere(sheet, r0 + 1, cc))
+
+
+class _CurveWhere(_SheetWhere):
+    def __init__(self, sheet, first_row0, col0):
+        super().__init__(sheet, first_row0 - 1, first_row0)
+        self.c = col0
+
+    def row(self, i: int) -> str:
+        return f"{self.prefix}!{L.cell(self.r0 + i, self.c)}"
+
+
+def _read_battery(cells, source: str):
+    sheet, r0 = L.BATTERY, L.BATTERY_AXIS_ROW
+    soc = _axis_run(cells, r0, 1, 0, 1, sheet)
+    power = _axis_run(cells, r0 + 1, 0, 1, 0, sheet)
+    if len(soc) < 2 or len(power) < 2:
+        raise DataError(f"expected the SOC axis in row {r0 + 1} from column B and the power axis "
+                        f"(W) in column A from row {r0 + 2}, at least 2 values each",
+                        where=f"{sheet}!A{r0 + 1}")
+    dv = _matrix(cells, sheet, r0, len(power), len(soc), "voltage-drop")
+    return voltage_drop_table_from_arrays(power, soc, dv, name=source or sheet,
+                                          where_prefix=sheet,
+                                          table_where=_SheetWhere(sheet, r0, r0 + 1))
+
+
+FOREIGN_PARTS = {
+    "xl/vbaProject.bin": "macros (VBA project)",
+    "xl/drawings/": "drawings or images",
+    "xl/charts/": "charts",
+    "xl/media/": "images",
+    "xl/comments": "cell comments",
+    "xl/threadedComments/": "threaded comments",
+    "xl/pivotTables/": "pivot tables",
+    "xl/tables/": "Excel tables",
+    "xl/externalLinks/": "links to other workbooks",
+    "xl/ctrlProps/": "form controls",
+    "xl/activeX/": "ActiveX controls",
+}
+
+
+def _foreign_content(path: Path, wb, sheets: dict) -> list[str]:
+    """What the workbook holds that xlsim's writer would not write again (to refuse losing it)."""
+    found = []
+    parts = workbook_parts(path)
+    for prefix, what in FOREIGN_PARTS.items():
+        if any(p.startswith(prefix) for p in parts):
+            found.append(what)
+    extra = [s for s in wb.sheetnames if s not in L.SHEETS]
+    if extra:
+        found.append(f"sheet(s) {', '.join(map(repr, extra))}")
+    n_inputs = L.INPUTS_HEADER_ROW + 1 + len(L.INPUT_LAYOUT)
+    outside = [(r, c) for (r, c) in sheets.get(L.INPUTS, {}) if c >= len(L.INPUTS_COLUMNS)
+               or r >= n_inputs]
+    if outside:
+        r, c = min(outside)
+        found.append(f"{len(outside)} cell(s) of your own on {L.INPUTS} (first {L.cell(r, c)})")
+    limits = {L.CALC: len(L.CALC_COLUMNS),
+              L.ACCEL: L.BASE_FIRST_COL + len(L.BASE_COLUMNS),
+              L.RESULTS: len(L.RESULTS_COLUMNS)}
+    for sheet, max_col in limits.items():
+        if sheet in wb.sheetnames:
+            ws = wb[sheet]
+            try:
+                mc = ws.max_column or 0
+            except Exception:  # noqa: BLE001 - no dimension record: scan is not worth it
+                mc = 0
+            if mc > max_col:
+                found.append(f"columns of your own on {sheet} (beyond {L.col_letter(max_col - 1)})")
+    return found
+
+
+def lock_file_of(path: Path) -> Path | None:
+    """The lock file Excel (``~$name``) or LibreOffice (``.~lock.name#``) keeps beside an open file."""
+    for cand in (path.with_name("~$" + path.name), path.with_name(f".~lock.{path.name}#")):
+        if cand.exists():
+            return cand
+    return None
+
+
+def workbook_parts(path: Path) -> list[str]:
+    with zipfile.ZipFile(path) as z:
+        return z.namelist()
+
+
+__all__ = ["check_workbook_file", "lock_file_of", "read_workbook", "workbook_parts"]
+_ = os  # noqa

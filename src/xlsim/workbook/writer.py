@@ -1,0 +1,426 @@
+"""Write a model workbook with XlsxWriter: live formulas, each with the engine's value cached.
+
+Knows no physics: every formula comes from :mod:`xlsim.workbook.layout`, every cached value from
+the engine's :class:`~xlsim.result.Result` (or, for the lookup helper columns, from the lookup
+arithmetic the layout declares).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import xlsxwriter
+
+from ..physics.maps import axis_cell
+from ..physics.performance import Acceleration
+from ..result import Result
+from . import layout as L
+from .model import WorkbookModel
+
+
+def _num(x):
+    """A cached value for XlsxWriter: float, or the Excel text for undefined values."""
+    if x is None:
+        return None
+    if isinstance(x, (bool, np.bool_)):
+        return bool(x)
+    if isinstance(x, (int, np.integer)):
+        return int(x)
+    x = float(x)
+    return x
+
+
+class _Formats:
+    def __init__(self, wb):
+        self.title = wb.add_format({"bold": True, "font_size": 13})
+        self.head = wb.add_format({"bold": True, "bg_color": "#DDEBF7", "border": 1,
+                                   "text_wrap": True, "valign": "top"})
+        self.note = wb.add_format({"italic": True, "font_color": "#555555", "text_wrap": True,
+                                   "valign": "top", "font_size": 9})
+        self.group = wb.add_format({"bold": True, "bg_color": "#F2F2F2"})
+        self.input = wb.add_format({"bg_color": "#FFF2CC", "border": 1})
+        self.derived = wb.add_format({"bg_color": "#E2EFDA", "border": 1})
+        self.num = wb.add_format({"num_format": "0.000000"})
+        self.gen = wb.add_format({})
+
+
+def write_workbook(path: str | Path, model: WorkbookModel, result: Result,
+                   baseline: Acceleration) -> None:
+    """Write the whole model workbook to ``path`` (a new file; the caller makes it atomic).
+
+    ``result`` is the engine's run of ``model`` (its parameters, chosen cycle and mode) and
+    ``baseline`` the baseline vehicle's 0-60 run (Accel's right block).
+    """
+    wb = xlsxwriter.Workbook(str(path), {"strings_to_numbers": False, "strings_to_formulas": False,
+                                         "strings_to_urls": False, "nan_inf_to_errors": True})
+    fm = _Formats(wb)
+    names = dict(L.defined_names_fixed())
+    n_rows = result.per_second["t_s"].size
+    inputs_values = _write_inputs(wb, fm, model, result)
+    names.update(_write_cycles(wb, fm, model))
+    for sheet, mp in ((L.MOTOR_SHEET, model.data.motor), (L.GENERATOR_SHEET,
+                                                          model.data.generator)):
+        names.update(_write_map(wb, fm, sheet, mp))
+    names.update(_write_battery(wb, fm, model.data.battery))
+    ctx = SimpleNamespace(motor=model.data.motor, generator=model.data.generator,
+                          battery=model.data.battery, k=model.params.motor_torque_scale)
+    _write_calc(wb, fm, result, ctx)
+    _write_accel(wb, fm, result.acceleration, baseline, ctx)
+    _write_results(wb, fm, model, result, baseline, n_rows)
+    for name, ref in names.items():
+        wb.define_name(name, "=" + ref)
+    wb.set_properties({"title": "xlsim model workbook",
+                       "comments": "Written by xlsim: Calc, Accel and Results are live formulas "
+                                   "with cached values; edit Inputs, Cycles and the map sheets."})
+    wb.close()
+    return inputs_values
+
+
+# -- Inputs -----------------------------------------------------------------------------------------
+def _write_inputs(wb, fm, model: WorkbookModel, result: Result):
+    ws = wb.add_worksheet(L.INPUTS)
+    ws.write(0, 0, "xlsim model inputs (Geyer & Malen 2020, part 2: BEV and series PHEV)", fm.title)
+    ws.write(1, 0, "Edit the yellow cells. Each value cell is a defined name equal to its name in "
+                   "column A; Calc, Accel and Results refer to them by name. Green cells are "
+                   "formulas.", fm.note)
+    for c, h in enumerate(L.INPUTS_COLUMNS):
+        ws.write(L.INPUTS_HEADER_ROW, c, h, fm.head)
+    ws.set_column(0, 0, 34)
+    ws.set_column(1, 1, 14)
+    ws.set_column(2, 4, 10)
+    ws.set_column(5, 5, 70)
+    ws.set_column(6, 6, 22)
+    p = model.params
+    derived = _derived_values(model, result)
+    r = L.INPUTS_HEADER_ROW + 1
+    for heading, row in L.INPUT_LAYOUT:
+        if row is None:
+            ws.write(r, 0, heading, fm.group)
+            r += 1
+            continue
+        ws.write(r, 0, row.name)
+        if row.kind == "param":
+            value = getattr(p, row.name)
+            _write_value(ws, r, 1, value, fm.input)
+        elif row.kind == "run":
+            ws.write_string(r, 1, model.cycle_name if row.name == "cycle_name" else model.mode,
+                            fm.input)
+        elif row.kind == "resize":
+            value = {"baseline_mass_kg": model.baseline_mass_kg,
+                     "baseline_motor_torque_scale": model.baseline_motor_torque_scale,
+                     "target_t_0_60_s": model.target_t_0_60_s,
+                     "motor_torque_scale_before_resize": model.motor_torque_scale_before_resize,
+                     }[row.name]
+            _write_value(ws, r, 1, value, fm.input)
+        elif row.kind == "constant":
+            ws.write_number(r, 1, row.default, fm.input)
+        elif row.kind == "derived":
+            ws.write_formula(r, 1, row.formula, fm.derived, _num(derived[row.name]))
+        elif row.kind == "info":
+            ws.write_string(r, 1, str(model.sources.get(row.name, row.default)), fm.input)
+        for c, text in ((2, row.unit), (3, row.symbol), (4, row.section), (5, row.description),
+                        (6, row.valid)):
+            if text:
+                ws.write_string(r, c, text)
+        r += 1
+    ws.data_validation(L.INPUT_ROW_OF["run_mode"], 1, L.INPUT_ROW_OF["run_mode"], 1,
+                       {"validate": "list", "source": ["cd", "cs"]})
+    n_cols = len(model.cycles) + L.CYCLES_SPARE_COLUMNS
+    ws.data_validation(L.INPUT_ROW_OF["cycle_name"], 1, L.INPUT_ROW_OF["cycle_name"], 1,
+                       {"validate": "list", "source": "=" + L.area(
+                           L.CYCLES, 0, L.CYCLES_FIRST_COL, 0, L.CYCLES_FIRST_COL + n_cols - 1),
+                        "error_type": "warning"})
+    ws.freeze_panes(L.INPUTS_HEADER_ROW + 1, 1)
+    ws.activate()
+    return derived
+
+
+def _write_value(ws, r, c, value, fmt):
+    if value is None:
+        ws.write_blank(r, c, None, fmt)
+    else:
+        ws.write_number(r, c, float(value), fmt)
+
+
+def _cycle_columns(model: WorkbookModel) -> list[tuple[str, str, str, np.ndarray]]:
+    """(header, unit label, source, values) of each Cycles column, grade columns after speeds."""
+    cols = []
+    for name, cyc in model.cycles.items():
+        cols.append((name, L.SPEED_UNIT_LABEL, cyc.source or "", cyc.speed_mps))
+        if cyc.has_grade:
+            cols.append((name + L.GRADE_SUFFIX, L.GRADE_UNIT_LABEL, "grade of " + name,
+                         cyc.grade_rad))
+    return cols
+
+
+def _derived_values(model: WorkbookModel, result: Result) -> dict[str, object]:
+    p = model.params
+    cols = _cycle_columns(model)
+    headers = [c[0] for c in cols]
+    mm = model.data.motor
+    return {
+        "f_R_used": p.rolling_resistance_used,
+        "c_spin_used": p.spin_loss_used_N_per_mps,
+        "drag_area_used": p.drag_area_m2,
+        "drive_ratio": p.differential_ratio * p.transmission_ratio,
+        "drive_efficiency": p.differential_efficiency * p.transmission_efficiency,
+        "soc_min": p.soc_min,
+        "motor_speed_limit_rpm": min(float(mm.speed_rpm.max()),
+                                     float(mm.max_torque_speed_rpm.max())),
+        "cycle_column": headers.index(model.cycle_name) + 1,
+        "cycle_grade_column": (headers.index(model.cycle_name + L.GRADE_SUFFIX) + 1
+                               if model.cycle_name + L.GRADE_SUFFIX in headers else 0),
+        "cycle_length_s": model.cycle.duration_s,
+        "baseline_mass_used": (model.baseline_mass_kg if model.baseline_mass_kg is not None
+                               else p.mass_kg),
+    }
+
+
+# -- Cycles and data sheets --------------------------------------------------------------------
+def _write_cycles(wb, fm, model: WorkbookModel) -> dict[str, str]:
+    ws = wb.add_worksheet(L.CYCLES)
+    cols = _cycle_columns(model)
+    n_max = max(v.size for *_, v in cols)
+    ws.write(L.CYCLES_NAME_ROW, 0, "t (s)", fm.head)
+    ws.write(L.CYCLES_UNIT_ROW, 0, "cycle ->", fm.head)
+    ws.write(L.CYCLES_SOURCE_ROW, 0, "source", fm.head)
+    ws.write_column(L.CYCLES_FIRST_DATA_ROW, 0, list(range(n_max)))
+    for j, (name, unit, source, values) in enumerate(cols):
+        c = L.CYCLES_FIRST_COL + j
+        ws.write_string(L.CYCLES_NAME_ROW, c, name, fm.head)
+        ws.write_string(L.CYCLES_UNIT_ROW, c, unit, fm.head)
+        ws.write_string(L.CYCLES_SOURCE_ROW, c, _short_source(source), fm.note)
+        ws.write_column(L.CYCLES_FIRST_DATA_ROW, c, [float(x) for x in values])
+    last = L.CYCLES_FIRST_COL + len(cols) + L.CYCLES_SPARE_COLUMNS - 1
+    for c in range(L.CYCLES_FIRST_COL + len(cols), last + 1):
+        ws.write_string(L.CYCLES_SOURCE_ROW, c, "(room for your own cycle: name in row 1, "
+                                                "v (m/s) in row 2, speeds from row 4 at 1 s)",
+                        fm.note)
+    ws.set_column(0, last, 14)
+    ws.freeze_panes(L.CYCLES_FIRST_DATA_ROW, 1)
+    last_row = L.CYCLES_FIRST_DATA_ROW + n_max - 1
+    return {"cycle_names": L.area(L.CYCLES, 0, L.CYCLES_FIRST_COL, 0, last),
+            "cycle_data": L.area(L.CYCLES, L.CYCLES_FIRST_DATA_ROW, L.CYCLES_FIRST_COL, last_row,
+                                 last)}
+
+
+def _short_source(source: str) -> str:
+    source = str(source)
+    return source if len(source) <= 120 else "..." + source[-117:]
+
+
+def _write_map(wb, fm, sheet: L.MapSheet, mp) -> dict[str, str]:
+    ws = wb.add_worksheet(sheet.sheet)
+    ws.write(0, 0, sheet.title, fm.title)
+    ws.write(1, 0, f"source: {mp.name}", fm.note)
+    r0 = L.MAP_AXIS_ROW
+    ws.write_string(r0, 0, "T (N m) \\ n (rpm)", fm.head)
+    ws.write_row(r0, 1, [float(x) for x in mp.speed_rpm], fm.head)
+    for i, t in enumerate(mp.torque_Nm):
+        ws.write_number(r0 + 1 + i, 0, float(t), fm.head)
+        ws.write_row(r0 + 1 + i, 1, [float(x) for x in mp.efficiency[i]])
+    cc = 1 + mp.speed_rpm.size + L.MAP_CURVE_GAP
+    ws.write_string(r0, cc, "n (rpm)", fm.head)
+    ws.write_string(r0, cc + 1, "T_max (N m)", fm.head)
+    ws.write_column(r0 + 1, cc, [float(x) for x in mp.max_torque_speed_rpm])
+    ws.write_column(r0 + 1, cc + 1, [float(x) for x in mp.max_torque_Nm])
+    ws.set_column(0, 0, 16)
+    ws.freeze_panes(r0 + 1, 1)
+    return sheet.names(mp.torque_Nm.size, mp.speed_rpm.size, mp.max_torque_speed_rpm.size)
+
+
+def _write_battery(wb, fm, table) -> dict[str, str]:
+    ws = wb.add_worksheet(L.BATTERY)
+    ws.write(0, 0, "Battery voltage drop / over-potential dV (V) by battery power |P| (rows, W) "
+                   "and state of charge (columns) (paper 2.5)", fm.title)
+    ws.write(1, 0, f"source: {table.name}", fm.note)
+    r0 = L.BATTERY_AXIS_ROW
+    ws.write_string(r0, 0, "|P| (W) \\ SOC", fm.head)
+    ws.write_row(r0, 1, [float(x) for x in table.soc], fm.head)
+    for i, pw in enumerate(table.power_W):
+        ws.write_number(r0 + 1 + i, 0, float(pw), fm.head)
+        ws.write_row(r0 + 1 + i, 1, [float(x) for x in table.voltage_drop_V[i]])
+    ws.set_column(0, 0, 16)
+    return L.battery_names(table.power_W.size, table.soc.size)
+
+
+# -- computed sheets -----------------------------------------------------------------------------
+def _column_values(columns, engine: dict, ctx) -> list[np.ndarray]:
+    out = []
+    for c in columns:
+        if c.result_key is not None:
+            out.append(np.asarray(engine[c.result_key], dtype=float))
+        else:
+            out.append(np.asarray(c.value(engine, ctx), dtype=float))
+    return out
+
+
+def _write_block(ws, fm, columns, col_of, values, first_row0, n, col_offset=0, header_row0=0):
+    for j, c in enumerate(columns):
+        col = col_offset + j
+        ws.write_string(header_row0, col, c.header, fm.head)
+        ws.write_string(header_row0 + 1, col, f"{c.section} {c.description}", fm.note)
+    for j, c in enumerate(columns):
+        col = col_offset + j
+        rest = L.compile_template(c.formula, col_of, col_offset)
+        first = L.compile_template(c.first, col_of, col_offset) if c.first else rest
+        vals = ["#N/A" if v != v else v for v in values[j].tolist()]  # NaN: shows #N/A
+        _write_formula_column(ws, col, first_row0, n, first, rest, vals)
+
+
+def _write_formula_column(ws, col, first_row0, n, first, rest, vals):
+    """Write one column of formulas with cached values.
+
+    Fast path: XlsxWriter's ``write_formula`` re-scans every formula for Excel 2010+ "future"
+    functions; a column's formulas differ only in row numbers, so the scan is done once per
+    template and the cells are stored directly in the worksheet's table (the same tuple
+    ``write_formula`` stores). Falls back to ``write_formula`` if XlsxWriter's internals differ
+    or the template would be rewritten.
+    """
+    from xlsxwriter import worksheet as xw_ws
+
+    table = getattr(ws, "table", None)
+    tuple_type = getattr(xw_ws, "CellFormulaTuple", None)
+    fast = table is not None and tuple_type is not None and hasattr(ws, "_check_dimensions")
+    if fast:
+        for fn in {first, rest}:
+            sample = fn(first_row0 + 1)
+            if (xw_ws._has_dynamic_function(sample) or ws._prepare_formula(sample) != sample[1:]):
+                fast = False
+    if not fast:
+        for i in range(n):
+            row0 = first_row0 + i
+            ws.write_formula(row0, col, (first if i == 0 else rest)(row0), None, vals[i])
+        return
+    ws._check_dimensions(first_row0, col)
+    ws._check_dimensions(first_row0 + n - 1, col)
+    for i in range(n):
+        row0 = first_row0 + i
+        table[row0][col] = tuple_type((first if i == 0 else rest)(row0)[1:], None, vals[i])
+
+
+def _write_calc(wb, fm, result: Result, ctx):
+    ws = wb.add_worksheet(L.CALC)
+    n = result.per_second["t_s"].size
+    values = _column_values(L.CALC_COLUMNS, result.per_second, ctx)
+    _write_block(ws, fm, L.CALC_COLUMNS, L.CALC_COL_OF, values, L.CALC_FIRST_ROW, n)
+    ws.set_row(1, 60)
+    ws.set_column(0, len(L.CALC_COLUMNS) - 1, 12)
+    ws.freeze_panes(L.CALC_FIRST_ROW, 2)
+
+
+def _acc_dict(acc: Acceleration) -> dict[str, np.ndarray]:
+    return {f: getattr(acc, f) for f in ("speed_from_mph", "mean_speed_mps", "machine_speed_rpm",
+                                         "max_torque_Nm", "max_force_N", "rolling_N", "drag_N",
+                                         "spin_N", "net_force_N", "dt_s")}
+
+
+def _write_accel(wb, fm, acc: Acceleration, baseline: Acceleration, ctx):
+    ws = wb.add_worksheet(L.ACCEL)
+    ws.write(0, 0, "0-60 mph in 1 mph increments (paper 2.6): this vehicle", fm.title)
+    ws.write(0, L.BASE_FIRST_COL, "the baseline vehicle of the resizing (baseline_mass_used, "
+                                  "baseline_motor_torque_scale)", fm.title)
+    for cols, a, off in ((L.ACCEL_COLUMNS, acc, 0), (L.BASE_COLUMNS, baseline, L.BASE_FIRST_COL)):
+        values = _column_values(cols, _acc_dict(a), ctx)
+        _write_block(ws, fm, cols, L.ACCEL_COL_OF, values, L.ACCEL_FIRST_ROW, L.ACCEL_ROWS, off,
+                     header_row0=1)
+    ws.set_row(2, 45)
+    ws.set_column(0, L.BASE_FIRST_COL + len(L.BASE_COLUMNS), 11)
+    ws.freeze_panes(L.ACCEL_FIRST_ROW, 1)
+
+
+def result_helper_values(model: WorkbookModel, result: Result, baseline: Acceleration
+                         ) -> dict[str, object]:
+    """Cached values of the Results helper rows (lookup arithmetic and the resizing check)."""
+    p = model.params
+    tbl = model.data.battery
+    soc_end = float(result.per_second["SOC_next"][-1])
+    socs = {"SOC_0": p.soc_initial, "SOC_min": p.soc_min, "SOC_end": soc_end}
+    out: dict[str, object] = {"soc_end": soc_end}
+    i, f = axis_cell(tbl.power_W, p.charging_power_W)
+    out["scl_i"], out["scl_fP"] = float(i) + 1, float(f)
+    for tag, s in socs.items():
+        j, g = axis_cell(tbl.soc, s)
+        out[f"scl_j_{tag}"], out[f"scl_f_{tag}"] = float(j) + 1, float(g)
+        out[f"scl_dV_{tag}"] = float(tbl.drop_at(p.charging_power_W, s))
+    t_base = baseline.t_0_60_s
+    target = model.target_t_0_60_s if model.target_t_0_60_s is not None else t_base
+    t_now = result.summary["t_0_60_s"]
+    out["t_0_60_baseline_s"] = t_base
+    out["t_0_60_target_s"] = target
+    out["t_0_60_gap_s"] = (t_now - target) if (t_now is not None and target is not None) else None
+    out["cycle_rows_ok"] = True
+    return out
+
+
+def _write_results(wb, fm, model: WorkbookModel, result: Result, baseline: Acceleration,
+                   n_rows: int):
+    ws = wb.add_worksheet(L.RESULTS)
+    ws.write(0, 0, f"xlsim results: {model.cycle_name}, "
+                   f"{'charge depleting' if model.mode == 'cd' else 'charge sustaining'} mode "
+                   f"(every value is a formula over Calc and Accel)", fm.title)
+    for c, h in enumerate(L.RESULTS_COLUMNS):
+        ws.write(L.RESULTS_HEADER_ROW, c, h, fm.head)
+    ranges = L.result_ranges(n_rows)
+    helpers = result_helper_values(model, result, baseline)
+    r = L.RESULTS_HEADER_ROW + 1
+    for heading, row in L.results_rows():
+        if row is None:
+            if heading:
+                ws.write(r, 0, heading, fm.group)
+            r += 1
+            continue
+        value = result.summary[row.result_key] if row.result_key else helpers[row.key]
+        if value is None:
+            value = row.none_text
+        formula = L.expand(row.formula, L.CALC_COL_OF, 0, ranges=ranges)
+        ws.write_string(r, 0, row.key)
+        ws.write_formula(r, 1, formula, fm.derived, _num(value) if not isinstance(value, str)
+                         else value)
+        for c, text in ((2, row.unit), (3, row.symbol), (4, row.section), (5, row.description)):
+            if text:
+                ws.write_string(r, c, text)
+        r += 1
+    ws.set_column(0, 0, 26)
+    ws.set_column(1, 1, 16)
+    ws.set_column(5, 5, 80)
+
+
+def expected_cells(model: WorkbookModel, result: Result, baseline: Acceleration
+                   ) -> dict[tuple[str, str], object]:
+    """Every formula cell xlsim writes, with the value the engine says it must have.
+
+    The same values the writer caches; the audit compares an independent recalculation with them.
+    Undefined values are the text the formula shows ("n/a", "not reached", "#N/A").
+    """
+    out: dict[tuple[str, str], object] = {}
+    derived = _derived_values(model, result)
+    for name, row in L.INPUT_ROWS.items():
+        if row.kind == "derived":
+            out[(L.INPUTS, L.cell(L.INPUT_ROW_OF[name], L.INPUT_VALUE_COL))] = derived[name]
+    ctx = SimpleNamespace(motor=model.data.motor, generator=model.data.generator,
+                          battery=model.data.battery, k=model.params.motor_torque_scale)
+    n = result.per_second["t_s"].size
+
+    def block(sheet, columns, values, first_row0, rows, off):
+        for j, _c in enumerate(columns):
+            vals = values[j]
+            for i in range(rows):
+                v = float(vals[i])
+                out[(sheet, L.cell(first_row0 + i, off + j))] = "#N/A" if v != v else v
+
+    block(L.CALC, L.CALC_COLUMNS, _column_values(L.CALC_COLUMNS, result.per_second, ctx),
+          L.CALC_FIRST_ROW, n, 0)
+    for cols, a, off in ((L.ACCEL_COLUMNS, result.acceleration, 0),
+                         (L.BASE_COLUMNS, baseline, L.BASE_FIRST_COL)):
+        block(L.ACCEL, cols, _column_values(cols, _acc_dict(a), ctx), L.ACCEL_FIRST_ROW,
+              L.ACCEL_ROWS, off)
+    helpers = result_helper_values(model, result, baseline)
+    for key, row0 in L.RESULT_ROW_OF.items():
+        row = next(r for _, r in L.results_rows() if r is not None and r.key == key)
+        v = result.summary[row.result_key] if row.result_key else helpers[key]
+        out[(L.RESULTS, L.cell(row0, L.RESULT_VALUE_COL))] = row.none_text if v is None else v
+    return out
