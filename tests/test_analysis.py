@@ -2,33 +2,22 @@
 
 import io
 import json
-import math
 import zipfile
 
 import numpy as np
 import pandas as pd
 import pytest
 
-from xlsim.analysis import erv, mass_sweep, parameter_sweep, sensitivity, table1, table2, wide
+from xlsim.analysis import erv, mass_sweep, parameter_sweep, sensitivity, table2, wide
 from xlsim.analysis.erv import US_COMBINED, US_COMBINED_WEIGHTS
 from xlsim.analysis.sweep import parse_range, parse_steps
 from xlsim.cli import main
 from xlsim.cycles import load_cycle
 from xlsim.errors import XlsimError
 from xlsim.presets import get_preset
-from xlsim.simulate import acceleration_for, default_data, resize_motor, simulate
+from xlsim.simulate import acceleration_for, default_data, simulate
 
 CYCLES = ("udds", "hwfet", US_COMBINED, "nedc")
-
-
-@pytest.fixture(autouse=True)
-def _fresh_cli_commands(monkeypatch):
-    """xlsim.cli.main() appends the extra commands' register functions to the module-level
-    _EXTRA_COMMANDS on every call (a bug in cli.py, see tests/test_cli.py), so a second main() in
-    one process would register `erv` twice. Give each test an empty list."""
-    import xlsim.cli as cli
-
-    monkeypatch.setattr(cli, "_EXTRA_COMMANDS", [])
 
 
 @pytest.fixture(scope="module", params=["compact", "midsize"])
@@ -170,30 +159,23 @@ def test_parsers():
 
 # -- command line -----------------------------------------------------------------------------------
 def test_cli_erv_table_and_decompose(capsys):
-    assert _main(["erv", "--cycles", "udds,hwfet,us_combined", "--decompose", "--no-progress"]) == 0
+    assert main(["erv", "--cycles", "udds,hwfet,us_combined", "--decompose", "--no-progress"]) == 0
     out = capsys.readouterr().out
     assert "Table 1" in out and "Table 2" in out and "us_combined" in out
     assert "CS resized" in out and "|d eta/eta_1| %" in out
 
 
-def _main(argv):
-    import xlsim.cli as cli
-
-    cli._EXTRA_COMMANDS.clear()
-    return main(argv)
-
-
 def test_cli_erv_csv_json(capsys, tmp_path):
-    assert _main(["erv", "--cycles", "udds,nedc", "--modes", "cd", "--csv"]) == 0
+    assert main(["erv", "--cycles", "udds,nedc", "--modes", "cd", "--csv"]) == 0
     frame = pd.read_csv(io.StringIO(capsys.readouterr().out))
     assert len(frame) == 4 and "ERV_MJ_per_100km_100kg" in frame.columns
     assert set(frame["mode"]) == {"cd"}
-    assert _main(["erv", "--preset", "midsize", "--cycles", "udds", "--json"]) == 0
+    assert main(["erv", "--preset", "midsize", "--cycles", "udds", "--json"]) == 0
     data = json.loads(capsys.readouterr().out)
     assert {"preset", "delta_mass_kg", "rows", "vehicle", "resizing", "unit"} <= set(data)
     assert data["preset"] == "midsize" and len(data["rows"]) == 4
     path = tmp_path / "erv.csv"
-    assert _main(["erv", "--cycles", "udds", "--csv", str(path)]) == 0
+    assert main(["erv", "--cycles", "udds", "--csv", str(path)]) == 0
     assert "Table 1" in capsys.readouterr().out
     assert len(pd.read_csv(path)) == 4
 
@@ -207,7 +189,7 @@ def test_cli_erv_xlsx_and_plot(capsys, tmp_path):
     import openpyxl
 
     xlsx, png = tmp_path / "erv.xlsx", tmp_path / "erv.png"
-    assert _main(["erv", "--cycles", "udds,hwfet,us_combined", "--decompose", "--xlsx", str(xlsx),
+    assert main(["erv", "--cycles", "udds,hwfet,us_combined", "--decompose", "--xlsx", str(xlsx),
                  "--plot", str(png)]) == 0
     wb = openpyxl.load_workbook(xlsx)
     assert {"Table 1", "Table 2", "Vehicle", "Data"} <= set(wb.sheetnames)
@@ -218,7 +200,7 @@ def test_cli_erv_xlsx_and_plot(capsys, tmp_path):
 
 def test_cli_sweep_fig4_negative_steps(capsys, tmp_path):
     png, xlsx = tmp_path / "fig4.png", tmp_path / "fig4.xlsx"
-    assert _main(["sweep", "--vary", "mass,frontal_area,rolling_resistance", "--steps",
+    assert main(["sweep", "--vary", "mass,frontal_area,rolling_resistance", "--steps",
                  "-40,-20,0,20,40", "--cycles", "nedc,artemis_urban", "--plot", str(png),
                  "--xlsx", str(xlsx)]) == 0
     out = capsys.readouterr().out
@@ -232,16 +214,16 @@ def test_cli_sweep_fig4_negative_steps(capsys, tmp_path):
 
 
 def test_cli_sweep_fig5_csv_json(capsys, tmp_path):
-    assert _main(["sweep", "--mass-range", "1100:1900:400", "--cycles", "udds,us06", "--csv"]) == 0
+    assert main(["sweep", "--mass-range", "1100:1900:400", "--cycles", "udds,us06", "--csv"]) == 0
     frame = pd.read_csv(io.StringIO(capsys.readouterr().out))
     assert sorted(set(frame["value"])) == [1100, 1500, 1900]
     assert len(frame) == 6 and frame["t_0_60_s"].notna().all()
-    assert _main(["sweep", "--range", "drag_coefficient=0.25:0.35:0.05", "--cycles", "hwfet",
+    assert main(["sweep", "--range", "drag_coefficient=0.25:0.35:0.05", "--cycles", "hwfet",
                  "--modes", "cd,cs", "--json"]) == 0
     data = json.loads(capsys.readouterr().out)
     assert data["kind"] == "range" and data["modes"] == ["cd", "cs"] and len(data["rows"]) == 6
     png = tmp_path / "fig5.png"
-    assert _main(["sweep", "--mass-range", "1100:1900:200", "--cycles", "udds,hwfet",
+    assert main(["sweep", "--mass-range", "1100:1900:200", "--cycles", "udds,hwfet",
                  "--plot", str(png)]) == 0
     assert png.stat().st_size > 20_000
 

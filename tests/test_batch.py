@@ -238,7 +238,7 @@ def test_dask_local_cluster_two_workers_equals_serial():
 
     table = random_table(40, seed=9)
     serial = run_batch(table, ["udds", "hwfet"], as_frame=False)
-    with LocalCluster(n_workers=2, threads_per_worker=1, processes=False, host="127.0.0.1",
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
                       dashboard_address=None) as cluster, Client(cluster) as client:
         dist = run_batch_dask(table, ["udds", "hwfet"], client=client, chunk_size=7,
                               as_frame=False)

@@ -798,13 +798,6 @@ def _dask_chunk(cols: dict, cycles: list, preset: str, mode: str, data, chunk_el
                       chunk_elements=chunk_elements) for c in cycles]
 
 
-def _add_path(path: str) -> None:  # runs on dask workers
-    import sys
-
-    if path not in sys.path:
-        sys.path.insert(0, path)
-
-
 def run_batch_dask(table, cycles, *, preset: str = "compact", mode: str = "cd", data=None,
                    address: str | None = None, client=None, workers: int | None = None,
                    chunk_size: int | None = None, chunk_elements: int | None = None,
@@ -841,12 +834,19 @@ def run_batch_dask(table, cycles, *, preset: str = "compact", mode: str = "cd", 
         import xlsim
 
         src = os.path.dirname(os.path.dirname(os.path.abspath(xlsim.__file__)))
-        client.run(_add_path, src)
+
+        def add_path(path=src):  # nested: pickled by value, runs before xlsim is importable
+            import sys
+
+            if path not in sys.path and os.path.isdir(os.path.join(path, "xlsim")):
+                sys.path.insert(0, path)
+
+        client.run(add_path)
         nworkers = max(1, len(client.scheduler_info().get("workers", {})))
         if chunk_size is None:
             chunk_size = max(1, math.ceil(pt.n / (4 * nworkers)))
-        cyc_future = client.scatter(cyc_objs, broadcast=True)
-        data_future = client.scatter(data, broadcast=True)
+        cyc_future = client.scatter(cyc_objs, broadcast=True, hash=False)
+        data_future = client.scatter(data, broadcast=True, hash=False)
         futures = {}
         for s in range(0, pt.n, chunk_size):
             cols = {k: v[s:s + chunk_size] for k, v in pt.columns.items()}

@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import re
 import sys
+import textwrap
 
 from ..errors import ParameterError, XlsimError
 
@@ -50,6 +51,8 @@ def _negative_list_parser(base):
 def _add_parser(sub, name: str, **kw):
     old = sub._parser_class
     sub._parser_class = _negative_list_parser(old)
+    if "description" in kw:
+        kw["description"] = textwrap.fill(kw["description"], width=88)
     try:
         return sub.add_parser(name, formatter_class=argparse.RawDescriptionHelpFormatter, **kw)
     finally:

@@ -20,7 +20,7 @@ import numpy as np
 
 from ..errors import ParameterError, XlsimError
 from ..params import SPECS, Parameters, check_names
-from ..simulate import MODES, VehicleData, default_data, simulate
+from ..simulate import VehicleData, simulate
 from .erv import _pd, _vehicle, check_modes, energy_key, resolve_cycles, US_COMBINED
 from .output import progress_bar
 

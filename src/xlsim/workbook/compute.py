@@ -22,7 +22,8 @@ from .model import WorkbookModel
 from .reader import lock_file_of, read_workbook
 from .writer import write_workbook
 
-WORKBOOK_SUFFIXES = (".xlsx",)
+WORKBOOK_SUFFIXES = (".xlsx", ".xlsm")
+MACROS = "macros (VBA project)"
 
 
 @dataclass
@@ -44,7 +45,7 @@ def atomic_write(target: Path, write, suffix: str = ".xlsx") -> None:
     folder = target.parent if str(target.parent) else Path(".")
     if not folder.is_dir():
         raise WorkbookError("the folder does not exist", where=str(folder))
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.stem}.", suffix=suffix + ".tmp", dir=folder)
+    fd, tmp = tempfile.mkstemp(prefix=f".{target.stem}.", suffix=".tmp" + suffix, dir=folder)
     os.close(fd)
     try:
         write(Path(tmp))
@@ -70,7 +71,8 @@ def atomic_write(target: Path, write, suffix: str = ".xlsx") -> None:
 def _check_output_path(out: Path) -> Path:
     out = Path(out)
     if out.suffix.lower() not in WORKBOOK_SUFFIXES:
-        raise WorkbookError(f"the output must be an .xlsx file, got {out.name!r}", where=str(out))
+        raise WorkbookError(f"the output must be an .xlsx (or .xlsm) file, got {out.name!r}",
+                            where=str(out))
     if out.is_dir():
         raise WorkbookError("is a folder, expected a file name", where=str(out))
     return out
@@ -112,10 +114,25 @@ def evaluate(model: WorkbookModel, resize: bool = True) -> tuple[WorkbookModel, 
     return model, result, resizing
 
 
-def write_model(model: WorkbookModel, result: Result, target: Path) -> None:
-    """Write ``model`` and its ``result`` to ``target`` atomically."""
+def write_model(model: WorkbookModel, result: Result, target: Path,
+                vba_project: bytes | None = None) -> None:
+    """Write ``model`` and its ``result`` to ``target`` atomically (with macros, for an .xlsm)."""
     baseline = acceleration_for(model.baseline_params(), model.data.motor)
-    atomic_write(target, lambda tmp: write_workbook(tmp, model, result, baseline))
+    target = Path(target)
+    if target.suffix.lower() != ".xlsm":
+        vba_project = None
+    atomic_write(target, lambda tmp: write_workbook(tmp, model, result, baseline, vba_project),
+                 suffix=target.suffix.lower())
+
+
+def _vba_project(path: Path) -> bytes | None:
+    import zipfile
+
+    with zipfile.ZipFile(path) as z:
+        try:
+            return z.read("xl/vbaProject.bin")
+        except KeyError:
+            return None
 
 
 def new_workbook(path: str | Path, preset: str = "compact", cycle: str = "udds", mode: str = "cd",
@@ -132,6 +149,7 @@ def new_workbook(path: str | Path, preset: str = "compact", cycle: str = "udds",
 
 
 def backup_path_of(path: Path) -> Path:
+    """Where compute keeps the previous version: ``<stem>.backup<suffix>`` beside it."""
     return path.with_name(f"{path.stem}.backup{path.suffix}")
 
 
@@ -146,14 +164,16 @@ def compute_workbook(path: str | Path, out: str | Path | None = None, backup: bo
     model = read_workbook(path)
     target = _check_output_path(Path(out)) if out is not None else path
     in_place = target.resolve() == path.resolve()
+    vba = _vba_project(path) if path.suffix.lower() == ".xlsm" else None
+    warnings = []
+    if vba is not None and target.suffix.lower() != ".xlsm":
+        warnings.append(f"the macros of {path.name} are not copied into {target.name} (an .xlsx "
+                        f"holds no macros)")
     if in_place:
-        if path.suffix.lower() == ".xlsm":
-            raise WorkbookError("is a macro-enabled workbook (.xlsm): xlsim does not rewrite "
-                                "macros", where=str(path),
-                                hint="use -o OUT.xlsx to write the computed model to a new file")
-        if model.foreign:
+        foreign = [f for f in model.foreign if not (f == MACROS and vba is not None)]
+        if foreign:
             raise WorkbookError(
-                "holds things xlsim would not write again: " + "; ".join(model.foreign),
+                "holds things xlsim would not write again: " + "; ".join(foreign),
                 where=str(path), hint="use -o OUT.xlsx to write the computed model to a new "
                                       "file and keep this one as it is")
         lock = lock_file_of(path)
@@ -166,6 +186,6 @@ def compute_workbook(path: str | Path, out: str | Path | None = None, backup: bo
     saved = None
     if in_place and backup:
         saved = backup_path_of(path)
-        atomic_write(saved, lambda tmp: shutil.copyfile(path, tmp))
-    write_model(model, result, target)
-    return ComputeReport(model, result, target, resizing, saved, list(result.warnings))
+        atomic_write(saved, lambda tmp: shutil.copyfile(path, tmp), suffix=path.suffix.lower())
+    write_model(model, result, target, vba)
+    return ComputeReport(model, result, target, resizing, saved, warnings + list(result.warnings))

@@ -48,14 +48,19 @@ class _Formats:
 
 
 def write_workbook(path: str | Path, model: WorkbookModel, result: Result,
-                   baseline: Acceleration) -> None:
+                   baseline: Acceleration, vba_project: bytes | None = None) -> None:
     """Write the whole model workbook to ``path`` (a new file; the caller makes it atomic).
 
     ``result`` is the engine's run of ``model`` (its parameters, chosen cycle and mode) and
-    ``baseline`` the baseline vehicle's 0-60 run (Accel's right block).
+    ``baseline`` the baseline vehicle's 0-60 run (Accel's right block). ``vba_project`` is the
+    ``xl/vbaProject.bin`` of an .xlsm whose macros are to be kept.
     """
     wb = xlsxwriter.Workbook(str(path), {"strings_to_numbers": False, "strings_to_formulas": False,
                                          "strings_to_urls": False, "nan_inf_to_errors": True})
+    if vba_project is not None:
+        import io
+
+        wb.add_vba_project(io.BytesIO(vba_project), is_stream=True)
     fm = _Formats(wb)
     names = dict(L.defined_names_fixed())
     n_rows = result.per_second["t_s"].size

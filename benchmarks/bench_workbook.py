@@ -1,0 +1,69 @@
+"""Workbook benchmark (issue 3): whole-process time of `xlsim new` and `xlsim compute` on a WLTC 3b
+workbook, and of LibreOffice's forced recalculation of the same file, in one run.
+
+Run: python benchmarks/bench_workbook.py [--repeat 5]
+Prints medians (s) of separate processes, as a user would see them. Target: compute <= 1.5 s.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def timed(cmd, env) -> float:
+    t = time.perf_counter()
+    subprocess.run(cmd, check=True, env=env, stdout=subprocess.DEVNULL)
+    return time.perf_counter() - t
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeat", type=int, default=5)
+    args = ap.parse_args()
+    env = dict(os.environ)
+    env["PYTHONPATH"] = str(ROOT / "src") + os.pathsep + env.get("PYTHONPATH", "")
+    py = [sys.executable, "-m", "xlsim"]
+    sys.path.insert(0, str(ROOT / "src"))
+    from xlsim.workbook.recalc import find_soffice, recalc_libreoffice
+
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        book = tmp / "wltc.xlsx"
+        news, computes, los = [], [], []
+        for _ in range(args.repeat):
+            book.unlink(missing_ok=True)
+            news.append(timed(py + ["new", str(book), "--cycle", "wltc_3b"], env))
+            computes.append(timed(py + ["compute", str(book), "--no-backup"], env))
+            if find_soffice():
+                t = time.perf_counter()
+                recalc_libreoffice(book, tmp / "lo")
+                los.append(time.perf_counter() - t)
+        size = book.stat().st_size
+    print(f"machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}")
+    print(f"workbook: compact BEV on WLTC 3b (1801 rows in Calc), {size / 1e6:.2f} MB")
+    print(f"xlsim new      (whole process): median {statistics.median(news):.3f} s "
+          f"(min {min(news):.3f}, n={len(news)})")
+    print(f"xlsim compute  (whole process): median {statistics.median(computes):.3f} s "
+          f"(min {min(computes):.3f}, n={len(computes)}); target <= 1.5 s: "
+          f"{'met' if statistics.median(computes) <= 1.5 else 'MISSED'}")
+    if los:
+        print(f"LibreOffice forced recalculation: median {statistics.median(los):.3f} s "
+              f"(min {min(los):.3f}); compute / LibreOffice = "
+              f"{statistics.median(computes) / statistics.median(los):.2f}")
+    else:
+        print("LibreOffice not installed: no recalculation timing")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,16 @@
+#!/usr/bin/env bash
+# Run every benchmark once, from the repository root: bash benchmarks/run_all.sh [--quick]
+# Prints the machine, then the engine and batch benchmarks (medians and ratios from this run).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+export PYTHONPATH="src${PYTHONPATH:+:$PYTHONPATH}"
+export PYTHONWARNINGS=ignore
+echo "== machine"
+uname -srm
+python -c "import os, platform, numpy; print(f'{os.cpu_count()} cores, Python {platform.python_version()}, numpy {numpy.__version__}')"
+grep -m1 "model name" /proc/cpuinfo 2>/dev/null || true
+echo "== load average: $(cut -d' ' -f1-3 /proc/loadavg 2>/dev/null || echo n/a)"
+echo "== engine"
+python benchmarks/bench_engine.py
+echo "== batch"
+python benchmarks/bench_batch.py "$@"

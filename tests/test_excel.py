@@ -1,0 +1,112 @@
+"""The Excel add-in layer (xlsim.excel) driven through a stand-in book: everything beneath the
+xlwings wrapper runs here; only XlwingsBook itself needs Excel (docs/excel.md)."""
+
+from pathlib import Path
+
+import pytest
+
+from xlsim import excel
+from xlsim.simulate import acceleration_for, default_data
+from xlsim.workbook import layout as L
+from xlsim.workbook.compute import build_model, evaluate, write_model
+from xlsim.workbook.reader import read_workbook
+
+
+class FakeBook:
+    """A stand-in for an open workbook: the file on disk plus what the add-in wrote into it."""
+
+    def __init__(self, path: Path):
+        self.fullname = str(path)
+        self.values, self.alerts, self.saved, self.calculated, self.reopened = {}, [], 0, 0, 0
+
+    def save(self):
+        self.saved += 1
+
+    def set_value(self, name, value):
+        assert name in L.INPUT_ROW_OF, name
+        self.values[name] = value
+
+    def calc_rows(self):
+        import openpyxl
+
+        wb = openpyxl.load_workbook(self.fullname, read_only=True)
+        n = sum(1 for _ in wb[L.CALC].iter_rows(min_row=L.CALC_FIRST_ROW + 1, max_col=1))
+        wb.close()
+        return n
+
+    def calculate(self):
+        self.calculated += 1
+
+    def alert(self, message):
+        self.alerts.append(message)
+
+    def reopen_after(self, action):
+        self.reopened += 1
+        action()
+
+
+def _book(tmp_path, cycle="udds", **model_changes):
+    model = build_model("compact", cycle)
+    model.cycles = {k: v for k, v in model.cycles.items() if k in ("udds", "hwfet")}
+    for k, v in model_changes.items():
+        setattr(model, k, v)
+    model, result, _ = evaluate(model, resize=False)
+    path = tmp_path / "book.xlsx"
+    write_model(model, result, path)
+    return path
+
+
+def test_resize_motor_writes_the_goal_seek_result(tmp_path):
+    path = _book(tmp_path)
+    model = read_workbook(path)
+    model.params = model.params.replace(mass_kg=1400.0)
+    model.baseline_mass_kg = 1500.0
+    model, result, _ = evaluate(model, resize=False)
+    write_model(model, result, path)
+    book = FakeBook(path)
+    k = excel.resize_motor(book)
+    # the target: the 1500 kg vehicle's 0-60 time; the written scale must restore it
+    data = default_data()
+    base = acceleration_for(model.params.replace(mass_kg=1500.0, motor_torque_scale=1.0),
+                            data.motor).t_0_60_s
+    after = acceleration_for(model.params, data.motor, torque_scale=k).t_0_60_s
+    assert after == pytest.approx(base, abs=1e-8)
+    assert k < 1.0
+    assert book.values == {"motor_torque_scale": k, "motor_torque_scale_before_resize": 1.0}
+    assert book.saved == 1 and book.calculated == 1 and not book.alerts
+
+
+def test_resize_without_request_tells_the_user(tmp_path):
+    book = FakeBook(_book(tmp_path))
+    assert excel.resize_motor(book) is None
+    assert "baseline_mass_kg" in book.alerts[0]
+    assert book.values == {}
+
+
+def test_recalc_only_calculates_when_layout_fits(tmp_path):
+    book = FakeBook(_book(tmp_path))
+    assert excel.recalc(book) == "calculated"
+    assert book.calculated == 1 and book.reopened == 0
+
+
+def test_recalc_lays_out_anew_for_another_cycle(tmp_path):
+    path = _book(tmp_path)
+    # the user picks hwfet on Inputs: simulate by writing a workbook whose Inputs say hwfet but
+    # whose Calc still has the udds rows
+    model = read_workbook(path)
+    udds_result = evaluate(model, resize=False)[1]
+    model.cycle_name = "hwfet"
+    write_model(model, udds_result, path)
+    book = FakeBook(path)
+    assert book.calc_rows() == 1370
+    assert excel.recalc(book) == "laid out anew"
+    assert book.reopened == 1
+    assert book.calc_rows() == 766
+
+
+def test_recalc_shows_input_errors(tmp_path):
+    path = _book(tmp_path)
+    (tmp_path / "book.xlsx").write_bytes(b"not a zip")
+    book = FakeBook(path)
+    msg = excel.recalc(book)
+    assert "not a workbook" in msg and book.alerts == [msg]

@@ -1,0 +1,234 @@
+"""Helpers for the workbook tests: small models, editing a workbook the way a user would, and the
+LibreOffice parity machinery (poison -> recalculate -> compare with the engine).
+
+Cell edits are made in the sheet XML inside the zip (like a spreadsheet program saving one changed
+cell), so every other byte of the workbook, cached values included, stays as xlsim wrote it.
+Structural edits (remove or rename a sheet, delete a defined name, add a sheet) use openpyxl on a
+*test input*: openpyxl drops cached values when it saves, which ``xlsim compute`` does not need.
+"""
+
+from __future__ import annotations
+
+import re
+import time
+import zipfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from xml.sax.saxutils import escape
+
+import numpy as np
+
+from xlsim.cycles import cycle_from_arrays
+from xlsim.simulate import acceleration_for
+from xlsim.workbook import layout as L
+from xlsim.workbook.audit import drop_equivalent_lookups
+from xlsim.workbook.compute import build_model, evaluate, write_model
+from xlsim.workbook.recalc import (compare_values, poison_cached_values, read_formulas,
+                                   read_values, recalc_libreoffice, _sheet_parts)
+from xlsim.workbook.writer import expected_cells
+
+REL_TOL = 1e-9
+ABS_FLOOR = 1e-9
+CHECKED_SHEETS = (L.CALC, L.ACCEL, L.RESULTS, L.INPUTS)
+"""Sheets whose formula cells the parity checks poison and compare (Inputs: its derived cells)."""
+SOFFICE_REASON = ("LibreOffice (soffice) is not installed: apt-get install -y "
+                  "--no-install-recommends libreoffice-calc to run the LibreOffice parity checks")
+
+
+# -- models -----------------------------------------------------------------------------------------
+def short_cycle(n: int = 100, name: str = "short", grade_percent=None):
+    """A synthetic n-second cycle: a drive-away, cruise with ripple, and braking to standstill."""
+    t = np.arange(float(n))
+    v = 22.0 * np.sin(np.pi * t / (n - 1)) ** 2 + 1.5 * np.sin(t / 3.0)
+    v = np.clip(v, 0.0, None)
+    v[0] = v[-1] = 0.0
+    return cycle_from_arrays(t, v, "m/s", grade=grade_percent, grade_unit="percent", name=name)
+
+
+def small_model(preset="compact", cycle="udds", mode="cd", keep=None, extra_cycles=None,
+                **overrides):
+    """build_model with ``model.cycles`` cut to the chosen cycle (and the names in ``keep``)."""
+    m = build_model(preset, cycle if extra_cycles is None else "udds", mode,
+                    extra_cycles=extra_cycles, overrides=overrides or None)
+    if extra_cycles is not None:
+        m.cycle_name = cycle
+    names = [m.cycle_name] + [k for k in (keep or ()) if k != m.cycle_name]
+    m.cycles = {k: m.cycles[k] for k in names}
+    return m
+
+
+def write_small(path: Path, model) -> tuple:
+    """Evaluate (no resizing) and write; return (model, result, baseline)."""
+    model, result, _ = evaluate(model, resize=False)
+    write_model(model, result, Path(path))
+    return model, result, acceleration_for(model.baseline_params(), model.data.motor)
+
+
+def engine_cells(model, result=None):
+    """expected_cells for a model (running the engine when no result is given)."""
+    from xlsim.simulate import simulate
+
+    if result is None:
+        result = simulate(model.params, model.cycle, model.data, model.mode)
+    return expected_cells(model, result, acceleration_for(model.baseline_params(),
+                                                          model.data.motor))
+
+
+# -- editing cells in the sheet XML ------------------------------------------------------------------
+def _cell_re(ref: str) -> re.Pattern:
+    return re.compile(r'<c r="' + ref + r'"(?P<attrs>[^>]*?)(?:/>|>(?P<body>.*?)</c>)', re.S)
+
+
+def _style(attrs: str) -> str:
+    m = re.search(r'\bs="\d+"', attrs)
+    return f" {m.group(0)}" if m else ""
+
+
+def _new_cell(ref: str, attrs: str, value) -> str:
+    s = _style(attrs)
+    if value is None:
+        return f'<c r="{ref}"{s}/>'
+    if isinstance(value, str) and value.startswith("="):
+        return f'<c r="{ref}"{s}><f>{escape(value[1:])}</f></c>'
+    if isinstance(value, str):
+        return f'<c r="{ref}"{s} t="inlineStr"><is><t>{escape(value)}</t></is></c>'
+    return f'<c r="{ref}"{s}><v>{float(value)!r}</v></c>'
+
+
+def edit_cells(src: Path, dst: Path, edits: dict[tuple[str, str], object],
+               replace_formula: dict[tuple[str, str], str] | None = None) -> None:
+    """Copy ``src`` to ``dst`` with cells changed in the sheet XML.
+
+    ``edits[(sheet, "B5")]``: a number, a text, ``"=formula"`` or None (empty the cell, keep its
+    style). The cell must exist in the XML. ``replace_formula[(sheet, ref)]``: new formula text
+    for a formula cell, keeping its cached value (a hand-edited formula nobody recalculated).
+    """
+    replace_formula = replace_formula or {}
+    with zipfile.ZipFile(src) as zin:
+        parts = _sheet_parts(zin)
+        by_part: dict[str, list] = {}
+        for (sheet, ref), v in edits.items():
+            by_part.setdefault(parts[sheet], []).append(("set", ref, v))
+        for (sheet, ref), f in replace_formula.items():
+            by_part.setdefault(parts[sheet], []).append(("formula", ref, f))
+        with zipfile.ZipFile(dst, "w", zipfile.ZIP_DEFLATED) as zout:
+            for info in zin.infolist():
+                data = zin.read(info.filename)
+                if info.filename in by_part:
+                    text = data.decode("utf-8")
+                    for what, ref, v in by_part[info.filename]:
+                        pat = _cell_re(ref)
+                        m = pat.search(text)
+                        assert m, f"no cell {ref} in {info.filename}"
+                        if what == "set":
+                            new = _new_cell(ref, m["attrs"], v)
+                        else:
+                            body = m["body"] or ""
+                            fm = re.search(r"<f>(.*?)</f>", body, re.S)
+                            assert fm, f"{ref} is not a formula cell"
+                            body = body[:fm.start()] + f"<f>{escape(v.lstrip('='))}</f>" + \
+                                body[fm.end():]
+                            new = f'<c r="{ref}"{m["attrs"]}>{body}</c>'
+                        text = text[:m.start()] + new + text[m.end():]
+                    data = text.encode("utf-8")
+                zout.writestr(info, data)
+
+
+def input_cell(name: str) -> str:
+    """A1 reference of an Inputs value cell (no sheet)."""
+    return L.cell(L.INPUT_ROW_OF[name], L.INPUT_VALUE_COL)
+
+
+def result_cell(key: str) -> str:
+    return L.cell(L.RESULT_ROW_OF[key], L.RESULT_VALUE_COL)
+
+
+def calc_cell(key: str, i: int) -> str:
+    """Calc cell of column ``key`` in data row i (0-based second)."""
+    return L.cell(L.CALC_FIRST_ROW + i, L.CALC_COL_OF[key])
+
+
+def openpyxl_edit(src: Path, dst: Path, fn) -> None:
+    """Load ``src`` with openpyxl, call ``fn(wb)``, save to ``dst`` (for building test inputs)."""
+    import openpyxl
+
+    wb = openpyxl.load_workbook(src)
+    fn(wb)
+    wb.save(dst)
+
+
+# -- LibreOffice parity ----------------------------------------------------------------------------
+@dataclass
+class ParityCase:
+    """A workbook, the engine's value of every formula cell, and what LibreOffice made of it."""
+
+    name: str
+    path: Path
+    expected: dict
+    poison_mode: str = "poison"
+    model: object = None
+    result: object = None
+    formula_cells: set = field(default_factory=set)
+    poisoned_changed: int = 0
+    before: dict = field(default_factory=dict)  # values of the poisoned copy, before recalculation
+    after: dict = field(default_factory=dict)  # LibreOffice's values
+    seconds: float = 0.0
+    error: BaseException | None = None
+
+
+def run_parity(case: ParityCase, workdir: Path, poison_sheets=CHECKED_SHEETS) -> ParityCase:
+    """Poison (or blank) the formula cells' cached values, recalculate with LibreOffice (forced),
+    read the values back. Errors are stored on the case, for the test that owns it to raise."""
+    t0 = time.perf_counter()
+    try:
+        workdir.mkdir(parents=True, exist_ok=True)
+        case.formula_cells = set(read_formulas(case.path, CHECKED_SHEETS))
+        bad = workdir / f"{case.name}.poisoned.xlsx"
+        case.poisoned_changed = poison_cached_values(case.path, bad, poison_sheets,
+                                                     mode=case.poison_mode)
+        case.before = read_values(bad, CHECKED_SHEETS)
+        out = recalc_libreoffice(bad, workdir / "lo")
+        case.after = read_values(out, CHECKED_SHEETS)
+    except BaseException as exc:  # noqa: BLE001 - re-raised by the test of this case
+        case.error = exc
+    case.seconds = time.perf_counter() - t0
+    return case
+
+
+def parity_differences(case: ParityCase) -> list:
+    """Cells where LibreOffice's recalculation disagrees with the engine (rel 1e-9).
+
+    ``drop_equivalent_lookups``: at a grid point of a map axis the lookup (index i, fraction 1) and
+    (index i + 1, fraction 0) name the same point, and LibreOffice computes 1 - 0.9 as exactly 0.1
+    where numpy's floating point gives 0.09999999999999998, so MATCH may land on the other side;
+    such a pair is dropped only when index + fraction agree (the interpolated value itself is
+    compared like any other cell).
+    """
+    diffs = compare_values(case.expected, case.after, rel_tol=REL_TOL, abs_floor=ABS_FLOOR)
+    return drop_equivalent_lookups(diffs, case.expected, case.after)
+
+
+def assert_parity(case: ParityCase) -> None:
+    """The complete parity assertion: coverage, the poison really poisoned, LibreOffice agrees."""
+    if case.error is not None:
+        raise case.error
+    exp = case.expected
+    assert len(exp) > 0
+    # every formula cell of Calc, Accel, Results and the Inputs derived cells is compared, and
+    # nothing else: the engine's cell map and the workbook's formula cells are the same set
+    assert set(exp) == case.formula_cells, (
+        f"formula cells without an engine value: {sorted(case.formula_cells - set(exp))[:5]}; "
+        f"engine values without a formula: {sorted(set(exp) - case.formula_cells)[:5]}")
+    for sheet in (L.CALC, L.ACCEL, L.RESULTS, L.INPUTS):
+        assert any(s == sheet for s, _ in exp), f"no {sheet} cell compared"
+    assert case.poisoned_changed == len(exp), "not every formula cell was poisoned"
+    # before recalculation the poisoned copy is wrong everywhere: the check can fail
+    wrong = compare_values(exp, {k: case.before.get(k) for k in exp}, REL_TOL, ABS_FLOOR)
+    assert len(wrong) == len(exp), f"{len(exp) - len(wrong)} poisoned cells still hold the " \
+                                   "right value"
+    # LibreOffice produced a value for every cell and each equals the engine's
+    missing = [k for k in exp if k not in case.after]
+    assert not missing, f"LibreOffice left {len(missing)} cells empty, e.g. {missing[:5]}"
+    diffs = parity_differences(case)
+    assert not diffs, f"{len(diffs)} cells differ from the engine, first: " + \
+                      "; ".join(str(d) for d in diffs[:8])
