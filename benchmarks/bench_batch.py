@@ -67,7 +67,8 @@ def main():
     print(f"batch: {n} variants x UDDS ({udds.N} s), one core: median {t:.3f} s = "
           f"{rate:.3g} vehicle-seconds/s (target >= {TARGET_VEH_S_PER_S:.0e}: "
           f"{'met' if rate >= TARGET_VEH_S_PER_S else 'MISSED'}, x{rate / TARGET_VEH_S_PER_S:.2f})")
-    single = timed(lambda: simulate(Parameters(), load_cycle("udds"), default_data()), 20)
+    udds_cycle, p0, d0 = load_cycle("udds"), Parameters(), default_data()
+    single = timed(lambda: simulate(p0, udds_cycle, d0), 20)
     print(f"       per variant {t / n * 1e6:.1f} us vs simulate() {single * 1e6:.0f} us "
           f"(x{single / (t / n):.0f})")
     t_val = timed(lambda: parameter_table(variants(100_000)), R)

@@ -49,6 +49,13 @@ def atomic_write(target: Path, write, suffix: str = ".xlsx") -> None:
     os.close(fd)
     try:
         write(Path(tmp))
+        try:  # mkstemp makes 0600: keep the replaced file's mode, else the umask's default
+            mode = target.stat().st_mode & 0o7777
+        except FileNotFoundError:
+            umask = os.umask(0)
+            os.umask(umask)
+            mode = 0o666 & ~umask
+        os.chmod(tmp, mode)
         with open(tmp, "rb+") as fh:
             os.fsync(fh.fileno())
         os.replace(tmp, target)
