@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .maps import bilinear
+from .maps import axis_cell, bilinear
 
 
 @dataclass(frozen=True)
@@ -121,13 +121,12 @@ def simulate_battery(power_W, table: VoltageDropTable, nominal_voltage_V, capaci
 
     The recursion SOC_{i+1} = SOC_i - dQ_i(P_i, dV(P_i, SOC_i)) / Q_0 is solved vectorised, by
     fixed-point iteration on the whole SOC trace (dV depends only weakly on SOC, so each pass gains
-    several digits); it stops when the voltage drops repeat to 1e-13 V, and falls back to the
-    explicit second-by-second loop (:func:`simulate_battery_sequential`) if that has not happened
-    within ``max_iterations``. Both give the same numbers to rounding.
+    several digits); it stops when the voltage drops of a pass reproduce themselves to 1e-13 V,
+    and falls back to the explicit second-by-second loop (:func:`simulate_battery_sequential`) if
+    that has not happened within ``max_iterations``. Both give the same numbers to rounding.
     """
     p = np.asarray(power_W, dtype=float)
     # The power axis cell is fixed across iterations: interpolate the table rows once.
-    from .maps import axis_cell
 
     ip, fp = axis_cell(table.power_W, np.abs(p))
     t = table.voltage_drop_V
@@ -149,11 +148,7 @@ def simulate_battery(power_W, table: VoltageDropTable, nominal_voltage_V, capaci
         soc = q_start / capacity_Ah
         dV_new = drop(soc)
         if np.max(np.abs(dV_new - dV), initial=0.0) <= 1e-13:
-            dV = dV_new
-            v = nominal_voltage_V - sign * dV
-            dQ = p / v / 3600.0
-            q_start, recharge = _integrate_charge(dQ, capacity_Ah, soc_initial, soc_min)
-            soc = q_start / capacity_Ah
+            # this pass's trace is consistent: dV_i = dV(P_i, SOC_i) to 1e-13 V
             soc_eos = (q_start - dQ) / capacity_Ah
             soc_next = np.where(recharge > 0, soc_initial, soc_eos)
             return BatteryTrace(soc, q_start, dV, v, p / v, dQ, soc_eos, recharge, soc_next,

@@ -36,9 +36,15 @@ def axis_cell(axis, x):
     ``n - 1``, minus one.
     """
     axis = np.asarray(axis, dtype=float)
-    xc = np.clip(x, axis[0], axis[-1])
+    lo, hi = float(axis[0]), float(axis[-1])
+    if np.ndim(x) == 0:  # scalar: plain floats (numpy's per-call overhead dominates here)
+        xc = min(max(float(x), lo), hi)
+        i = min(int(np.searchsorted(axis, xc, side="right")) - 1, axis.size - 2)
+        x0 = float(axis[i])
+        return i, (xc - x0) / (float(axis[i + 1]) - x0)
+    xc = np.minimum(np.maximum(x, lo), hi)
     i = np.searchsorted(axis, xc, side="right") - 1
-    i = np.clip(i, 0, axis.size - 2)
+    np.minimum(i, axis.size - 2, out=i)
     x0 = axis[i]
     f = (xc - x0) / (axis[i + 1] - x0)
     return i, f
