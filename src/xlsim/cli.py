@@ -21,6 +21,8 @@ examples:
   xlsim run --cycle wltc_3b --preset midsize --json
   xlsim run --cycle my_trip.csv --speed-unit km/h --set mass_kg=1650 --mode cs
   xlsim resize --preset compact --set mass_kg=1400
+  xlsim run --powertrain icv --preset compact-icv --json   the combustion car (docs/icv.md)
+  xlsim compare --bev compact --icv compact-icv     BEV against ICV (paper Table 3)
   xlsim cycles                                   the bundled driving cycles
   xlsim params                                   every parameter with unit, default and range
 """
@@ -91,6 +93,10 @@ def cmd_run(args) -> int:
     from .result import SUMMARY
     from .simulate import simulate
 
+    if getattr(args, "powertrain", "bev") == "icv":
+        from .icv.commands import cmd_run_icv
+
+        return cmd_run_icv(args)
     _, params, data = _vehicle(args)
     cycle = load_cycle(args.cycle, speed_unit=args.speed_unit)
     result = simulate(params, cycle, data, args.mode)
@@ -201,6 +207,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="cd: charge depleting, plug electricity (default); cs: charge sustaining "
                         "(series PHEV), fuel")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
+    p.add_argument("--powertrain", choices=["bev", "icv"], default="bev",
+                   help="bev: battery electric / series PHEV (default); icv: combustion engine "
+                        "with gears (presets compact-icv, midsize-icv; docs/icv.md)")
     _add_vehicle_options(p)
     p.set_defaults(func=cmd_run)
 
@@ -234,7 +243,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 EXTRA_COMMAND_MODULES = ("xlsim.workbook.commands", "xlsim.analysis.commands",
-                         "xlsim.batch_commands")
+                         "xlsim.batch_commands", "xlsim.icv.commands")
 """Modules that add commands (workbook, analyses, batch): each defines ``register(subparsers)``."""
 
 

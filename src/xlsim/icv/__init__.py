@@ -1,0 +1,30 @@
+"""The ICV model (part 1 of the paper series, ICV), re-created from physics in xlsim's style.
+
+See docs/icv.md. Modules: :mod:`.params` (the ICV parameter table), :mod:`.engine` (fuel map,
+Willans-line default, idle, fuel cut-off, torque-axis scaling), :mod:`.gearbox` (shift strategy),
+:mod:`.simulate` (one run, 0-60 mph with gears, engine resizing), :mod:`.presets` (compact-icv,
+midsize-icv and their BEV pairs), :mod:`.compare` (ICV ERV/FRV and the paper's Table 3),
+:mod:`.commands` (``xlsim run-icv`` and ``xlsim compare``).
+
+>>> from xlsim.icv import run_icv
+>>> round(run_icv("udds").summary["fuel_L_per_100km"], 1)  # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+from .params import ICV_PARAMETERS, ICVParameters
+from .presets import ICV_PRESETS, PAIRS, get_icv_preset
+
+
+def run_icv(cycle="udds", preset: str = "compact-icv", **overrides):
+    """Run an ICV preset (with parameter overrides) on a cycle (bundled name, path or Cycle)."""
+    from ..cycles import Cycle, load_cycle
+    from .engine import engine_map_from
+    from .simulate import simulate
+
+    pre = get_icv_preset(preset)
+    cyc = cycle if isinstance(cycle, Cycle) else load_cycle(cycle)
+    return simulate(pre.parameters(**overrides), cyc, engine_map_from(pre.engine_map))
+
+
+__all__ = ["ICV_PARAMETERS", "ICV_PRESETS", "ICVParameters", "PAIRS", "get_icv_preset", "run_icv"]

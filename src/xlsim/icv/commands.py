@@ -1,0 +1,232 @@
+"""``xlsim run-icv`` and ``xlsim compare``: the ICV model and Table 3 on the command line.
+
+Loaded by :mod:`xlsim.cli` through ``EXTRA_COMMAND_MODULES`` (``register(subparsers)``).
+:func:`cmd_run_icv` also serves ``xlsim run --powertrain icv``: it reads only ``cycle``,
+``speed_unit``, ``preset``, ``sets``, ``json`` (and ``engine_map`` when present) from ``args``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+from ..errors import XlsimError
+
+RUN_EPILOG = """\
+examples:
+  xlsim run-icv --cycle udds                       the compact ICV (paper 3.4, vehicle A)
+  xlsim run-icv --preset midsize-icv --cycle hwfet --json
+  xlsim run-icv --set gear_ratio_6= --set stop_start=1     a 5-speed with stop-start
+  xlsim run-icv --list-params                      every ICV parameter
+"""
+
+COMPARE_EPILOG = """\
+examples:
+  xlsim compare --bev compact --icv compact-icv    Table 3, vehicle A, on the ERV cycles
+  xlsim compare --bev midsize                      vehicle B (the ICV defaults to the pair)
+  xlsim compare --cycles udds,hwfet,us_combined --json
+  xlsim compare --bev-set mass_kg=1600 --icv-set mass_kg=1150 --csv table3.csv
+"""
+
+
+def _warn(lines) -> None:
+    for line in lines:
+        print(f"xlsim: warning: {line}", file=sys.stderr)
+
+
+def _fmt(v, digits=6):
+    from ..cli import _fmt as fmt
+
+    return fmt(v, digits)
+
+
+def icv_vehicle(preset_name: str, sets, engine_map=None):
+    """(preset, ICVParameters, engine map) from a preset name (a BEV name means its ICV pair),
+    ``--set`` strings and an optional engine map CSV."""
+    from .engine import engine_map_from
+    from .params import parse_assignments
+    from .presets import ICV_PRESETS, PAIRS, get_icv_preset
+
+    name = preset_name
+    if name not in ICV_PRESETS:
+        pair = {b: i for i, b in PAIRS.items()}.get(name)
+        if pair is None:
+            get_icv_preset(name)  # raises, listing the ICV presets
+        name = pair
+    preset = get_icv_preset(name)
+    params = preset.parameters(**parse_assignments(sets or []))
+    engine = engine_map_from(engine_map if engine_map else preset.engine_map)
+    return preset, params, engine
+
+
+def cmd_run_icv(args) -> int:
+    """Run an ICV on a cycle and print the summary (a table or one JSON object)."""
+    from ..cycles import load_cycle
+    from .simulate import ICV_SUMMARY, simulate
+
+    if getattr(args, "list_params", False):
+        return _list_params(args)
+    preset, params, engine = icv_vehicle(args.preset, args.sets, getattr(args, "engine_map", None))
+    cycle = load_cycle(args.cycle, speed_unit=getattr(args, "speed_unit", None))
+    result = simulate(params, cycle, engine)
+    _warn(result.warnings)
+    if args.json:
+        print(result.to_json())
+        return 0
+    print(f"xlsim: {preset.name} (ICV) on {cycle.name}, {params.n_gears}-speed gearbox, engine "
+          f"map {engine.name}")
+    rows = [(q.symbol or q.key, _fmt(result.summary[q.key]), q.unit, q.description)
+            for q in ICV_SUMMARY if q.key != "cycle" and result.summary[q.key] is not None]
+    from ..cli import _print_table
+
+    _print_table(rows, ("quantity", "value", "unit", "meaning"))
+    return 0
+
+
+def _list_params(args) -> int:
+    from ..cli import _print_table
+    from .params import ICV_PARAMETERS
+
+    if args.json:
+        print(json.dumps([{"name": s.name, "unit": s.unit, "default": s.default,
+                           "range": s.range_text(), "symbol": s.symbol, "section": s.section,
+                           "description": s.description} for s in ICV_PARAMETERS]))
+        return 0
+    _print_table([(s.name, s.unit, "(none)" if s.default is None else s.default, s.range_text(),
+                   s.symbol, s.section, s.description) for s in ICV_PARAMETERS],
+                 ("name", "unit", "default", "valid", "symbol", "paper", "description"))
+    return 0
+
+
+TABLE3_HEADERS = {
+    "ED_T_BEV_MJ_per_100km": "ED_T BEV", "ED_BEV_MJ_per_100km": "ED BEV", "eta_BEV": "eta BEV",
+    "ED_T_ICV_MJ_per_100km": "ED_T ICV", "ED_ICV_MJ_per_100km": "ED ICV", "eta_ICV": "eta ICV",
+    "eta_BEV_over_eta_ICV": "eta B/I",
+    "ERV_BEV_no_resizing": "ERV BEV", "ERV_BEV_resized": "ERV BEV rs",
+    "ERV_ICV_no_resizing": "ERV ICV", "ERV_ICV_resized": "ERV ICV rs",
+    "ERV_ICV_over_BEV_no_resizing": "ERV I/B", "ERV_ICV_over_BEV_resized": "ERV I/B rs",
+    "eta_traction_BEV": "eta_tr BEV", "eta_traction_BEV_over_eta_ICV": "eta_tr B/I",
+    "FC_ICV_L_per_100km": "FC ICV", "FRV_ICV_no_resizing": "FRV ICV",
+    "FRV_ICV_resized": "FRV ICV rs",
+}
+"""Short headers of Table 3 on the terminal."""
+
+
+def cmd_compare(args) -> int:
+    """Table 3 (paper 3.4): BEV against ICV, per cycle."""
+    from ..analysis.commands import _check_outputs, _split
+    from ..analysis.erv import ERV_UNIT
+    from ..analysis.output import csv_text, format_table, json_text, write_text
+    from ..params import parse_assignments
+    from ..presets import get_preset
+    from ..simulate import VehicleData
+    from .compare import FRV_UNIT, compare
+
+    args.xlsx = getattr(args, "xlsx", None)
+    args.plot = getattr(args, "plot", None)
+    _check_outputs(args)
+    bev_pre = get_preset(args.bev)
+    bev_params = bev_pre.parameters(**parse_assignments(args.bev_sets))
+    bev_data = VehicleData.load(None, None, bev_pre.battery_table)
+    icv_name = args.icv
+    if icv_name is None:
+        from .presets import PAIRS
+
+        icv_name = {b: i for i, b in PAIRS.items()}.get(bev_pre.name)
+        if icv_name is None:
+            raise XlsimError(f"the BEV preset {bev_pre.name!r} has no ICV pair: give --icv",
+                             where="--icv")
+    icv_pre, icv_params, engine = icv_vehicle(icv_name, args.icv_sets, args.engine_map)
+    c = compare(bev_pre, icv_pre.name, bev_params=bev_params, bev_data=bev_data,
+                icv_params=icv_params, icv_engine=engine, delta_mass_kg=args.delta_mass_kg,
+                cycles=_split(args.cycles))
+    _warn(c.warnings)
+    if args.csv is not None:
+        write_text(csv_text(c.table3), args.csv, "--csv")
+    if args.json is not None:
+        write_text(json_text(c.to_dict()), args.json, "--json")
+    if args.csv == "-" or args.json == "-":
+        return 0
+    bm = float(c.bev.rows["M_1_kg"].iloc[0])
+    im = float(c.icv.rows["M_1_kg"].iloc[0])
+    print(f"xlsim compare: BEV {c.bev_preset} ({bm:g} kg, charge depleting) against ICV "
+          f"{c.icv_preset} ({im:g} kg); mass reduction {c.delta_mass_kg:g} kg (paper 3.4)")
+    print()
+    t = c.table3.set_index("cycle")
+    main = [k for k in TABLE3_HEADERS if not k.startswith(("eta_traction", "FC_", "FRV_"))]
+    print(format_table(t[main].rename(columns=TABLE3_HEADERS),
+                       title=f"Table 3: ED, ED_T in MJ/100 km; ERV in {ERV_UNIT}; eta = ED_T/ED; "
+                             f"rs = resized to the same 0-60 mph time"))
+    print()
+    extra = [k for k in TABLE3_HEADERS if k not in main]
+    print(format_table(t[extra].rename(columns=TABLE3_HEADERS),
+                       title=f"BEV traction efficiency ED_T/ED_m (no regeneration credit); ICV fuel "
+                             f"FC in L/100 km, FRV in {FRV_UNIT}"))
+    br, ir = c.bev.resizing, c.icv.resizing
+    print(f"\nresized: BEV motor_torque_scale {br.torque_scale_before:g} -> {br.torque_scale:.6f} "
+          f"(0-60 mph {br.target_t_0_60_s:.3f} s); ICV engine_torque_scale "
+          f"{ir.torque_scale_before:g} -> {ir.torque_scale:.6f} (0-60 mph "
+          f"{ir.target_t_0_60_s:.3f} s); us_combined = 0.55 UDDS + 0.45 HWFET")
+    print("note: the BEV's eta counts traction only against net plug electricity, so it exceeds 1 "
+          "with regeneration (MODEL.md 5)")
+    for path in (args.csv, args.json):
+        if path not in (None, "-"):
+            print(f"wrote {path}", file=sys.stderr)
+    return 0
+
+
+def register(subparsers) -> None:
+    """Add ``run-icv`` and ``compare`` to the ``xlsim`` command line."""
+    p = subparsers.add_parser(
+        "run-icv", help="drive a combustion-engine vehicle (ICV) through a cycle",
+        description="The ICV model (part 1 of the paper series, re-created; docs/icv.md): the "
+                    "BEV's road load and differential, a multi-speed gearbox with a lowest-fuel "
+                    "shift strategy, a Willans-line gasoline engine map with idle and fuel "
+                    "cut-off. Prints the BEV's summary keys where they apply (ED_f is the fuel "
+                    "energy) and fuel consumption in L/100 km.",
+        epilog=RUN_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--cycle", default="udds",
+                   help="bundled cycle name or a CSV path (default: udds)")
+    p.add_argument("--speed-unit", choices=["m/s", "km/h", "mph"], default=None,
+                   help="unit of a CSV's speed column when its header does not name it")
+    p.add_argument("--preset", default="compact-icv",
+                   help="compact-icv or midsize-icv (a BEV preset name means its pair; default "
+                        "compact-icv)")
+    p.add_argument("--set", dest="sets", action="append", default=[], metavar="NAME=VALUE",
+                   help="override an ICV parameter (repeatable; NAME= empties an optional one, "
+                        "e.g. gear_ratio_6=)")
+    p.add_argument("--engine-map", metavar="CSV", default=None,
+                   help="engine efficiency map CSV (torque_Nm rows x speed_rpm columns, like the "
+                        "motor map); full-load curve in <stem>_max_torque.csv")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--list-params", action="store_true",
+                   help="list the ICV parameters (unit, default, range) and exit")
+    p.set_defaults(func=cmd_run_icv)
+
+    p = subparsers.add_parser(
+        "compare", help="BEV against ICV: the paper's Table 3 (ED, eta, ERV and their ratios)",
+        description="Table 3 of the paper (3.4) for any BEV/ICV pair, per cycle: ED_T, ED and "
+                    "eta = ED_T/ED of both, eta_BEV/eta_ICV, ERVs without and with resizing "
+                    "(motor and engine each resized to their own 0-60 mph time) and "
+                    "ERV_ICV/ERV_BEV. The BEV runs charge depleting.",
+        epilog=COMPARE_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--bev", default="compact", help="BEV preset (default compact)")
+    p.add_argument("--icv", default=None,
+                   help="ICV preset (default: the BEV's pair, compact -> compact-icv, midsize -> "
+                        "midsize-icv)")
+    p.add_argument("--bev-set", dest="bev_sets", action="append", default=[],
+                   metavar="NAME=VALUE", help="override a BEV parameter (repeatable)")
+    p.add_argument("--icv-set", dest="icv_sets", action="append", default=[],
+                   metavar="NAME=VALUE", help="override an ICV parameter (repeatable)")
+    p.add_argument("--engine-map", metavar="CSV", default=None, help="ICV engine map CSV")
+    p.add_argument("--delta-mass-kg", type=float, default=100.0, metavar="KG",
+                   help="mass reduction of both vehicles, kg (default 100)")
+    p.add_argument("--cycles", default=None, metavar="LIST",
+                   help="comma-separated cycles; us_combined = 0.55 UDDS + 0.45 HWFET (default: "
+                        "the erv cycles)")
+    p.add_argument("--csv", nargs="?", const="-", default=None, metavar="FILE",
+                   help="write Table 3 as CSV to FILE (stdout without FILE)")
+    p.add_argument("--json", nargs="?", const="-", default=None, metavar="FILE",
+                   help="write JSON to FILE (stdout without FILE)")
+    p.set_defaults(func=cmd_compare)

@@ -1,0 +1,272 @@
+"""ICV energy reduction values, and BEV against ICV: the paper's Table 3 (paper 3.3, 3.4).
+
+ICV ERV (part 1's FRV/ERV, by analogy with :mod:`xlsim.analysis.erv`): vehicle 2 is vehicle 1
+``delta_mass_kg`` lighter, its engine as it is ("no resizing") or resized to vehicle 1's 0-60 mph
+time ("resized", :func:`xlsim.icv.simulate.resize_engine`)::
+
+    ERV = (ED_f1 - ED_f2) / ((M_1 - M_2)/100 kg)     MJ/(100 km 100 kg)
+    FRV = (FC_1 - FC_2) / ((M_1 - M_2)/100 kg)       L/(100 km 100 kg)  (= ERV / energy density)
+
+Table 3 (:func:`compare`) puts a BEV (charge depleting; its ERVs from
+:func:`xlsim.analysis.erv.erv`) beside an ICV, per cycle: ED_T, ED and eta = ED_T/ED of both, the
+ratio eta_BEV/eta_ICV, the ERVs of both without and with resizing, and ERV_ICV/ERV_BEV. US combined
+is 0.55 UDDS + 0.45 HWFET by energy per distance, as in :mod:`xlsim.analysis.erv`.
+
+The BEV's eta = ED_T / ED_el can exceed 1 with regenerative braking (ED_T counts traction only,
+ED_el is net of what regeneration recovered, MODEL.md 5); Table 3 therefore also carries the BEV's
+traction efficiency ED_T/ED_m (no regeneration credit) and its ratio to the ICV's eta.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Iterable
+
+import numpy as np
+
+from ..analysis.erv import (DEFAULT_DELTA_MASS_KG, DEFAULT_ERV_CYCLES, ERV_UNIT, US_COMBINED,
+                            US_COMBINED_WEIGHTS, _pd, erv as bev_erv, erv_row, records,
+                            resolve_cycles)
+from ..errors import ParameterError
+from ..physics.maps import MachineMap
+from . import engine as eng
+from .params import ICVParameters
+from .presets import PAIRS, get_icv_preset
+from .simulate import EngineResizing, acceleration_for, resize_engine, simulate
+
+FRV_UNIT = "L/(100 km 100 kg)"
+
+ICV_ROW_EXTRA = ("FC_1_L_per_100km", "FC_2_L_per_100km", "FRV_L_per_100km_100kg")
+"""Columns an ICV ERV row has beyond :data:`xlsim.analysis.erv.ROW_COLUMNS`."""
+
+TABLE3_COLUMNS = (
+    "cycle", "ED_T_BEV_MJ_per_100km", "ED_BEV_MJ_per_100km", "eta_BEV",
+    "ED_T_ICV_MJ_per_100km", "ED_ICV_MJ_per_100km", "eta_ICV", "eta_BEV_over_eta_ICV",
+    "ERV_BEV_no_resizing", "ERV_BEV_resized", "ERV_ICV_no_resizing", "ERV_ICV_resized",
+    "ERV_ICV_over_BEV_no_resizing", "ERV_ICV_over_BEV_resized",
+    "eta_traction_BEV", "eta_traction_BEV_over_eta_ICV", "FC_ICV_L_per_100km",
+    "FRV_ICV_no_resizing", "FRV_ICV_resized",
+)
+"""Columns of Table 3 (:attr:`Comparison.table3`); ERVs in MJ/(100 km 100 kg), FRVs in
+L/(100 km 100 kg), ED in MJ/100 km."""
+
+
+@dataclass
+class IcvErvAnalysis:
+    """Result of :func:`icv_erv`: one row per resizing x cycle (ROW_COLUMNS + ICV_ROW_EXTRA)."""
+
+    rows: object
+    resizing: EngineResizing
+    preset: str
+    delta_mass_kg: float
+    cycles: tuple[str, ...]
+    vehicle: object = None
+    warnings: list[str] = field(default_factory=list)
+
+    def to_dict(self) -> dict:
+        return {"preset": self.preset, "delta_mass_kg": self.delta_mass_kg,
+                "cycles": list(self.cycles), "unit": ERV_UNIT, "frv_unit": FRV_UNIT,
+                "resizing": self.resizing.to_dict(), "rows": records(self.rows),
+                "warnings": list(self.warnings)}
+
+
+def _icv_vehicle(preset, params, engine):
+    pre = get_icv_preset(preset) if isinstance(preset, str) else preset
+    p = pre.parameters() if params is None else params
+    e = engine if engine is not None else eng.engine_map_from(pre.engine_map)
+    return pre, p, e
+
+
+def _delta(delta_mass_kg, mass_kg) -> float:
+    try:
+        delta = float(delta_mass_kg)
+    except (TypeError, ValueError):
+        raise ParameterError(f"expected a number of kg, got {delta_mass_kg!r}",
+                             where="--delta-mass-kg") from None
+    if not (np.isfinite(delta) and 0.0 < delta < mass_kg):
+        raise ParameterError(f"the mass reduction must be positive and below the vehicle's mass "
+                             f"({mass_kg:g} kg), got {delta:g} kg", where="--delta-mass-kg")
+    return delta
+
+
+def icv_erv(preset="compact-icv", *, params: ICVParameters | None = None,
+            engine: MachineMap | None = None, delta_mass_kg: float = DEFAULT_DELTA_MASS_KG,
+            cycles: Iterable[str] | None = None) -> IcvErvAnalysis:
+    """ERV and FRV of an ICV for a mass reduction, without and with engine resizing (3.3, part 1).
+
+    ``preset`` (``compact-icv``, ``midsize-icv``) supplies parameters and engine map unless
+    ``params`` / ``engine`` are given. Cycles as for :func:`xlsim.analysis.erv.erv` (default
+    :data:`~xlsim.analysis.erv.DEFAULT_ERV_CYCLES`, ``us_combined`` allowed).
+    """
+    pre, p1, e = _icv_vehicle(preset, params, engine)
+    p1 = p1.resolve_road_load()
+    delta = _delta(delta_mass_kg, p1.mass_kg)
+    names, loaded = resolve_cycles(cycles, DEFAULT_ERV_CYCLES)
+    p2 = p1.replace(mass_kg=p1.mass_kg - delta)
+    res = resize_engine(p2, e, baseline=p1)
+    p2r = p2.replace(engine_torque_scale=res.torque_scale)
+    variants = {"1": p1, "2": p2, "2r": p2r}
+    runs: dict = {}
+    warnings: list[str] = []
+    for vname, p in variants.items():
+        for cname, cyc in loaded.items():
+            r = simulate(p, cyc, e)
+            s = r.summary
+            runs[(vname, cname)] = {"ED": s["ED_f_MJ_per_100km"], "ED_T": s["ED_T_MJ_per_100km"],
+                                    "over": s["seconds_over_capability"]}
+            for w in r.warnings:
+                text = f"{cname}, ICV {vname}: {w}"
+                if text not in warnings:
+                    warnings.append(text)
+
+    def get(vname, cname):
+        if cname == US_COMBINED:
+            parts = [runs[(vname, c)] for c in US_COMBINED_WEIGHTS]
+            w = list(US_COMBINED_WEIGHTS.values())
+            return {"ED": sum(wi * x["ED"] for wi, x in zip(w, parts)),
+                    "ED_T": sum(wi * x["ED_T"] for wi, x in zip(w, parts)),
+                    "over": sum(x["over"] for x in parts)}
+        return runs[(vname, cname)]
+
+    t1 = acceleration_for(p1, e).t_0_60_s
+    t2 = acceleration_for(p2, e).t_0_60_s
+    rho = p1.fuel_energy_density_MJ_per_L
+    rows = []
+    for resized in (False, True):
+        v2 = "2r" if resized else "2"
+        for cname in names:
+            a, b = get("1", cname), get(v2, cname)
+            row = erv_row(a["ED"], b["ED"], a["ED_T"], b["ED_T"], p1.mass_kg,
+                          variants[v2].mass_kg, preset=pre.name, mode="icv", resized=resized,
+                          cycle=cname, torque_scale_1=p1.engine_torque_scale,
+                          torque_scale_2=variants[v2].engine_torque_scale, t_0_60_1_s=t1,
+                          t_0_60_2_s=res.t_0_60_after_s if resized else t2,
+                          seconds_over_capability_1=a["over"],
+                          seconds_over_capability_2=b["over"])
+            row["FC_1_L_per_100km"] = a["ED"] / rho
+            row["FC_2_L_per_100km"] = b["ED"] / rho
+            row["FRV_L_per_100km_100kg"] = row["ERV_MJ_per_100km_100kg"] / rho
+            rows.append(row)
+    from ..analysis.erv import ROW_COLUMNS
+
+    pd = _pd()
+    frame = pd.DataFrame(rows, columns=list(ROW_COLUMNS) + list(ICV_ROW_EXTRA))
+    vehicle = pd.DataFrame([
+        ("M_1", "vehicle 1 mass", p1.mass_kg, "kg"),
+        ("M_2", "vehicle 2 mass", p2.mass_kg, "kg"),
+        ("k_1", "engine torque scale, vehicle 1", p1.engine_torque_scale, "-"),
+        ("T_peak_1", "engine peak torque, vehicle 1",
+         p1.engine_torque_scale * float(np.max(e.max_torque_Nm)), "N m"),
+        ("P_peak_1", "engine peak power, vehicle 1", eng.peak_power_kW(e, p1.engine_torque_scale),
+         "kW"),
+        ("t_0_60_1", "0-60 mph, vehicle 1", t1, "s"),
+        ("t_0_60_2", "0-60 mph, vehicle 2, engine as is", t2, "s"),
+        ("k_2", "torque scale found (resized vehicle 2)", res.torque_scale, "-"),
+        ("P_peak_2", "engine peak power, resized vehicle 2",
+         eng.peak_power_kW(e, res.torque_scale), "kW"),
+        ("t_0_60_2r", "0-60 mph, resized vehicle 2", res.t_0_60_after_s, "s"),
+    ], columns=["symbol", "quantity", "value", "unit"])
+    return IcvErvAnalysis(frame, res, pre.name, delta, tuple(names), vehicle, warnings)
+
+
+@dataclass
+class Comparison:
+    """Result of :func:`compare`: Table 3 and the two ERV analyses behind it."""
+
+    table3: object
+    bev: object          # xlsim.analysis.erv.ErvAnalysis (CD mode)
+    icv: IcvErvAnalysis
+    bev_preset: str
+    icv_preset: str
+    delta_mass_kg: float
+    warnings: list[str] = field(default_factory=list)
+
+    def to_dict(self) -> dict:
+        return {"bev": self.bev_preset, "icv": self.icv_preset,
+                "delta_mass_kg": self.delta_mass_kg, "erv_unit": ERV_UNIT, "frv_unit": FRV_UNIT,
+                "table3": records(self.table3),
+                "bev_resizing": self.bev.resizing.to_dict(),
+                "icv_resizing": self.icv.resizing.to_dict(),
+                "vehicles": {"bev": records(self.bev.vehicle), "icv": records(self.icv.vehicle)},
+                "warnings": list(self.warnings)}
+
+
+def compare(bev="compact", icv: str | None = None, *, bev_params=None, bev_data=None,
+            icv_params: ICVParameters | None = None, icv_engine: MachineMap | None = None,
+            delta_mass_kg: float = DEFAULT_DELTA_MASS_KG, cycles: Iterable[str] | None = None,
+            progress: bool | None = False) -> Comparison:
+    """Paper Table 3 for a BEV and an ICV (paper 3.4): one row per cycle (:data:`TABLE3_COLUMNS`).
+
+    ``icv`` defaults to the BEV preset's pair (``compact`` -> ``compact-icv``, ``midsize`` ->
+    ``midsize-icv``). The BEV runs in charge-depleting mode (plug electricity ED_el). Both vehicles
+    lose the same ``delta_mass_kg``; "resized" restores each one's own 0-60 mph time.
+    """
+    bev_name = bev if isinstance(bev, str) else bev.name
+    if icv is None:
+        pairs = {b: i for i, b in PAIRS.items()}
+        if bev_name not in pairs:
+            raise ParameterError(f"no ICV pairs with the BEV preset {bev_name!r}: give one",
+                                 where="--icv")
+        icv = pairs[bev_name]
+    cycles = None if cycles is None else list(cycles)
+    b = bev_erv(bev, params=bev_params, data=bev_data, delta_mass_kg=delta_mass_kg,
+                cycles=cycles, modes=("cd",), progress=progress)
+    i = icv_erv(icv, params=icv_params, engine=icv_engine, delta_mass_kg=delta_mass_kg,
+                cycles=cycles)
+    _, loaded = resolve_cycles(cycles, DEFAULT_ERV_CYCLES)
+    bev_base = _bev_traction_efficiency(bev, bev_params, bev_data, b.cycles, loaded)
+    pd = _pd()
+    rows = []
+    br, ir = b.rows, i.rows
+    for cname in i.cycles:
+        bn = br[(br["cycle"] == cname) & ~br["resized"]].iloc[0]
+        brz = br[(br["cycle"] == cname) & br["resized"]].iloc[0]
+        iN = ir[(ir["cycle"] == cname) & ~ir["resized"]].iloc[0]
+        irz = ir[(ir["cycle"] == cname) & ir["resized"]].iloc[0]
+        eta_b, eta_i = bn["eta_1"], iN["eta_1"]
+        eta_tr = bev_base[cname]
+        rows.append({
+            "cycle": cname,
+            "ED_T_BEV_MJ_per_100km": bn["ED_T1_MJ_per_100km"],
+            "ED_BEV_MJ_per_100km": bn["ED_1_MJ_per_100km"], "eta_BEV": eta_b,
+            "ED_T_ICV_MJ_per_100km": iN["ED_T1_MJ_per_100km"],
+            "ED_ICV_MJ_per_100km": iN["ED_1_MJ_per_100km"], "eta_ICV": eta_i,
+            "eta_BEV_over_eta_ICV": eta_b / eta_i,
+            "ERV_BEV_no_resizing": bn["ERV_MJ_per_100km_100kg"],
+            "ERV_BEV_resized": brz["ERV_MJ_per_100km_100kg"],
+            "ERV_ICV_no_resizing": iN["ERV_MJ_per_100km_100kg"],
+            "ERV_ICV_resized": irz["ERV_MJ_per_100km_100kg"],
+            "ERV_ICV_over_BEV_no_resizing": iN["ERV_MJ_per_100km_100kg"]
+            / bn["ERV_MJ_per_100km_100kg"],
+            "ERV_ICV_over_BEV_resized": irz["ERV_MJ_per_100km_100kg"]
+            / brz["ERV_MJ_per_100km_100kg"],
+            "eta_traction_BEV": eta_tr, "eta_traction_BEV_over_eta_ICV": eta_tr / eta_i,
+            "FC_ICV_L_per_100km": iN["FC_1_L_per_100km"],
+            "FRV_ICV_no_resizing": iN["FRV_L_per_100km_100kg"],
+            "FRV_ICV_resized": irz["FRV_L_per_100km_100kg"],
+        })
+    table = pd.DataFrame(rows, columns=list(TABLE3_COLUMNS))
+    warnings = [f"BEV: {w}" for w in b.warnings] + [f"ICV: {w}" for w in i.warnings]
+    return Comparison(table, b, i, b.preset, i.preset, i.delta_mass_kg, warnings)
+
+
+def _bev_traction_efficiency(bev, params, data, names, loaded) -> dict[str, float]:
+    """The BEV vehicle 1's traction efficiency ED_T / ED_m per cycle (US combined by weights)."""
+    from ..analysis.erv import _vehicle
+    from ..simulate import simulate as bev_simulate
+
+    _, p, d = _vehicle(bev, params, data)
+    p = p.resolve_road_load()
+    runs = {}
+    for cname, cyc in loaded.items():
+        s = bev_simulate(p, cyc, d, "cd").summary
+        runs[cname] = (s["ED_T_MJ_per_100km"], s["ED_m_MJ_per_100km"])
+    out = {}
+    for c in names:
+        if c == US_COMBINED:
+            ed_t = sum(w * runs[n][0] for n, w in US_COMBINED_WEIGHTS.items())
+            ed_m = sum(w * runs[n][1] for n, w in US_COMBINED_WEIGHTS.items())
+        else:
+            ed_t, ed_m = runs[c]
+        out[c] = ed_t / ed_m if ed_m else float("nan")
+    return out

@@ -1,0 +1,286 @@
+"""One ICV run: parameters + cycle + engine map -> the paper's steps -> Result (part 1, ICV).
+
+The order is the BEV's (:mod:`xlsim.simulate`): 2.1 forces at the tire patch (the same functions,
+:mod:`xlsim.physics.road_load`), 2.2 driveline with the gearbox and its shift strategy
+(:mod:`xlsim.icv.gearbox`), then the engine's fuel instead of the motor's electricity
+(:mod:`xlsim.icv.engine`), and 2.6 performance with gears. There is no regeneration and no battery.
+
+Summary (:data:`ICV_SUMMARY`): the BEV's keys (:data:`xlsim.result.SUMMARY_KEYS`) where they apply,
+None where they do not (motor, regeneration, battery, plug electricity, range), with
+``ED_f_MJ_per_100km`` the fuel energy and ``efficiency = ED_T / ED_f``; then the ICV's own:
+fuel consumption ``fuel_L_per_100km = ED_f / (fuel energy density)``, the engine's brake energy and
+mean efficiency, idle fuel, and seconds idling, with the fuel cut off, with the clutch slipping.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import PerformanceError, XlsimError
+from ..params import GRAVITY_MPS2, MPH_MPS
+from ..physics import road_load
+from ..physics.maps import RAD_PER_S_PER_RPM, MachineMap
+from ..physics.performance import (DEFAULT_RESIZE_TOLERANCE_S, INCREMENTS_MPH, MEAN_SPEED_MPS,
+                                   Acceleration, resize_torque_scale)
+from ..result import Quantity, Result, SUMMARY as BEV_SUMMARY, SUMMARY_KEYS as BEV_SUMMARY_KEYS
+from . import engine as eng
+from . import gearbox
+from .params import ICVParameters
+
+MODE = "icv"
+"""The ``mode`` of an ICV :class:`~xlsim.result.Result`."""
+
+NOT_APPLICABLE = ("ED_m_MJ_per_100km", "E_regen_MJ_per_100km", "dQ_total_Ah", "recharges",
+                  "SCL_kWh", "ED_el_MJ_per_100km", "ED_el_kWh_per_100km", "traction_efficiency",
+                  "range_km")
+"""BEV summary keys that have no meaning for an ICV: reported as None."""
+
+
+def _q(*args) -> Quantity:
+    return Quantity(*args)
+
+
+ICV_PER_SECOND: tuple[Quantity, ...] = (
+    _q("t_s", "t", "s", "time", "2"),
+    _q("v_mps", "v", "m/s", "vehicle speed", "2"),
+    _q("grade_rad", "theta", "rad", "road grade", "2.1"),
+    _q("a_mps2", "a", "m/s2", "acceleration, backward difference", "2.1"),
+    _q("F_R_N", "F_R", "N", "rolling resistance (and grade) force", "2.1"),
+    _q("F_D_N", "F_D", "N", "aerodynamic drag force", "2.1"),
+    _q("F_S_N", "F_S", "N", "spin loss force", "2.1"),
+    _q("F_A_N", "F_A", "N", "acceleration force incl. rotational inertia", "2.1"),
+    _q("F_T_N", "F_T", "N", "net tractive force at the tire patch", "2.1"),
+    _q("P_T_W", "F_T v (F_T>0)", "W", "traction power at the tire patch", "2.1"),
+    _q("T_T_Nm", "T_T", "N m", "axle torque demand", "2.1"),
+    _q("Omega_T_rad_per_s", "Omega_T", "rad/s", "tire speed", "2.1"),
+    _q("gear", "g", "-", "gear engaged (0: clutch open)", "2.2"),
+    _q("state", "state", "-", "engine state (xlsim.icv.gearbox.STATE_NAMES)", "part 1"),
+    _q("n_E_rpm", "n_E", "rpm", "engine speed", "2.2"),
+    _q("T_E_Nm", "T_E", "N m", "engine brake torque (incl. accessories)", "2.2"),
+    _q("T_max_E_Nm", "T_max", "N m", "engine full-load torque at n_E (scaled)", "part 1"),
+    _q("over_capability", "over", "1/0", "1 where the engine cannot deliver T_E", "part 1"),
+    _q("eta_E", "eta_E", "-", "engine brake efficiency T_E w_E / P_fuel", "part 1"),
+    _q("P_E_W", "T_E w_E", "W", "engine brake power", "part 1"),
+    _q("P_fuel_W", "ED_f,i", "W", "fuel power (fuel energy of the second)", "part 1"),
+)
+
+ICV_EXTRA_SUMMARY: tuple[Quantity, ...] = (
+    _q("fuel_L_per_100km", "FC", "L/100 km", "fuel consumption, ED_f / fuel energy density",
+       "part 1"),
+    _q("ED_E_MJ_per_100km", "ED_E", "MJ/100 km", "engine brake energy (shaft work, >0)", "part 1"),
+    _q("engine_mean_efficiency", "ED_E/ED_f", "-", "mean engine efficiency over the cycle",
+       "part 1"),
+    _q("driveline_efficiency", "ED_T/ED_E", "-", "gearbox, differential, clutch, accessories",
+       "part 1"),
+    _q("idle_fuel_MJ_per_100km", "ED_f,idle", "MJ/100 km", "fuel burnt at idle", "part 1"),
+    _q("seconds_idle", "", "s", "seconds idling (standstill or crawling, clutch open)", "part 1"),
+    _q("seconds_fuel_cut", "", "s", "seconds with the fuel cut off (braking, coasting)", "part 1"),
+    _q("seconds_clutch_slip", "", "s", "seconds pulling away with a slipping clutch", "part 1"),
+    _q("engine_torque_scale", "k", "-", "engine torque scale used", "2.6"),
+)
+
+ICV_SUMMARY: tuple[Quantity, ...] = tuple(
+    _q(q.key, q.symbol, q.unit,
+       "fuel energy" if q.key == "ED_f_MJ_per_100km" else
+       "seconds the engine could not follow the cycle" if q.key == "seconds_over_capability" else
+       "powertrain efficiency ED_T / ED_f" if q.key == "efficiency" else q.description,
+       "part 1" if q.key == "ED_f_MJ_per_100km" else q.section)
+    for q in BEV_SUMMARY) + ICV_EXTRA_SUMMARY
+ICV_SUMMARY_KEYS = tuple(q.key for q in ICV_SUMMARY)
+ICV_PER_SECOND_KEYS = tuple(q.key for q in ICV_PER_SECOND)
+assert ICV_SUMMARY_KEYS[:len(BEV_SUMMARY_KEYS)] == BEV_SUMMARY_KEYS
+
+
+# -- 2.6 performance with gears ---------------------------------------------------------------------
+@dataclass(frozen=True)
+class GearedAcceleration(Acceleration):
+    """The 0-60 mph run of an ICV: :class:`~xlsim.physics.performance.Acceleration` plus the gear
+    of each increment (``machine_speed_rpm`` is the engine speed, ``max_torque_Nm`` its torque)."""
+
+    gear: np.ndarray = None
+
+
+def acceleration_for(params: ICVParameters, engine: MachineMap, torque_scale: float | None = None
+                     ) -> GearedAcceleration:
+    """The 0-60 mph run with gears (paper 2.6, part 1 by analogy).
+
+    For each one-mph increment at mean speed v every gear g gives the wheel force
+    ``F_g = k T_max(n_g) eta_D eta_g R_D R_g / r`` where its engine speed n_g is at most n_max (gear
+    1 below ``launch_speed_rpm``: the clutch slips, the engine turns at the launch speed and the
+    clutch passes its full-load torque, n_g -> n_launch); gears 2 and up need n_g >= n_idle. The
+    increment uses the gear with the largest force (ideal, instantaneous shifts), then
+    ``dt_x = M (1 + k_rot) dv / (F_max - F_R - F_D - F_S)`` as for the BEV.
+    """
+    p = params
+    k = p.engine_torque_scale if torque_scale is None else torque_scale
+    v = MEAN_SPEED_MPS
+    ratio, eff = gearbox.gear_arrays(p)
+    n_max = gearbox.max_engine_speed_rpm(p, engine)
+    n_g = v[None, :] / p.tire_radius_m * ratio / RAD_PER_S_PER_RPM
+    n_eng = n_g.copy()
+    n_eng[0] = np.maximum(n_g[0], min(p.launch_speed_rpm, n_max))
+    allowed = n_g <= n_max
+    allowed[1:] &= n_g[1:] >= p.idle_speed_rpm
+    t_max = engine.max_torque_at(n_eng, k)
+    force = np.where(allowed, t_max * eff * ratio / p.tire_radius_m, 0.0)
+    best = np.argmax(force, axis=0)
+    cols = np.arange(v.size)
+    f_max = force[best, cols]
+    f_r = np.full_like(v, p.mass_kg * GRAVITY_MPS2 * p.rolling_resistance_used)
+    f_d = 0.5 * p.air_density_kg_per_m3 * p.drag_area_m2 * v * v
+    f_s = p.spin_loss_used_N_per_mps * v
+    net = f_max - f_r - f_d - f_s
+    with np.errstate(divide="ignore", invalid="ignore"):
+        dt = np.where(net > 0, p.mass_kg * (1.0 + p.rotational_inertia_factor) * MPH_MPS / net,
+                      np.nan)
+    return GearedAcceleration(INCREMENTS_MPH, v, n_eng[best, cols], t_max[best, cols], f_max, f_r,
+                              f_d, f_s, net, dt, gear=(best + 1).astype(float))
+
+
+@dataclass(frozen=True)
+class EngineResizing:
+    """Result of an engine resizing: the torque scale that restores a 0-60 mph time (2.6)."""
+
+    target_t_0_60_s: float
+    t_0_60_before_s: float | None
+    torque_scale_before: float
+    torque_scale: float
+    t_0_60_after_s: float
+    tolerance_s: float
+
+    def to_dict(self) -> dict:
+        return {"target_t_0_60_s": self.target_t_0_60_s,
+                "t_0_60_before_s": self.t_0_60_before_s,
+                "engine_torque_scale_before": self.torque_scale_before,
+                "engine_torque_scale": self.torque_scale,
+                "t_0_60_after_s": self.t_0_60_after_s, "tolerance_s": self.tolerance_s}
+
+
+def resize_engine(changed: ICVParameters, engine: MachineMap, *,
+                  baseline: ICVParameters | None = None, target_t_0_60_s: float | None = None,
+                  tolerance_s: float | None = None) -> EngineResizing:
+    """engine_torque_scale for ``changed`` giving the baseline's 0-60 mph time (paper 2.6's goal
+    seek, by analogy). All gears' forces scale with k and the gear choice of an increment does not
+    depend on k, so the BEV's root finder (:func:`xlsim.physics.performance.resize_torque_scale`,
+    safeguarded Newton on a bracket) applies unchanged; tolerance 1e-9 s by default."""
+    tol = DEFAULT_RESIZE_TOLERANCE_S if tolerance_s is None else tolerance_s
+    if target_t_0_60_s is None:
+        if baseline is None:
+            raise ValueError("give a baseline vehicle or a target 0-60 mph time")
+        base = acceleration_for(baseline, engine)
+        if base.t_0_60_s is None:
+            raise PerformanceError(
+                f"the baseline ICV never reaches 60 mph (net force not positive from "
+                f"{base.stall_speed_mph:g} mph): there is no 0-60 time to restore",
+                where="baseline")
+        target_t_0_60_s = base.t_0_60_s
+    elif not target_t_0_60_s > 0:
+        raise PerformanceError(f"the target 0-60 mph time must be positive, got {target_t_0_60_s:g}",
+                               where="target_t_0_60_s")
+    before = acceleration_for(changed, engine)
+    at_one = acceleration_for(changed, engine, torque_scale=1.0)
+    inertial = changed.mass_kg * (1.0 + changed.rotational_inertia_factor)
+    try:
+        k = resize_torque_scale(target_t_0_60_s, at_one, inertial, tol)
+    except ValueError as exc:
+        raise PerformanceError(str(exc), where="engine_torque_scale") from None
+    after = acceleration_for(changed, engine, torque_scale=k)
+    return EngineResizing(target_t_0_60_s, before.t_0_60_s, changed.engine_torque_scale, k,
+                          after.t_0_60_s, tol)
+
+
+# -- the run ----------------------------------------------------------------------------------------
+def per_second(params: ICVParameters, speed_mps, grade_rad=None, engine: MachineMap | None = None
+               ) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+    """Paper 2.1 (as the BEV), 2.2 with gears, and the engine's fuel for every second.
+
+    Returns ``(columns, shift)``: the :data:`ICV_PER_SECOND` columns, and the full output of
+    :func:`xlsim.icv.gearbox.shift` (with the arrays of every gear)."""
+    p = params
+    engine = engine or eng.engine_map_from(None)
+    v = np.asarray(speed_mps, dtype=float)
+    n = v.size
+    a = road_load.acceleration_mps2(v)
+    f_r = road_load.rolling_resistance_force_N(p.mass_kg, p.rolling_resistance_used, v, grade_rad)
+    f_d = road_load.aerodynamic_drag_force_N(p.air_density_kg_per_m3, p.drag_area_m2, v)
+    f_s = road_load.spin_loss_force_N(p.spin_loss_used_N_per_mps, v)
+    f_a = road_load.inertial_force_N(p.mass_kg, p.rotational_inertia_factor, a)
+    f_t = road_load.tractive_force_N(f_r, f_d, f_a, f_s)
+    p_t = road_load.traction_power_W(f_t, v)
+    t_t = road_load.wheel_torque_Nm(f_t, p.tire_radius_m)
+    w_t = road_load.wheel_speed_rad_per_s(v, p.tire_radius_m)
+    sh = gearbox.shift(p, engine, v, t_t)
+    grade = np.zeros(n) if grade_rad is None else np.asarray(grade_rad, dtype=float)
+    cols = {"t_s": np.arange(n, dtype=float), "v_mps": v, "grade_rad": grade, "a_mps2": a,
+            "F_R_N": f_r, "F_D_N": f_d, "F_S_N": f_s, "F_A_N": f_a, "F_T_N": f_t, "P_T_W": p_t,
+            "T_T_Nm": t_t, "Omega_T_rad_per_s": w_t}
+    cols.update({k: sh[k] for k in ICV_PER_SECOND_KEYS if k in sh})
+    return cols, sh
+
+
+def simulate(params: ICVParameters, cycle, engine: MachineMap | None = None) -> Result:
+    """Drive the ICV ``params`` through ``cycle`` (:class:`xlsim.cycles.Cycle`) and report.
+
+    Returns a :class:`xlsim.result.Result` with ``mode == "icv"``, the per-second table of
+    :data:`ICV_PER_SECOND` and the summary of :data:`ICV_SUMMARY` (``extras`` holds the arrays of
+    every gear: ``n_all_rpm``, ``T_all_Nm``, ``fuel_all_W``, ``feasible_all``).
+    """
+    p = params
+    engine = engine or eng.engine_map_from(None)
+    v = np.asarray(cycle.speed_mps, dtype=float)
+    if v.size == 0:
+        raise XlsimError("the cycle has no points", where=getattr(cycle, "name", "cycle"))
+    grade = getattr(cycle, "grade_rad", None)
+    if grade is not None and not np.any(grade):
+        grade = None
+    cols, sh = per_second(p, v, grade, engine)
+    acc = acceleration_for(p, engine)
+    summary, warnings = summarise(p, cycle, cols, acc)
+    extras = {k: sh[k] for k in ("n_all_rpm", "T_all_Nm", "fuel_all_W", "feasible_all")}
+    return Result(cols, summary, acc, MODE, p, warnings, extras=extras)
+
+
+def summarise(p: ICVParameters, cycle, cols, acc: Acceleration):
+    """The summary of one ICV run (keys :data:`ICV_SUMMARY_KEYS`) and the user's warnings."""
+    warnings = list(getattr(cycle, "notes", ()))
+    distance = float(road_load.cycle_distance_km(cols["v_mps"]))
+    state = cols["state"]
+    over = int(np.sum(cols["over_capability"]))
+    if over:
+        warnings.append(
+            f"the vehicle cannot follow the cycle in {over} s: the engine's full-load torque (or "
+            f"speed range) is exceeded there in every gear; those seconds are computed with the "
+            f"clamped map")
+    if acc.t_0_60_s is None:
+        warnings.append(f"the vehicle never reaches 60 mph: the net force is not positive from "
+                        f"{acc.stall_speed_mph:g} mph on")
+    if distance <= 0:
+        warnings.append("the cycle covers no distance: values per 100 km are undefined (null)")
+
+    def per_100km(total_W_s):
+        return total_W_s / (0.01 * distance) / 1e6 if distance > 0 else None
+
+    ed_t = per_100km(float(np.sum(cols["P_T_W"])))
+    ed_f = per_100km(float(np.sum(cols["P_fuel_W"])))
+    ed_e = per_100km(float(np.sum(np.maximum(cols["P_E_W"], 0.0))))
+    idle_mask = (state == gearbox.STANDSTILL) | (state == gearbox.IDLE_ROLLING)
+    idle = per_100km(float(np.sum(np.where(idle_mask, cols["P_fuel_W"], 0.0))))
+    summary = {k: None for k in ICV_SUMMARY_KEYS}
+    summary.update({
+        "cycle": getattr(cycle, "name", "cycle"), "distance_km": distance,
+        "ED_T_MJ_per_100km": ed_t, "ED_f_MJ_per_100km": ed_f,
+        "efficiency": ed_t / ed_f if (ed_t is not None and ed_f) else None,
+        "seconds_over_capability": over, "t_0_60_s": acc.t_0_60_s,
+        "fuel_L_per_100km": None if ed_f is None else ed_f / p.fuel_energy_density_MJ_per_L,
+        "ED_E_MJ_per_100km": ed_e,
+        "engine_mean_efficiency": ed_e / ed_f if (ed_e is not None and ed_f) else None,
+        "driveline_efficiency": ed_t / ed_e if (ed_t is not None and ed_e) else None,
+        "idle_fuel_MJ_per_100km": idle,
+        "seconds_idle": int(np.sum(idle_mask & (cols["P_fuel_W"] > 0))),
+        "seconds_fuel_cut": int(np.sum(state == gearbox.FUEL_CUT)),
+        "seconds_clutch_slip": int(np.sum(state == gearbox.CLUTCH_SLIP)),
+        "engine_torque_scale": p.engine_torque_scale,
+    })
+    return summary, warnings
