@@ -31,7 +31,7 @@ from xlsim.cli import main
 from xlsim.simulate import simulate
 from xlsim.workbook import layout as L
 from xlsim.workbook.audit import audit_model, compare_workbooks, drop_equivalent_lookups
-from xlsim.workbook.compute import backup_path_of, compute_workbook, new_workbook
+from xlsim.workbook.compute import backup_path_of, compute_workbook
 from xlsim.workbook.reader import read_workbook
 from xlsim.workbook.recalc import (compare_values, find_soffice, poison_cached_values,
                                    read_formulas, read_values, recalc_formulas)
@@ -121,11 +121,16 @@ def lo_cases(tmp_path_factory) -> dict[str, ParityCase]:
 def test_libreoffice_parity_presets_cycles_modes(lo_cases, name):
     """compact and midsize on UDDS, HWFET, US06 and WLTC 3b, CD and CS: all 16 combinations."""
     case = lo_cases[name]
+    # assert_parity compares with compare_values(rel_tol=1e-9, abs_floor=1e-9), then drops, via
+    # drop_equivalent_lookups, index/fraction helper pairs that name the same grid point: at a
+    # grid point (i, f=1) and (i+1, f=0) are the same lookup, and LibreOffice rounds 1-0.9 to 0.1
+    # exactly, so its MATCH can land on the other side of the grid line than numpy's
     assert_parity(case)
     assert case.model.mode == name.split("-")[2]
     assert case.expected[(L.RESULTS, result_cell("cycle"))] == name.split("-")[1]
     n = case.model.cycle.duration_s
-    assert sum(1 for s, c in case.expected if s == L.CALC and c.startswith("A")) == n
+    rows = [c for s, c in case.expected if s == L.CALC and c.startswith("A") and c[1:].isdigit()]
+    assert len(rows) == n
 
 
 @needs_soffice
@@ -186,7 +191,8 @@ def test_libreoffice_parity_after_motor_resizing(lo_cases):
     before = case.after[(L.INPUTS, input_cell("motor_torque_scale_before_resize"))]
     assert before == 1.0
     assert 0.5 < scale < 1.0  # 100 kg lighter: a smaller motor gives the baseline's 0-60 time
-    assert scale == case.model.params.motor_torque_scale
+    # LibreOffice saves 15 significant digits
+    assert scale == pytest.approx(case.model.params.motor_torque_scale, rel=1e-14)
     gap = case.after[(L.RESULTS, result_cell("t_0_60_gap_s"))]
     assert abs(gap) <= 1e-8
     assert case.after[(L.RESULTS, result_cell("t_0_60_s"))] == pytest.approx(
@@ -204,13 +210,8 @@ def test_libreoffice_parity_all_cases_prepared(lo_cases):
 # ---------------------------------------------------------------------------------------------
 # The formulas package (no LibreOffice needed): a 100 s cycle, CD
 # ---------------------------------------------------------------------------------------------
-# `formulas` 1.3.4 evaluates INDEX(range, 0, column) (a whole column) as the column's first cell:
-# Inputs' cycle_length_s = COUNT(INDEX(cycle_data,0,cycle_column)) comes out 1, so
-# Results' cycle_rows_ok comes out FALSE. Those two cells are checked separately (xfail below).
-FORMULAS_INDEX0_CELLS = {(L.INPUTS, input_cell("cycle_length_s")),
-                         (L.RESULTS, result_cell("cycle_rows_ok"))}
-
-
+# The rows check of Results avoids INDEX(range, 0, column) (a whole column), which `formulas`
+# 1.3.4 evaluates as the column's first cell; every cell is compared below.
 @pytest.fixture(scope="module")
 def formulas_case(tmp_path_factory):
     if importlib.util.find_spec("formulas") is None:
@@ -234,25 +235,18 @@ def test_formulas_package_parity_short_cycle(formulas_case):
     assert sum(1 for s, c in exp if s == L.CALC) == 100 * len(L.CALC_COLUMNS)
     missing = [k for k in exp if k not in values]
     assert not missing, missing[:5]
-    checked = {k: v for k, v in exp.items() if k not in FORMULAS_INDEX0_CELLS}
-    assert sum(1 for s, _ in checked if s in (L.CALC, L.ACCEL, L.RESULTS)) == \
-        sum(1 for s, _ in exp if s in (L.CALC, L.ACCEL, L.RESULTS)) - 1
-    diffs = drop_equivalent_lookups(compare_values(checked, values, 1e-9, 1e-9), exp, values)
+    diffs = drop_equivalent_lookups(compare_values(exp, values, 1e-9, 1e-9), exp, values)
     assert not diffs, "; ".join(map(str, diffs[:8]))
     assert values[(L.RESULTS, result_cell("ED_el_MJ_per_100km"))] == pytest.approx(
         r.summary["ED_el_MJ_per_100km"], rel=1e-9)
 
 
 @needs_formulas
-@pytest.mark.xfail(strict=True, reason="bug: layout.py cycle_length_s uses "
-                   "COUNT(INDEX(cycle_data,0,cycle_column)); the formulas package (the audit's "
-                   "fallback evaluator) evaluates INDEX(...,0,col) as one cell -> 1, so "
-                   "cycle_rows_ok is FALSE and `xlsim audit --evaluator formulas` reports a "
-                   "correct workbook as different")
-def test_formulas_package_cycle_length_cells(formulas_case):
+def test_formulas_package_rows_check(formulas_case):
+    """Results' Calc-rows check is TRUE under the formulas package too."""
     m, r, exp, formulas, changed, values = formulas_case
-    sub = {k: exp[k] for k in FORMULAS_INDEX0_CELLS}
-    assert not compare_values(sub, values, 1e-9, 1e-9)
+    key = (L.RESULTS, result_cell("cycle_rows_ok"))
+    assert exp[key] is True and values[key] is True
 
 
 # ---------------------------------------------------------------------------------------------
@@ -308,10 +302,9 @@ def test_mutation_found_by_workbook_comparison(mutated, capsys):
 @needs_soffice
 def test_mutation_found_by_audit(mutated, capsys):
     orig, bad, ref, old, new = mutated
-    clean = audit_model(orig, evaluator="libreoffice")
-    assert clean.total == 0, clean.lines(5)
-    assert clean.checked["engine"] > 3000
+    # (that an unchanged workbook audits clean is shown by the compute test below)
     report = audit_model(bad, evaluator="libreoffice")
+    assert report.checked["engine"] > 3000
     engine = {(d.sheet, d.cell) for d in report.differences["engine"]}
     cached = {(d.sheet, d.cell) for d in report.differences["cached"]}
     assert (L.CALC, ref) in engine and (L.CALC, ref) in cached
@@ -352,7 +345,6 @@ def test_compute_lays_calc_out_anew_when_the_cycle_changes(udds_book, tmp_path):
     vals = read_values(out, [L.RESULTS, L.INPUTS, L.CALC])
     assert vals[(L.RESULTS, result_cell("cycle"))] == "hwfet"
     assert vals[(L.RESULTS, result_cell("cycle_rows_ok"))] is True
-    assert vals[(L.INPUTS, input_cell("cycle_length_s"))] == n
     assert (L.CALC, calc_cell("t", n)) not in vals  # no rows left over from UDDS
     eng = simulate(m.params, m.cycles["hwfet"], m.data, "cd")
     assert vals[(L.RESULTS, result_cell("ED_el_MJ_per_100km"))] == pytest.approx(
@@ -476,14 +468,32 @@ def test_compute_resizes_and_shows_before_and_after(tmp_path, capsys):
 
 
 @pytest.mark.skipif(os.name != "posix", reason="POSIX file modes")
-@pytest.mark.xfail(strict=True, reason="bug: compute.py atomic_write writes through "
-                   "tempfile.mkstemp (mode 0600) and renames it over the target, so xlsim "
-                   "new/compute make workbooks readable by the owner only and compute in place "
-                   "drops the file's permissions")
 def test_written_workbooks_keep_ordinary_permissions(udds_book, tmp_path):
+    """atomic_write goes through mkstemp (0600): compute in place keeps the file's mode, new and
+    -o give the umask's default, like any other program's new file."""
     src, m, r = udds_book
     work = tmp_path / "shared.xlsx"
     shutil.copyfile(src, work)
-    os.chmod(work, 0o644)
+    os.chmod(work, 0o640)
+    compute_workbook(work, out=tmp_path / "fresh.xlsx")
     compute_workbook(work, backup=False)
-    assert stat.S_IMODE(work.stat().st_mode) == 0o644
+    assert stat.S_IMODE(work.stat().st_mode) == 0o640
+    umask = os.umask(0)
+    os.umask(umask)
+    assert stat.S_IMODE((tmp_path / "fresh.xlsx").stat().st_mode) == 0o666 & ~umask
+
+
+@needs_soffice
+def test_fast_cells_equal_openpyxl(lo_cases):
+    """The parity checks read LibreOffice's output with a regular-expression reader (speed); it
+    must read exactly what openpyxl's read_values reads."""
+    from workbook_helpers import fast_cells
+
+    case = lo_cases["compact-wltc_3b-cs"]
+    assert case.recalculated is not None
+    slow = read_values(case.recalculated, CHECKED_SHEETS)
+    fast = fast_cells(case.recalculated, CHECKED_SHEETS)
+    assert fast == slow
+    assert {k: type(v) for k, v in fast.items()} == {k: type(v) for k, v in slow.items()}
+    assert set(fast_cells(case.path, CHECKED_SHEETS, formulas_only=True)) == \
+        set(read_formulas(case.path, CHECKED_SHEETS))

@@ -9,7 +9,9 @@ Structural edits (remove or rename a sheet, delete a defined name, add a sheet) 
 
 from __future__ import annotations
 
+import html
 import re
+import shutil
 import time
 import zipfile
 from dataclasses import dataclass, field
@@ -23,8 +25,8 @@ from xlsim.simulate import acceleration_for
 from xlsim.workbook import layout as L
 from xlsim.workbook.audit import drop_equivalent_lookups
 from xlsim.workbook.compute import build_model, evaluate, write_model
-from xlsim.workbook.recalc import (compare_values, poison_cached_values, read_formulas,
-                                   read_values, recalc_libreoffice, _sheet_parts)
+from xlsim.workbook.recalc import (_sheet_parts, compare_values, poison_cached_values,
+                                   recalc_libreoffice)
 from xlsim.workbook.writer import expected_cells
 
 REL_TOL = 1e-9
@@ -35,7 +37,7 @@ SOFFICE_REASON = ("LibreOffice (soffice) is not installed: apt-get install -y "
                   "--no-install-recommends libreoffice-calc to run the LibreOffice parity checks")
 
 
-# -- models -----------------------------------------------------------------------------------------
+# -- models ----------------------------------------------------------------------------------------
 def short_cycle(n: int = 100, name: str = "short", grade_percent=None):
     """A synthetic n-second cycle: a drive-away, cruise with ripple, and braking to standstill."""
     t = np.arange(float(n))
@@ -74,7 +76,7 @@ def engine_cells(model, result=None):
                                                           model.data.motor))
 
 
-# -- editing cells in the sheet XML ------------------------------------------------------------------
+# -- editing cells in the sheet XML ----------------------------------------------------------------
 def _cell_re(ref: str) -> re.Pattern:
     return re.compile(r'<c r="' + ref + r'"(?P<attrs>[^>]*?)(?:/>|>(?P<body>.*?)</c>)', re.S)
 
@@ -157,6 +159,72 @@ def openpyxl_edit(src: Path, dst: Path, fn) -> None:
     wb.save(dst)
 
 
+# -- a fast cell reader for the parity checks ------------------------------------------------------
+_C = re.compile(r"<c\b([^>]*?)(?:/>|>(.*?)</c>)", re.S)
+_REF = re.compile(r'\br="([A-Z]+[0-9]+)"')
+_TYP = re.compile(r'\bt="(\w+)"')
+_V = re.compile(r"<v>(.*?)</v>", re.S)
+_T = re.compile(r"<t\b[^>]*>(.*?)</t>", re.S)
+
+
+def _shared_strings(zf) -> list[str]:
+    try:
+        text = zf.read("xl/sharedStrings.xml").decode("utf-8")
+    except KeyError:
+        return []
+    return [html.unescape("".join(_T.findall(si)))
+            for si in re.findall(r"<si>(.*?)</si>", text, re.S)]
+
+
+def _number(text: str):
+    if re.fullmatch(r"-?[0-9]+", text):
+        return int(text)
+    return float(text)
+
+
+def fast_cells(path: Path, sheets, formulas_only: bool = False) -> dict:
+    """Like ``read_values`` (cached values: numbers, text, bool, error text; absent when empty),
+    about 5x faster, by regular expressions on the sheet XML. ``formulas_only``: the set-like dict
+    {cell: True} of formula cells instead. ``test_fast_cells_equal_openpyxl`` holds it to
+    ``read_values``."""
+    out: dict = {}
+    with zipfile.ZipFile(path) as zf:
+        parts = _sheet_parts(zf)
+        strings = None if formulas_only else _shared_strings(zf)
+        for sheet in sheets:
+            text = zf.read(parts[sheet]).decode("utf-8")
+            for m in _C.finditer(text):
+                body = m.group(2)
+                if not body:
+                    continue
+                ref = _REF.search(m.group(1)).group(1)
+                if formulas_only:
+                    if "<f" in body:
+                        out[(sheet, ref)] = True
+                    continue
+                t = _TYP.search(m.group(1))
+                t = t.group(1) if t else "n"
+                if t == "inlineStr":
+                    value = html.unescape("".join(_T.findall(body)))
+                else:
+                    v = _V.search(body)
+                    if v is None:
+                        continue
+                    raw = v.group(1)
+                    if t == "s":
+                        value = strings[int(raw)]
+                    elif t in ("str", "e"):
+                        value = html.unescape(raw)
+                    elif t == "b":
+                        value = raw.strip() == "1"
+                    else:
+                        value = _number(raw)
+                if value == "":
+                    continue
+                out[(sheet, ref)] = value
+    return out
+
+
 # -- LibreOffice parity ----------------------------------------------------------------------------
 @dataclass
 class ParityCase:
@@ -172,6 +240,7 @@ class ParityCase:
     poisoned_changed: int = 0
     before: dict = field(default_factory=dict)  # values of the poisoned copy, before recalculation
     after: dict = field(default_factory=dict)  # LibreOffice's values
+    recalculated: Path | None = None
     seconds: float = 0.0
     error: BaseException | None = None
 
@@ -182,13 +251,17 @@ def run_parity(case: ParityCase, workdir: Path, poison_sheets=CHECKED_SHEETS) ->
     t0 = time.perf_counter()
     try:
         workdir.mkdir(parents=True, exist_ok=True)
-        case.formula_cells = set(read_formulas(case.path, CHECKED_SHEETS))
+        case.formula_cells = set(fast_cells(case.path, CHECKED_SHEETS, formulas_only=True))
         bad = workdir / f"{case.name}.poisoned.xlsx"
-        case.poisoned_changed = poison_cached_values(case.path, bad, poison_sheets,
-                                                     mode=case.poison_mode)
-        case.before = read_values(bad, CHECKED_SHEETS)
+        if case.poison_mode == "stale":  # the stale cached values are the poison
+            shutil.copyfile(case.path, bad)
+        else:
+            case.poisoned_changed = poison_cached_values(case.path, bad, poison_sheets,
+                                                         mode=case.poison_mode)
+        case.before = fast_cells(bad, CHECKED_SHEETS)
         out = recalc_libreoffice(bad, workdir / "lo")
-        case.after = read_values(out, CHECKED_SHEETS)
+        case.after = fast_cells(out, CHECKED_SHEETS)
+        case.recalculated = out
     except BaseException as exc:  # noqa: BLE001 - re-raised by the test of this case
         case.error = exc
     case.seconds = time.perf_counter() - t0
@@ -208,6 +281,17 @@ def parity_differences(case: ParityCase) -> list:
     return drop_equivalent_lookups(diffs, case.expected, case.after)
 
 
+def _same(expected, actual) -> bool:
+    """A quick 'equal within 1e-9' for the check that a poisoned copy is wrong everywhere."""
+    if actual is None:
+        return False
+    if isinstance(expected, bool) or isinstance(actual, bool):
+        return expected == actual
+    if isinstance(expected, (int, float)) and isinstance(actual, (int, float)):
+        return abs(expected - actual) <= max(REL_TOL * max(abs(expected), abs(actual)), ABS_FLOOR)
+    return expected == actual
+
+
 def assert_parity(case: ParityCase) -> None:
     """The complete parity assertion: coverage, the poison really poisoned, LibreOffice agrees."""
     if case.error is not None:
@@ -223,9 +307,8 @@ def assert_parity(case: ParityCase) -> None:
         assert any(s == sheet for s, _ in exp), f"no {sheet} cell compared"
     assert case.poisoned_changed == len(exp), "not every formula cell was poisoned"
     # before recalculation the poisoned copy is wrong everywhere: the check can fail
-    wrong = compare_values(exp, {k: case.before.get(k) for k in exp}, REL_TOL, ABS_FLOOR)
-    assert len(wrong) == len(exp), f"{len(exp) - len(wrong)} poisoned cells still hold the " \
-                                   "right value"
+    right = [k for k, v in exp.items() if _same(v, case.before.get(k))]
+    assert not right, f"{len(right)} poisoned cells still hold the right value, e.g. {right[:5]}"
     # LibreOffice produced a value for every cell and each equals the engine's
     missing = [k for k in exp if k not in case.after]
     assert not missing, f"LibreOffice left {len(missing)} cells empty, e.g. {missing[:5]}"

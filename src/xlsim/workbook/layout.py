@@ -131,9 +131,6 @@ def _input_rows() -> list[tuple[str | None, InputRow | None]]:
         (None, InputRow("cycle_grade_column", "-", "", "2.1",
                         "column of the chosen cycle's grade in Cycles (0: flat)", "derived",
                         formula='=IFERROR(MATCH(cycle_name&".grade",cycle_names,0),0)')),
-        (None, InputRow("cycle_length_s", "s", "N", "2",
-                        "points of the chosen cycle (Calc must have as many rows)", "derived",
-                        formula="=COUNT(INDEX(cycle_data,0,cycle_column))")),
         (None, InputRow("baseline_mass_used", "kg", "M_1", "2.6", "baseline mass used", "derived",
                         formula="=IF(ISNUMBER(baseline_mass_kg),baseline_mass_kg,mass_kg)")),
         ("Data tables", None),
@@ -587,7 +584,9 @@ def _result_rows() -> tuple[list[ResultRow], list[tuple[str, list[ResultRow]]]]:
           '=IFERROR(r_t_0_60_s-r_t_0_60_target_s,"n/a")', value=("gap_t", None)),
         R("cycle_rows_ok", "Calc rows = cycle length", "", "2",
           "FALSE: the cycle changed, run xlsim compute to lay Calc out anew",
-          "=COUNT({calc:t})=cycle_length_s", value=("rows_ok", None)),
+          "=AND(ISNUMBER(INDEX(cycle_data,COUNT({calc:t}),cycle_column)),"
+          "NOT(ISNUMBER(INDEX(cycle_data,COUNT({calc:t})+1,cycle_column))))",
+          value=("rows_ok", None)),
     ]
     return main, [("Stationary charging losses: over-potential lookups (2.5)", scl),
                   ("Motor resizing (2.6) and checks", resize)]

@@ -178,7 +178,6 @@ def _derived_values(model: WorkbookModel, result: Result) -> dict[str, object]:
         "cycle_column": headers.index(model.cycle_name) + 1,
         "cycle_grade_column": (headers.index(model.cycle_name + L.GRADE_SUFFIX) + 1
                                if model.cycle_name + L.GRADE_SUFFIX in headers else 0),
-        "cycle_length_s": model.cycle.duration_s,
         "baseline_mass_used": (model.baseline_mass_kg if model.baseline_mass_kg is not None
                                else p.mass_kg),
     }
