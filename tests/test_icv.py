@@ -339,12 +339,8 @@ def test_summary_keys_match_the_bev(runs):
 def _main(argv, capsys):
     import xlsim.cli as cli
 
-    old = cli.EXTRA_COMMAND_MODULES
-    cli.EXTRA_COMMAND_MODULES = tuple(old) + ("xlsim.icv.commands",)
-    try:
-        rc = cli.main(argv)
-    finally:
-        cli.EXTRA_COMMAND_MODULES = old
+    assert "xlsim.icv.commands" in cli.EXTRA_COMMAND_MODULES
+    rc = cli.main(argv)
     return rc, capsys.readouterr()
 
 

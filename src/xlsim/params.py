@@ -155,24 +155,22 @@ NAMES: tuple[str, ...] = tuple(SPECS)
 ROAD_LOAD_NAMES = ("road_load_A_N", "road_load_B_N_per_mps", "road_load_C_N_per_mps2")
 
 
-class _ParametersMethods:
-    """Methods of :class:`Parameters` (the fields come from :data:`PARAMETERS`)."""
+def check_road_load(params) -> None:
+    """Coast-down coefficients A, B and C are given all together or not at all (MODEL.md 1)."""
+    given = [n for n in ROAD_LOAD_NAMES if getattr(params, n) is not None]
+    if given and len(given) != 3:
+        missing = [n for n in ROAD_LOAD_NAMES if n not in given]
+        raise ParameterError(
+            f"road-load coefficients A, B and C go together: {', '.join(given)} given, "
+            f"{', '.join(missing)} missing", where=missing[0])
 
-    def __post_init__(self):
-        for spec in PARAMETERS:
-            object.__setattr__(self, spec.name, spec.check(getattr(self, spec.name)))
-        given = [n for n in ROAD_LOAD_NAMES if getattr(self, n) is not None]
-        if given and len(given) != 3:
-            missing = [n for n in ROAD_LOAD_NAMES if n not in given]
-            raise ParameterError(
-                f"road-load coefficients A, B and C go together: {', '.join(given)} given, "
-                f"{', '.join(missing)} missing", where=missing[0])
-        if 1.0 - self.depth_of_discharge >= self.soc_initial:
-            raise ParameterError(
-                f"SOC_min = 1 - depth_of_discharge = {1 - self.depth_of_discharge:g} must be below "
-                f"soc_initial = {self.soc_initial:g}", where="depth_of_discharge")
 
-    # -- road load, resolved (MODEL.md 1) ------------------------------------------------------
+class RoadLoadMixin:
+    """Road load resolved from f_R, c_spin, c_D A_F or coast-down A, B, C (MODEL.md 1; paper 2.1).
+
+    Shared by every parameter set with the road-load rows (BEV, and the ICV of :mod:`xlsim.icv`).
+    """
+
     @property
     def uses_road_load(self) -> bool:
         """True when coast-down coefficients A, B, C replace f_R, c_spin and c_D A_F."""
@@ -197,6 +195,31 @@ class _ParametersMethods:
             return self.road_load_C_N_per_mps2 / (0.5 * self.air_density_kg_per_m3)
         return self.drag_coefficient * self.frontal_area_m2
 
+    def resolve_road_load(self):
+        """An equivalent parameter set without A, B, C: ``f_R = A/(M g)``, ``c_spin = B``,
+        ``c_D = C / (0.5 rho A_F)``. Analyses that change the mass call this first, so that a lighter
+        vehicle also rolls with less force (f_R is held, not A)."""
+        if not self.uses_road_load:
+            return self
+        return dataclasses.replace(
+            self, rolling_resistance=self.rolling_resistance_used,
+            spin_loss_N_per_mps=self.spin_loss_used_N_per_mps,
+            drag_coefficient=self.drag_area_m2 / self.frontal_area_m2,
+            road_load_A_N=None, road_load_B_N_per_mps=None, road_load_C_N_per_mps2=None)
+
+
+class _ParametersMethods(RoadLoadMixin):
+    """Methods of :class:`Parameters` (the fields come from :data:`PARAMETERS`)."""
+
+    def __post_init__(self):
+        for spec in PARAMETERS:
+            object.__setattr__(self, spec.name, spec.check(getattr(self, spec.name)))
+        check_road_load(self)
+        if 1.0 - self.depth_of_discharge >= self.soc_initial:
+            raise ParameterError(
+                f"SOC_min = 1 - depth_of_discharge = {1 - self.depth_of_discharge:g} must be below "
+                f"soc_initial = {self.soc_initial:g}", where="depth_of_discharge")
+
     @property
     def soc_min(self) -> float:
         """SOC_min = 1 - DOD, the state of charge below which the battery is recharged (2.5)."""
@@ -212,18 +235,6 @@ class _ParametersMethods:
         """A validated copy with some parameters changed (unknown names raise ParameterError)."""
         check_names(changes)
         return dataclasses.replace(self, **changes)
-
-    def resolve_road_load(self) -> "Parameters":
-        """An equivalent parameter set without A, B, C: ``f_R = A/(M g)``, ``c_spin = B``,
-        ``c_D = C / (0.5 rho A_F)``. Analyses that change the mass call this first, so that a lighter
-        vehicle also rolls with less force (f_R is held, not A)."""
-        if not self.uses_road_load:
-            return self
-        return dataclasses.replace(
-            self, rolling_resistance=self.rolling_resistance_used,
-            spin_loss_N_per_mps=self.spin_loss_used_N_per_mps,
-            drag_coefficient=self.drag_area_m2 / self.frontal_area_m2,
-            road_load_A_N=None, road_load_B_N_per_mps=None, road_load_C_N_per_mps2=None)
 
     def to_dict(self) -> dict[str, float | None]:
         """All parameters by name, in the table's order."""
@@ -244,15 +255,19 @@ Parameters.__doc__ = (
 )
 
 
-def check_names(names: Iterable[str], where: str | None = None) -> None:
-    """Raise :class:`ParameterError` for any name not in the parameter table, suggesting the nearest."""
+def check_names(names: Iterable[str], where: str | None = None,
+                specs: Mapping[str, ParamSpec] | None = None, what: str = "parameter",
+                hint: str = "`xlsim params` lists them") -> None:
+    """Raise :class:`ParameterError` for any name not in ``specs`` (default: the BEV table),
+    suggesting the nearest name."""
     import difflib
 
+    specs = SPECS if specs is None else specs
     for name in names:
-        if name not in SPECS:
-            near = difflib.get_close_matches(name, NAMES, n=1)
-            hint = f"did you mean {near[0]}?" if near else "`xlsim params` lists them"
-            raise ParameterError(f"unknown parameter {name!r}", where=where or name, hint=hint)
+        if name not in specs:
+            near = difflib.get_close_matches(name, list(specs), n=1)
+            raise ParameterError(f"unknown {what} {name!r}", where=where or name,
+                                 hint=f"did you mean {near[0]}?" if near else hint)
 
 
 def from_mapping(values: Mapping[str, Any], base: "Parameters | None" = None) -> "Parameters":
@@ -265,14 +280,20 @@ def from_mapping(values: Mapping[str, Any], base: "Parameters | None" = None) ->
 Parameters.from_mapping = staticmethod(from_mapping)
 
 
-def parse_assignments(items: Iterable[str]) -> dict[str, float | None]:
-    """Parse ``NAME=VALUE`` strings of ``--set`` into a dict (values checked by their spec)."""
+def parse_assignments(items: Iterable[str], specs: Mapping[str, ParamSpec] | None = None,
+                      check=None) -> dict[str, float | None]:
+    """Parse ``NAME=VALUE`` strings of ``--set`` into a dict (values checked by their spec).
+
+    ``specs``/``check`` select another parameter table (default: the BEV table, check_names).
+    """
+    specs = SPECS if specs is None else specs
+    check = check or (lambda names, where: check_names(names, where, specs))
     out: dict[str, float | None] = {}
     for item in items:
         if "=" not in item:
             raise ParameterError(f"expected NAME=VALUE, got {item!r}", where="--set")
         name, _, value = item.partition("=")
         name = name.strip()
-        check_names([name], where=f"--set {name}")
-        out[name] = SPECS[name].check(value)
+        check([name], where=f"--set {name}")
+        out[name] = specs[name].check(value)
     return out

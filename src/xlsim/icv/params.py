@@ -13,11 +13,12 @@ when its ratio is given; gears 1 .. n contiguous, ratios strictly decreasing) wi
 from __future__ import annotations
 
 import dataclasses
-import difflib
 from typing import Any, Iterable, Mapping
 
+from .. import params as _bev
 from ..errors import ParameterError
-from ..params import GRAVITY_MPS2, SPECS as BEV_SPECS, ParamSpec, _p
+from ..params import SPECS as BEV_SPECS
+from ..params import ParamSpec, RoadLoadMixin, _p, check_road_load
 
 MAX_GEARS = 8
 """Most gears a gearbox may have."""
@@ -101,21 +102,15 @@ ICV_PARAMETERS: tuple[ParamSpec, ...] = (
 
 SPECS: dict[str, ParamSpec] = {s.name: s for s in ICV_PARAMETERS}
 NAMES: tuple[str, ...] = tuple(SPECS)
-ROAD_LOAD_NAMES = ("road_load_A_N", "road_load_B_N_per_mps", "road_load_C_N_per_mps2")
 
 
-class _ICVParametersMethods:
+class _ICVParametersMethods(RoadLoadMixin):
     """Methods of :class:`ICVParameters` (the fields come from :data:`ICV_PARAMETERS`)."""
 
     def __post_init__(self):
         for spec in ICV_PARAMETERS:
             object.__setattr__(self, spec.name, spec.check(getattr(self, spec.name)))
-        given = [n for n in ROAD_LOAD_NAMES if getattr(self, n) is not None]
-        if given and len(given) != 3:
-            missing = [n for n in ROAD_LOAD_NAMES if n not in given]
-            raise ParameterError(
-                f"road-load coefficients A, B and C go together: {', '.join(given)} given, "
-                f"{', '.join(missing)} missing", where=missing[0])
+        check_road_load(self)
         ratios = [getattr(self, f"gear_ratio_{g}") for g in range(1, MAX_GEARS + 1)]
         if ratios[0] is None:
             raise ParameterError("the gearbox needs at least gear 1", where="gear_ratio_1")
@@ -154,41 +149,6 @@ class _ICVParametersMethods:
         """Efficiencies eta_1 .. eta_n of the gears present."""
         return tuple(getattr(self, f"gear_efficiency_{g}") for g in range(1, self.n_gears + 1))
 
-    # -- road load, resolved (MODEL.md 1), as xlsim.params.Parameters -------------------------------
-    @property
-    def uses_road_load(self) -> bool:
-        """True when coast-down coefficients A, B, C replace f_R, c_spin and c_D A_F."""
-        return self.road_load_A_N is not None
-
-    @property
-    def rolling_resistance_used(self) -> float:
-        """f_R used by the model: ``A / (M g)`` when A is given, else ``rolling_resistance``."""
-        if self.uses_road_load:
-            return self.road_load_A_N / (self.mass_kg * GRAVITY_MPS2)
-        return self.rolling_resistance
-
-    @property
-    def spin_loss_used_N_per_mps(self) -> float:
-        """c_spin used by the model, N s/m: ``B`` when given."""
-        return self.road_load_B_N_per_mps if self.uses_road_load else self.spin_loss_N_per_mps
-
-    @property
-    def drag_area_m2(self) -> float:
-        """c_D A_F used by the model, m2: ``C / (0.5 rho)`` when C is given."""
-        if self.uses_road_load:
-            return self.road_load_C_N_per_mps2 / (0.5 * self.air_density_kg_per_m3)
-        return self.drag_coefficient * self.frontal_area_m2
-
-    def resolve_road_load(self) -> "ICVParameters":
-        """An equivalent set without A, B, C (f_R = A/(M g), c_spin = B, c_D = C/(0.5 rho A_F))."""
-        if not self.uses_road_load:
-            return self
-        return dataclasses.replace(
-            self, rolling_resistance=self.rolling_resistance_used,
-            spin_loss_N_per_mps=self.spin_loss_used_N_per_mps,
-            drag_coefficient=self.drag_area_m2 / self.frontal_area_m2,
-            road_load_A_N=None, road_load_B_N_per_mps=None, road_load_C_N_per_mps2=None)
-
     # -- copies ------------------------------------------------------------------------------------
     def replace(self, **changes) -> "ICVParameters":
         """A validated copy with some parameters changed (unknown names raise ParameterError)."""
@@ -215,12 +175,8 @@ ICVParameters.__doc__ = (
 
 def check_names(names: Iterable[str], where: str | None = None) -> None:
     """Raise :class:`ParameterError` for a name not in the ICV table, suggesting the nearest."""
-    for name in names:
-        if name not in SPECS:
-            near = difflib.get_close_matches(name, NAMES, n=1)
-            hint = (f"did you mean {near[0]}?" if near
-                    else "a BEV parameter? `xlsim run-icv --params` lists the ICV ones")
-            raise ParameterError(f"unknown ICV parameter {name!r}", where=where or name, hint=hint)
+    _bev.check_names(names, where, SPECS, what="ICV parameter",
+                     hint="a BEV parameter? `xlsim run-icv --list-params` lists the ICV ones")
 
 
 def from_mapping(values: Mapping[str, Any], base: "ICVParameters | None" = None) -> "ICVParameters":
@@ -234,13 +190,5 @@ ICVParameters.from_mapping = staticmethod(from_mapping)
 
 
 def parse_assignments(items: Iterable[str]) -> dict[str, float | None]:
-    """Parse ``NAME=VALUE`` strings of ``--set`` against the ICV table (empty VALUE: None)."""
-    out: dict[str, float | None] = {}
-    for item in items:
-        if "=" not in item:
-            raise ParameterError(f"expected NAME=VALUE, got {item!r}", where="--set")
-        name, _, value = item.partition("=")
-        name = name.strip()
-        check_names([name], where=f"--set {name}")
-        out[name] = SPECS[name].check(value)
-    return out
+    """Parse ``NAME=VALUE`` strings of ``--set`` against the ICV table."""
+    return _bev.parse_assignments(items, SPECS, check_names)
