@@ -207,7 +207,11 @@ def summarise(p: Parameters, cycle, cols, trace, acc: Acceleration, data: Vehicl
 
 @dataclass(frozen=True)
 class Resizing:
-    """Result of a motor resizing (paper 2.6): the torque scale that restores a 0-60 mph time."""
+    """Result of a machine resizing (paper 2.6): the torque scale that restores a 0-60 mph time.
+
+    ``scale_name`` is the parameter that was set: motor_torque_scale (BEV) or engine_torque_scale
+    (ICV, :mod:`xlsim.icv`).
+    """
 
     target_t_0_60_s: float
     t_0_60_before_s: float | None
@@ -215,26 +219,27 @@ class Resizing:
     torque_scale: float
     t_0_60_after_s: float
     tolerance_s: float
+    scale_name: str = "motor_torque_scale"
 
     def to_dict(self) -> dict:
         return {"target_t_0_60_s": self.target_t_0_60_s,
                 "t_0_60_before_s": self.t_0_60_before_s,
-                "motor_torque_scale_before": self.torque_scale_before,
-                "motor_torque_scale": self.torque_scale,
+                f"{self.scale_name}_before": self.torque_scale_before,
+                self.scale_name: self.torque_scale,
                 "t_0_60_after_s": self.t_0_60_after_s,
                 "tolerance_s": self.tolerance_s}
 
 
-def resize_motor(changed: Parameters, motor_map: MachineMap, *, baseline: Parameters | None = None,
-                 target_t_0_60_s: float | None = None,
-                 tolerance_s: float | None = None) -> Resizing:
-    """Find motor_torque_scale for ``changed`` so that its 0-60 mph time equals the baseline's.
+def goal_seek_torque_scale(changed, machine, acceleration, scale_name: str, *, baseline=None,
+                           target_t_0_60_s: float | None = None,
+                           tolerance_s: float | None = None, what: str = "vehicle") -> Resizing:
+    """The torque scale (``scale_name``) giving ``changed`` the baseline's 0-60 mph time.
 
     Paper 2.6: "use the Excel goal seek function to set the 0-60 mph time back to the baseline value
-    by changing the torque scaling factor". The target is ``baseline``'s 0-60 time, or
-    ``target_t_0_60_s`` directly. The goal seek (safeguarded Newton on a bracket, see
-    :func:`xlsim.physics.performance.resize_torque_scale`) stops when the time is within
-    ``tolerance_s`` (default 1e-9 s) of the target.
+    by changing the torque scaling factor". ``acceleration(params, machine, torque_scale=None)``
+    is the 0-60 run of the powertrain (:func:`acceleration_for` for a BEV); every increment's full
+    force scales with k, so :func:`xlsim.physics.performance.resize_torque_scale` (safeguarded
+    Newton on a bracket) finds k until the time is within ``tolerance_s`` (default 1e-9 s).
     """
     from .errors import PerformanceError
     from .physics.performance import DEFAULT_RESIZE_TOLERANCE_S, resize_torque_scale
@@ -243,23 +248,36 @@ def resize_motor(changed: Parameters, motor_map: MachineMap, *, baseline: Parame
     if target_t_0_60_s is None:
         if baseline is None:
             raise ValueError("give a baseline vehicle or a target 0-60 mph time")
-        base_run = acceleration_for(baseline, motor_map)
+        base_run = acceleration(baseline, machine)
         if base_run.t_0_60_s is None:
             raise PerformanceError(
-                f"the baseline vehicle never reaches 60 mph (net force not positive from "
+                f"the baseline {what} never reaches 60 mph (net force not positive from "
                 f"{base_run.stall_speed_mph:g} mph): there is no 0-60 time to restore",
                 where="baseline")
         target_t_0_60_s = base_run.t_0_60_s
     elif not target_t_0_60_s > 0:
         raise PerformanceError(f"the target 0-60 mph time must be positive, got {target_t_0_60_s:g}",
                                where="target_t_0_60_s")
-    before = acceleration_for(changed, motor_map)
-    at_one = acceleration_for(changed, motor_map, torque_scale=1.0)
+    before = acceleration(changed, machine)
+    at_one = acceleration(changed, machine, torque_scale=1.0)
     inertial = changed.mass_kg * (1.0 + changed.rotational_inertia_factor)
     try:
         k = resize_torque_scale(target_t_0_60_s, at_one, inertial, tol)
     except ValueError as exc:
-        raise PerformanceError(str(exc), where="motor_torque_scale") from None
-    after = acceleration_for(changed, motor_map, torque_scale=k)
-    return Resizing(target_t_0_60_s, before.t_0_60_s, changed.motor_torque_scale, k,
-                    after.t_0_60_s, tol)
+        raise PerformanceError(str(exc), where=scale_name) from None
+    after = acceleration(changed, machine, torque_scale=k)
+    return Resizing(target_t_0_60_s, before.t_0_60_s, getattr(changed, scale_name), k,
+                    after.t_0_60_s, tol, scale_name)
+
+
+def resize_motor(changed: Parameters, motor_map: MachineMap, *, baseline: Parameters | None = None,
+                 target_t_0_60_s: float | None = None,
+                 tolerance_s: float | None = None) -> Resizing:
+    """Find motor_torque_scale for ``changed`` so that its 0-60 mph time equals the baseline's.
+
+    Paper 2.6 (MODEL.md 6). The target is ``baseline``'s 0-60 time, or ``target_t_0_60_s``
+    directly; see :func:`goal_seek_torque_scale` for the method and tolerance.
+    """
+    return goal_seek_torque_scale(changed, motor_map, acceleration_for, "motor_torque_scale",
+                                  baseline=baseline, target_t_0_60_s=target_t_0_60_s,
+                                  tolerance_s=tolerance_s)

@@ -18,15 +18,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import PerformanceError, XlsimError
+from ..errors import XlsimError
 from ..params import GRAVITY_MPS2, MPH_MPS
 from ..physics import road_load
 from ..physics.maps import RAD_PER_S_PER_RPM, MachineMap
-from ..physics.performance import (DEFAULT_RESIZE_TOLERANCE_S, INCREMENTS_MPH, MEAN_SPEED_MPS,
-                                   Acceleration, resize_torque_scale)
+from ..physics.performance import INCREMENTS_MPH, MEAN_SPEED_MPS, Acceleration
 from ..result import Quantity, Result, SUMMARY as BEV_SUMMARY, SUMMARY_KEYS as BEV_SUMMARY_KEYS
 from . import engine as eng
 from . import gearbox
+from ..simulate import Resizing, goal_seek_torque_scale
 from .params import ICVParameters
 
 MODE = "icv"
@@ -139,56 +139,20 @@ def acceleration_for(params: ICVParameters, engine: MachineMap, torque_scale: fl
                               f_d, f_s, net, dt, gear=(best + 1).astype(float))
 
 
-@dataclass(frozen=True)
-class EngineResizing:
-    """Result of an engine resizing: the torque scale that restores a 0-60 mph time (2.6)."""
-
-    target_t_0_60_s: float
-    t_0_60_before_s: float | None
-    torque_scale_before: float
-    torque_scale: float
-    t_0_60_after_s: float
-    tolerance_s: float
-
-    def to_dict(self) -> dict:
-        return {"target_t_0_60_s": self.target_t_0_60_s,
-                "t_0_60_before_s": self.t_0_60_before_s,
-                "engine_torque_scale_before": self.torque_scale_before,
-                "engine_torque_scale": self.torque_scale,
-                "t_0_60_after_s": self.t_0_60_after_s, "tolerance_s": self.tolerance_s}
+EngineResizing = Resizing
+"""An engine resizing is a :class:`xlsim.simulate.Resizing` with scale_name engine_torque_scale."""
 
 
 def resize_engine(changed: ICVParameters, engine: MachineMap, *,
                   baseline: ICVParameters | None = None, target_t_0_60_s: float | None = None,
-                  tolerance_s: float | None = None) -> EngineResizing:
+                  tolerance_s: float | None = None) -> Resizing:
     """engine_torque_scale for ``changed`` giving the baseline's 0-60 mph time (paper 2.6's goal
     seek, by analogy). All gears' forces scale with k and the gear choice of an increment does not
-    depend on k, so the BEV's root finder (:func:`xlsim.physics.performance.resize_torque_scale`,
-    safeguarded Newton on a bracket) applies unchanged; tolerance 1e-9 s by default."""
-    tol = DEFAULT_RESIZE_TOLERANCE_S if tolerance_s is None else tolerance_s
-    if target_t_0_60_s is None:
-        if baseline is None:
-            raise ValueError("give a baseline vehicle or a target 0-60 mph time")
-        base = acceleration_for(baseline, engine)
-        if base.t_0_60_s is None:
-            raise PerformanceError(
-                f"the baseline ICV never reaches 60 mph (net force not positive from "
-                f"{base.stall_speed_mph:g} mph): there is no 0-60 time to restore",
-                where="baseline")
-        target_t_0_60_s = base.t_0_60_s
-    elif not target_t_0_60_s > 0:
-        raise PerformanceError(f"the target 0-60 mph time must be positive, got {target_t_0_60_s:g}",
-                               where="target_t_0_60_s")
-    before = acceleration_for(changed, engine)
-    at_one = acceleration_for(changed, engine, torque_scale=1.0)
-    inertial = changed.mass_kg * (1.0 + changed.rotational_inertia_factor)
-    try:
-        k = resize_torque_scale(target_t_0_60_s, at_one, inertial, tol)
-    except ValueError as exc:
-        raise PerformanceError(str(exc), where="engine_torque_scale") from None
-    after = acceleration_for(changed, engine, torque_scale=k)
-    return EngineResizing(target_t_0_60_s, before.t_0_60_s, changed.engine_torque_scale, k,
-                          after.t_0_60_s, tol)
+    depend on k, so the BEV's goal seek (:func:`xlsim.simulate.goal_seek_torque_scale`) applies
+    unchanged; tolerance 1e-9 s by default."""
+    return goal_seek_torque_scale(changed, engine, acceleration_for, "engine_torque_scale",
+                                  baseline=baseline, target_t_0_60_s=target_t_0_60_s,
+                                  tolerance_s=tolerance_s, what="ICV")
 
 
 # -- the run ----------------------------------------------------------------------------------------
