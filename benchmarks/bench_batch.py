@@ -1,7 +1,10 @@
 """Batch benchmarks: vectorised throughput, batch resizing, dask speed-up, how cost grows.
 
 Run from the repository root: ``PYTHONPATH=src python benchmarks/bench_batch.py [--quick]``.
-Prints medians (of --repeat runs, default 3) and ratios from this one run.
+Prints medians (of --repeat runs, default 3) and ratios from this one run. With numba installed
+(``xlsim[fast]``) the throughput is measured on both paths, numpy and compiled battery
+(:mod:`xlsim.physics.jit`), alternating in this process, with their ratio; the other sections use
+the batch's default path (compiled when available; ``--no-jit`` or ``XLSIM_JIT=0``: numpy).
 """
 
 from __future__ import annotations
@@ -19,6 +22,7 @@ import numpy as np  # noqa: E402
 from xlsim.batch import parameter_table, prepare_cycle, resize_batch, run_batch_dask, summaries  # noqa: E402,E501
 from xlsim.cycles import cycle_from_arrays, load_cycle  # noqa: E402
 from xlsim.params import Parameters  # noqa: E402
+from xlsim.physics import jit  # noqa: E402
 from xlsim.simulate import default_data, simulate  # noqa: E402
 
 TARGET_VEH_S_PER_S = 2e7
@@ -54,23 +58,47 @@ def main():
     ap.add_argument("--quick", action="store_true", help="smaller sizes (a smoke test)")
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--no-dask", action="store_true")
+    ap.add_argument("--no-jit", action="store_true", help="numpy path only (sets XLSIM_JIT=0)")
     args = ap.parse_args()
+    if args.no_jit:
+        os.environ["XLSIM_JIT"] = "0"  # dask workers inherit it
     R = args.repeat
     udds = prepare_cycle(load_cycle("udds"))
+    paths = ["numpy"] + (["jit"] if jit.available() else [])
+    default_path = "jit" if jit.batch_default() else "numpy"
+    print(f"paths: {', '.join(paths)}"
+          + ("" if "jit" in paths else f" (compiled path off: {jit.reason()})")
+          + f"; sections 2-4 use {default_path}")
 
-    # 1. throughput, one core
+    # 1. throughput, one core: both paths, alternating
     n = 1000 if args.quick else 10_000
     pt = parameter_table(variants(n))
-    summaries(pt, udds)  # warm-up
-    t = timed(lambda: summaries(pt, udds), R)
-    rate = n * udds.N / t
-    print(f"batch: {n} variants x UDDS ({udds.N} s), one core: median {t:.3f} s = "
-          f"{rate:.3g} vehicle-seconds/s (target >= {TARGET_VEH_S_PER_S:.0e}: "
-          f"{'met' if rate >= TARGET_VEH_S_PER_S else 'MISSED'}, x{rate / TARGET_VEH_S_PER_S:.2f})")
+    if "jit" in paths:
+        t0 = time.perf_counter()
+        summaries(pt.subset(slice(0, 2)), udds, jit=True)
+        print(f"first compiled batch call (import numba, load or compile the kernels): "
+              f"{time.perf_counter() - t0:.2f} s")
+    ts = {name: [] for name in paths}
+    for name in paths:
+        summaries(pt, udds, jit=name == "jit")  # warm-up
+    for _ in range(R):
+        for name in paths:
+            ts[name].append(timed(lambda: summaries(pt, udds, jit=name == "jit"), 1))
+    rates = {}
+    for name in paths:
+        t = statistics.median(ts[name])
+        rate = rates[name] = n * udds.N / t
+        print(f"batch [{name:5s}]: {n} variants x UDDS ({udds.N} s), one core: median {t:.3f} s = "
+              f"{rate:.3g} vehicle-seconds/s (target >= {TARGET_VEH_S_PER_S:.0e}: "
+              f"{'met' if rate >= TARGET_VEH_S_PER_S else 'MISSED'}, "
+              f"x{rate / TARGET_VEH_S_PER_S:.2f})")
+    if "jit" in paths:
+        print(f"ratio jit / numpy throughput: x{rates['jit'] / rates['numpy']:.2f}")
+    t = n * udds.N / rates[default_path]
     udds_cycle, p0, d0 = load_cycle("udds"), Parameters(), default_data()
     single = timed(lambda: simulate(p0, udds_cycle, d0), 20)
-    print(f"       per variant {t / n * 1e6:.1f} us vs simulate() {single * 1e6:.0f} us "
-          f"(x{single / (t / n):.0f})")
+    print(f"       per variant ({default_path}) {t / n * 1e6:.1f} us vs simulate() (numpy) "
+          f"{single * 1e6:.0f} us (x{single / (t / n):.0f})")
     t_val = timed(lambda: parameter_table(variants(100_000)), R)
     print(f"validation of 100,000 rows (parameter_table, vectorised): median {t_val * 1e3:.1f} ms")
     t_par = timed(lambda: [Parameters(**{k: float(v[i]) for k, v in variants(1000).items()})

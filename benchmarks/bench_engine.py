@@ -3,6 +3,9 @@
 
 Run from the repository root: ``PYTHONPATH=src python benchmarks/bench_engine.py``.
 Prints medians of in-process timings after warm-up, and the ratios to the targets and to FASTSim.
+With numba installed (``xlsim[fast]``) and ``XLSIM_JIT`` not "0", single runs are timed both on
+the numpy path and with the compiled battery (:mod:`xlsim.physics.jit`), alternating in rounds in
+this one process, and the ratio is printed.
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."
 
 from xlsim.cycles import load_cycle  # noqa: E402
 from xlsim.params import Parameters  # noqa: E402
+from xlsim.physics import jit  # noqa: E402
 from xlsim.simulate import default_data, resize_motor, simulate  # noqa: E402
 
 TARGET_RUN_MS = 0.3
@@ -67,20 +71,59 @@ def fastsim_udds(repeat=30):
     return ms, name, mass, getattr(fsim, "__version__", "?")
 
 
+def paired_ms(fns: dict, rounds=3, repeat=200, warmup=20):
+    """Medians of ``fns`` (name -> callable, each run with its own setup), in alternating rounds:
+    the median over rounds of each round's median, so that load drifts hit all alike."""
+    per = {k: [] for k in fns}
+    for _ in range(rounds):
+        for name, (setup, fn) in fns.items():
+            setup()
+            per[name].append(median_ms(fn, repeat=repeat, warmup=warmup))
+    return {k: statistics.median(v) for k, v in per.items()}
+
+
+def verdict(ms):
+    return (f"target <= {TARGET_RUN_MS} ms: {'met' if ms <= TARGET_RUN_MS else 'MISSED'}, "
+            f"x{ms / TARGET_RUN_MS:.2f} of target")
+
+
 def main():
     p = Parameters()
     data = default_data()
     udds, wltc = load_cycle("udds"), load_cycle("wltc_3b")
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
           f"Python {platform.python_version()}, numpy {__import__('numpy').__version__}")
-    t_udds = median_ms(lambda: simulate(p, udds, data))
-    t_wltc = median_ms(lambda: simulate(p, wltc, data))
+    paths = {"numpy": lambda: jit.enable(False)}
+    if jit.available():
+        t0 = time.perf_counter()
+        import numba
+        t_import = time.perf_counter() - t0
+        jit.enable(True)
+        t0 = time.perf_counter()
+        simulate(p, udds, data)
+        t_first = time.perf_counter() - t0
+        print(f"numba {numba.__version__}: import {t_import * 1e3:.0f} ms, first compiled run "
+              f"(kernels loaded from the cache, or compiled) {t_first * 1e3:.0f} ms")
+        paths["jit"] = lambda: jit.enable(True)
+    else:
+        print(f"compiled path: off ({jit.reason()})")
+    fns = {}
+    for name, setup in paths.items():
+        fns[(name, "udds")] = (setup, lambda: simulate(p, udds, data))
+        fns[(name, "wltc")] = (setup, lambda: simulate(p, wltc, data))
+    t = paired_ms(fns)
+    jit.enable(False)
     changed = p.replace(mass_kg=1400.0)
     t_resize = median_ms(lambda: resize_motor(changed, data.motor, baseline=p))
-    print(f"simulate, compact BEV, UDDS ({udds.duration_s} s):    median {t_udds:8.3f} ms  "
-          f"(target <= {TARGET_RUN_MS} ms: {'met' if t_udds <= TARGET_RUN_MS else 'MISSED'}, "
-          f"x{t_udds / TARGET_RUN_MS:.2f} of target)")
-    print(f"simulate, compact BEV, WLTC 3b ({wltc.duration_s} s): median {t_wltc:8.3f} ms")
+    for name in paths:
+        t_udds, t_wltc = t[(name, "udds")], t[(name, "wltc")]
+        print(f"simulate [{name:5s}], compact BEV, UDDS ({udds.duration_s} s):    median "
+              f"{t_udds:8.3f} ms  ({verdict(t_udds)})")
+        print(f"simulate [{name:5s}], compact BEV, WLTC 3b ({wltc.duration_s} s): median "
+              f"{t_wltc:8.3f} ms")
+    if "jit" in paths:
+        print(f"ratio numpy / jit: UDDS x{t[('numpy', 'udds')] / t[('jit', 'udds')]:.2f}, "
+              f"WLTC 3b x{t[('numpy', 'wltc')] / t[('jit', 'wltc')]:.2f}")
     print(f"resize_motor goal seek (1500 -> 1400 kg): median {t_resize:8.3f} ms  "
           f"(target <= {TARGET_RESIZE_MS} ms: {'met' if t_resize <= TARGET_RESIZE_MS else 'MISSED'})")
     fs = fastsim_udds()
@@ -89,7 +132,8 @@ def main():
     else:
         ms, name, mass, ver = fs
         print(f"FASTSim {ver} SimDrive.walk, {name} ({mass:.0f} kg), UDDS: median {ms:8.3f} ms")
-        print(f"ratio FASTSim / xlsim on UDDS: {ms / t_udds:.1f}x")
+        print("ratio FASTSim / xlsim on UDDS: " + ", ".join(
+            f"{ms / t[(k, 'udds')]:.1f}x ({k})" for k in paths))
 
 
 if __name__ == "__main__":

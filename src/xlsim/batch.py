@@ -21,6 +21,10 @@ How it is computed (the same model as :func:`xlsim.simulate.simulate`, MODEL.md 
   at once (a cumulative sum along time), each variant stopping at its own convergence; a variant
   whose battery is recharged inside the cycle (or does not converge) is recomputed alone by the
   1-D :func:`~xlsim.physics.battery.simulate_battery`;
+* with numba installed (the ``xlsim[fast]`` extra; not turned off by ``XLSIM_JIT=0`` or
+  ``xlsim.physics.jit.enable(False)``), the battery runs instead as the compiled second-by-second
+  recursion of :mod:`xlsim.physics.jit` on all variants (recharges included, no 1-D fallback),
+  and the machine-map lookups at known cells are compiled too; the rest stays numpy;
 * variants are processed in chunks bounding the memory (:data:`DEFAULT_CHUNK_ELEMENTS`).
 
 The results equal single runs to about 1e-14 relative (tests/test_batch.py checks 1e-12 on random
@@ -42,6 +46,7 @@ import numpy as np
 from .errors import ParameterError, PerformanceError, XlsimError
 from .params import GRAVITY_MPS2, MJ_PER_KWH, MPH_MPS, NAMES, ROAD_LOAD_NAMES, SPECS, Parameters
 from .physics import battery as bat
+from .physics import jit as _jit
 from .physics.maps import RAD_PER_S_PER_RPM, MachineMap
 from .physics.performance import DEFAULT_RESIZE_TOLERANCE_S, MEAN_SPEED_MPS
 from .result import SUMMARY_KEYS
@@ -540,8 +545,22 @@ def _battery_batch(P, table, V, cap, soc0, soc_min):
     return dq_total, recharges, soc_end
 
 
+def _bilinear_cells_jit(flat_table, ncol, i, fr, j, fc, offset=None):
+    """:func:`_bilinear_cells` compiled (:func:`xlsim.physics.jit.bilinear_cells`), the same
+    arithmetic in the same order; the numpy version if numba cannot be loaded."""
+    z = _jit.bilinear_cells(flat_table, ncol, i, fr, j, fc, offset)
+    return _bilinear_cells(flat_table, ncol, i, fr, j, fc, offset) if z is None else z
+
+
+def _battery_jit(P, table, V, cap, soc0, soc_min):
+    """:func:`_battery_batch` by the compiled sequential recursion (:mod:`xlsim.physics.jit`),
+    recharges included (no 1-D fallback needed); None if numba cannot be loaded."""
+    return _jit.battery_totals(P, table, V, cap, soc0, soc_min)
+
+
 def _chunk_on_cycle(r: Mapping[str, np.ndarray], cyc: _PreparedCycle, machines: _Machines,
-                    table, mode: str, t_0_60: np.ndarray) -> dict[str, np.ndarray]:
+                    table, mode: str, t_0_60: np.ndarray, use_jit: bool = False
+                    ) -> dict[str, np.ndarray]:
     """The summary of every variant of one chunk on one cycle (as :func:`simulate.summarise`)."""
     n = next(iter(r.values())).size
     c = {k: _compact(np.asarray(r[k])) for k in (
@@ -591,18 +610,18 @@ def _chunk_on_cycle(r: Mapping[str, np.ndarray], cyc: _PreparedCycle, machines: 
     demand = sf * np.where(braking, -t_b, 0.0)
     t_reg = np.where(braking, np.minimum(demand, t_max_gen), 0.0)
     j, fc = speed_cell(m.m_S)
+    lookup = _bilinear_cells_jit if use_jit else _bilinear_cells
     if m.shared_map:
         x = np.where(drive, t_b, t_reg) / k
         i, fr = m.m_T.cell(x)
-        eta = _bilinear_cells(m.stacked, m.m_S.n, i, fr, j, fc,
-                              np.where(drive, 0, m.gen_offset))
+        eta = lookup(m.stacked, m.m_S.n, i, fr, j, fc, np.where(drive, 0, m.gen_offset))
         eta_m = eta_g = eta
     else:
         i, fr = m.m_T.cell(np.maximum(t_b, 0.0) / k)
-        eta_m = _bilinear_cells(m.m_flat, m.m_S.n, i, fr, j, fc)
+        eta_m = lookup(m.m_flat, m.m_S.n, i, fr, j, fc)
         jg, fcg = speed_cell(m.g_S)
         i, fr = m.g_T.cell(t_reg / k)
-        eta_g = _bilinear_cells(m.g_flat, m.g_S.n, i, fr, jg, fcg)
+        eta_g = lookup(m.g_flat, m.g_S.n, i, fr, jg, fcg)
     with np.errstate(divide="ignore", invalid="ignore"):
         ed_m = np.where(t_b > 0, w_b * t_b / eta_m, 0.0)
     e_regen = w_b * t_reg * eta_g
@@ -611,9 +630,10 @@ def _chunk_on_cycle(r: Mapping[str, np.ndarray], cyc: _PreparedCycle, machines: 
     e_regen_sum = np.sum(np.broadcast_to(e_regen, (n, cyc.N)), axis=-1)
     # 2.5 battery
     power = np.ascontiguousarray(np.broadcast_to(ed_m - e_regen + c["aux_power_W"], (n, cyc.N)))
-    dq_total, recharges, soc_end = _battery_batch(
-        power, table, c["battery_voltage_V"], c["battery_capacity_Ah"], c["soc_initial"],
-        c["soc_min"])
+    args = (power, table, c["battery_voltage_V"], c["battery_capacity_Ah"], c["soc_initial"],
+            c["soc_min"])
+    res = _battery_jit(*args) if use_jit else None
+    dq_total, recharges, soc_end = res if res is not None else _battery_batch(*args)
     return _summary_columns(r, cyc, table, mode, np.broadcast_to(p_t_sum, (n,)),
                             np.broadcast_to(ed_m_sum, (n,)), np.broadcast_to(e_regen_sum, (n,)),
                             dq_total, recharges, soc_end, over_sum, t_0_60)
@@ -693,13 +713,16 @@ def chunk_rows(N: int, chunk_elements: int | None = None) -> int:
 
 
 def summaries(table, cycle, *, preset: str = "compact", mode: str = "cd", data=None,
-              chunk_elements: int | None = None, progress: Callable[[int], None] | None = None
-              ) -> dict[str, np.ndarray]:
+              chunk_elements: int | None = None, progress: Callable[[int], None] | None = None,
+              jit: bool | None = None) -> dict[str, np.ndarray]:
     """Summary columns (:data:`RESULT_KEYS`) of every variant of ``table`` on one cycle.
 
     The core of :func:`run_batch`, without pandas: a dict of arrays of length n (NaN = None).
-    ``progress(k)`` is called after each chunk with the number of variants it held.
+    ``progress(k)`` is called after each chunk with the number of variants it held. ``jit``: use
+    the compiled battery of :mod:`xlsim.physics.jit` (None: when numba is available and not
+    turned off, :func:`xlsim.physics.jit.batch_default`; True still needs numba).
     """
+    use_jit = _jit.batch_default() if jit is None else (bool(jit) and _jit.available())
     from .simulate import MODES
 
     if mode not in MODES:
@@ -716,7 +739,7 @@ def summaries(table, cycle, *, preset: str = "compact", mode: str = "cd", data=N
     for s in range(0, pt.n, step):
         sl = slice(s, min(s + step, pt.n))
         r = {k: v[sl] for k, v in r_all.items()}
-        res = _chunk_on_cycle(r, cyc, machines, data.battery, mode, t_all[sl])
+        res = _chunk_on_cycle(r, cyc, machines, data.battery, mode, t_all[sl], use_jit)
         for k in RESULT_KEYS:
             out[k][sl] = res[k]
         if progress is not None:
@@ -755,7 +778,7 @@ def _frame(pt: ParameterTable, cycle_names: list[str], per_cycle: list[dict], as
 
 def run_batch(table, cycles, *, preset: str = "compact", mode: str = "cd", data=None,
               chunk_elements: int | None = None, progress: Callable[[int], None] | None = None,
-              as_frame: bool = True):
+              as_frame: bool = True, jit: bool | None = None):
     """Drive every variant of ``table`` through every cycle, vectorised across variants.
 
     Parameters
@@ -775,6 +798,9 @@ def run_batch(table, cycles, *, preset: str = "compact", mode: str = "cd", data=
         Called with the number of variants finished after each chunk (once per cycle).
     as_frame : bool
         Return a pandas DataFrame (default) or a dict of numpy arrays.
+    jit : bool, optional
+        Use the compiled battery recursion (numba, the ``xlsim[fast]`` extra). Default: when numba
+        is installed, unless ``XLSIM_JIT=0`` or :func:`xlsim.physics.jit.enable` ``(False)``.
 
     Returns
     -------
@@ -787,7 +813,7 @@ def run_batch(table, cycles, *, preset: str = "compact", mode: str = "cd", data=
     per_cycle = []
     for cy in cyc_objs:
         per_cycle.append(summaries(pt, prepare_cycle(cy), preset=preset, mode=mode, data=data,
-                                   chunk_elements=chunk_elements, progress=progress))
+                                   chunk_elements=chunk_elements, progress=progress, jit=jit))
     return _frame(pt, [getattr(c, "name", "cycle") for c in cyc_objs], per_cycle, as_frame)
 
 

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import jit as _jit
 from .maps import axis_cell, bilinear
 
 
@@ -124,7 +125,16 @@ def simulate_battery(power_W, table: VoltageDropTable, nominal_voltage_V, capaci
     several digits); it stops when the voltage drops of a pass reproduce themselves to 1e-13 V,
     and falls back to the explicit second-by-second loop (:func:`simulate_battery_sequential`) if
     that has not happened within ``max_iterations``. Both give the same numbers to rounding.
+
+    With the optional compiled path on (:func:`xlsim.physics.jit.enabled`), the recursion runs
+    instead as the compiled sequential loop (:mod:`xlsim.physics.jit`; ``iterations`` is then 0,
+    as for :func:`simulate_battery_sequential`).
     """
+    if _jit.enabled():
+        arrays = _jit.battery_trace(power_W, table, nominal_voltage_V, capacity_Ah, soc_initial,
+                                    soc_min)
+        if arrays is not None:
+            return BatteryTrace(*arrays, 0)
     p = np.asarray(power_W, dtype=float)
     # The power axis cell is fixed across iterations: interpolate the table rows once.
 
