@@ -16,7 +16,7 @@ from .params import MJ_PER_KWH, Parameters
 from .physics import battery as bat
 from .physics import driveline, motor, regen, road_load
 from .physics.battery import VoltageDropTable
-from .physics.maps import MachineMap, rpm_from_rad_per_s
+from .physics.maps import MachineMap, rpm_from_rad_per_s, shares_axis
 from .physics.performance import Acceleration, acceleration_run
 from .result import SUMMARY_KEYS, Result
 
@@ -92,16 +92,18 @@ def per_second(params: Parameters, speed_mps, grade_rad=None, data: VehicleData 
     t_b = driveline.machine_torque_Nm(t_t, ratio, eff)
     # 2.3 motor
     m = data.motor
-    t_max = m.max_torque_at(n_b, k)
-    eta_m = m.efficiency_at(np.maximum(t_b, 0.0), n_b, k)
+    cell = m.speed_cell(n_b)  # one speed lookup serves every map on the same speed axis
+    t_max = m.max_torque_at(n_b, k, m.curve_cell(n_b, cell))
+    eta_m = m.efficiency_at(np.maximum(t_b, 0.0), n_b, k, cell)
     over = motor.over_capability(t_b, t_max, n_b, m.max_speed_rpm)
     ed_m = motor.motor_power_W(w_b, t_b, eta_m)
     # 2.4 regeneration
     g = data.generator
+    gcell = cell if shares_axis(g.speed_rpm, m.speed_rpm) else g.speed_cell(n_b)
     sf = regen.speed_factor(v, p.regen_max_fraction, p.regen_a, p.regen_b)
-    t_max_gen = g.max_torque_at(n_b, k)
+    t_max_gen = g.max_torque_at(n_b, k, g.curve_cell(n_b, gcell))
     t_reg = regen.regen_torque_Nm(t_b, sf, t_max_gen)
-    eta_gen = g.efficiency_at(t_reg, n_b, k)
+    eta_gen = g.efficiency_at(t_reg, n_b, k, gcell)
     e_regen = regen.regen_power_W(w_b, t_reg, eta_gen)
     grade = np.zeros(n) if grade_rad is None else np.asarray(grade_rad, dtype=float)
     return {

@@ -50,32 +50,43 @@ def axis_cell(axis, x):
     return i, f
 
 
-def linear(axis, values, x):
-    """Linear interpolation of ``values`` over ``axis`` at ``x``, clamped at the ends (1-D lookup)."""
-    i, f = axis_cell(axis, x)
+def linear(axis, values, x, cell=None):
+    """Linear interpolation of ``values`` over ``axis`` at ``x``, clamped at the ends (1-D lookup).
+
+    ``cell`` is ``axis_cell(axis, x)`` when the caller has it already.
+    """
+    i, f = axis_cell(axis, x) if cell is None else cell
     values = np.asarray(values, dtype=float)
-    y0 = values[i]
-    return y0 + f * (values[i + 1] - y0)
+    y0 = values.take(i)
+    return y0 + f * (values.take(i + 1) - y0)
+
+
+def bilinear_at(table, row_cell, col_cell):
+    """Bilinear interpolation in ``table[row, col]`` at given cells ``(i, f_r)`` and ``(j, f_c)``::
+
+        z0 = z00 + f_c (z01 - z00);  z1 = z10 + f_c (z11 - z10);  z = z0 + f_r (z1 - z0)
+    """
+    table = np.asarray(table, dtype=float)
+    (i, fr), (j, fc) = row_cell, col_cell
+    n_col = table.shape[1]
+    flat = table.ravel()
+    k = i * n_col + j
+    z00 = flat.take(k)
+    z01 = flat.take(k + 1)
+    z10 = flat.take(k + n_col)
+    z11 = flat.take(k + n_col + 1)
+    z0 = z00 + fc * (z01 - z00)
+    z1 = z10 + fc * (z11 - z10)
+    return z0 + fr * (z1 - z0)
 
 
 def bilinear(row_axis, col_axis, table, row_value, col_value):
     """Bilinear interpolation in ``table[row, col]``, clamped to the grid edges (paper 2.3).
 
     ``z = (1-f_r)(1-f_c) z00 + f_r (1-f_c) z10 + (1-f_r) f_c z01 + f_r f_c z11``, written as two
-    linear steps along the column axis and one along the row axis::
-
-        z0 = z00 + f_c (z01 - z00);  z1 = z10 + f_c (z11 - z10);  z = z0 + f_r (z1 - z0)
+    linear steps along the column axis and one along the row axis (:func:`bilinear_at`).
     """
-    table = np.asarray(table, dtype=float)
-    i, fr = axis_cell(row_axis, row_value)
-    j, fc = axis_cell(col_axis, col_value)
-    z00 = table[i, j]
-    z01 = table[i, j + 1]
-    z10 = table[i + 1, j]
-    z11 = table[i + 1, j + 1]
-    z0 = z00 + fc * (z01 - z00)
-    z1 = z10 + fc * (z11 - z10)
-    return z0 + fr * (z1 - z0)
+    return bilinear_at(table, axis_cell(row_axis, row_value), axis_cell(col_axis, col_value))
 
 
 @dataclass(frozen=True)
@@ -108,11 +119,31 @@ class MachineMap:
         """Highest speed the map covers, rpm (the machine's speed limit)."""
         return float(min(self.speed_rpm[-1], self.max_torque_speed_rpm[-1]))
 
-    def efficiency_at(self, torque_Nm, speed_rpm, torque_scale=1.0):
-        """eta(T / k, n): bilinear efficiency at torque ``T`` (N m) and speed ``n`` (rpm), scale k."""
-        return bilinear(self.torque_Nm, self.speed_rpm, self.efficiency,
-                        np.asarray(torque_Nm) / torque_scale, speed_rpm)
+    def speed_cell(self, speed_rpm):
+        """Cell (index, fraction) of speeds on the efficiency table's speed axis."""
+        return axis_cell(self.speed_rpm, speed_rpm)
 
-    def max_torque_at(self, speed_rpm, torque_scale=1.0):
+    def curve_cell(self, speed_rpm, speed_cell=None):
+        """Cell of speeds on the max-torque curve's axis (the map's cell when the axes agree)."""
+        if speed_cell is not None and shares_axis(self.max_torque_speed_rpm, self.speed_rpm):
+            return speed_cell
+        return axis_cell(self.max_torque_speed_rpm, speed_rpm)
+
+    def efficiency_at(self, torque_Nm, speed_rpm, torque_scale=1.0, speed_cell=None):
+        """eta(T / k, n): bilinear efficiency at torque ``T`` (N m) and speed ``n`` (rpm), scale k.
+
+        ``speed_cell`` is :meth:`speed_cell` of ``speed_rpm``, when the caller has it.
+        """
+        col = self.speed_cell(speed_rpm) if speed_cell is None else speed_cell
+        row = axis_cell(self.torque_Nm, np.asarray(torque_Nm) / torque_scale)
+        return bilinear_at(self.efficiency, row, col)
+
+    def max_torque_at(self, speed_rpm, torque_scale=1.0, curve_cell=None):
         """k T_max(n): maximum torque (N m) at speed ``n`` (rpm) for torque scale k (paper 2.6)."""
-        return torque_scale * linear(self.max_torque_speed_rpm, self.max_torque_Nm, speed_rpm)
+        return torque_scale * linear(self.max_torque_speed_rpm, self.max_torque_Nm, speed_rpm,
+                                     curve_cell)
+
+
+def shares_axis(a, b) -> bool:
+    """True when two axes are the same points (then one cell lookup serves both)."""
+    return a is b or (a.shape == b.shape and bool(np.array_equal(a, b)))
