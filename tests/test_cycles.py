@@ -154,7 +154,7 @@ def test_malformed_names_line(tmp_path, text, line, word):
     ("", "empty"),
     ("# only a comment\n", "empty"),
     ("time_s,speed_mps\n", "no data rows"),
-    ("time_s,speed_mps\n0,1\n", "at least 2"),
+    ("time_s,speed_mps\n3,1\n", "t = 0 s"),  # one point: a 1 s cycle only when it is at t = 0
     ("time_s,speed_mps\n0,1\n0.5,1\n", "shorter"),
 ])
 def test_malformed_whole_file(tmp_path, text, word):

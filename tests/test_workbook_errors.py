@@ -156,9 +156,6 @@ def test_motor_efficiency_outside_0_1(base, tmp_path, capsys, value):
     assert ref in msg or f"{L.MOTOR}!A{L.MAP_AXIS_ROW + 4}" in msg  # the cell, or its row
 
 
-@pytest.mark.xfail(strict=True, reason="bug: map errors name the row (MotorMap!A6, MotorMap!3:3), "
-                   "not the offending cell: reader.py _SheetWhere.row()/header() give row "
-                   "references to tables.machine_map_from_arrays")
 @pytest.mark.parametrize("ref, value", [("E6", 1.3), ("C3", 0.0)])
 def test_map_errors_name_the_cell(base, tmp_path, capsys, ref, value):
     msg = refused(cell_edit(base, tmp_path, {(L.MOTOR, ref): value}), capsys)

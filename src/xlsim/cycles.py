@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import csv
 import io
+from array import array
 import math
 import os
 from dataclasses import dataclass, field
@@ -38,6 +39,13 @@ M_PER_S_PER_KMH = 1.0 / 3.6
 
 MAX_POINTS = 10_000_000
 """Most points a cycle may have after resampling to 1 Hz (about 116 days; protects memory)."""
+MAX_CSV_BYTES = 512 * 1024 * 1024
+"""Largest cycle CSV file xlsim reads (10 million rows of ``time,speed`` fit in about 250 MB)."""
+MAX_LINE_CHARS = 10_000
+"""Longest line of a cycle CSV (a row is a few numbers; protects the csv module and memory)."""
+MAX_SPEED_MPS = 200.0
+"""Fastest speed accepted in a cycle, m/s (720 km/h: beyond any road vehicle, far beyond the maps;
+it catches a wrong unit or a corrupted value before the physics overflows)."""
 MAX_GRADE_RAD = math.pi / 4
 """Steepest grade accepted, rad (45 degrees, 100 %)."""
 
@@ -200,7 +208,9 @@ def cycle_from_arrays(time_s, speed, speed_unit: str = "m/s", grade=None,
     Raises
     ------
     CycleError
-        Fewer than 2 points, NaN/inf, negative speed, time not strictly increasing, grade beyond
+        No points (or one point at a time other than 0: a single point at t = 0 is a valid
+        1 s cycle at 1 Hz), NaN/inf, negative speed, speed beyond :data:`MAX_SPEED_MPS`,
+        time not strictly increasing, grade beyond
         45 degrees, or more than :data:`MAX_POINTS` points after resampling.
     """
     notes = list(notes)
@@ -209,8 +219,13 @@ def cycle_from_arrays(time_s, speed, speed_unit: str = "m/s", grade=None,
     v = np.asarray(speed, dtype=float).ravel()
     if t.size != v.size:
         raise CycleError(f"{t.size} times but {v.size} speeds, expected equal numbers", where=where)
-    if v.size < 2:
-        raise CycleError(f"the cycle has {v.size} point(s), expected at least 2", where=where)
+    if v.size == 0:
+        raise CycleError("the cycle has no points, expected at least one (a speed at t = 0 s)",
+                         where=where)
+    if v.size == 1 and not (np.isfinite(t[0]) and t[0] == 0.0):
+        raise CycleError(f"the cycle has 1 point at t = {t[0]:g} s: a single-point cycle is one "
+                         f"second long and must be at t = 0 s, or give at least 2 points",
+                         where=_at(where, point_where, 0))
     _check_finite(t, "time", where, point_where, t)
     _check_finite(v, "speed", where, point_where, t)
     neg = np.flatnonzero(v < 0)
@@ -218,6 +233,14 @@ def cycle_from_arrays(time_s, speed, speed_unit: str = "m/s", grade=None,
         k = int(neg[0])
         raise CycleError(f"negative speed {v[k]:g} {unit}, expected >= 0",
                          where=_at(where, point_where, k, t[k]))
+    fast = np.flatnonzero(v * _MPS_PER_UNIT[unit] > MAX_SPEED_MPS)
+    if fast.size:
+        k = int(fast[0])
+        raise CycleError(f"speed {v[k]:g} {unit} is beyond {MAX_SPEED_MPS:g} m/s "
+                         f"({MAX_SPEED_MPS * 3.6:g} km/h), the fastest xlsim accepts",
+                         where=_at(where, point_where, k, t[k]),
+                         hint="check the speed unit of the column (speed_mps, speed_kmh, "
+                              "speed_mph)")
     dt = np.diff(t)
     notinc = np.flatnonzero(dt <= 0)
     if notinc.size:
@@ -335,6 +358,19 @@ def _parse_header(cells, where, speed_unit):
     return i_time, i_speed, unit, i_grade, grade_unit
 
 
+def _split_csv_line(line: str, where: str) -> list[str]:
+    """The stripped cells of one CSV line; CycleError for what the csv module cannot split (a NUL
+    byte, a field longer than its limit)."""
+    if len(line) > MAX_LINE_CHARS:
+        raise CycleError(f"a line of {len(line)} characters, more than {MAX_LINE_CHARS}: not a "
+                         "cycle CSV row (time,speed[,grade])", where=where)
+    try:
+        return [c.strip() for c in next(csv.reader([line]))]
+    except (csv.Error, StopIteration) as exc:
+        raise CycleError(f"cannot split the line into CSV cells ({exc or 'empty'})", where=where,
+                         hint="save the file as plain comma-separated text (UTF-8)") from None
+
+
 class _FileLines:
     """``file:line`` of data point k, built only when a message needs it."""
 
@@ -352,13 +388,14 @@ class _FileLines:
 def cycle_from_csv_text(text: str, source: str, name: str, speed_unit: str | None = None) -> Cycle:
     """Parse cycle CSV text (format: module docstring); ``source`` names the file in messages."""
     header = None
-    times, speeds, grades, lines = [], [], [], []
+    # compact arrays, not lists of floats: a 10-million-row file stays within ~300 MB
+    times, speeds, grades, lines = array("d"), array("d"), array("d"), array("q")
     for lineno, line in enumerate(io.StringIO(text), start=1):
         stripped = line.strip()
         if not stripped or stripped.startswith("#"):
             continue
-        cells = [c.strip() for c in next(csv.reader([stripped]))]
         where = f"{source}:{lineno}"
+        cells = _split_csv_line(stripped, where)
         if header is None:
             header = cells
             i_time, i_speed, unit, i_grade, grade_unit = _parse_header(cells, where, speed_unit)
@@ -387,8 +424,8 @@ def cycle_from_csv_text(text: str, source: str, name: str, speed_unit: str | Non
                          "data rows", where=source)
     if not lines:
         raise CycleError("no data rows after the header", where=source)
-    return cycle_from_arrays(times, speeds, speed_unit=unit,
-                             grade=grades if i_grade is not None else None,
+    return cycle_from_arrays(np.frombuffer(times), np.frombuffer(speeds), speed_unit=unit,
+                             grade=np.frombuffer(grades) if i_grade is not None else None,
                              grade_unit=grade_unit or "percent", name=name, where=source,
                              source=source, point_where=_FileLines(source, lines))
 
@@ -431,9 +468,21 @@ def load_cycle(spec: str | os.PathLike, speed_unit: str | None = None) -> Cycle:
     if not p.is_file():
         raise CycleError("not a file", where=str(p))
     try:
+        size = p.stat().st_size
+    except OSError as exc:
+        raise CycleError(f"cannot read the file: {exc.strerror or exc}", where=str(p)) from None
+    if size > MAX_CSV_BYTES:
+        raise CycleError(f"the file is {size / 2**20:.0f} MiB, more than xlsim reads as a cycle "
+                         f"({MAX_CSV_BYTES / 2**20:.0f} MiB)", where=str(p),
+                         hint=f"a cycle has at most {MAX_POINTS} points at 1 Hz")
+    try:
         text = p.read_text(encoding="utf-8-sig")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise CycleError(f"cannot read the file: {exc}", where=str(p)) from None
+    except UnicodeDecodeError as exc:
+        raise CycleError(f"not UTF-8 text (byte {exc.start}: {exc.reason}): a cycle is a CSV "
+                         "text file", where=str(p),
+                         hint="save it as CSV UTF-8 (comma delimited)") from None
+    except OSError as exc:
+        raise CycleError(f"cannot read the file: {exc.strerror or exc}", where=str(p)) from None
     return cycle_from_csv_text(text, str(p), p.stem, speed_unit)
 
 
@@ -460,5 +509,5 @@ def cycle_table() -> list[tuple[str, int, float, float, str]]:
 __all__ = [
     "Cycle", "bundled_cycles", "load_cycle", "cycle_from_arrays", "cycle_from_csv_text",
     "cycle_table", "describe", "speed_to_mps", "grade_rad_from_percent", "normalize_speed_unit",
-    "M_PER_S_PER_MPH", "M_PER_S_PER_KMH", "MAX_POINTS",
+    "M_PER_S_PER_MPH", "M_PER_S_PER_KMH", "MAX_POINTS", "MAX_CSV_BYTES",
 ]

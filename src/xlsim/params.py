@@ -78,7 +78,8 @@ class ParamSpec:
         too_high = x >= self.high if self.high_open else x > self.high
         if too_low or too_high:
             raise ParameterError(
-                f"{x:g} {self.unit} is out of range: expected a value in {self.range_text()} "
+                f"{x:g}{'' if self.unit == '-' else ' ' + self.unit} is out of range: expected a "
+                f"value in {self.range_text()} "
                 f"({self.description})", where=self.name)
         return x
 

@@ -38,6 +38,9 @@ BUNDLED_BATTERY_TABLES = ("compact", "midsize")
 
 MACHINE_KINDS = ("motor", "generator")
 
+MAX_TABLE_BYTES = 64 * 1024 * 1024
+"""Largest map or voltage-drop CSV xlsim reads (a 1000 x 1000 map is about 10 MB)."""
+
 
 # --- locations ---------------------------------------------------------------------------------
 
@@ -70,9 +73,20 @@ def _open_text(path) -> tuple[str, str]:
         raise DataError("file not found" if not p.exists() else "not a file", where=str(p),
                         hint="give the path of a CSV file")
     try:
+        size = p.stat().st_size
+    except OSError as exc:
+        raise DataError(f"cannot read the file: {exc.strerror or exc}", where=str(p)) from None
+    if size > MAX_TABLE_BYTES:
+        raise DataError(f"the file is {size / 2**20:.0f} MiB, more than xlsim reads as a data "
+                        f"table ({MAX_TABLE_BYTES / 2**20:.0f} MiB)", where=str(p))
+    try:
         return p.read_text(encoding="utf-8-sig"), str(p)
-    except (OSError, UnicodeDecodeError) as exc:
-        raise DataError(f"cannot read the file: {exc}", where=str(p)) from None
+    except UnicodeDecodeError as exc:
+        raise DataError(f"not UTF-8 text (byte {exc.start}: {exc.reason}): a data table is a CSV "
+                        "text file", where=str(p),
+                        hint="save it as CSV UTF-8 (comma delimited)") from None
+    except OSError as exc:
+        raise DataError(f"cannot read the file: {exc.strerror or exc}", where=str(p)) from None
 
 
 def _bundled_text(file_name: str) -> tuple[str, str]:
@@ -93,7 +107,12 @@ def _rows(text: str, source: str) -> list[tuple[int, list[str]]]:
         stripped = line.strip()
         if not stripped or stripped.startswith("#"):
             continue
-        cells = [c.strip() for c in next(csv.reader([stripped]))]
+        try:
+            cells = [c.strip() for c in next(csv.reader([stripped]))]
+        except (csv.Error, StopIteration) as exc:
+            raise DataError(f"cannot split the line into CSV cells ({exc or 'empty'})",
+                            where=f"{source}:{lineno}",
+                            hint="save the file as plain comma-separated text (UTF-8)") from None
         out.append((lineno, cells))
     if not out:
         raise DataError("the file is empty (no header, no data rows)", where=source)
@@ -214,7 +233,8 @@ def _check_table_values(table, row_axis, col_axis, row_label, col_label, where: 
                   + f"{col_label[0]} {col_axis[j]:g} {col_label[1]}".strip())
             problem = ("is not a finite number" if not math.isfinite(v)
                        else f"is outside {lo_txt}, {hi_txt}")
-            raise DataError(f"{what} {v:g} at {at} {problem}", where=where.row(i))
+            loc = where.cell(i, j) if hasattr(where, "cell") else where.row(i)
+            raise DataError(f"{what} {v:g} at {at} {problem}", where=loc)
     return table
 
 
@@ -251,7 +271,8 @@ def machine_map_from_arrays(torque_Nm, speed_rpm, efficiency, max_torque_speed_r
     mw = map_where if map_where is not None else _Where(where_prefix)
     cw = max_torque_where if max_torque_where is not None else _Where(where_prefix)
     torque = _check_axis(torque_Nm, "torque", "N m", mw.row, min_value=0.0)
-    speed = _check_axis(speed_rpm, "speed", "rpm", lambda k: mw.header(), min_value=0.0)
+    speed = _check_axis(speed_rpm, "speed", "rpm", getattr(mw, "header_point", lambda k: mw.header()),
+                        min_value=0.0)
     eta = _check_table_values(efficiency, torque, speed, ("torque", "N m"), ("speed", "rpm"), mw,
                               f"{kind} efficiency", 0.0, kind == "motor", 1.0)
     mt_speed = _check_axis(max_torque_speed_rpm, "max-torque speed", "rpm", cw.row, min_value=0.0)
@@ -293,7 +314,8 @@ def voltage_drop_table_from_arrays(power_W, soc, voltage_drop_V, name: str = "ta
     if power[0] != 0.0:
         raise DataError(f"the power axis starts at {power[0]:g} W, expected 0 (the table must "
                         "cover standstill)", where=tw.row(0))
-    soc_axis = _check_axis(soc, "SOC", "", lambda k: tw.header(), min_value=0.0)
+    soc_axis = _check_axis(soc, "SOC", "", getattr(tw, "header_point", lambda k: tw.header()),
+                           min_value=0.0)
     if soc_axis[-1] > 1.0:
         raise DataError(f"SOC {soc_axis[-1]:g} is outside [0, 1] (SOC is a fraction, not %)",
                         where=tw.header())

@@ -14,12 +14,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..cycles import Cycle, bundled_cycles, load_cycle
-from ..errors import WorkbookError
+from ..errors import PerformanceError, WorkbookError
 from ..presets import get_preset
 from ..result import Result
 from ..simulate import Resizing, VehicleData, acceleration_for, resize_motor, simulate
 from .model import WorkbookModel
-from .reader import lock_file_of, read_workbook
+from .reader import MAX_WORKBOOK_CYCLE_S, check_cycle_name, lock_file_of, read_workbook
 from .writer import write_workbook
 
 WORKBOOK_SUFFIXES = (".xlsx", ".xlsm")
@@ -98,11 +98,26 @@ def build_model(preset: str = "compact", cycle: str = "udds", mode: str = "cd",
         chosen = load_cycle(cycle)
         cycles[chosen.name] = chosen
         cycle = chosen.name
+    for c in cycles.values():
+        _check_workbook_cycle(c)
     if data is None:
         data = VehicleData.load(None, None, pre.battery_table)
     sources = {"motor_map_source": data.motor.name, "generator_map_source": data.generator.name,
                "battery_table_source": data.battery.name}
     return WorkbookModel(params, cycle, mode, cycles, data, sources=sources)
+
+
+def _check_workbook_cycle(c: Cycle) -> None:
+    """A cycle must fit a workbook: a name the reader accepts back, at most MAX_WORKBOOK_CYCLE_S
+    points (so that `xlsim new` never writes a workbook `xlsim compute` refuses)."""
+    where = c.source or c.name
+    check_cycle_name(c.name, where, hint="the cycle is named after its file: rename the file "
+                                         "(letters, digits, spaces, _ . -, at most 64)")
+    if c.duration_s > MAX_WORKBOOK_CYCLE_S:
+        raise WorkbookError(f"the cycle {c.name!r} has {c.duration_s} points, more than a "
+                            f"workbook holds ({MAX_WORKBOOK_CYCLE_S}: one Calc row per second)",
+                            where=where,
+                            hint="run it with the engine: xlsim run --cycle FILE.csv")
 
 
 def evaluate(model: WorkbookModel, resize: bool = True) -> tuple[WorkbookModel, Result,
@@ -111,8 +126,17 @@ def evaluate(model: WorkbookModel, resize: bool = True) -> tuple[WorkbookModel, 
     resizing = None
     if resize and model.wants_resizing:
         changed = model.params
-        resizing = resize_motor(changed, model.data.motor, baseline=model.baseline_params(),
-                                target_t_0_60_s=model.target_t_0_60_s)
+        try:
+            resizing = resize_motor(changed, model.data.motor, baseline=model.baseline_params(),
+                                    target_t_0_60_s=model.target_t_0_60_s)
+        except PerformanceError as exc:
+            from . import layout as L
+
+            name = "target_t_0_60_s" if model.target_t_0_60_s is not None else "baseline_mass_kg"
+            where = f"{L.INPUTS}!{L.cell(L.INPUT_ROW_OF[name], L.INPUT_VALUE_COL)} ({name})"
+            raise PerformanceError(exc.message, where=where,
+                                   hint="change or empty the resizing inputs, or run compute "
+                                        "with --no-resize") from None
         old = changed.motor_torque_scale
         if abs(resizing.torque_scale - old) > 1e-12 * max(1.0, abs(old)):
             model.motor_torque_scale_before_resize = old
@@ -124,6 +148,10 @@ def evaluate(model: WorkbookModel, resize: bool = True) -> tuple[WorkbookModel, 
 def write_model(model: WorkbookModel, result: Result, target: Path,
                 vba_project: bytes | None = None) -> None:
     """Write ``model`` and its ``result`` to ``target`` atomically (with macros, for an .xlsm)."""
+    if model.cycle.duration_s > MAX_WORKBOOK_CYCLE_S:  # the reader and new refuse it earlier
+        raise WorkbookError(f"the cycle {model.cycle_name!r} has {model.cycle.duration_s} points, "
+                            f"more than a workbook holds ({MAX_WORKBOOK_CYCLE_S})",
+                            where=str(target))
     baseline = acceleration_for(model.baseline_params(), model.data.motor)
     target = Path(target)
     if target.suffix.lower() != ".xlsm":
@@ -155,6 +183,27 @@ def new_workbook(path: str | Path, preset: str = "compact", cycle: str = "udds",
     return ComputeReport(model, result, path, warnings=list(result.warnings))
 
 
+STALE_TEMP_S = 3600.0
+"""Age after which a temporary file of an interrupted write is reported."""
+
+
+def stale_temp_files(target: Path) -> list[str]:
+    """Warnings for temporary files that an interrupted xlsim left beside ``target``."""
+    folder = target.parent if str(target.parent) else Path(".")
+    out = []
+    try:
+        import time
+
+        now = time.time()
+        for tmp in folder.glob(f".{target.stem}.*.tmp*"):
+            if now - tmp.stat().st_mtime > STALE_TEMP_S:
+                out.append(f"{tmp.name} is left from an interrupted xlsim run: it is safe to "
+                           f"delete")
+    except OSError:
+        pass
+    return out
+
+
 def backup_path_of(path: Path) -> Path:
     """Where compute keeps the previous version: ``<stem>.backup<suffix>`` beside it."""
     return path.with_name(f"{path.stem}.backup{path.suffix}")
@@ -164,8 +213,9 @@ def compute_workbook(path: str | Path, out: str | Path | None = None, backup: bo
                      resize: bool = True) -> ComputeReport:
     """``xlsim compute``: read the workbook's inputs, resize if asked, recompute, rewrite.
 
-    In place (``out`` None) only when the workbook holds nothing xlsim would drop; the previous
-    version is kept as ``<name>.backup.xlsx`` unless ``backup`` is False.
+    In place (``out`` None) only when the workbook holds nothing xlsim would drop. The file that
+    is replaced (the workbook itself, or an existing ``out``) is kept as ``<name>.backup.xlsx``
+    unless ``backup`` is False.
     """
     path = Path(path)
     model = read_workbook(path)
@@ -187,12 +237,17 @@ def compute_workbook(path: str | Path, out: str | Path | None = None, backup: bo
         if lock is not None:
             raise WorkbookError(f"is open in a spreadsheet program (lock file {lock.name})",
                                 where=str(path), hint="close it there first, or use -o OUT.xlsx")
-    elif target.exists() and target.suffix.lower() != ".xlsx":
-        raise WorkbookError("exists and is not an .xlsx file", where=str(target))
+    elif target.exists():
+        lock = lock_file_of(target)
+        if lock is not None:
+            raise WorkbookError(f"is open in a spreadsheet program (lock file {lock.name})",
+                                where=str(target), hint="close it there first")
+    warnings += stale_temp_files(target)
     model, result, resizing = evaluate(model, resize=resize)
     saved = None
-    if in_place and backup:
-        saved = backup_path_of(path)
-        atomic_write(saved, lambda tmp: shutil.copyfile(path, tmp), suffix=path.suffix.lower())
+    if backup and target.exists():  # the file about to be replaced, in place or at -o
+        saved = backup_path_of(target)
+        atomic_write(saved, lambda tmp: shutil.copyfile(target, tmp),
+                     suffix=target.suffix.lower())
     write_model(model, result, target, vba)
     return ComputeReport(model, result, target, resizing, saved, warnings + list(result.warnings))

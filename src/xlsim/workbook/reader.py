@@ -12,6 +12,7 @@ import math
 import os
 import re
 import zipfile
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -28,6 +29,28 @@ MAX_WORKBOOK_BYTES = 200 * 1024 * 1024
 """Largest workbook file xlsim opens (uncompressed parts are bounded separately)."""
 MAX_UNCOMPRESSED_BYTES = 1024 * 1024 * 1024
 """Largest total uncompressed size of a workbook's parts (zip-bomb guard)."""
+MAX_PART_BYTES = 64 * 1024 * 1024
+"""Largest uncompressed XML part other than a worksheet (shared strings, styles, workbook.xml ...):
+those are parsed whole, worksheets are streamed. Python's zipfile never inflates a part beyond the
+size its directory declares (and then fails its CRC check), so these declared sizes bound what is
+actually read, even when the directory lies."""
+MAX_PROLOG_BYTES = 64 * 1024
+"""Most bytes of an XML part read before its root element to look for a DTD."""
+MAX_UNDIMENSIONED_SHEET_BYTES = 8 * 1024 * 1024
+"""Largest worksheet part without a ``<dimension>`` record before its data: openpyxl scans such a
+sheet whole when it opens the workbook (~0.5 s per MB), so a bigger one is refused up front.
+Excel, LibreOffice, XlsxWriter and openpyxl always write the record."""
+MAX_WORKBOOK_CYCLE_S = 100_000
+"""Longest cycle (points at 1 Hz) a workbook holds: Calc has one row of ~50 formulas per second,
+so 100,000 s (27.8 h) is a ~100 MB workbook that takes about a minute to write. Longer traces run
+with the engine (``xlsim run --cycle FILE.csv``, up to :data:`xlsim.cycles.MAX_POINTS`)."""
+MAX_SHEET_CELLS = 20_000_000
+"""Most cells (including the empty cells openpyxl fills into a row) scanned on one input sheet."""
+MAX_INPUT_SHEET_ROWS = {"Inputs": 10_000, "MotorMap": 100_000, "GeneratorMap": 100_000,
+                        "Battery": 100_000}
+"""Most rows read on the input sheets other than Cycles (whose limit is the cycle length)."""
+MAX_TEXT_CHARS = 32_767
+"""Longest text in a cell (Excel's own limit); a longer text cannot come from a spreadsheet."""
 
 
 def check_workbook_file(path: str | Path) -> Path:
@@ -60,7 +83,132 @@ def check_workbook_file(path: str | Path) -> Path:
         raise WorkbookError(f"the workbook unpacks to {total / 2**20:.0f} MiB, more than xlsim "
                             f"reads ({MAX_UNCOMPRESSED_BYTES / 2**20:.0f} MiB): refusing a "
                             f"possible zip bomb", where=str(path))
+    for info in infos:
+        name = info.filename
+        if _is_xml_part(name) and not _is_worksheet(name) and info.file_size > MAX_PART_BYTES:
+            raise WorkbookError(f"the part {name} unpacks to {info.file_size / 2**20:.0f} MiB, "
+                                f"more than xlsim parses ({MAX_PART_BYTES / 2**20:.0f} MiB): "
+                                f"refusing a possible zip bomb", where=str(path))
+    try:
+        with zipfile.ZipFile(path) as z:
+            for info in infos:
+                if _is_xml_part(info.filename):
+                    problem = _prolog_problem(z, info)
+                    if (not problem and _is_worksheet(info.filename)
+                            and info.file_size > MAX_UNDIMENSIONED_SHEET_BYTES
+                            and not _has_dimension(z, info)):
+                        raise WorkbookError(
+                            f"the sheet part {info.filename} is {info.file_size / 2**20:.0f} MiB "
+                            f"and has no <dimension> record before its data (every spreadsheet "
+                            f"program writes one): refused, reading it would take minutes",
+                            where=str(path),
+                            hint="open it in Excel or LibreOffice and save it again")
+                    if problem:
+                        raise WorkbookError(
+                            f"the part {info.filename} {problem}: refused as possibly hostile "
+                            f"(XML entity expansion or external entities); Excel and LibreOffice "
+                            f"never write one (Open Packaging Conventions forbid DTDs)",
+                            where=str(path),
+                            hint="if this is your workbook, open it in Excel or LibreOffice and "
+                                 "save it again")
+    except XlsimError:
+        raise
+    except (zipfile.BadZipFile, zlib.error, EOFError, OSError, RuntimeError, ValueError,
+            NotImplementedError) as exc:
+        raise WorkbookError(f"damaged workbook: cannot unpack it ({_exc_text(exc)})",
+                            where=str(path),
+                            hint="restore the backup (<name>.backup.xlsx) or an earlier copy") \
+            from None
     return path
+
+
+def _is_xml_part(name: str) -> bool:
+    return name.lower().endswith((".xml", ".rels", ".vml"))
+
+
+def _is_worksheet(name: str) -> bool:
+    return name.startswith("xl/worksheets/") and name.count("/") == 2
+
+
+def _prolog_problem(z: zipfile.ZipFile, info: zipfile.ZipInfo) -> str | None:
+    """Why the part's prolog (what precedes its root element) is refused, or None.
+
+    A DTD (``<!DOCTYPE``, ``<!ENTITY``) is what entity-expansion ("billion laughs") and external
+    entity attacks need; openpyxl parses through defusedxml, which refuses them too, but this check
+    does not depend on which XML parser is installed.
+    """
+    head = b""
+    with z.open(info) as fh:
+        while len(head) < MAX_PROLOG_BYTES:
+            chunk = fh.read(4096)
+            if not chunk:
+                break
+            head += chunk
+            text = _decode_head(head)
+            stripped = re.sub(r"<\?.*?\?>|<!--.*?-->", "", text, flags=re.S).lstrip()
+            if "<!DOCTYPE" in stripped or "<!ENTITY" in stripped or "<!doctype" in stripped:
+                return "declares a DTD (<!DOCTYPE ...>)"
+            if re.match(r"<[A-Za-z_]", stripped):
+                return None  # the root element begins: the prolog is over
+    if not head.strip():
+        return None  # an empty part: openpyxl says what it misses
+    return f"has no root element within its first {MAX_PROLOG_BYTES // 1024} KiB"
+
+
+def _has_dimension(z: zipfile.ZipFile, info: zipfile.ZipInfo) -> bool:
+    """True if the worksheet part has a ``<dimension>`` element before ``<sheetData>``."""
+    head = b""
+    with z.open(info) as fh:
+        while len(head) < 1024 * 1024:
+            chunk = fh.read(16384)
+            if not chunk:
+                break
+            head += chunk
+            m = re.search(rb"<(?:\w+:)?(dimension|sheetData)\b", head)
+            if m:
+                return m.group(1) == b"dimension"
+    return False
+
+
+def _decode_head(head: bytes) -> str:
+    if head.startswith((b"\xff\xfe", b"\xfe\xff")) or head[:2] in (b"<\x00", b"\x00<"):
+        enc = "utf-16" if head.startswith((b"\xff\xfe", b"\xfe\xff")) else (
+            "utf-16-le" if head[:2] == b"<\x00" else "utf-16-be")
+        return head[: len(head) // 2 * 2].decode(enc, errors="replace")
+    return head.decode("utf-8", errors="replace")
+
+
+def _exc_text(exc: BaseException) -> str:
+    """One line about an exception: its type and the first line of its message."""
+    text = str(exc).strip().splitlines()
+    return f"{type(exc).__name__}: {text[0][:200]}" if text else type(exc).__name__
+
+
+def _hostile_xml(exc: BaseException) -> str | None:
+    """The defusedxml refusal inside an exception chain (openpyxl wraps it), as words, or None."""
+    seen = 0
+    while exc is not None and seen < 10:
+        name = type(exc).__name__
+        if name in ("EntitiesForbidden", "DTDForbidden", "ExternalReferenceForbidden",
+                    "NotSupportedError") or type(exc).__module__.startswith("defusedxml"):
+            return f"{name}: {str(exc)[:120]}"
+        exc = exc.__cause__ or exc.__context__
+        seen += 1
+    return None
+
+
+def _read_error(exc: BaseException, where: str, what: str) -> WorkbookError:
+    """A WorkbookError for an exception of openpyxl, zipfile or the XML parser while reading."""
+    hostile = _hostile_xml(exc)
+    if hostile:
+        return WorkbookError(f"{what}: the XML declares entities or a DTD ({hostile}), refused as "
+                             f"possibly hostile", where=where,
+                             hint="if this is your workbook, open it in Excel or LibreOffice and "
+                                  "save it again")
+    return WorkbookError(f"{what}: the workbook is damaged or not one xlsim can read "
+                         f"({_exc_text(exc)})", where=where,
+                         hint="open it in Excel or LibreOffice and save it again, or restore the "
+                              "backup (<name>.backup.xlsx)")
 
 
 def _open(path: Path):
@@ -75,21 +223,56 @@ def _open(path: Path):
                                           keep_links=False)
     except XlsimError:
         raise
-    except Exception as exc:  # openpyxl raises many types on broken packages
-        raise WorkbookError(f"cannot read the workbook ({type(exc).__name__}: {exc})",
-                            where=str(path)) from None
+    except Exception as exc:  # noqa: BLE001 - openpyxl raises many types on broken packages
+        raise _read_error(exc, str(path), "cannot read the workbook") from None
 
 
-def _sheet_cells(ws, max_rows: int | None = None) -> dict[tuple[int, int], object]:
-    """All non-empty cells of a read-only sheet: {(row0, col0): value}."""
+def _sheet_cells(ws, max_rows: int | None = None, sheet: str = "sheet",
+                 too_long=None) -> dict[tuple[int, int], object]:
+    """All non-empty cells of a read-only sheet: {(row0, col0): value}, bounded in time and memory.
+
+    The sheet's ``<dimension>`` record is ignored (a hostile one, ``A1:XFD1048576``, would make
+    openpyxl pad every row to 16,384 cells); at most :data:`MAX_SHEET_CELLS` cells are scanned and a
+    row at or beyond ``max_rows`` is an error (``too_long(row0)`` builds it), never silently cut.
+    Errors of the XML parser or the zip inside are WorkbookErrors naming the sheet.
+    """
     out = {}
-    for r, row in enumerate(ws.iter_rows(values_only=True)):
-        if max_rows is not None and r >= max_rows:
-            break
-        for c, v in enumerate(row):
-            if v is not None:
-                out[(r, c)] = v
+    scanned = 0
+    try:
+        if hasattr(ws, "reset_dimensions"):
+            ws.reset_dimensions()
+        for r, row in enumerate(ws.iter_rows(values_only=True)):
+            if max_rows is not None and r >= max_rows and any(v is not None for v in row):
+                raise too_long(r) if too_long else WorkbookError(
+                    f"the sheet has content beyond row {max_rows}, more than xlsim reads here",
+                    where=f"{sheet}!A{r + 1}")
+            scanned += len(row) + 1
+            if scanned > MAX_SHEET_CELLS:
+                raise WorkbookError(f"the sheet is too large: more than {MAX_SHEET_CELLS} cells "
+                                    f"scanned by row {r + 1}", where=sheet,
+                                    hint="keep the input sheets to the model's tables; a "
+                                         "cycle holds at most "
+                                         f"{MAX_WORKBOOK_CYCLE_S} s in a workbook")
+            for c, v in enumerate(row):
+                if v is not None:
+                    if isinstance(v, str) and len(v) > MAX_TEXT_CHARS:
+                        raise WorkbookError(f"a text of {len(v)} characters, more than a cell "
+                                            f"holds ({MAX_TEXT_CHARS})", where=f"{sheet}!"
+                                            f"{_a1(r, c)}")
+                    out[(r, c)] = v
+    except XlsimError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - XML parser, zipfile, openpyxl's cell parsing
+        raise _read_error(exc, sheet, f"cannot read the sheet {sheet!r}") from None
     return out
+
+
+def _cycles_too_long(r0: int) -> CycleError:
+    return CycleError(f"the Cycles sheet has values in row {r0 + 1}: a cycle in a workbook lasts "
+                      f"at most {MAX_WORKBOOK_CYCLE_S} s (rows 4 to "
+                      f"{L.CYCLES_FIRST_DATA_ROW + MAX_WORKBOOK_CYCLE_S})",
+                      where=f"{L.CYCLES}!A{r0 + 1}",
+                      hint="run longer traces with the engine: xlsim run --cycle FILE.csv")
 
 
 def _require_sheets(wb, path: Path) -> None:
@@ -116,13 +299,21 @@ def _name_cell(wb, name: str) -> tuple[str, int, int]:
                             where=f"{L.INPUTS}!{name}",
                             hint="restore the name in the Name Manager, or rebuild the workbook "
                                  "with `xlsim new`") from None
-    dests = list(dn.destinations)
+    bad = WorkbookError(f"the defined name {name!r} should refer to one cell ({expected}), "
+                        f"refers to {str(dn.attr_text)[:80]!r}", where=f"{L.INPUTS}!{name}",
+                        hint="fix it in the Name Manager, or rebuild the workbook with `xlsim new`")
+    try:
+        dests = list(dn.destinations)
+    except Exception:  # noqa: BLE001 - openpyxl's tokenizer on a malformed reference
+        raise bad from None
     if len(dests) != 1 or ":" in dests[0][1]:
-        raise WorkbookError(f"the defined name {name!r} should refer to one cell, refers to "
-                            f"{dn.attr_text}", where=name)
+        raise bad
     sheet, coord = dests[0]
-    col, row = coordinate_from_string(coord.replace("$", ""))
-    return sheet, row - 1, column_index_from_string(col) - 1
+    try:
+        col, row = coordinate_from_string(coord.replace("$", ""))
+        return sheet, row - 1, column_index_from_string(col) - 1
+    except Exception:  # noqa: BLE001 - not an A1 reference
+        raise bad from None
 
 
 def _a1(row0: int, col0: int) -> str:
@@ -139,9 +330,24 @@ def _number_or_none(value, where: str, what: str, optional: bool):
                             f"values of input cells: type the number)", where=where)
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise WorkbookError(f"holds {str(value)[:60]!r}, expected {what}", where=where)
-    if not math.isfinite(float(value)):
-        raise WorkbookError(f"holds {value}, expected a finite number", where=where)
-    return float(value)
+    num = _finite(value)
+    if num is None:
+        raise WorkbookError(f"holds {str(value)[:40]}, expected a finite number{_size_hint(what)}",
+                            where=where)
+    return num
+
+
+def _finite(value) -> float | None:
+    """``float(value)`` if it is a finite float (an integer too large for a float is not)."""
+    try:
+        num = float(value)
+    except (OverflowError, ValueError, TypeError):
+        return None
+    return num if math.isfinite(num) else None
+
+
+def _size_hint(what: str) -> str:
+    return f" ({what})" if what else ""
 
 
 def read_workbook(path: str | Path) -> WorkbookModel:
@@ -159,7 +365,16 @@ def read_workbook(path: str | Path) -> WorkbookModel:
             if sheet not in sheets:
                 if sheet not in wb.sheetnames:
                     raise WorkbookError(f"sheet {sheet!r} is missing", where=path.name)
-                sheets[sheet] = _sheet_cells(wb[sheet])
+                if sheet == L.CYCLES:
+                    limit, too_long = L.CYCLES_FIRST_DATA_ROW + MAX_WORKBOOK_CYCLE_S, \
+                        _cycles_too_long
+                else:
+                    limit, too_long = MAX_INPUT_SHEET_ROWS.get(sheet), None
+                try:
+                    ws = wb[sheet]
+                except Exception as exc:  # noqa: BLE001 - a sheet part openpyxl cannot open
+                    raise _read_error(exc, sheet, f"cannot open the sheet {sheet!r}") from None
+                sheets[sheet] = _sheet_cells(ws, limit, sheet, too_long)
             return sheets[sheet]
 
         def value_of(name):
@@ -186,6 +401,10 @@ def read_workbook(path: str | Path) -> WorkbookModel:
             raise WorkbookError(f"holds {raw!r}, expected cd (charge depleting) or cs (charge "
                                 f"sustaining)", where=f"{where} (run_mode)")
         raw, where_cycle = value_of("cycle_name")
+        if isinstance(raw, str) and raw.strip().startswith("="):
+            raise WorkbookError(f"holds the formula {raw.strip()[:60]!r}, expected the name of a "
+                                f"cycle in the Cycles sheet (typed as text)",
+                                where=f"{where_cycle} (cycle_name)")
         if raw is None or str(raw).strip() == "":
             raise WorkbookError("empty, expected the name of a cycle in the Cycles sheet",
                                 where=f"{where_cycle} (cycle_name)")
@@ -227,6 +446,23 @@ def read_workbook(path: str | Path) -> WorkbookModel:
 
 
 # -- Cycles ---------------------------------------------------------------------------------------
+CYCLE_NAME_PATTERN = r"[A-Za-z0-9_.\- ]{1,64}"
+"""What a cycle name in a workbook may be: 1 to 64 letters, digits, spaces, ``_``, ``.``, ``-``
+(never a formula, never a path)."""
+
+
+def check_cycle_name(name: str, where: str, hint: str | None = None) -> str:
+    """``name`` if it may name a cycle in a workbook (:data:`CYCLE_NAME_PATTERN`); else
+    CycleError."""
+    if name.startswith("="):
+        raise CycleError(f"a formula {name[:40]!r} where a cycle name belongs", where=where,
+                         hint=hint or "type the name as text: letters, digits, spaces, _ . -")
+    if not re.fullmatch(CYCLE_NAME_PATTERN, name):
+        raise CycleError(f"cycle name {name[:40]!r} should be at most 64 letters, digits, "
+                         f"spaces or _ . -", where=where, hint=hint)
+    return name
+
+
 def _read_cycles(cells: dict) -> dict:
     by_col: dict[int, dict[int, object]] = {}
     for (r, c), v in cells.items():
@@ -244,13 +480,7 @@ def _read_cycles(cells: dict) -> dict:
                 raise CycleError("this column holds speeds but no cycle name in row 1",
                                  where=f"{L.CYCLES}!{letter}1", hint="name the cycle in row 1")
             continue
-        name = str(name).strip()
-        if name.startswith("="):
-            raise CycleError(f"a formula {name[:40]!r} where a cycle name belongs",
-                             where=f"{L.CYCLES}!{letter}1")
-        if len(name) > 64 or not re.fullmatch(r"[A-Za-z0-9_.\- ]+", name):
-            raise CycleError(f"cycle name {name[:40]!r} should be at most 64 letters, digits, "
-                             f"spaces or _ . -", where=f"{L.CYCLES}!{letter}1")
+        name = check_cycle_name(str(name).strip(), f"{L.CYCLES}!{letter}1")
         if name in speeds or name in grades:
             raise CycleError(f"the cycle name {name!r} appears twice", where=f"{L.CYCLES}!{letter}1")
         is_grade = name.endswith(L.GRADE_SUFFIX)
@@ -276,7 +506,12 @@ def _read_cycles(cells: dict) -> dict:
                 raise CycleError(f"holds {str(v)[:40]!r}, expected a number "
                                  f"({'rad' if is_grade else 'm/s'})",
                                  where=f"{L.CYCLES}!{letter}{r + 1}")
-            vals[k] = v
+            num = _finite(v)
+            if num is None:
+                raise CycleError(f"holds {str(v)[:40]}, expected a finite number "
+                                 f"({'rad' if is_grade else 'm/s'})",
+                                 where=f"{L.CYCLES}!{letter}{r + 1}")
+            vals[k] = num
         entry = (vals, c, str(col.get(L.CYCLES_SOURCE_ROW, "") or ""))
         (grades if is_grade else speeds)[name.removesuffix(L.GRADE_SUFFIX) if is_grade
                                           else name] = entry
@@ -317,6 +552,14 @@ class _SheetWhere:
     def row(self, i: int) -> str:
         return f"{self.prefix}!A{self.r0 + i + 1}"
 
+    def header_point(self, k: int) -> str:
+        """The cell of point k of the column axis (row ``h``, from column B)."""
+        return f"{self.prefix}!{L.cell(self.h, 1 + k)}"
+
+    def cell(self, i: int, j: int) -> str:
+        """The cell of table value (i, j)."""
+        return f"{self.prefix}!{L.cell(self.r0 + i, 1 + j)}"
+
 
 def _axis_run(cells, r, c, dr, dc, sheet) -> list[float]:
     """Numbers from (r, c) along (dr, dc) until an empty or non-numeric cell."""
@@ -325,7 +568,11 @@ def _axis_run(cells, r, c, dr, dc, sheet) -> list[float]:
         v = cells.get((r, c))
         if v is None or isinstance(v, bool) or not isinstance(v, (int, float)):
             break
-        out.append(float(v))
+        num = _finite(v)
+        if num is None:
+            raise DataError(f"holds {str(v)[:40]}, expected a finite number on this axis",
+                            where=f"{sheet}!{L.cell(r, c)}")
+        out.append(num)
         r, c = r + dr, c + dc
     return out
 
@@ -343,7 +590,10 @@ def _matrix(cells, sheet, r0, n_rows, n_cols, what) -> np.ndarray:
                                 where=where)
             if isinstance(v, bool) or not isinstance(v, (int, float)):
                 raise DataError(f"holds {str(v)[:40]!r}, expected a number", where=where)
-            m[i, j] = v
+            num = _finite(v)
+            if num is None:
+                raise DataError(f"holds {str(v)[:40]}, expected a finite number", where=where)
+            m[i, j] = num
     return m
 
 
@@ -459,5 +709,6 @@ def workbook_parts(path: Path) -> list[str]:
         return z.namelist()
 
 
-__all__ = ["check_workbook_file", "lock_file_of", "read_workbook", "workbook_parts"]
+__all__ = ["check_workbook_file", "check_cycle_name", "lock_file_of", "read_workbook",
+           "workbook_parts", "MAX_WORKBOOK_CYCLE_S"]
 _ = os  # noqa
