@@ -14,3 +14,5 @@ echo "== engine"
 python benchmarks/bench_engine.py
 echo "== batch"
 python benchmarks/bench_batch.py "$@"
+echo "== workbook"
+python benchmarks/bench_workbook.py --repeat 5

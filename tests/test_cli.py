@@ -6,7 +6,6 @@ import sys
 
 import pytest
 
-from xlsim import cli
 from xlsim.cli import main
 from xlsim.result import SUMMARY_KEYS
 

@@ -11,7 +11,7 @@ from xlsim.data import make_icv_data as mk
 from xlsim.errors import ParameterError
 from xlsim.icv import engine as eng
 from xlsim.icv import gearbox
-from xlsim.icv.compare import compare, icv_erv
+from xlsim.icv.compare import compare
 from xlsim.icv.params import GASOLINE_MJ_PER_L, ICVParameters
 from xlsim.icv.presets import ICV_PRESETS, PAIRS, SHARED_WITH_BEV, get_icv_preset
 from xlsim.icv.simulate import (ICV_SUMMARY_KEYS, NOT_APPLICABLE, acceleration_for, resize_engine,

@@ -28,7 +28,7 @@ examples:
 """
 
 
-def _fmt(value, digits: int = 6) -> str:
+def fmt(value, digits: int = 6) -> str:
     if value is None:
         return "n/a"
     if isinstance(value, bool):
@@ -42,9 +42,9 @@ def _fmt(value, digits: int = 6) -> str:
     return str(value)
 
 
-def _print_table(rows: list[tuple], headers: tuple[str, ...], out=None) -> None:
+def print_table(rows: list[tuple], headers: tuple[str, ...], out=None) -> None:
     out = out or sys.stdout
-    cells = [tuple(headers)] + [tuple(_fmt(c) for c in r) for r in rows]
+    cells = [tuple(headers)] + [tuple(fmt(c) for c in r) for r in rows]
     widths = [max(len(r[i]) for r in cells) for i in range(len(headers))]
     for n, r in enumerate(cells):
         print("  ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip(), file=out)
@@ -52,13 +52,13 @@ def _print_table(rows: list[tuple], headers: tuple[str, ...], out=None) -> None:
             print("  ".join("-" * w for w in widths), file=out)
 
 
-def _warn(lines) -> None:
+def warn(lines) -> None:
     for line in lines:
         print(f"xlsim: warning: {line}", file=sys.stderr)
 
 
 # -- shared options ------------------------------------------------------------------------------
-def _add_vehicle_options(p: argparse.ArgumentParser) -> None:
+def add_vehicle_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--preset", default="compact",
                    help="vehicle preset: compact (the paper's reference BEV) or midsize "
                         "(default: compact)")
@@ -75,7 +75,7 @@ def _add_vehicle_options(p: argparse.ArgumentParser) -> None:
                         "(power_W rows x soc columns); default: the preset's")
 
 
-def _vehicle(args):
+def vehicle_from_args(args):
     from .params import parse_assignments
     from .presets import get_preset
     from .simulate import VehicleData
@@ -97,18 +97,18 @@ def cmd_run(args) -> int:
         from .icv.commands import cmd_run_icv
 
         return cmd_run_icv(args)
-    _, params, data = _vehicle(args)
+    _, params, data = vehicle_from_args(args)
     cycle = load_cycle(args.cycle, speed_unit=args.speed_unit)
     result = simulate(params, cycle, data, args.mode)
-    _warn(result.warnings)
+    warn(result.warnings)
     if args.json:
         print(result.to_json())
         return 0
     print(f"xlsim: {args.preset} vehicle on {cycle.name}, "
           f"{'charge depleting' if args.mode == 'cd' else 'charge sustaining'} mode")
-    rows = [(q.symbol or q.key, _fmt(result.summary[q.key]), q.unit, q.description)
+    rows = [(q.symbol or q.key, fmt(result.summary[q.key]), q.unit, q.description)
             for q in SUMMARY if q.key != "cycle"]
-    _print_table(rows, ("quantity", "value", "unit", "meaning"))
+    print_table(rows, ("quantity", "value", "unit", "meaning"))
     return 0
 
 
@@ -120,7 +120,7 @@ def cmd_cycles(args) -> int:
         print(json.dumps([dict(zip(("name", "duration_s", "distance_km", "max_speed_kmh",
                                     "description"), r)) for r in rows]))
         return 0
-    _print_table([(n, d, f"{km:.3f}", f"{v:.1f}", desc) for n, d, km, v, desc in rows],
+    print_table([(n, d, f"{km:.3f}", f"{v:.1f}", desc) for n, d, km, v, desc in rows],
                  ("name", "duration_s", "distance_km", "top_km/h", "cycle"))
     return 0
 
@@ -133,7 +133,7 @@ def cmd_params(args) -> int:
                            "range": s.range_text(), "symbol": s.symbol, "section": s.section,
                            "description": s.description} for s in PARAMETERS]))
         return 0
-    _print_table([(s.name, s.unit, "(none)" if s.default is None else s.default, s.range_text(),
+    print_table([(s.name, s.unit, "(none)" if s.default is None else s.default, s.range_text(),
                    s.symbol, s.section, s.description) for s in PARAMETERS],
                  ("name", "unit", "default", "valid", "symbol", "paper", "description"))
     return 0
@@ -141,10 +141,9 @@ def cmd_params(args) -> int:
 
 def cmd_resize(args) -> int:
     from .params import parse_assignments
-    from .presets import get_preset
     from .simulate import resize_motor
 
-    preset, changed, data = _vehicle(args)
+    preset, changed, data = vehicle_from_args(args)
     baseline = preset.parameters(**parse_assignments(args.baseline_sets)).resolve_road_load()
     changed = changed.resolve_road_load()
     if args.target_s is not None and not (math.isfinite(args.target_s) and args.target_s > 0):
@@ -210,7 +209,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--powertrain", choices=["bev", "icv"], default="bev",
                    help="bev: battery electric / series PHEV (default); icv: combustion engine "
                         "with gears (presets compact-icv, midsize-icv; docs/icv.md)")
-    _add_vehicle_options(p)
+    add_vehicle_options(p)
     p.set_defaults(func=cmd_run)
 
     p = sub.add_parser("cycles", help="list the bundled driving cycles")
@@ -226,7 +225,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="Motor resizing (paper 2.6): the baseline is the preset (with --baseline-set "
                     "changes); the changed vehicle is the preset with --set changes. Prints both "
                     "0-60 mph times and the torque scale that equalises them.")
-    _add_vehicle_options(p)
+    add_vehicle_options(p)
     p.add_argument("--baseline-set", dest="baseline_sets", action="append", default=[],
                    metavar="NAME=VALUE", help="change the baseline vehicle (repeatable)")
     p.add_argument("--target-s", type=float, default=None,

@@ -83,7 +83,7 @@ def _add_outputs(p) -> None:
 
 def register(subparsers) -> None:
     """Add ``erv`` and ``sweep`` to the ``xlsim`` command line."""
-    from ..cli import _add_vehicle_options
+    from ..cli import add_vehicle_options
 
     p = _add_parser(
         subparsers, "erv",
@@ -95,7 +95,7 @@ def register(subparsers) -> None:
                     "(series PHEV, fuel). US combined = 0.55 UDDS + 0.45 HWFET. --decompose adds "
                     "Table 2: ERV = (ED_T1 - ED_T2)/eta_1 + ED_T2 (1/eta_1 - 1/eta_2).",
         epilog=ERV_EPILOG)
-    _add_vehicle_options(p)
+    add_vehicle_options(p)
     p.add_argument("--delta-mass-kg", type=float, default=100.0, metavar="KG",
                    help="mass reduction M_1 - M_2, kg (default 100)")
     p.add_argument("--cycles", default=None, metavar="LIST",
@@ -122,7 +122,7 @@ def register(subparsers) -> None:
                     "frontal_area, rolling_resistance, drag_coefficient or any parameter of "
                     "`xlsim params`.",
         epilog=SWEEP_EPILOG)
-    _add_vehicle_options(p)
+    add_vehicle_options(p)
     p.add_argument("--vary", default=None, metavar="NAMES",
                    help="comma-separated characteristics to vary in percent (default: mass,"
                         "frontal_area,rolling_resistance unless a range is given)")
@@ -162,22 +162,23 @@ def _progress(args):
     return False if args.no_progress else None
 
 
-def _warn(lines) -> None:
-    for line in lines:
-        print(f"xlsim: warning: {line}", file=sys.stderr)
+def warn(lines) -> None:
+    from ..cli import warn as cli_warn
+
+    cli_warn(lines)
 
 
 # -- erv ------------------------------------------------------------------------------------------
 def cmd_erv(args) -> int:
-    from ..cli import _vehicle
+    from ..cli import vehicle_from_args
     from .erv import ERV_UNIT, erv, table1, table2
     from .output import csv_text, format_table, json_text, write_text
 
     _check_outputs(args)
-    preset, params, data = _vehicle(args)
+    preset, params, data = vehicle_from_args(args)
     a = erv(preset, params=params, data=data, delta_mass_kg=args.delta_mass_kg,
             cycles=_split(args.cycles), modes=_split(args.modes), progress=_progress(args))
-    _warn(a.warnings)
+    warn(a.warnings)
     t1, t2 = table1(a.rows), table2(a.rows)
     if args.csv is not None:
         write_text(csv_text(a.rows), args.csv, "--csv")
@@ -247,13 +248,13 @@ def _erv_xlsx(path, a, t1, t2, decompose: bool) -> None:
 
 # -- sweep ----------------------------------------------------------------------------------------
 def cmd_sweep(args) -> int:
-    from ..cli import _vehicle
+    from ..cli import vehicle_from_args
     from . import sweep as sw
     from .output import csv_text, format_table, json_text, write_text
     from .erv import records
 
     _check_outputs(args)
-    preset, params, data = _vehicle(args)
+    preset, params, data = vehicle_from_args(args)
     modes = _split(args.modes)
     ranges: list[tuple[str, list[float]]] = []
     if args.mass_range is not None:
@@ -283,12 +284,12 @@ def cmd_sweep(args) -> int:
     over = frame[frame["seconds_over_capability"] > 0]
     if len(over):
         worst = over.sort_values("seconds_over_capability").iloc[-1]
-        _warn([f"{len(over)} of {len(frame)} runs cannot follow their cycle everywhere (the "
+        warn([f"{len(over)} of {len(frame)} runs cannot follow their cycle everywhere (the "
                f"motor's maximum torque or speed is exceeded; worst: {worst['parameter']} = "
                f"{worst['value']:g} on {worst['cycle']}, {int(worst['seconds_over_capability'])} "
                f"s); see seconds_over_capability"])
     if frame["t_0_60_s"].isna().any():
-        _warn(["some vehicles never reach 60 mph: their t_0_60_s is empty"])
+        warn(["some vehicles never reach 60 mph: their t_0_60_s is empty"])
     table = sw.wide(frame)
     if args.csv is not None:
         write_text(csv_text(frame), args.csv, "--csv")

@@ -30,13 +30,13 @@ examples:
 """
 
 
-def _warn(lines) -> None:
+def warn(lines) -> None:
     for line in lines:
         print(f"xlsim: warning: {line}", file=sys.stderr)
 
 
 def _fmt(v, digits=6):
-    from ..cli import _fmt as fmt
+    from ..cli import fmt
 
     return fmt(v, digits)
 
@@ -70,7 +70,7 @@ def cmd_run_icv(args) -> int:
     preset, params, engine = icv_vehicle(args.preset, args.sets, getattr(args, "engine_map", None))
     cycle = load_cycle(args.cycle, speed_unit=getattr(args, "speed_unit", None))
     result = simulate(params, cycle, engine)
-    _warn(result.warnings)
+    warn(result.warnings)
     if args.json:
         print(result.to_json())
         return 0
@@ -78,14 +78,14 @@ def cmd_run_icv(args) -> int:
           f"map {engine.name}")
     rows = [(q.symbol or q.key, _fmt(result.summary[q.key]), q.unit, q.description)
             for q in ICV_SUMMARY if q.key != "cycle" and result.summary[q.key] is not None]
-    from ..cli import _print_table
+    from ..cli import print_table
 
-    _print_table(rows, ("quantity", "value", "unit", "meaning"))
+    print_table(rows, ("quantity", "value", "unit", "meaning"))
     return 0
 
 
 def _list_params(args) -> int:
-    from ..cli import _print_table
+    from ..cli import print_table
     from .params import ICV_PARAMETERS
 
     if args.json:
@@ -93,7 +93,7 @@ def _list_params(args) -> int:
                            "range": s.range_text(), "symbol": s.symbol, "section": s.section,
                            "description": s.description} for s in ICV_PARAMETERS]))
         return 0
-    _print_table([(s.name, s.unit, "(none)" if s.default is None else s.default, s.range_text(),
+    print_table([(s.name, s.unit, "(none)" if s.default is None else s.default, s.range_text(),
                    s.symbol, s.section, s.description) for s in ICV_PARAMETERS],
                  ("name", "unit", "default", "valid", "symbol", "paper", "description"))
     return 0
@@ -141,7 +141,7 @@ def cmd_compare(args) -> int:
     c = compare(bev_pre, icv_pre.name, bev_params=bev_params, bev_data=bev_data,
                 icv_params=icv_params, icv_engine=engine, delta_mass_kg=args.delta_mass_kg,
                 cycles=_split(args.cycles))
-    _warn(c.warnings)
+    warn(c.warnings)
     if args.csv is not None:
         write_text(csv_text(c.table3), args.csv, "--csv")
     if args.json is not None:

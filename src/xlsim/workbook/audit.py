@@ -133,12 +133,12 @@ def recalculate(path: Path, evaluator: str = "auto", workdir: Path | None = None
             out = recalc_libreoffice(blank, tmp / "lo")
             return read_values(out, L.SHEETS), "LibreOffice (recalculation forced)"
         if evaluator == "formulas":
-            try:
-                import formulas  # noqa: F401
-            except ImportError:
+            import importlib.util
+
+            if importlib.util.find_spec("formulas") is None:
                 raise WorkbookError("no independent evaluator: install LibreOffice "
                                     "(apt-get install libreoffice-calc) or the formulas package "
-                                    "(pip install formulas)") from None
+                                    "(pip install formulas)")
             values = recalc_formulas(blank)
             # constants are not formulas: take them from the workbook itself
             for key, v in read_values(path, L.SHEETS).items():

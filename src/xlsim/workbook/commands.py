@@ -72,13 +72,13 @@ def register(sub) -> None:
 
 
 def cmd_new(args) -> int:
-    from ..cli import _warn
+    from ..cli import warn
     from ..params import parse_assignments
     from .compute import new_workbook
 
     report = new_workbook(args.path, args.preset, _cycle_arg(args), args.mode, force=args.force,
                           overrides=parse_assignments(args.sets))
-    _warn(report.warnings)
+    warn(report.warnings)
     s = report.result.summary
     print(f"wrote {report.output}: {args.preset} on {report.model.cycle_name} "
           f"({report.model.cycle.duration_s} rows in Calc); ED_el = "
@@ -103,12 +103,12 @@ def _f(x, digits=4):
 def cmd_compute(args) -> int:
     import json
 
-    from ..cli import _warn
+    from ..cli import warn
     from .compute import compute_workbook
 
     report = compute_workbook(args.path, args.output, backup=not args.no_backup,
                               resize=not args.no_resize)
-    _warn(report.warnings)
+    warn(report.warnings)
     if args.json:
         out = dict(report.result.summary)
         if report.resizing:

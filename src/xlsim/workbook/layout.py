@@ -430,9 +430,9 @@ CALC_COLUMNS = _calc_columns()
 CALC_COL_OF = {c.key: i for i, c in enumerate(CALC_COLUMNS)}
 
 
-def _accel_columns(mass: str, scale: str, tag: str) -> tuple[Column, ...]:
+def _accel_columns(mass: str, scale: str) -> tuple[Column, ...]:
+    """Accel's columns for a vehicle of mass ``mass`` and motor torque scale ``scale`` (names)."""
     C = Column
-    b = "" if not tag else tag
     return (
         C("x", "x", "mph", "2.6", "increment x -> x+1 mph", "={x:prev}+1", "=0", "speed_from_mph"),
         C("v", "v", "m/s", "2.6", "mean speed of the increment (x + 0.5) mph",
@@ -468,8 +468,8 @@ def _accel_columns(mass: str, scale: str, tag: str) -> tuple[Column, ...]:
 ACCEL_HEADER_ROWS = 3  # row 1: block title; row 2: symbol (unit); row 3: description
 ACCEL_FIRST_ROW = ACCEL_HEADER_ROWS
 ACCEL_ROWS = 60
-ACCEL_COLUMNS = _accel_columns("mass_kg", "motor_torque_scale", "")
-BASE_COLUMNS = _accel_columns("baseline_mass_used", "baseline_motor_torque_scale", "base")
+ACCEL_COLUMNS = _accel_columns("mass_kg", "motor_torque_scale")
+BASE_COLUMNS = _accel_columns("baseline_mass_used", "baseline_motor_torque_scale")
 ACCEL_GAP = 1
 BASE_FIRST_COL = len(ACCEL_COLUMNS) + ACCEL_GAP
 
@@ -500,7 +500,7 @@ def _soc_lookup(tag: str, soc_expr: str) -> list[ResultRow]:
     return [
         R(f"scl_j_{tag}", f"j_SOC({tag})", "-", "2.5", f"SOC column index of {soc_expr}",
           _idx_row("battery_soc_axis", soc_expr), value=("soc_index", tag)),
-        R(f"scl_f_{tag}", f"f_SOC({tag})", "-", "2.5", f"fraction between SOC columns",
+        R(f"scl_f_{tag}", f"f_SOC({tag})", "-", "2.5", "fraction between SOC columns",
           _frac_row("battery_soc_axis", soc_expr, f"r_scl_j_{tag}"), value=("soc_frac", tag)),
         R(f"scl_dV_{tag}", f"dV(P_chg, {tag})", "V", "2.5",
           f"over-potential at the charging power and {soc_expr}",

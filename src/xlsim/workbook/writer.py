@@ -7,7 +7,6 @@ arithmetic the layout declares).
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 from types import SimpleNamespace
 
