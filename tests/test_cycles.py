@@ -185,3 +185,12 @@ def test_cycle_dataclass_properties():
     c = Cycle("x", np.array([0.0, 10.0]), np.zeros(2))
     assert c.duration_s == 2 and c.max_speed_kmh == pytest.approx(36.0)
     np.testing.assert_array_equal(c.time_s, [0, 1])
+
+
+def test_speeds_below_a_micrometre_per_second_are_standstill():
+    """A trace of 1e-309 m/s covers no measurable distance: read as standstill, with a note."""
+    from xlsim.cycles import cycle_from_arrays
+
+    c = cycle_from_arrays([0, 1, 2, 3], [0.0, 1e-309, 5e-7, 2.0])
+    assert c.speed_mps.tolist() == [0.0, 0.0, 0.0, 2.0]
+    assert any("standstill" in n for n in c.notes)

@@ -20,7 +20,7 @@ import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
-from xlsim.cycles import Cycle, load_cycle
+from xlsim.cycles import cycle_from_arrays, load_cycle
 from xlsim.presets import get_preset
 from xlsim.simulate import default_data, simulate
 
@@ -47,7 +47,9 @@ def rest_to_rest_cycle(draw):
         v.extend([target] * draw(st.integers(0, 15)))
     v.extend(np.linspace(v[-1], 0.0, 12)[1:].tolist() + [0.0])
     arr = np.array(v)
-    return Cycle("random", arr, np.zeros_like(arr))
+    # through the validating constructor, as every cycle a user gives (speeds below 1e-6 m/s are
+    # standstill there: a trace of 1e-309 m/s would overflow the values per 100 km)
+    return cycle_from_arrays(np.arange(arr.size, dtype=float), arr, name="random")
 
 
 @st.composite

@@ -46,6 +46,10 @@ MAX_LINE_CHARS = 10_000
 MAX_SPEED_MPS = 200.0
 """Fastest speed accepted in a cycle, m/s (720 km/h: beyond any road vehicle, far beyond the maps;
 it catches a wrong unit or a corrupted value before the physics overflows)."""
+MIN_SPEED_MPS = 1e-6
+"""Positive speeds below this (1 micrometre per second) are read as standstill, with a note: a
+trace of such values covers no measurable distance, and dividing by it would overflow the values
+per 100 km."""
 MAX_GRADE_RAD = math.pi / 4
 """Steepest grade accepted, rad (45 degrees, 100 %)."""
 
@@ -241,6 +245,10 @@ def cycle_from_arrays(time_s, speed, speed_unit: str = "m/s", grade=None,
                          where=_at(where, point_where, k, t[k]),
                          hint="check the speed unit of the column (speed_mps, speed_kmh, "
                               "speed_mph)")
+    tiny = (v > 0) & (v * _MPS_PER_UNIT[unit] < MIN_SPEED_MPS)
+    if tiny.any():
+        v = np.where(tiny, 0.0, v)
+        notes.append(f"{int(tiny.sum())} speed(s) below {MIN_SPEED_MPS:g} m/s read as standstill")
     dt = np.diff(t)
     notinc = np.flatnonzero(dt <= 0)
     if notinc.size:
