@@ -5,9 +5,7 @@ from __future__ import annotations
 
 import csv
 import math
-import os
 import sys
-import tempfile
 import time
 
 from .errors import ParameterError, XlsimError
@@ -100,27 +98,18 @@ def _fmt(v) -> str:
 
 
 def write_csv_atomic(path: str, columns: dict) -> None:
-    """Write columns to ``path`` via a temporary file in the same folder and os.replace."""
-    folder = os.path.dirname(os.path.abspath(path)) or "."
+    """Write columns to ``path`` atomically (:func:`xlsim.files.atomic_write`)."""
+    from .files import atomic_path
+
     names = list(columns)
     n = len(next(iter(columns.values()))) if columns else 0
-    fd, tmp = tempfile.mkstemp(prefix=".xlsim-", suffix=".csv.tmp", dir=folder)
-    try:
-        with os.fdopen(fd, "w", newline="", encoding="utf-8") as fh:
-            w = csv.writer(fh, lineterminator="\n")
-            w.writerow(names)
-            cols = [columns[k].tolist() if hasattr(columns[k], "tolist") else list(columns[k])
-                    for k in names]
-            for i in range(n):
-                w.writerow([_fmt(c[i]) for c in cols])
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
-
+    with atomic_path(path) as tmp, open(tmp, "w", newline="", encoding="utf-8") as fh:
+        w = csv.writer(fh, lineterminator="\n")
+        w.writerow(names)
+        cols = [columns[k].tolist() if hasattr(columns[k], "tolist") else list(columns[k])
+                for k in names]
+        for i in range(n):
+            w.writerow([_fmt(c[i]) for c in cols])
 
 def cmd_batch(args) -> int:
     from .batch import BatchParameterError, parameter_table, run_batch, run_batch_dask

@@ -13,7 +13,6 @@ import json
 import math
 import os
 import sys
-import tempfile
 from dataclasses import dataclass, field
 from typing import Iterator, Sequence
 
@@ -139,26 +138,17 @@ def _check_target(path: str | os.PathLike, where: str) -> str:
 
 @contextlib.contextmanager
 def atomic_path(path: str | os.PathLike, where: str = "output") -> Iterator[str]:
-    """Yield a temporary path in ``path``'s folder; on success move it over ``path`` (os.replace)."""
+    """Yield a temporary path in ``path``'s folder; on success it replaces ``path``
+    (:func:`xlsim.files.atomic_path`)."""
+    from ..files import atomic_path as _atomic_path
+
     path = _check_target(path, where)
-    folder = os.path.dirname(os.path.abspath(path))
-    base = os.path.basename(path)
-    suffix = os.path.splitext(base)[1]
-    fd, tmp = tempfile.mkstemp(prefix=f".{base}.", suffix=f".tmp{suffix}", dir=folder)
-    os.close(fd)
     try:
-        yield tmp
-        os.replace(tmp, path)
+        with _atomic_path(path) as tmp:
+            yield str(tmp)
     except OSError as exc:
-        with contextlib.suppress(OSError):
-            os.remove(tmp)
         raise XlsimError(f"cannot write the file: {exc.strerror or exc}",
                          where=f"{where} {path}") from None
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.remove(tmp)
-        raise
-
 
 def write_text(text: str, target: str | None, where: str = "output", out=None) -> None:
     """``text`` to stdout (target None or "-") or atomically to the file ``target``."""

@@ -7,14 +7,13 @@ would not write again; otherwise compute refuses and says to use ``-o``.
 
 from __future__ import annotations
 
-import os
 import shutil
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..cycles import Cycle, bundled_cycles, load_cycle
 from ..errors import PerformanceError, WorkbookError
+from ..files import atomic_write
 from ..presets import get_preset
 from ..result import Result
 from ..simulate import Resizing, VehicleData, acceleration_for, resize_motor, simulate
@@ -36,43 +35,6 @@ class ComputeReport:
     resizing: Resizing | None = None
     backup: Path | None = None
     warnings: list[str] = field(default_factory=list)
-
-
-def atomic_write(target: Path, write, suffix: str = ".xlsx") -> None:
-    """Call ``write(tmp_path)`` for a temporary file beside ``target``, fsync it, rename it over
-    ``target``. On any error the temporary file is removed and ``target`` is untouched."""
-    target = Path(target)
-    folder = target.parent if str(target.parent) else Path(".")
-    if not folder.is_dir():
-        raise WorkbookError("the folder does not exist", where=str(folder))
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.stem}.", suffix=".tmp" + suffix, dir=folder)
-    os.close(fd)
-    try:
-        write(Path(tmp))
-        try:  # mkstemp makes 0600: keep the replaced file's mode, else the umask's default
-            mode = target.stat().st_mode & 0o7777
-        except FileNotFoundError:
-            umask = os.umask(0)
-            os.umask(umask)
-            mode = 0o666 & ~umask
-        os.chmod(tmp, mode)
-        with open(tmp, "rb+") as fh:
-            os.fsync(fh.fileno())
-        os.replace(tmp, target)
-        try:
-            dfd = os.open(folder, os.O_RDONLY)
-            try:
-                os.fsync(dfd)
-            finally:
-                os.close(dfd)
-        except OSError:
-            pass
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
 
 
 def _check_output_path(out: Path) -> Path:

@@ -1,0 +1,60 @@
+"""xlsim.files: a file is replaced whole or not at all, with an ordinary mode."""
+
+import os
+import stat
+
+import pytest
+
+from xlsim.files import atomic_path, atomic_write
+
+
+def test_new_file_gets_the_umask_default(tmp_path):
+    target = tmp_path / "out.csv"
+    old = os.umask(0o022)
+    try:
+        atomic_write(target, lambda tmp: tmp.write_text("a,b\n"))
+    finally:
+        os.umask(old)
+    assert target.read_text() == "a,b\n"
+    assert stat.S_IMODE(target.stat().st_mode) == 0o644
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out.csv"]
+
+
+def test_replacing_keeps_the_old_mode(tmp_path):
+    target = tmp_path / "out.csv"
+    target.write_text("old")
+    target.chmod(0o640)
+    with atomic_path(target) as tmp:
+        tmp.write_text("new")
+    assert target.read_text() == "new"
+    assert stat.S_IMODE(target.stat().st_mode) == 0o640
+
+
+def test_a_failure_leaves_the_target_and_no_temporary_file(tmp_path):
+    target = tmp_path / "out.csv"
+    target.write_text("old")
+
+    def broken(tmp):
+        tmp.write_text("half")
+        raise RuntimeError("disk full")
+
+    with pytest.raises(RuntimeError):
+        atomic_write(target, broken)
+    assert target.read_text() == "old"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out.csv"]
+
+
+def test_analysis_and_batch_outputs_have_ordinary_modes(tmp_path):
+    from xlsim.cli import main
+
+    old = os.umask(0o022)
+    try:
+        assert main(["erv", "--cycles", "udds", "--modes", "cd", "--csv",
+                     str(tmp_path / "erv.csv")]) == 0
+        (tmp_path / "v.csv").write_text("mass_kg\n1400\n")
+        assert main(["batch", str(tmp_path / "v.csv"), "--cycles", "udds", "-o",
+                     str(tmp_path / "r.csv")]) == 0
+    finally:
+        os.umask(old)
+    for name in ("erv.csv", "r.csv"):
+        assert stat.S_IMODE((tmp_path / name).stat().st_mode) == 0o644
