@@ -58,3 +58,35 @@ def test_analysis_and_batch_outputs_have_ordinary_modes(tmp_path):
         os.umask(old)
     for name in ("erv.csv", "r.csv"):
         assert stat.S_IMODE((tmp_path / name).stat().st_mode) == 0o644
+
+
+def test_outputs_that_cannot_be_written_are_refused_before_the_work(tmp_path, capsys):
+    from xlsim.cli import main
+
+    (tmp_path / "v.csv").write_text("mass_kg\n1400\n")
+    for out, words in ((tmp_path, "is a folder"), (tmp_path / "no" / "r.csv", "does not exist"),
+                       (tmp_path / "r.xlsx", ".csv")):
+        assert main(["batch", str(tmp_path / "v.csv"), "-o", str(out)]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and words in err[0] and "runs in" not in err[0], err
+
+
+def test_new_with_a_csv_cycle_and_speed_unit(tmp_path, capsys):
+    """`xlsim new --cycle FILE.csv --speed-unit km/h` puts the converted cycle on Cycles."""
+    from xlsim.cli import main
+    from xlsim.workbook.reader import read_workbook
+
+    csv = tmp_path / "trip.csv"
+    csv.write_text("time_s,speed\n0,0\n1,36\n2,72\n3,36\n4,0\n")
+    out = tmp_path / "m.xlsx"
+    assert main(["new", str(out), "--cycle", str(csv), "--speed-unit", "km/h"]) == 0
+    model = read_workbook(out)
+    assert model.cycle_name == "trip"
+    assert model.cycle.speed_mps.tolist() == [0.0, 10.0, 20.0, 10.0, 0.0]
+
+
+def test_audit_tolerance_must_be_a_number(tmp_path, capsys):
+    from xlsim.cli import main
+
+    assert main(["audit", "--rel-tol", "nan", "a.xlsx", "b.xlsx"]) == 2
+    assert "--rel-tol" in capsys.readouterr().err

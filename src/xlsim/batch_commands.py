@@ -122,6 +122,9 @@ def cmd_batch(args) -> int:
     if args.workers is not None and args.workers < 1:
         raise XlsimError(f"expected a positive number of workers, got {args.workers}",
                          where="--workers")
+    from .files import check_output_file
+
+    check_output_file(args.output, (".csv",))
     cols, header_line, linenos = read_parameter_csv(args.params)
     import numpy as np
 

@@ -356,8 +356,8 @@ def _parse_header(cells, where, speed_unit):
         if speed_unit is None:
             raise CycleError(f"the speed column {cells[i_speed]!r} does not say its unit",
                              where=where,
-                             hint="name the unit in the header (speed_mps, speed_kmh, speed_mph) "
-                                  "or pass --speed-unit m/s|km/h|mph")
+                             hint="name the unit in the header (speed_mps, speed_kmh, speed_mph), "
+                                  "or pass --speed-unit m/s|km/h|mph to run or new")
         unit = normalize_speed_unit(speed_unit, where="--speed-unit")
     elif speed_unit is not None and normalize_speed_unit(speed_unit, "--speed-unit") != unit:
         raise CycleError(f"the header says the speed is in {unit} ({cells[i_speed]!r}) but the "

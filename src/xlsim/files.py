@@ -17,13 +17,26 @@ from typing import Callable, Iterator
 from .errors import XlsimError
 
 
-@contextlib.contextmanager
-def atomic_path(target: str | os.PathLike, suffix: str | None = None) -> Iterator[Path]:
-    """``with atomic_path(p) as tmp: <write tmp>``: on success ``tmp`` replaces ``p`` atomically."""
+def check_output_file(target: str | os.PathLike, suffixes: tuple[str, ...] = ()) -> Path:
+    """``target`` as a Path if a file can be written there (its folder exists, it is not a folder,
+    its suffix is one of ``suffixes`` when given); XlsimError otherwise. Call it before long work."""
     target = Path(target)
+    if target.is_dir():
+        raise XlsimError("is a folder, expected a file name", where=str(target))
     folder = target.parent if str(target.parent) else Path(".")
     if not folder.is_dir():
         raise XlsimError("the folder does not exist", where=str(folder))
+    if suffixes and target.suffix.lower() not in suffixes:
+        raise XlsimError(f"expected a file name ending in {' or '.join(suffixes)}",
+                         where=str(target))
+    return target
+
+
+@contextlib.contextmanager
+def atomic_path(target: str | os.PathLike, suffix: str | None = None) -> Iterator[Path]:
+    """``with atomic_path(p) as tmp: <write tmp>``: on success ``tmp`` replaces ``p`` atomically."""
+    target = check_output_file(target)
+    folder = target.parent if str(target.parent) else Path(".")
     suffix = target.suffix.lower() if suffix is None else suffix
     fd, tmp = tempfile.mkstemp(prefix=f".{target.stem}.", suffix=".tmp" + suffix, dir=folder)
     os.close(fd)

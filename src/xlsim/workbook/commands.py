@@ -92,7 +92,7 @@ def _cycle_arg(args):
     if args.speed_unit and Path(args.cycle).suffix.lower() == ".csv":
         from ..cycles import load_cycle
 
-        return load_cycle(args.cycle, speed_unit=args.speed_unit).name  # validated early
+        return load_cycle(args.cycle, speed_unit=args.speed_unit)
     return args.cycle
 
 
@@ -134,8 +134,14 @@ def cmd_compute(args) -> int:
 
 
 def cmd_audit(args) -> int:
+    import math
+
     from ..errors import WorkbookError
     from .audit import DEFAULT_REL_TOL, audit_mapped, audit_model, compare_workbooks
+
+    if args.rel_tol is not None and not (math.isfinite(args.rel_tol) and args.rel_tol >= 0):
+        raise WorkbookError(f"expected a finite tolerance >= 0, got {args.rel_tol}",
+                            where="--rel-tol")
 
     if args.map:
         if len(args.workbooks) != 1:

@@ -47,15 +47,19 @@ def _check_output_path(out: Path) -> Path:
     return out
 
 
-def build_model(preset: str = "compact", cycle: str = "udds", mode: str = "cd",
+def build_model(preset: str = "compact", cycle: "str | Cycle" = "udds", mode: str = "cd",
                 extra_cycles: list[Cycle] | None = None,
                 data: VehicleData | None = None, overrides: dict | None = None) -> WorkbookModel:
-    """A new model: a preset, all bundled cycles (and ``extra_cycles``), the chosen cycle."""
+    """A new model: a preset, all bundled cycles (and ``extra_cycles``), the chosen cycle
+    (a bundled name, a CSV path, or a loaded :class:`~xlsim.cycles.Cycle`)."""
     pre = get_preset(preset)
     params = pre.parameters(**(overrides or {}))
     cycles = {name: load_cycle(name) for name in bundled_cycles()}
     for c in extra_cycles or []:
         cycles[c.name] = c
+    if isinstance(cycle, Cycle):
+        cycles[cycle.name] = cycle
+        cycle = cycle.name
     if cycle not in cycles:
         chosen = load_cycle(cycle)
         cycles[chosen.name] = chosen
@@ -132,7 +136,8 @@ def _vba_project(path: Path) -> bytes | None:
             return None
 
 
-def new_workbook(path: str | Path, preset: str = "compact", cycle: str = "udds", mode: str = "cd",
+def new_workbook(path: str | Path, preset: str = "compact", cycle: "str | Cycle" = "udds",
+                 mode: str = "cd",
                  force: bool = False, **kw) -> ComputeReport:
     """``xlsim new``: a ready model workbook for a preset and cycle."""
     path = _check_output_path(Path(path))
