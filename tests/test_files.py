@@ -90,3 +90,12 @@ def test_audit_tolerance_must_be_a_number(tmp_path, capsys):
 
     assert main(["audit", "--rel-tol", "nan", "a.xlsx", "b.xlsx"]) == 2
     assert "--rel-tol" in capsys.readouterr().err
+
+
+def test_batch_warns_about_runs_the_user_must_see(tmp_path, capsys):
+    from xlsim.cli import main
+
+    (tmp_path / "v.csv").write_text("motor_torque_scale\n0.01\n1\n")
+    assert main(["batch", str(tmp_path / "v.csv"), "-o", str(tmp_path / "r.csv")]) == 0
+    err = capsys.readouterr().err
+    assert "1 run(s) cannot follow their cycle" in err and "1 run(s) never reach 60 mph" in err

@@ -163,7 +163,25 @@ def cmd_batch(args) -> int:
     finally:
         bar.close(f", {pt.n} variants x {len(cycles)} cycles -> {args.output}")
     write_csv_atomic(args.output, out)
+    _warn_flagged(out)
     return 0
+
+
+def _warn_flagged(out: dict) -> None:
+    """One stderr line per kind of run the user must see (MODEL.md 3 and 6)."""
+    import numpy as np
+
+    from .cli import warn
+
+    over = np.asarray(out.get("seconds_over_capability", []), dtype=float)
+    t060 = np.asarray(out.get("t_0_60_s", []), dtype=float)
+    lines = []
+    if np.any(over > 0):
+        lines.append(f"{int(np.sum(over > 0))} run(s) cannot follow their cycle "
+                     f"(seconds_over_capability > 0)")
+    if np.any(np.isnan(t060)):
+        lines.append(f"{int(np.sum(np.isnan(t060)))} run(s) never reach 60 mph (t_0_60_s empty)")
+    warn(lines)
 
 
 def register(subparsers) -> None:
