@@ -99,3 +99,10 @@ def test_batch_warns_about_runs_the_user_must_see(tmp_path, capsys):
     assert main(["batch", str(tmp_path / "v.csv"), "-o", str(tmp_path / "r.csv")]) == 0
     err = capsys.readouterr().err
     assert "1 run(s) cannot follow their cycle" in err and "1 run(s) never reach 60 mph" in err
+
+
+def test_analysis_outputs_must_have_their_format_suffix(tmp_path, capsys):
+    from xlsim.cli import main
+
+    assert main(["erv", "--cycles", "udds", "--xlsx", str(tmp_path / "out.csv")]) == 2
+    assert "ending in .xlsx" in capsys.readouterr().err

@@ -8,6 +8,7 @@ and optionally to ``--csv [FILE]``, ``--json [FILE]`` (stdout without FILE, inst
 from __future__ import annotations
 
 import argparse
+import os
 import re
 import sys
 import textwrap
@@ -146,12 +147,17 @@ def _check_outputs(args) -> None:
     if args.csv == "-" and args.json == "-":
         raise XlsimError("--csv and --json cannot both go to stdout: give one a FILE",
                          where="--csv/--json")
+    suffixes = {"--csv": (".csv", ".txt"), "--json": (".json", ".txt"), "--xlsx": (".xlsx",),
+                "--plot": (".png", ".pdf", ".svg")}
     for flag, path in (("--csv", args.csv), ("--json", args.json), ("--xlsx", args.xlsx),
                        ("--plot", args.plot)):
         if path not in (None, "-"):
             from .output import _check_target
 
             _check_target(path, flag)
+            if os.path.splitext(str(path))[1].lower() not in suffixes[flag]:
+                raise XlsimError(f"expected a file name ending in {' or '.join(suffixes[flag])}",
+                                 where=f"{flag} {path}")
 
 
 def _quiet(args) -> bool:
