@@ -66,24 +66,42 @@ def acceleration_for(params: Parameters, motor_map: MachineMap, torque_scale: fl
         p.motor_torque_scale if torque_scale is None else torque_scale)
 
 
-def per_second(params: Parameters, speed_mps, grade_rad=None, data: VehicleData | None = None
-               ) -> dict[str, np.ndarray]:
-    """Paper 2.1-2.4 for every second: forces, torques, speeds, motor and regeneration (no battery)."""
+TIRE_PATCH_KEYS = ("t_s", "v_mps", "grade_rad", "a_mps2", "F_R_N", "F_D_N", "F_S_N", "F_A_N",
+                   "F_T_N", "P_T_W", "T_T_Nm", "Omega_T_rad_per_s")
+"""Per-second columns of paper 2.1, the same for every powertrain."""
+
+
+def tire_patch(params, speed_mps, grade_rad=None) -> dict[str, np.ndarray]:
+    """Paper 2.1 for every second: forces at the tire patch, axle torque and tire speed.
+
+    ``params`` is any parameter set with the road-load rows (BEV :class:`Parameters`, or the ICV's);
+    the columns are :data:`TIRE_PATCH_KEYS`.
+    """
     p = params
-    data = data or default_data()
     v = np.asarray(speed_mps, dtype=float)
-    n = v.size
-    k = p.motor_torque_scale
-    # 2.1 tire patch
     a = road_load.acceleration_mps2(v)
     f_r = road_load.rolling_resistance_force_N(p.mass_kg, p.rolling_resistance_used, v, grade_rad)
     f_d = road_load.aerodynamic_drag_force_N(p.air_density_kg_per_m3, p.drag_area_m2, v)
     f_s = road_load.spin_loss_force_N(p.spin_loss_used_N_per_mps, v)
     f_a = road_load.inertial_force_N(p.mass_kg, p.rotational_inertia_factor, a)
     f_t = road_load.tractive_force_N(f_r, f_d, f_a, f_s)
-    p_t = road_load.traction_power_W(f_t, v)
-    t_t = road_load.wheel_torque_Nm(f_t, p.tire_radius_m)
-    w_t = road_load.wheel_speed_rad_per_s(v, p.tire_radius_m)
+    grade = np.zeros(v.size) if grade_rad is None else np.asarray(grade_rad, dtype=float)
+    return {"t_s": np.arange(v.size, dtype=float), "v_mps": v, "grade_rad": grade, "a_mps2": a,
+            "F_R_N": f_r, "F_D_N": f_d, "F_S_N": f_s, "F_A_N": f_a, "F_T_N": f_t,
+            "P_T_W": road_load.traction_power_W(f_t, v),
+            "T_T_Nm": road_load.wheel_torque_Nm(f_t, p.tire_radius_m),
+            "Omega_T_rad_per_s": road_load.wheel_speed_rad_per_s(v, p.tire_radius_m)}
+
+
+def per_second(params: Parameters, speed_mps, grade_rad=None, data: VehicleData | None = None
+               ) -> dict[str, np.ndarray]:
+    """Paper 2.1-2.4 for every second: forces, torques, speeds, motor and regeneration (no battery)."""
+    p = params
+    data = data or default_data()
+    k = p.motor_torque_scale
+    # 2.1 tire patch
+    cols = tire_patch(p, speed_mps, grade_rad)
+    v, t_t, w_t = cols["v_mps"], cols["T_T_Nm"], cols["Omega_T_rad_per_s"]
     # 2.2 driveline
     ratio = driveline.overall_ratio(p.differential_ratio, p.transmission_ratio)
     eff = driveline.overall_efficiency(p.differential_efficiency, p.transmission_efficiency)
@@ -105,15 +123,12 @@ def per_second(params: Parameters, speed_mps, grade_rad=None, data: VehicleData 
     t_reg = regen.regen_torque_Nm(t_b, sf, t_max_gen)
     eta_gen = g.efficiency_at(t_reg, n_b, k, gcell)
     e_regen = regen.regen_power_W(w_b, t_reg, eta_gen)
-    grade = np.zeros(n) if grade_rad is None else np.asarray(grade_rad, dtype=float)
-    return {
-        "t_s": np.arange(n, dtype=float), "v_mps": v, "grade_rad": grade, "a_mps2": a,
-        "F_R_N": f_r, "F_D_N": f_d, "F_S_N": f_s, "F_A_N": f_a, "F_T_N": f_t, "P_T_W": p_t,
-        "T_T_Nm": t_t, "Omega_T_rad_per_s": w_t, "Omega_B_rad_per_s": w_b, "n_B_rpm": n_b,
-        "T_B_Nm": t_b, "T_max_Nm": t_max, "over_capability": over.astype(float), "eta_m": eta_m,
-        "ED_m_W": ed_m, "SF": sf, "T_max_gen_Nm": t_max_gen, "T_reg_Nm": t_reg,
-        "eta_gen": eta_gen, "E_regen_W": e_regen,
-    }
+    cols.update({
+        "Omega_B_rad_per_s": w_b, "n_B_rpm": n_b, "T_B_Nm": t_b, "T_max_Nm": t_max,
+        "over_capability": over.astype(float), "eta_m": eta_m, "ED_m_W": ed_m, "SF": sf,
+        "T_max_gen_Nm": t_max_gen, "T_reg_Nm": t_reg, "eta_gen": eta_gen, "E_regen_W": e_regen,
+    })
+    return cols
 
 
 def simulate(params: Parameters, cycle, data: VehicleData | None = None, mode: str = "cd"

@@ -23,10 +23,13 @@ from ..params import GRAVITY_MPS2, MPH_MPS
 from ..physics import road_load
 from ..physics.maps import RAD_PER_S_PER_RPM, MachineMap
 from ..physics.performance import INCREMENTS_MPH, MEAN_SPEED_MPS, Acceleration
-from ..result import Quantity, Result, SUMMARY as BEV_SUMMARY, SUMMARY_KEYS as BEV_SUMMARY_KEYS
+from ..result import PER_SECOND as BEV_PER_SECOND
+from ..result import SUMMARY as BEV_SUMMARY
+from ..result import SUMMARY_KEYS as BEV_SUMMARY_KEYS
+from ..result import Quantity, Result
 from . import engine as eng
 from . import gearbox
-from ..simulate import Resizing, goal_seek_torque_scale
+from ..simulate import TIRE_PATCH_KEYS, Resizing, goal_seek_torque_scale, tire_patch
 from .params import ICVParameters
 
 MODE = "icv"
@@ -43,18 +46,7 @@ def _q(*args) -> Quantity:
 
 
 ICV_PER_SECOND: tuple[Quantity, ...] = (
-    _q("t_s", "t", "s", "time", "2"),
-    _q("v_mps", "v", "m/s", "vehicle speed", "2"),
-    _q("grade_rad", "theta", "rad", "road grade", "2.1"),
-    _q("a_mps2", "a", "m/s2", "acceleration, backward difference", "2.1"),
-    _q("F_R_N", "F_R", "N", "rolling resistance (and grade) force", "2.1"),
-    _q("F_D_N", "F_D", "N", "aerodynamic drag force", "2.1"),
-    _q("F_S_N", "F_S", "N", "spin loss force", "2.1"),
-    _q("F_A_N", "F_A", "N", "acceleration force incl. rotational inertia", "2.1"),
-    _q("F_T_N", "F_T", "N", "net tractive force at the tire patch", "2.1"),
-    _q("P_T_W", "F_T v (F_T>0)", "W", "traction power at the tire patch", "2.1"),
-    _q("T_T_Nm", "T_T", "N m", "axle torque demand", "2.1"),
-    _q("Omega_T_rad_per_s", "Omega_T", "rad/s", "tire speed", "2.1"),
+    *(q for q in BEV_PER_SECOND if q.key in TIRE_PATCH_KEYS),  # paper 2.1, as the BEV
     _q("gear", "g", "-", "gear engaged (0: clutch open)", "2.2"),
     _q("state", "state", "-", "engine state (xlsim.icv.gearbox.STATE_NAMES)", "part 1"),
     _q("n_E_rpm", "n_E", "rpm", "engine speed", "2.2"),
@@ -164,22 +156,8 @@ def per_second(params: ICVParameters, speed_mps, grade_rad=None, engine: Machine
     :func:`xlsim.icv.gearbox.shift` (with the arrays of every gear)."""
     p = params
     engine = engine or eng.engine_map_from(None)
-    v = np.asarray(speed_mps, dtype=float)
-    n = v.size
-    a = road_load.acceleration_mps2(v)
-    f_r = road_load.rolling_resistance_force_N(p.mass_kg, p.rolling_resistance_used, v, grade_rad)
-    f_d = road_load.aerodynamic_drag_force_N(p.air_density_kg_per_m3, p.drag_area_m2, v)
-    f_s = road_load.spin_loss_force_N(p.spin_loss_used_N_per_mps, v)
-    f_a = road_load.inertial_force_N(p.mass_kg, p.rotational_inertia_factor, a)
-    f_t = road_load.tractive_force_N(f_r, f_d, f_a, f_s)
-    p_t = road_load.traction_power_W(f_t, v)
-    t_t = road_load.wheel_torque_Nm(f_t, p.tire_radius_m)
-    w_t = road_load.wheel_speed_rad_per_s(v, p.tire_radius_m)
-    sh = gearbox.shift(p, engine, v, t_t)
-    grade = np.zeros(n) if grade_rad is None else np.asarray(grade_rad, dtype=float)
-    cols = {"t_s": np.arange(n, dtype=float), "v_mps": v, "grade_rad": grade, "a_mps2": a,
-            "F_R_N": f_r, "F_D_N": f_d, "F_S_N": f_s, "F_A_N": f_a, "F_T_N": f_t, "P_T_W": p_t,
-            "T_T_Nm": t_t, "Omega_T_rad_per_s": w_t}
+    cols = tire_patch(p, speed_mps, grade_rad)  # paper 2.1, as the BEV
+    sh = gearbox.shift(p, engine, cols["v_mps"], cols["T_T_Nm"])
     cols.update({k: sh[k] for k in ICV_PER_SECOND_KEYS if k in sh})
     return cols, sh
 
