@@ -125,18 +125,23 @@ def cmd_cycles(args) -> int:
     return 0
 
 
+def print_parameters(specs, as_json: bool = False) -> int:
+    """Print a parameter table (BEV or ICV specs) as a readable table or JSON."""
+    if as_json:
+        print(json.dumps([{"name": s.name, "unit": s.unit, "default": s.default,
+                           "range": s.range_text(), "symbol": s.symbol, "section": s.section,
+                           "description": s.description} for s in specs]))
+        return 0
+    print_table([(s.name, s.unit, "(none)" if s.default is None else s.default, s.range_text(),
+                   s.symbol, s.section, s.description) for s in specs],
+                ("name", "unit", "default", "valid", "symbol", "paper", "description"))
+    return 0
+
+
 def cmd_params(args) -> int:
     from .params import PARAMETERS
 
-    if args.json:
-        print(json.dumps([{"name": s.name, "unit": s.unit, "default": s.default,
-                           "range": s.range_text(), "symbol": s.symbol, "section": s.section,
-                           "description": s.description} for s in PARAMETERS]))
-        return 0
-    print_table([(s.name, s.unit, "(none)" if s.default is None else s.default, s.range_text(),
-                   s.symbol, s.section, s.description) for s in PARAMETERS],
-                 ("name", "unit", "default", "valid", "symbol", "paper", "description"))
-    return 0
+    return print_parameters(PARAMETERS, args.json)
 
 
 def cmd_resize(args) -> int:

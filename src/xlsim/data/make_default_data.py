@@ -232,13 +232,18 @@ def default_tables():
     return files
 
 
-def main(out_dir=None):
-    """Write every default table into ``out_dir`` (default: the folder of this file)."""
+def write_tables(tables: dict[str, str], out_dir=None) -> None:
+    """Write ``{file name: csv text}`` into ``out_dir`` (default: the folder of this file)."""
     out = Path(out_dir) if out_dir is not None else Path(__file__).resolve().parent
     out.mkdir(parents=True, exist_ok=True)
-    for file_name, text in default_tables().items():
+    for file_name, text in tables.items():
         (out / file_name).write_text(text, encoding="utf-8", newline="\n")
         print(f"wrote {out / file_name}")
+
+
+def main(out_dir=None):
+    """Write every default table into ``out_dir`` (default: the folder of this file)."""
+    write_tables(default_tables(), out_dir)
 
 
 if __name__ == "__main__":

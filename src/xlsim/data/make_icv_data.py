@@ -30,7 +30,6 @@ model never reads the zero row (below the first torque row it extrapolates the W
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import numpy as np
 
@@ -157,11 +156,9 @@ def default_tables():
 
 def main(out_dir=None):
     """Write the engine tables into ``out_dir`` (default: the folder of this file)."""
-    out = Path(out_dir) if out_dir is not None else Path(__file__).resolve().parent
-    out.mkdir(parents=True, exist_ok=True)
-    for file_name, text in default_tables().items():
-        (out / file_name).write_text(text, encoding="utf-8", newline="\n")
-        print(f"wrote {out / file_name}")
+    from .make_default_data import write_tables
+
+    write_tables(default_tables(), out_dir)
 
 
 if __name__ == "__main__":

@@ -8,7 +8,6 @@ Loaded by :mod:`xlsim.cli` through ``EXTRA_COMMAND_MODULES`` (``register(subpars
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 
 from ..errors import XlsimError
@@ -85,18 +84,10 @@ def cmd_run_icv(args) -> int:
 
 
 def _list_params(args) -> int:
-    from ..cli import print_table
+    from ..cli import print_parameters
     from .params import ICV_PARAMETERS
 
-    if args.json:
-        print(json.dumps([{"name": s.name, "unit": s.unit, "default": s.default,
-                           "range": s.range_text(), "symbol": s.symbol, "section": s.section,
-                           "description": s.description} for s in ICV_PARAMETERS]))
-        return 0
-    print_table([(s.name, s.unit, "(none)" if s.default is None else s.default, s.range_text(),
-                   s.symbol, s.section, s.description) for s in ICV_PARAMETERS],
-                 ("name", "unit", "default", "valid", "symbol", "paper", "description"))
-    return 0
+    return print_parameters(ICV_PARAMETERS, args.json)
 
 
 TABLE3_HEADERS = {

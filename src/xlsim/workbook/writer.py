@@ -215,16 +215,21 @@ def _short_source(source: str) -> str:
     return source if len(source) <= 120 else "..." + source[-117:]
 
 
+def _write_matrix(ws, fm, r0: int, corner: str, col_axis, row_axis, table) -> None:
+    """A table with its column axis in row ``r0`` (from column B) and row axis in column A."""
+    ws.write_string(r0, 0, corner, fm.head)
+    ws.write_row(r0, 1, [float(x) for x in col_axis], fm.head)
+    for i, y in enumerate(row_axis):
+        ws.write_number(r0 + 1 + i, 0, float(y), fm.head)
+        ws.write_row(r0 + 1 + i, 1, [float(x) for x in table[i]])
+
+
 def _write_map(wb, fm, sheet: L.MapSheet, mp) -> dict[str, str]:
     ws = wb.add_worksheet(sheet.sheet)
     ws.write(0, 0, sheet.title, fm.title)
     ws.write(1, 0, f"source: {mp.name}", fm.note)
     r0 = L.MAP_AXIS_ROW
-    ws.write_string(r0, 0, "T (N m) \\ n (rpm)", fm.head)
-    ws.write_row(r0, 1, [float(x) for x in mp.speed_rpm], fm.head)
-    for i, t in enumerate(mp.torque_Nm):
-        ws.write_number(r0 + 1 + i, 0, float(t), fm.head)
-        ws.write_row(r0 + 1 + i, 1, [float(x) for x in mp.efficiency[i]])
+    _write_matrix(ws, fm, r0, "T (N m) \\ n (rpm)", mp.speed_rpm, mp.torque_Nm, mp.efficiency)
     cc = 1 + mp.speed_rpm.size + L.MAP_CURVE_GAP
     ws.write_string(r0, cc, "n (rpm)", fm.head)
     ws.write_string(r0, cc + 1, "T_max (N m)", fm.head)
@@ -241,11 +246,7 @@ def _write_battery(wb, fm, table) -> dict[str, str]:
                    "and state of charge (columns) (paper 2.5)", fm.title)
     ws.write(1, 0, f"source: {table.name}", fm.note)
     r0 = L.BATTERY_AXIS_ROW
-    ws.write_string(r0, 0, "|P| (W) \\ SOC", fm.head)
-    ws.write_row(r0, 1, [float(x) for x in table.soc], fm.head)
-    for i, pw in enumerate(table.power_W):
-        ws.write_number(r0 + 1 + i, 0, float(pw), fm.head)
-        ws.write_row(r0 + 1 + i, 1, [float(x) for x in table.voltage_drop_V[i]])
+    _write_matrix(ws, fm, r0, "|P| (W) \\ SOC", table.soc, table.power_W, table.voltage_drop_V)
     ws.set_column(0, 0, 16)
     return L.battery_names(table.power_W.size, table.soc.size)
 
