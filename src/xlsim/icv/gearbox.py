@@ -62,7 +62,8 @@ def shift(params, engine: MachineMap, speed_mps, wheel_torque_Nm) -> dict[str, n
     (brake torque incl. accessories, >= 0), ``T_max_E_Nm``, ``over_capability`` (1/0),
     ``P_fuel_W`` (fuel power = fuel energy of the 1 s step), ``eta_E`` (brake efficiency used),
     ``P_E_W`` (engine brake power, T_E w_E), and the arrays of all gears ``n_all_rpm``,
-    ``T_all_Nm``, ``fuel_all_W``, ``feasible_all`` (shape (n_gears, N)).
+    ``T_all_Nm``, ``T_max_all_Nm``, ``speed_ok_all``, ``fuel_all_W``, ``feasible_all`` (shape
+    (n_gears, N)).
     """
     p = params
     k = p.engine_torque_scale
@@ -115,6 +116,7 @@ def shift(params, engine: MachineMap, speed_mps, wheel_torque_Nm) -> dict[str, n
     gear = np.where(slip, 1, gear)
     no_load = cut & (p.fuel_cutoff == 0.0)
     t_e = np.where(no_load, t_aux[idx, cols], t_e)
+    n_e = np.where(~moving & (p.stop_start == 1.0), 0.0, n_e)  # stopped (stop-start)
     t_max_e = engine.max_torque_at(n_e, k)
 
     fuel = eng.fuel_power_W(engine, t_e, n_e, k)
@@ -123,7 +125,6 @@ def shift(params, engine: MachineMap, speed_mps, wheel_torque_Nm) -> dict[str, n
     fuel = np.where(idling, idle_fuel, fuel)
     fuel = np.where(~moving & (p.stop_start == 1.0), 0.0, fuel)
     fuel = np.where(cut & ~no_load, 0.0, fuel)
-    n_e = np.where(~moving & (p.stop_start == 1.0), 0.0, n_e)
 
     over_cap = over | (slip & (t_e > t_max_e))
     state = np.full(n_sec, STANDSTILL)
@@ -139,5 +140,6 @@ def shift(params, engine: MachineMap, speed_mps, wheel_torque_Nm) -> dict[str, n
         "gear": gear.astype(float), "state": state.astype(float), "n_E_rpm": n_e, "T_E_Nm": t_e,
         "T_max_E_Nm": t_max_e, "over_capability": over_cap.astype(float), "P_fuel_W": fuel,
         "eta_E": eta_e, "P_E_W": p_e,
-        "n_all_rpm": n_all, "T_all_Nm": t_all, "fuel_all_W": fuel_all, "feasible_all": feasible,
+        "n_all_rpm": n_all, "T_all_Nm": t_all, "T_max_all_Nm": t_max_all, "speed_ok_all": speed_ok,
+        "fuel_all_W": fuel_all, "feasible_all": feasible,
     }

@@ -89,9 +89,17 @@ assert ICV_SUMMARY_KEYS[:len(BEV_SUMMARY_KEYS)] == BEV_SUMMARY_KEYS
 @dataclass(frozen=True)
 class GearedAcceleration(Acceleration):
     """The 0-60 mph run of an ICV: :class:`~xlsim.physics.performance.Acceleration` plus the gear
-    of each increment (``machine_speed_rpm`` is the engine speed, ``max_torque_Nm`` its torque)."""
+    of each increment (``machine_speed_rpm`` is the engine speed, ``max_torque_Nm`` its torque),
+    and every gear's values, shape (n_gears, 60): wheel-side engine speed ``n_all_rpm`` (rpm),
+    engine speed with the slipping clutch ``n_engine_all_rpm`` (rpm), ``allowed_all`` (1/0),
+    full-load torque ``T_max_all_Nm`` (N m) and wheel force ``F_all_N`` (N)."""
 
     gear: np.ndarray = None
+    n_all_rpm: np.ndarray = None
+    n_engine_all_rpm: np.ndarray = None
+    allowed_all: np.ndarray = None
+    T_max_all_Nm: np.ndarray = None
+    F_all_N: np.ndarray = None
 
 
 def acceleration_for(params: ICVParameters, engine: MachineMap, torque_scale: float | None = None
@@ -128,7 +136,9 @@ def acceleration_for(params: ICVParameters, engine: MachineMap, torque_scale: fl
         dt = np.where(net > 0, p.mass_kg * (1.0 + p.rotational_inertia_factor) * MPH_MPS / net,
                       np.nan)
     return GearedAcceleration(INCREMENTS_MPH, v, n_eng[best, cols], t_max[best, cols], f_max, f_r,
-                              f_d, f_s, net, dt, gear=(best + 1).astype(float))
+                              f_d, f_s, net, dt, gear=(best + 1).astype(float), n_all_rpm=n_g,
+                              n_engine_all_rpm=n_eng, allowed_all=allowed.astype(float),
+                              T_max_all_Nm=t_max, F_all_N=force)
 
 
 EngineResizing = Resizing
@@ -180,7 +190,8 @@ def simulate(params: ICVParameters, cycle, engine: MachineMap | None = None) -> 
     cols, sh = per_second(p, v, grade, engine)
     acc = acceleration_for(p, engine)
     summary, warnings = summarise(p, cycle, cols, acc)
-    extras = {k: sh[k] for k in ("n_all_rpm", "T_all_Nm", "fuel_all_W", "feasible_all")}
+    extras = {k: sh[k] for k in ("n_all_rpm", "T_all_Nm", "T_max_all_Nm", "speed_ok_all",
+                                 "fuel_all_W", "feasible_all")}
     return Result(cols, summary, acc, MODE, p, warnings, extras=extras)
 
 

@@ -47,6 +47,7 @@ with the engine (``xlsim run --cycle FILE.csv``, up to :data:`xlsim.cycles.MAX_P
 MAX_SHEET_CELLS = 20_000_000
 """Most cells (including the empty cells openpyxl fills into a row) scanned on one input sheet."""
 MAX_INPUT_SHEET_ROWS = {"Inputs": 10_000, "MotorMap": 100_000, "GeneratorMap": 100_000,
+                        "EngineMap": 100_000,
                         "Battery": 100_000}
 """Most rows read on the input sheets other than Cycles (whose limit is the cycle length)."""
 MAX_TEXT_CHARS = 32_767
@@ -275,10 +276,10 @@ def _cycles_too_long(r0: int) -> CycleError:
                       hint="run longer traces with the engine: xlsim run --cycle FILE.csv")
 
 
-def _require_sheets(wb, path: Path) -> None:
+def _require_sheets(wb, path: Path, sheets=L.INPUT_SHEETS) -> None:
     present = wb.sheetnames
     lower = {s.lower(): s for s in present}
-    for sheet in L.INPUT_SHEETS:
+    for sheet in sheets:
         if sheet not in present:
             near = lower.get(sheet.lower())
             hint = (f"a sheet {near!r} exists: rename it to {sheet!r}" if near else
@@ -287,11 +288,15 @@ def _require_sheets(wb, path: Path) -> None:
                                 f"{', '.join(present)})", where=str(path.name), hint=hint)
 
 
-def _name_cell(wb, name: str) -> tuple[str, int, int]:
-    """(sheet, row0, col0) of a single-cell defined name; WorkbookError if missing or a range."""
+def _name_cell(wb, name: str, input_ref=None) -> tuple[str, int, int]:
+    """(sheet, row0, col0) of a single-cell defined name; WorkbookError if missing or a range.
+    ``input_ref(name)`` gives the cell the name should refer to (default: the BEV layout's)."""
     from openpyxl.utils.cell import coordinate_from_string, column_index_from_string
 
-    expected = L.input_ref(name) if name in L.INPUT_ROW_OF else ""
+    if input_ref is not None:
+        expected = input_ref(name)
+    else:
+        expected = L.input_ref(name) if name in L.INPUT_ROW_OF else ""
     try:
         dn = wb.defined_names[name]
     except KeyError:
@@ -350,6 +355,90 @@ def _size_hint(what: str) -> str:
     return f" ({what})" if what else ""
 
 
+class SheetReader:
+    """Cells of an open workbook's input sheets by defined name, read once per sheet and bounded
+    (shared by the BEV and ICV readers)."""
+
+    def __init__(self, wb, path: Path, input_ref=None):
+        self.wb, self.path, self.input_ref = wb, path, input_ref
+        self.sheets: dict[str, dict] = {}
+
+    def cells_of(self, sheet: str) -> dict:
+        if sheet not in self.sheets:
+            if sheet not in self.wb.sheetnames:
+                raise WorkbookError(f"sheet {sheet!r} is missing", where=self.path.name)
+            if sheet == L.CYCLES:
+                limit, too_long = L.CYCLES_FIRST_DATA_ROW + MAX_WORKBOOK_CYCLE_S, _cycles_too_long
+            else:
+                limit, too_long = MAX_INPUT_SHEET_ROWS.get(sheet, 100_000), None
+            try:
+                ws = self.wb[sheet]
+            except Exception as exc:  # noqa: BLE001 - a sheet part openpyxl cannot open
+                raise _read_error(exc, sheet, f"cannot open the sheet {sheet!r}") from None
+            self.sheets[sheet] = _sheet_cells(ws, limit, sheet, too_long)
+        return self.sheets[sheet]
+
+    def value_of(self, name: str):
+        """(value, "Sheet!A1") of a single-cell defined name."""
+        sheet, r, c = _name_cell(self.wb, name, self.input_ref)
+        return self.cells_of(sheet).get((r, c)), f"{sheet}!{_a1(r, c)}"
+
+    def parameters(self, specs, factory):
+        """Every parameter of ``specs`` (validated one by one, naming its cell), then
+        ``factory(**values)`` (cross-checks, naming the Inputs sheet)."""
+        values = {}
+        for spec in specs:
+            raw, where = self.value_of(spec.name)
+            num = _number_or_none(raw, f"{where} ({spec.name})", f"a number in {spec.unit}",
+                                  spec.optional)
+            try:
+                values[spec.name] = spec.check(num)
+            except ParameterError as exc:
+                raise ParameterError(exc.message, where=f"{where} ({spec.name})") from None
+        try:
+            return factory(**values)
+        except ParameterError as exc:
+            raise ParameterError(exc.message, where=f"{L.INPUTS} ({exc.where})") from None
+
+    def cycle_name(self) -> tuple[str, str]:
+        """(cycle_name, its cell) as typed on Inputs (text, not a formula, not empty)."""
+        raw, where_cycle = self.value_of("cycle_name")
+        if isinstance(raw, str) and raw.strip().startswith("="):
+            raise WorkbookError(f"holds the formula {raw.strip()[:60]!r}, expected the name of a "
+                                f"cycle in the Cycles sheet (typed as text)",
+                                where=f"{where_cycle} (cycle_name)")
+        if raw is None or str(raw).strip() == "":
+            raise WorkbookError("empty, expected the name of a cycle in the Cycles sheet",
+                                where=f"{where_cycle} (cycle_name)")
+        return str(raw).strip(), where_cycle
+
+    def positive_numbers(self, names_optional) -> dict[str, float | None]:
+        """The resizing inputs: positive numbers, (name, optional) pairs."""
+        out = {}
+        for name, optional in names_optional:
+            raw, where = self.value_of(name)
+            v = _number_or_none(raw, f"{where} ({name})", "a positive number", optional)
+            if v is not None and not v > 0:
+                raise WorkbookError(f"{v:g} is not positive", where=f"{where} ({name})")
+            out[name] = v
+        return out
+
+    def texts(self, names) -> dict[str, str]:
+        out = {}
+        for name in names:
+            raw, _ = self.value_of(name)
+            out[name] = str(raw) if raw is not None else ""
+        return out
+
+    def cycles(self, cycle_name: str, where_cycle: str) -> dict:
+        cycles = _read_cycles(self.cells_of(L.CYCLES))
+        if cycle_name not in cycles:
+            raise CycleError(f"no cycle {cycle_name!r} in the Cycles sheet (its row 1 names: "
+                             f"{', '.join(list(cycles)[:12])}{' ...' if len(cycles) > 12 else ''})",
+                             where=f"{where_cycle} (cycle_name)")
+        return cycles
+
+
 def read_workbook(path: str | Path) -> WorkbookModel:
     """The model a workbook describes (Inputs, Cycles, maps, battery table), validated.
 
@@ -359,81 +448,26 @@ def read_workbook(path: str | Path) -> WorkbookModel:
     wb = _open(path)
     try:
         _require_sheets(wb, path)
-        sheets: dict[str, dict] = {}
-
-        def cells_of(sheet):
-            if sheet not in sheets:
-                if sheet not in wb.sheetnames:
-                    raise WorkbookError(f"sheet {sheet!r} is missing", where=path.name)
-                if sheet == L.CYCLES:
-                    limit, too_long = L.CYCLES_FIRST_DATA_ROW + MAX_WORKBOOK_CYCLE_S, \
-                        _cycles_too_long
-                else:
-                    limit, too_long = MAX_INPUT_SHEET_ROWS.get(sheet), None
-                try:
-                    ws = wb[sheet]
-                except Exception as exc:  # noqa: BLE001 - a sheet part openpyxl cannot open
-                    raise _read_error(exc, sheet, f"cannot open the sheet {sheet!r}") from None
-                sheets[sheet] = _sheet_cells(ws, limit, sheet, too_long)
-            return sheets[sheet]
-
-        def value_of(name):
-            sheet, r, c = _name_cell(wb, name)
-            return cells_of(sheet).get((r, c)), f"{sheet}!{_a1(r, c)}"
-
-        values = {}
-        for spec in PARAMETERS:
-            raw, where = value_of(spec.name)
-            num = _number_or_none(raw, f"{where} ({spec.name})", f"a number in {spec.unit}",
-                                  spec.optional)
-            try:
-                values[spec.name] = spec.check(num)
-            except ParameterError as exc:
-                raise ParameterError(exc.message, where=f"{where} ({spec.name})") from None
-        try:
-            params = Parameters(**values)
-        except ParameterError as exc:
-            raise ParameterError(exc.message, where=f"{L.INPUTS} ({exc.where})") from None
-
-        raw, where = value_of("run_mode")
+        rd = SheetReader(wb, path)
+        params = rd.parameters(PARAMETERS, Parameters)
+        raw, where = rd.value_of("run_mode")
         mode = str(raw).strip().lower() if raw is not None else ""
         if mode not in MODES:
             raise WorkbookError(f"holds {raw!r}, expected cd (charge depleting) or cs (charge "
                                 f"sustaining)", where=f"{where} (run_mode)")
-        raw, where_cycle = value_of("cycle_name")
-        if isinstance(raw, str) and raw.strip().startswith("="):
-            raise WorkbookError(f"holds the formula {raw.strip()[:60]!r}, expected the name of a "
-                                f"cycle in the Cycles sheet (typed as text)",
-                                where=f"{where_cycle} (cycle_name)")
-        if raw is None or str(raw).strip() == "":
-            raise WorkbookError("empty, expected the name of a cycle in the Cycles sheet",
-                                where=f"{where_cycle} (cycle_name)")
-        cycle_name = str(raw).strip()
-
-        resize = {}
-        for name, optional in (("baseline_mass_kg", True), ("baseline_motor_torque_scale", False),
-                               ("target_t_0_60_s", True),
-                               ("motor_torque_scale_before_resize", True)):
-            raw, where = value_of(name)
-            v = _number_or_none(raw, f"{where} ({name})", "a positive number", optional)
-            if v is not None and not v > 0:
-                raise WorkbookError(f"{v:g} is not positive", where=f"{where} ({name})")
-            resize[name] = v
-        sources = {}
-        for name in ("motor_map_source", "generator_map_source", "battery_table_source"):
-            raw, _ = value_of(name)
-            sources[name] = str(raw) if raw is not None else ""
-
-        cycles = _read_cycles(cells_of(L.CYCLES))
-        if cycle_name not in cycles:
-            raise CycleError(f"no cycle {cycle_name!r} in the Cycles sheet (its row 1 names: "
-                             f"{', '.join(list(cycles)[:12])}{' ...' if len(cycles) > 12 else ''})",
-                             where=f"{where_cycle} (cycle_name)")
-        motor = _read_map(cells_of(L.MOTOR), L.MOTOR_SHEET, "motor", sources["motor_map_source"])
-        generator = _read_map(cells_of(L.GENERATOR), L.GENERATOR_SHEET, "generator",
+        cycle_name, where_cycle = rd.cycle_name()
+        resize = rd.positive_numbers((("baseline_mass_kg", True),
+                                      ("baseline_motor_torque_scale", False),
+                                      ("target_t_0_60_s", True),
+                                      ("motor_torque_scale_before_resize", True)))
+        sources = rd.texts(("motor_map_source", "generator_map_source", "battery_table_source"))
+        cycles = rd.cycles(cycle_name, where_cycle)
+        motor = _read_map(rd.cells_of(L.MOTOR), L.MOTOR_SHEET, "motor",
+                          sources["motor_map_source"])
+        generator = _read_map(rd.cells_of(L.GENERATOR), L.GENERATOR_SHEET, "generator",
                               sources["generator_map_source"])
-        battery = _read_battery(cells_of(L.BATTERY), sources["battery_table_source"])
-        foreign = _foreign_content(path, wb, sheets)
+        battery = _read_battery(rd.cells_of(L.BATTERY), sources["battery_table_source"])
+        foreign = _foreign_content(path, wb, rd.sheets)
     finally:
         wb.close()
     return WorkbookModel(params=params, cycle_name=cycle_name, mode=mode, cycles=cycles,
@@ -597,7 +631,7 @@ def _matrix(cells, sheet, r0, n_rows, n_cols, what) -> np.ndarray:
     return m
 
 
-def _read_map(cells, ms: L.MapSheet, kind: str, source: str):
+def _read_map(cells, ms: L.MapSheet, kind: str, source: str, label: str | None = None):
     sheet, r0 = ms.sheet, L.MAP_AXIS_ROW
     speed = _axis_run(cells, r0, 1, 0, 1, sheet)
     torque = _axis_run(cells, r0 + 1, 0, 1, 0, sheet)
@@ -605,7 +639,7 @@ def _read_map(cells, ms: L.MapSheet, kind: str, source: str):
         raise DataError(f"expected the speed axis (rpm) in row {r0 + 1} from column B and the "
                         f"torque axis (N m) in column A from row {r0 + 2}, at least 2 values each",
                         where=f"{sheet}!A{r0 + 1}")
-    eff = _matrix(cells, sheet, r0, len(torque), len(speed), f"{kind} efficiency")
+    eff = _matrix(cells, sheet, r0, len(torque), len(speed), f"{label or kind} efficiency")
     cc = None
     for c in range(1 + len(speed), 1 + len(speed) + 200):
         v = cells.get((r0, c))
@@ -665,25 +699,30 @@ FOREIGN_PARTS = {
 }
 
 
-def _foreign_content(path: Path, wb, sheets: dict) -> list[str]:
-    """What the workbook holds that xlsim's writer would not write again (to refuse losing it)."""
+def _foreign_content(path: Path, wb, sheets: dict, all_sheets=L.SHEETS,
+                     n_input_rows: int = len(L.INPUT_LAYOUT), limits: dict | None = None
+                     ) -> list[str]:
+    """What the workbook holds that xlsim's writer would not write again (to refuse losing it).
+    ``all_sheets``, ``n_input_rows`` and ``limits`` (columns per computed sheet) default to the
+    BEV layout's."""
     found = []
     parts = workbook_parts(path)
     for prefix, what in FOREIGN_PARTS.items():
         if any(p.startswith(prefix) for p in parts):
             found.append(what)
-    extra = [s for s in wb.sheetnames if s not in L.SHEETS]
+    extra = [s for s in wb.sheetnames if s not in all_sheets]
     if extra:
         found.append(f"sheet(s) {', '.join(map(repr, extra))}")
-    n_inputs = L.INPUTS_HEADER_ROW + 1 + len(L.INPUT_LAYOUT)
+    n_inputs = L.INPUTS_HEADER_ROW + 1 + n_input_rows
     outside = [(r, c) for (r, c) in sheets.get(L.INPUTS, {}) if c >= len(L.INPUTS_COLUMNS)
                or r >= n_inputs]
     if outside:
         r, c = min(outside)
         found.append(f"{len(outside)} cell(s) of your own on {L.INPUTS} (first {L.cell(r, c)})")
-    limits = {L.CALC: len(L.CALC_COLUMNS),
-              L.ACCEL: L.BASE_FIRST_COL + len(L.BASE_COLUMNS),
-              L.RESULTS: len(L.RESULTS_COLUMNS)}
+    if limits is None:
+        limits = {L.CALC: len(L.CALC_COLUMNS),
+                  L.ACCEL: L.BASE_FIRST_COL + len(L.BASE_COLUMNS),
+                  L.RESULTS: len(L.RESULTS_COLUMNS)}
     for sheet, max_col in limits.items():
         if sheet in wb.sheetnames:
             ws = wb[sheet]

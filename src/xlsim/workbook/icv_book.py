@@ -1,0 +1,404 @@
+"""The ICV workbook: model, reader, writer and the cells the engine says it must hold.
+
+The same workflow as the BEV workbook (:mod:`xlsim.workbook.compute`): ``xlsim new --powertrain
+icv`` writes it, ``xlsim compute`` reads Inputs, Cycles and EngineMap, resizes the engine when
+Inputs asks for it, runs :func:`xlsim.icv.simulate.simulate` and rewrites the workbook atomically,
+and ``xlsim audit`` recalculates it independently. Knows no physics beyond the formula text of
+:mod:`xlsim.workbook.icv_layout`; cached values come from the engine's result (and, for lookup
+helper cells, from the engine's own lookup functions).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import xlsxwriter
+
+from ..cycles import Cycle, bundled_cycles, load_cycle
+from ..errors import DataError, PerformanceError
+from ..files import atomic_write
+from ..icv import engine as eng
+from ..icv.params import ICV_PARAMETERS, ICVParameters
+from ..icv.presets import get_icv_preset
+from ..icv.simulate import acceleration_for, resize_engine, simulate
+from ..physics.maps import RAD_PER_S_PER_RPM, MachineMap, axis_cell
+from ..result import Result
+from ..simulate import Resizing
+from . import icv_layout as IL
+from . import layout as B
+from .reader import (SheetReader, _foreign_content, _open, _read_map, _require_sheets,
+                     check_workbook_file)
+from .writer import (_column_values, _cycle_columns, _Formats, _num, _write_block, _write_cycles,
+                     _write_map, _write_value)
+
+MODE = "icv"
+
+
+@dataclass
+class ICVWorkbookModel:
+    """Everything the Inputs, Cycles and EngineMap sheets of an ICV workbook hold."""
+
+    params: ICVParameters
+    cycle_name: str
+    cycles: dict[str, Cycle]
+    engine: MachineMap
+    baseline_mass_kg: float | None = None
+    baseline_engine_torque_scale: float = 1.0
+    target_t_0_60_s: float | None = None
+    engine_torque_scale_before_resize: float | None = None
+    sources: dict[str, str] = field(default_factory=lambda: {"engine_map_source": "default"})
+    foreign: list[str] = field(default_factory=list)
+    mode: str = MODE
+
+    @property
+    def cycle(self) -> Cycle:
+        return self.cycles[self.cycle_name]
+
+    @property
+    def wants_resizing(self) -> bool:
+        return self.baseline_mass_kg is not None or self.target_t_0_60_s is not None
+
+    def baseline_params(self) -> ICVParameters:
+        """The baseline vehicle of the resizing: Inputs with the baseline mass and torque scale."""
+        p = self.params.resolve_road_load()
+        mass = self.baseline_mass_kg if self.baseline_mass_kg is not None else p.mass_kg
+        return p.replace(mass_kg=mass, engine_torque_scale=self.baseline_engine_torque_scale)
+
+
+# -- building, evaluating ---------------------------------------------------------------------------
+def build_icv_model(preset: str = "compact-icv", cycle: "str | Cycle" = "udds",
+                    extra_cycles: list[Cycle] | None = None, overrides: dict | None = None
+                    ) -> ICVWorkbookModel:
+    """A new ICV model: an ICV preset, all bundled cycles (and ``extra_cycles``), the chosen one."""
+    from .compute import _check_workbook_cycle
+
+    pre = get_icv_preset(preset)
+    params = pre.parameters(**(overrides or {}))
+    cycles = {name: load_cycle(name) for name in bundled_cycles()}
+    for c in extra_cycles or []:
+        cycles[c.name] = c
+    if isinstance(cycle, Cycle):
+        cycles[cycle.name] = cycle
+        cycle = cycle.name
+    if cycle not in cycles:
+        chosen = load_cycle(cycle)
+        cycles[chosen.name] = chosen
+        cycle = chosen.name
+    for c in cycles.values():
+        _check_workbook_cycle(c)
+    engine = eng.engine_map_from(pre.engine_map)
+    return ICVWorkbookModel(params, cycle, cycles, engine,
+                            sources={"engine_map_source": engine.name})
+
+
+def evaluate_icv(model: ICVWorkbookModel, resize: bool = True
+                 ) -> tuple[ICVWorkbookModel, Result, Resizing | None]:
+    """Resize the engine if Inputs asks for it, then run the ICV engine on the chosen cycle."""
+    resizing = None
+    if resize and model.wants_resizing:
+        try:
+            resizing = resize_engine(model.params, model.engine, baseline=model.baseline_params(),
+                                     target_t_0_60_s=model.target_t_0_60_s)
+        except PerformanceError as exc:
+            name = "target_t_0_60_s" if model.target_t_0_60_s is not None else "baseline_mass_kg"
+            where = f"{IL.INPUTS}!{B.cell(IL.INPUT_ROW_OF[name], IL.INPUT_VALUE_COL)} ({name})"
+            raise PerformanceError(exc.message, where=where,
+                                   hint="change or empty the resizing inputs, or run compute "
+                                        "with --no-resize") from None
+        old = model.params.engine_torque_scale
+        if abs(resizing.torque_scale - old) > 1e-12 * max(1.0, abs(old)):
+            model.engine_torque_scale_before_resize = old
+        model.params = model.params.replace(engine_torque_scale=resizing.torque_scale)
+    result = simulate(model.params, model.cycle, model.engine)
+    return model, result, resizing
+
+
+def write_icv_model(model: ICVWorkbookModel, result: Result, target: Path,
+                    vba_project: bytes | None = None) -> None:
+    """Write ``model`` and its ``result`` to ``target`` atomically."""
+    baseline = acceleration_for(model.baseline_params(), model.engine)
+    target = Path(target)
+    if target.suffix.lower() != ".xlsm":
+        vba_project = None
+    atomic_write(target, lambda tmp: write_icv_workbook(tmp, model, result, baseline,
+                                                        vba_project),
+                 suffix=target.suffix.lower())
+
+
+# -- reading ----------------------------------------------------------------------------------------
+def read_icv_workbook(path: str | Path) -> ICVWorkbookModel:
+    """The ICV model a workbook describes (Inputs, Cycles, EngineMap), validated; errors name
+    ``Sheet!Cell`` and what was expected."""
+    path = check_workbook_file(path)
+    wb = _open(path)
+    try:
+        _require_sheets(wb, path, IL.INPUT_SHEETS)
+        rd = SheetReader(wb, path, input_ref=lambda n: IL.input_ref(n) if n in IL.INPUT_ROW_OF
+                         else "")
+        params = rd.parameters(ICV_PARAMETERS, ICVParameters)
+        cycle_name, where_cycle = rd.cycle_name()
+        resize = rd.positive_numbers((("baseline_mass_kg", True),
+                                      ("baseline_engine_torque_scale", False),
+                                      ("target_t_0_60_s", True),
+                                      ("engine_torque_scale_before_resize", True)))
+        sources = rd.texts(("engine_map_source",))
+        cycles = rd.cycles(cycle_name, where_cycle)
+        engine = _read_map(rd.cells_of(IL.ENGINE), IL.ENGINE_SHEET, "motor",
+                           sources["engine_map_source"], label="engine")
+        if int(np.sum(engine.torque_Nm > 0)) < 2:
+            raise DataError("the engine map needs at least two torque rows above 0 N m (the "
+                            "Willans line below the first is drawn through them)",
+                            where=f"{IL.ENGINE}!A{B.MAP_AXIS_ROW + 2}")
+        lay = IL.icv_layout(params.n_gears)
+        foreign = _foreign_content(
+            path, wb, rd.sheets, IL.SHEETS, len(IL.INPUT_LAYOUT),
+            {IL.CALC: len(lay.calc_columns) + 8 * 20,  # room for a changed gearbox's columns
+             IL.ACCEL: lay.base_first_col + len(lay.base_columns) + 2 * 8 * 7,
+             IL.RESULTS: len(IL.RESULTS_COLUMNS)})
+    finally:
+        wb.close()
+    return ICVWorkbookModel(params, cycle_name, cycles, engine,
+                            baseline_mass_kg=resize["baseline_mass_kg"],
+                            baseline_engine_torque_scale=resize["baseline_engine_torque_scale"],
+                            target_t_0_60_s=resize["target_t_0_60_s"],
+                            engine_torque_scale_before_resize=resize[
+                                "engine_torque_scale_before_resize"],
+                            sources=sources, foreign=foreign)
+
+
+# -- writing ----------------------------------------------------------------------------------------
+def _t1(engine: MachineMap) -> float:
+    return float(engine.torque_Nm[engine.torque_Nm > 0][0])
+
+
+def _ctx(model: ICVWorkbookModel, torque_scale: float) -> SimpleNamespace:
+    return SimpleNamespace(engine=model.engine, k=torque_scale, t1=_t1(model.engine))
+
+
+def _calc_values(result: Result) -> dict[str, np.ndarray]:
+    """The engine's per-second columns and its all-gears arrays (Calc's per-gear columns)."""
+    d = dict(result.per_second)
+    d.update(result.extras)
+    return d
+
+
+def _acc_dict(acc) -> dict[str, np.ndarray]:
+    keys = ("speed_from_mph", "mean_speed_mps", "machine_speed_rpm", "max_torque_Nm",
+            "max_force_N", "rolling_N", "drag_N", "spin_N", "net_force_N", "dt_s", "gear",
+            "n_all_rpm", "n_engine_all_rpm", "allowed_all", "T_max_all_Nm", "F_all_N")
+    return {k: getattr(acc, k) for k in keys}
+
+
+def _derived_values(model: ICVWorkbookModel) -> dict[str, object]:
+    p, e = model.params, model.engine
+    headers = [c[0] for c in _cycle_columns(model)]
+    i1 = int(np.flatnonzero(e.torque_Nm > 0)[0])
+    return {
+        "f_R_used": p.rolling_resistance_used,
+        "c_spin_used": p.spin_loss_used_N_per_mps,
+        "drag_area_used": p.drag_area_m2,
+        "n_gears": p.n_gears,
+        "engine_speed_limit_rpm": (p.max_engine_speed_rpm if p.max_engine_speed_rpm is not None
+                                   else e.max_speed_rpm),
+        "engine_T1_row": i1 + 1,
+        "engine_T1_Nm": float(e.torque_Nm[i1]),
+        "engine_T2_Nm": float(e.torque_Nm[i1 + 1]),
+        "cycle_column": headers.index(model.cycle_name) + 1,
+        "cycle_grade_column": (headers.index(model.cycle_name + B.GRADE_SUFFIX) + 1
+                               if model.cycle_name + B.GRADE_SUFFIX in headers else 0),
+        "baseline_mass_used": (model.baseline_mass_kg if model.baseline_mass_kg is not None
+                               else p.mass_kg),
+    }
+
+
+def result_helper_values(model: ICVWorkbookModel, result: Result, baseline) -> dict[str, object]:
+    """Cached values of the Results helper rows: the idle-fuel lookups and the checks."""
+    p, e = model.params, model.engine
+    k, n_idle = p.engine_torque_scale, p.idle_speed_rpm
+    t1 = _t1(e)
+    j, fn = axis_cell(e.speed_rpm, n_idle)
+    t_aux = p.aux_power_W / (n_idle * RAD_PER_S_PER_RPM)
+    t_map = max(max(t_aux, 0.0), k * t1)
+    i, ft = axis_cell(e.torque_Nm, t_map / k)
+    t_base = baseline.t_0_60_s
+    target = model.target_t_0_60_s if model.target_t_0_60_s is not None else t_base
+    t_now = result.summary["t_0_60_s"]
+    return {
+        "idle_j": float(j) + 1, "idle_fn": float(fn),
+        "idle_P0_W": float(eng.no_load_fuel_power_W(e, n_idle, k)),
+        "idle_T_aux_Nm": t_aux, "idle_i": float(i) + 1, "idle_fT": float(ft),
+        "idle_eta": float(e.efficiency_at(t_map, n_idle, k)),
+        "idle_P_aux_W": float(eng.fuel_power_W(e, t_aux, n_idle, k)),
+        "idle_fuel_W": eng.idle_fuel_power_W(e, n_idle, k, p.idle_fuel_power_W, p.aux_power_W),
+        "t_0_60_baseline_s": t_base, "t_0_60_target_s": target,
+        "t_0_60_gap_s": (t_now - target) if (t_now is not None and target is not None) else None,
+        "cycle_rows_ok": True, "gears_ok": True,
+    }
+
+
+def write_icv_workbook(path: str | Path, model: ICVWorkbookModel, result: Result, baseline,
+                       vba_project: bytes | None = None) -> None:
+    """Write the whole ICV workbook to ``path`` (a new file; the caller makes it atomic)."""
+    lay = IL.icv_layout(model.params.n_gears)
+    wb = xlsxwriter.Workbook(str(path), {"strings_to_numbers": False, "strings_to_formulas": False,
+                                         "strings_to_urls": False, "nan_inf_to_errors": True})
+    if vba_project is not None:
+        import io
+
+        wb.add_vba_project(io.BytesIO(vba_project), is_stream=True)
+    fm = _Formats(wb)
+    names = dict(lay.defined_names_fixed())
+    n_rows = result.per_second["t_s"].size
+    _write_inputs(wb, fm, model)
+    names.update(_write_cycles(wb, fm, model))
+    names.update(_write_map(wb, fm, IL.ENGINE_SHEET, model.engine))
+    ctx = _ctx(model, model.params.engine_torque_scale)
+    # Calc
+    ws = wb.add_worksheet(IL.CALC)
+    values = _column_values(lay.calc_columns, _calc_values(result), ctx)
+    _write_block(ws, fm, lay.calc_columns, lay.calc_col_of, values, IL.CALC_FIRST_ROW, n_rows)
+    ws.set_row(1, 60)
+    ws.set_column(0, len(lay.calc_columns) - 1, 11)
+    ws.freeze_panes(IL.CALC_FIRST_ROW, 2)
+    # Accel
+    ws = wb.add_worksheet(IL.ACCEL)
+    ws.write(0, 0, "0-60 mph in 1 mph increments with gears (paper 2.6): this vehicle", fm.title)
+    ws.write(0, lay.base_first_col, "the baseline vehicle of the resizing (baseline_mass_used, "
+                                    "baseline_engine_torque_scale)", fm.title)
+    for cols, a, off in ((lay.accel_columns, result.acceleration, 0),
+                         (lay.base_columns, baseline, lay.base_first_col)):
+        vals = _column_values(cols, _acc_dict(a), ctx)
+        _write_block(ws, fm, cols, lay.accel_col_of, vals, IL.ACCEL_FIRST_ROW, IL.ACCEL_ROWS, off,
+                     header_row0=1)
+    ws.set_row(2, 45)
+    ws.set_column(0, lay.base_first_col + len(lay.base_columns), 10)
+    ws.freeze_panes(IL.ACCEL_FIRST_ROW, 1)
+    _write_results(wb, fm, model, result, baseline, n_rows, lay)
+    for name, ref in names.items():
+        wb.define_name(name, "=" + ref)
+    wb.set_properties({"title": "xlsim ICV model workbook",
+                       "comments": "Written by xlsim: Calc, Accel and Results are live formulas "
+                                   "with cached values; edit Inputs, Cycles and EngineMap."})
+    wb.close()
+
+
+def _write_inputs(wb, fm, model: ICVWorkbookModel) -> None:
+    ws = wb.add_worksheet(IL.INPUTS)
+    ws.write(0, 0, "xlsim model inputs: combustion vehicle (Geyer & Malen, part 1: ICV)", fm.title)
+    ws.write(1, 0, "Edit the yellow cells. Each value cell is a defined name equal to its name in "
+                   "column A; Calc, Accel and Results refer to them by name. Green cells are "
+                   "formulas. A gear is present when its ratio is given.", fm.note)
+    for c, h in enumerate(B.INPUTS_COLUMNS):
+        ws.write(B.INPUTS_HEADER_ROW, c, h, fm.head)
+    ws.set_column(0, 0, 34)
+    ws.set_column(1, 1, 14)
+    ws.set_column(2, 4, 10)
+    ws.set_column(5, 5, 70)
+    ws.set_column(6, 6, 22)
+    p = model.params
+    derived = _derived_values(model)
+    resize = {"baseline_mass_kg": model.baseline_mass_kg,
+              "baseline_engine_torque_scale": model.baseline_engine_torque_scale,
+              "target_t_0_60_s": model.target_t_0_60_s,
+              "engine_torque_scale_before_resize": model.engine_torque_scale_before_resize}
+    r = B.INPUTS_HEADER_ROW + 1
+    for heading, row in IL.INPUT_LAYOUT:
+        if row is None:
+            ws.write(r, 0, heading, fm.group)
+            r += 1
+            continue
+        ws.write(r, 0, row.name)
+        if row.kind == "param":
+            _write_value(ws, r, 1, getattr(p, row.name), fm.input)
+        elif row.kind == "run":
+            ws.write_string(r, 1, model.cycle_name, fm.input)
+        elif row.kind == "resize":
+            _write_value(ws, r, 1, resize[row.name], fm.input)
+        elif row.kind == "constant":
+            ws.write_number(r, 1, row.default, fm.input)
+        elif row.kind == "derived":
+            ws.write_formula(r, 1, row.formula, fm.derived, _num(derived[row.name]))
+        elif row.kind == "info":
+            ws.write_string(r, 1, str(model.sources.get(row.name, row.default)), fm.input)
+        for c, text in ((2, row.unit), (3, row.symbol), (4, row.section), (5, row.description),
+                        (6, row.valid)):
+            if text:
+                ws.write_string(r, c, text)
+        r += 1
+    n_cols = len(_cycle_columns(model)) + B.CYCLES_SPARE_COLUMNS
+    ws.data_validation(IL.INPUT_ROW_OF["cycle_name"], 1, IL.INPUT_ROW_OF["cycle_name"], 1,
+                       {"validate": "list", "source": "=" + B.area(
+                           B.CYCLES, 0, B.CYCLES_FIRST_COL, 0, B.CYCLES_FIRST_COL + n_cols - 1),
+                        "error_type": "warning"})
+    ws.freeze_panes(B.INPUTS_HEADER_ROW + 1, 1)
+    ws.activate()
+
+
+def _result_value(row, result: Result, helpers: dict):
+    v = result.summary[row.result_key] if row.result_key else helpers[row.value]
+    return row.none_text if v is None else v
+
+
+def _write_results(wb, fm, model, result, baseline, n_rows, lay) -> None:
+    ws = wb.add_worksheet(IL.RESULTS)
+    ws.write(0, 0, f"xlsim results: combustion vehicle on {model.cycle_name} (every value is a "
+                   f"formula over Calc and Accel)", fm.title)
+    for c, h in enumerate(IL.RESULTS_COLUMNS):
+        ws.write(IL.RESULTS_HEADER_ROW, c, h, fm.head)
+    ranges = lay.result_ranges(n_rows)
+    helpers = result_helper_values(model, result, baseline)
+    r = IL.RESULTS_HEADER_ROW + 1
+    for heading, row in lay.results_rows():
+        if row is None:
+            if heading:
+                ws.write(r, 0, heading, fm.group)
+            r += 1
+            continue
+        value = _result_value(row, result, helpers)
+        formula = B.expand(row.formula, lay.calc_col_of, 0, ranges=ranges)
+        ws.write_string(r, 0, row.key)
+        ws.write_formula(r, 1, formula, fm.derived, _num(value) if not isinstance(value, str)
+                         else value)
+        for c, text in ((2, row.unit), (3, row.symbol), (4, row.section), (5, row.description)):
+            if text:
+                ws.write_string(r, c, text)
+        r += 1
+    ws.set_column(0, 0, 28)
+    ws.set_column(1, 1, 16)
+    ws.set_column(5, 5, 80)
+
+
+def expected_cells(model: ICVWorkbookModel, result: Result, baseline
+                   ) -> dict[tuple[str, str], object]:
+    """Every formula cell of the ICV workbook with the value the engine says it must have."""
+    lay = IL.icv_layout(model.params.n_gears)
+    out: dict[tuple[str, str], object] = {}
+    derived = _derived_values(model)
+    for name, row in IL.INPUT_ROWS.items():
+        if row.kind == "derived":
+            out[(IL.INPUTS, B.cell(IL.INPUT_ROW_OF[name], IL.INPUT_VALUE_COL))] = derived[name]
+    ctx = _ctx(model, model.params.engine_torque_scale)
+    n = result.per_second["t_s"].size
+
+    def block(sheet, columns, values, first_row0, rows, off):
+        for j, _c in enumerate(columns):
+            vals = values[j]
+            for i in range(rows):
+                v = float(vals[i])
+                out[(sheet, B.cell(first_row0 + i, off + j))] = "#N/A" if v != v else v
+
+    block(IL.CALC, lay.calc_columns, _column_values(lay.calc_columns, _calc_values(result), ctx),
+          IL.CALC_FIRST_ROW, n, 0)
+    for cols, a, off in ((lay.accel_columns, result.acceleration, 0),
+                         (lay.base_columns, baseline, lay.base_first_col)):
+        block(IL.ACCEL, cols, _column_values(cols, _acc_dict(a), ctx), IL.ACCEL_FIRST_ROW,
+              IL.ACCEL_ROWS, off)
+    helpers = result_helper_values(model, result, baseline)
+    rows = {r.key: r for _, r in lay.results_rows() if r is not None}
+    for key, row0 in lay.result_row_of.items():
+        out[(IL.RESULTS, B.cell(row0, IL.RESULT_VALUE_COL))] = _result_value(rows[key], result,
+                                                                             helpers)
+    return out

@@ -1,0 +1,601 @@
+"""The ICV workbook, declared once (part 1 of the paper series, docs/icv.md): sheets, defined
+names, Inputs rows, the columns of Calc and Accel, the rows of Results, with each cell's symbol,
+unit, Excel formula template and the engine value it must equal.
+
+The ICV workbook has the BEV workbook's shape (:mod:`xlsim.workbook.layout`, whose template
+language, formula builders and Cycles sheet it shares) with the motor, generator and battery
+replaced by the engine and its gearbox:
+
+* **Inputs**: the ICV parameter table (:data:`xlsim.icv.params.ICV_PARAMETERS`), the chosen cycle,
+  the engine-resizing inputs, constants and derived cells.
+* **Cycles**: as the BEV's. **EngineMap**: brake efficiency by torque and speed, and the full-load
+  curve, in the motor map's layout.
+* **Calc**: one row per second. The 2.1 columns are the BEV's; then, for every gear g of the
+  gearbox, grouped by quantity (all n_g, then all T_g, ...): the engine speed and torque in that
+  gear, its speed range test, full-load torque, feasibility and fuel power (with the map lookups
+  spelt out as index and fraction columns); then the shift strategy's choice (state, gear) and the
+  engine's operating point with its own lookups, fuel power and efficiency.
+* **Accel**: the 0-60 mph run with gears (every gear's wheel force per increment, the largest
+  taken), for this vehicle and for the resizing baseline.
+* **Results**: the summary as formulas over Calc and Accel; the idle fuel lookups; the resizing and
+  layout checks.
+
+The columns depend on the number of gears, so the layout is built for a gear count:
+:func:`icv_layout` (cached). A workbook whose gearbox changed on Inputs says so in Results
+(``gears_ok`` FALSE) until ``xlsim compute`` lays it out anew.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+from ..icv import engine as eng
+from ..icv.params import ICV_PARAMETERS, MAX_GEARS
+from ..icv.params import SPECS as ICV_SPECS
+from . import layout as B
+from .layout import (Column, InputRow, MapSheet, ResultRow, _bilinear, _cell_value, _curve,
+                     _frac_col, _frac_row, _idx_col_f, _idx_row, area, cell, column_range)
+
+INPUTS, CYCLES, ENGINE, CALC, ACCEL, RESULTS = (B.INPUTS, B.CYCLES, "EngineMap", B.CALC, B.ACCEL,
+                                                B.RESULTS)
+SHEETS = (INPUTS, CYCLES, ENGINE, CALC, ACCEL, RESULTS)
+"""The ICV workbook's sheets, in order (EngineMap marks a workbook as an ICV workbook)."""
+INPUT_SHEETS = (INPUTS, CYCLES, ENGINE)
+COMPUTED_SHEETS = (CALC, ACCEL, RESULTS)
+POWERTRAIN = "icv"
+
+ENGINE_SHEET = MapSheet(ENGINE, "engine", "Engine map (part 1): brake efficiency eta_E = T w / "
+                        "P_fuel by torque (rows, N m, at torque scale 1) and speed (columns, "
+                        "rpm); right: the full-load (maximum-torque) curve")
+K = "engine_torque_scale"
+W = "PI()/30"
+"""rad/s per rpm, as Excel text."""
+
+
+# -- Inputs -----------------------------------------------------------------------------------------
+def _input_rows() -> list[tuple[str | None, InputRow | None]]:
+    bev = B.INPUT_ROWS
+    rows: list[tuple[str | None, InputRow | None]] = [("Vehicle parameters (ICV)", None)]
+    for s in ICV_PARAMETERS:
+        rows.append((None, InputRow(s.name, s.unit, s.symbol, s.section, s.description, "param",
+                                    s.default, valid=s.range_text() + (" or empty" if s.optional
+                                                                       else ""))))
+    rows += [
+        ("Run", None),
+        (None, InputRow("powertrain", "", "", "part 1", "icv: this workbook models a combustion "
+                        "vehicle (written by xlsim; a BEV workbook has MotorMap instead of "
+                        "EngineMap)", "info", POWERTRAIN, valid="icv")),
+        (None, bev["cycle_name"]),
+        ("Engine resizing (paper 2.6 by analogy): fill in a baseline mass or a target time, then "
+         "run `xlsim compute`, which sets engine_torque_scale", None),
+        (None, InputRow("baseline_mass_kg", "kg", "M_1", "2.6",
+                        "mass of the baseline vehicle whose 0-60 mph time is restored (empty: same "
+                        "as mass_kg)", "resize", None, valid="> 0 or empty")),
+        (None, InputRow("baseline_engine_torque_scale", "-", "k_1", "2.6",
+                        "engine torque scale of the baseline vehicle", "resize", 1.0,
+                        valid="> 0")),
+        (None, InputRow("target_t_0_60_s", "s", "t_0-60", "2.6",
+                        "0-60 mph time to resize to (empty: the baseline vehicle's)", "resize",
+                        None, valid="> 0 or empty")),
+        (None, InputRow("engine_torque_scale_before_resize", "-", "k", "2.6",
+                        "engine_torque_scale before the last resizing (recorded by xlsim "
+                        "compute)", "resize", None, valid="written by xlsim")),
+        ("Constants", None),
+        (None, bev["g_mps2"]),
+        (None, bev["mph_mps"]),
+        ("Derived (formulas)", None),
+        (None, bev["f_R_used"]),
+        (None, bev["c_spin_used"]),
+        (None, bev["drag_area_used"]),
+        (None, InputRow("n_gears", "-", "n", "2.2", "number of gears (gear ratios given)",
+                        "derived", formula="=COUNT(" + ",".join(
+                            f"gear_ratio_{g}" for g in range(1, MAX_GEARS + 1)) + ")")),
+        (None, InputRow("engine_speed_limit_rpm", "rpm", "n_max", "part 1",
+                        "highest engine speed: max_engine_speed_rpm, else the end of the map and "
+                        "its full-load curve", "derived", formula=(
+                            "=IF(ISNUMBER(max_engine_speed_rpm),max_engine_speed_rpm,"
+                            "MIN(MAX(engine_speed_axis),MAX(engine_tmax_speed)))"))),
+        (None, InputRow("engine_T1_row", "-", "i_1", "part 1", "row of T_1, the map's first "
+                        "torque above 0 (the Willans line below it)", "derived",
+                        formula='=COUNTIF(engine_torque_axis,"<=0")+1')),
+        (None, InputRow("engine_T1_Nm", "N m", "T_1", "part 1", "first torque row above 0",
+                        "derived", formula="=INDEX(engine_torque_axis,engine_T1_row)")),
+        (None, InputRow("engine_T2_Nm", "N m", "T_2", "part 1", "second torque row above 0",
+                        "derived", formula="=INDEX(engine_torque_axis,engine_T1_row+1)")),
+        (None, bev["cycle_column"]),
+        (None, bev["cycle_grade_column"]),
+        (None, bev["baseline_mass_used"]),
+        ("Data tables", None),
+        (None, InputRow("engine_map_source", "", "", "part 1", "where the EngineMap sheet came "
+                        "from", "info", "default")),
+    ]
+    return rows
+
+
+INPUT_LAYOUT = _input_rows()
+INPUT_ROW_OF: dict[str, int] = {}
+_r = B.INPUTS_HEADER_ROW + 1
+for _heading, _row in INPUT_LAYOUT:
+    if _row is not None:
+        INPUT_ROW_OF[_row.name] = _r
+    _r += 1
+INPUT_ROWS: dict[str, InputRow] = {r.name: r for h, r in INPUT_LAYOUT if r is not None}
+INPUT_VALUE_COL = B.INPUT_VALUE_COL
+
+
+def input_ref(name: str) -> str:
+    """Absolute reference of an ICV Inputs value cell."""
+    return f"{INPUTS}!{cell(INPUT_ROW_OF[name], INPUT_VALUE_COL, True)}"
+
+
+# -- formula builders of the engine (module docstring of xlsim.icv.engine) -------------------------
+def _eta_at_row(row: str, j: str, fn: str) -> str:
+    """Efficiency in map row ``row`` (1-based), linear in speed between columns j and j+1."""
+    return (f"(INDEX(engine_eff,{row},{j})+{fn}*(INDEX(engine_eff,{row},{j}+1)-"
+            f"INDEX(engine_eff,{row},{j})))")
+
+
+def _no_load(n: str, j: str, fn: str) -> str:
+    """P_0(n), W: the Willans line through rows T_1 and T_2, extrapolated to zero torque."""
+    w = f"({n}*{W})"
+    p1 = f"{K}*engine_T1_Nm*{w}/{_eta_at_row('engine_T1_row', j, fn)}"
+    p2 = f"{K}*engine_T2_Nm*{w}/{_eta_at_row('engine_T1_row+1', j, fn)}"
+    return f"=MAX(0,{p1}-({p2}-({p1}))*engine_T1_Nm/(engine_T2_Nm-engine_T1_Nm))"
+
+
+def _map_torque(t: str) -> str:
+    """The torque at which the map is read: max(max(T, 0), k T_1) / k."""
+    return f"MAX(MAX({t},0),{K}*engine_T1_Nm)/{K}"
+
+
+def _fuel(t: str, n: str, eta: str, p0: str) -> str:
+    """P_fuel(T, n), W: map above k T_1, the Willans line below it."""
+    tp = f"MAX({t},0)"
+    pm = f"MAX({tp},{K}*engine_T1_Nm)*{n}*{W}/{eta}"
+    return f"=IF({tp}>={K}*engine_T1_Nm,{pm},{p0}+({pm}-{p0})*{tp}/({K}*engine_T1_Nm))"
+
+
+_E = lambda d: d.engine  # noqa: E731
+
+
+def _per_gear(key: str, g: int):
+    """Value of the engine's all-gears array ``key`` for gear g (1-based)."""
+    return lambda c, d: np.asarray(c[key][g - 1], dtype=float)
+
+
+def _ratio(g: int) -> str:
+    return f"(gear_ratio_{g}*differential_ratio)"
+
+
+def _eff(g: int) -> str:
+    return f"(gear_efficiency_{g}*differential_efficiency)"
+
+
+# -- Calc -----------------------------------------------------------------------------------------
+STATE_TEXT = ("state: 0 standstill, 1 in gear driving, 2 clutch slip, 3 fuel cut-off, 4 idle "
+              "with the clutch open, 5 in gear at no load (cut-off off), 6 over capability")
+TIRE_PATCH_COLUMNS = ("t", "v", "theta", "a", "F_R", "F_D", "F_S", "F_A", "F_T", "P_T", "T_T",
+                      "Omega_T")
+"""The BEV Calc columns of paper 2.1, reused verbatim."""
+
+
+def _calc_columns(n: int) -> tuple[Column, ...]:
+    C = Column
+    gears = range(1, n + 1)
+    cols = [B.CALC_COLUMNS[B.CALC_COL_OF[k]] for k in TIRE_PATCH_COLUMNS]
+    last = n
+
+    def rng(prefix):
+        return f"{{{prefix}1}}:{{{prefix}{last}}}"
+
+    cols += [C(f"n{g}", f"n_E,{g}", "rpm", "2.2", f"engine speed in gear {g}: R_D R_{g} Omega_T",
+               f"={_ratio(g)}*{{Omega_T}}/({W})", None, value=_per_gear("n_all_rpm", g))
+             for g in gears]
+    cols += [C(f"T{g}", f"T_E,{g}", "N m", "2.2", f"engine torque in gear {g}: T_T/(eta R) "
+               f"driving, T_T eta/R braking, plus P_aux/w",
+               f"=IF({{T_T}}>0,{{T_T}}/({_eff(g)}*{_ratio(g)}),{{T_T}}*{_eff(g)}/{_ratio(g)})+"
+               f"IF({{n{g}}}>0,aux_power_W/({{n{g}}}*{W}),0)", None,
+               value=_per_gear("T_all_Nm", g)) for g in gears]
+    cols += [C(f"ok{g}", f"ok_{g}", "1/0", "part 1", f"1 where gear {g} keeps the engine between "
+               f"{'n_idle' if g == 1 else 'n_lug'} and n_max",
+               f"=IF(AND({{n{g}}}>={'idle_speed_rpm' if g == 1 else 'min_engine_speed_rpm'},"
+               f"{{n{g}}}<=engine_speed_limit_rpm),1,0)", None, value=_per_gear("speed_ok_all", g))
+             for g in gears]
+    cols += [C(f"cj{g}", f"j_c,{g}", "-", "part 1", f"full-load curve: speed index (gear {g})",
+               _idx_col_f("engine_tmax_speed", f"{{n{g}}}"),
+               value=_cell_value(0, lambda d: d.engine.max_torque_speed_rpm,
+                                 lambda c, d, g=g: c["n_all_rpm"][g - 1])) for g in gears]
+    cols += [C(f"cf{g}", f"f_c,{g}", "-", "part 1", f"full-load curve: fraction (gear {g})",
+               _frac_col("engine_tmax_speed", f"{{n{g}}}", f"{{cj{g}}}"),
+               value=_cell_value(1, lambda d: d.engine.max_torque_speed_rpm,
+                                 lambda c, d, g=g: c["n_all_rpm"][g - 1])) for g in gears]
+    cols += [C(f"Tmax{g}", f"T_max,{g}", "N m", "part 1", f"full-load torque at n_E,{g}, times k",
+               _curve("engine_tmax_torque", f"{{cj{g}}}", f"{{cf{g}}}", K), None,
+               value=_per_gear("T_max_all_Nm", g)) for g in gears]
+    cols += [C(f"fe{g}", f"feasible_{g}", "1/0", "part 1", f"1 where gear {g} is in its speed "
+               f"range and T_E,{g} <= T_max,{g}",
+               f"=IF(AND({{ok{g}}}=1,{{T{g}}}<={{Tmax{g}}}),1,0)", None,
+               value=_per_gear("feasible_all", g)) for g in gears]
+    cols += [C(f"j{g}", f"j_n,{g}", "-", "part 1", f"engine map: speed column index (gear {g})",
+               _idx_row("engine_speed_axis", f"{{n{g}}}"),
+               value=_cell_value(0, lambda d: d.engine.speed_rpm,
+                                 lambda c, d, g=g: c["n_all_rpm"][g - 1])) for g in gears]
+    cols += [C(f"fn{g}", f"f_n,{g}", "-", "part 1", f"engine map: fraction between speed columns "
+               f"(gear {g})", _frac_row("engine_speed_axis", f"{{n{g}}}", f"{{j{g}}}"),
+               value=_cell_value(1, lambda d: d.engine.speed_rpm,
+                                 lambda c, d, g=g: c["n_all_rpm"][g - 1])) for g in gears]
+    cols += [C(f"i{g}", f"i_T,{g}", "-", "part 1", f"engine map: torque row index of "
+               f"max(T_E,{g}, k T_1)/k", _idx_col_f("engine_torque_axis", _map_torque(f"{{T{g}}}")),
+               value=_cell_value(0, lambda d: d.engine.torque_Nm,
+                                 lambda c, d, g=g: _map_torque_value(c["T_all_Nm"][g - 1], d)))
+             for g in gears]
+    cols += [C(f"fT{g}", f"f_T,{g}", "-", "part 1", f"engine map: fraction between torque rows "
+               f"(gear {g})", _frac_col("engine_torque_axis", _map_torque(f"{{T{g}}}"), f"{{i{g}}}"),
+               value=_cell_value(1, lambda d: d.engine.torque_Nm,
+                                 lambda c, d, g=g: _map_torque_value(c["T_all_Nm"][g - 1], d)))
+             for g in gears]
+    cols += [C(f"eta{g}", f"eta_E,{g}", "-", "part 1", f"brake efficiency from the map at "
+               f"max(T_E,{g}, k T_1) (bilinear)",
+               _bilinear("engine_eff", f"{{i{g}}}", f"{{fT{g}}}", f"{{j{g}}}", f"{{fn{g}}}"),
+               value=lambda c, d, g=g: d.engine.efficiency_at(
+                   np.maximum(np.maximum(c["T_all_Nm"][g - 1], 0), d.k * d.t1), c["n_all_rpm"][g - 1],
+                   d.k)) for g in gears]
+    cols += [C(f"P0{g}", f"P_0,{g}", "W", "part 1", f"no-load fuel power at n_E,{g} (Willans "
+               f"line through T_1, T_2)", _no_load(f"{{n{g}}}", f"{{j{g}}}", f"{{fn{g}}}"),
+               value=lambda c, d, g=g: eng.no_load_fuel_power_W(d.engine, c["n_all_rpm"][g - 1],
+                                                                d.k)) for g in gears]
+    cols += [C(f"Pf{g}", f"P_fuel,{g}", "W", "part 1", f"fuel power in gear {g}: T w / eta_E "
+               f"above k T_1, else P_0 + (P(k T_1) - P_0) T / (k T_1)",
+               _fuel(f"{{T{g}}}", f"{{n{g}}}", f"{{eta{g}}}", f"{{P0{g}}}"), None,
+               value=_per_gear("fuel_all_W", g)) for g in gears]
+    cols += [C(f"fz{g}", f"P_fuel,{g} if feasible", "W", "part 1", f"fuel power of gear {g} "
+               f"where feasible, else 1E+300 (out of the choice)",
+               f"=IF({{fe{g}}}=1,{{Pf{g}}},1E+300)", None,
+               value=lambda c, d, g=g: np.where(c["feasible_all"][g - 1], c["fuel_all_W"][g - 1],
+                                                1e300)) for g in gears]
+    cols += [C(f"mg{g}", f"T_max,{g} - T_E,{g}", "N m", "part 1", f"torque margin of gear {g} in "
+               f"its speed range, else -1E+300 (over capability: the largest is used)",
+               f"=IF({{ok{g}}}=1,{{Tmax{g}}}-{{T{g}}},-1E+300)", None,
+               value=lambda c, d, g=g: np.where(c["speed_ok_all"][g - 1],
+                                                c["T_max_all_Nm"][g - 1] - c["T_all_Nm"][g - 1],
+                                                -1e300)) for g in gears]
+    top_ok = "MAX(" + ",".join(f"{{ok{g}}}*{g}" for g in gears) + ")"
+    slip_torque = (f"{{T_T}}/({_eff(1)}*{_ratio(1)})+aux_power_W/(idle_speed_rpm*{W})")
+    cols += [
+        C("any_fe", "any feasible", "1/0", "part 1", "1 where some gear is feasible",
+          f"=MAX({rng('fe')})", value=lambda c, d: np.any(c["feasible_all"], axis=0)),
+        C("any_ok", "any in range", "1/0", "part 1", "1 where some gear keeps the engine in its "
+          "speed range", f"=MAX({rng('ok')})", value=lambda c, d: np.any(c["speed_ok_all"], axis=0)),
+        C("state", "state", "-", "part 1", STATE_TEXT,
+          "=IF({v}<=0,0,IF({T_T}>0,IF({any_fe}=1,1,IF({n1}<idle_speed_rpm,2,6)),"
+          "IF({any_ok}=1,IF(fuel_cutoff=1,3,5),4)))", None, "state"),
+        C("gear", "g", "-", "2.2", "gear engaged (0: clutch open): the feasible gear of least "
+          "fuel (ties: the lower); over capability: the largest margin; braking/coasting: the "
+          "highest in range; clutch slip: 1",
+          f"=IF({{state}}=1,MATCH(MIN({rng('fz')}),{rng('fz')},0),IF({{state}}=6,IF({{any_ok}}=1,"
+          f"MATCH(MAX({rng('mg')}),{rng('mg')},0),n_gears),IF(OR({{state}}=3,{{state}}=5),"
+          f"{top_ok},IF({{state}}=2,1,0))))", None, "gear"),
+        C("n_E", "n_E", "rpm", "2.2", "engine speed: the gear's; idle speed at standstill, with the "
+          "clutch open or slipping; 0 stopped (stop-start)",
+          f"=IF(OR({{state}}=1,{{state}}=3,{{state}}=5,{{state}}=6),INDEX({rng('n')},1,{{gear}}),"
+          f"IF(AND({{state}}=0,stop_start=1),0,idle_speed_rpm))", None, "n_E_rpm"),
+        C("T_E", "T_E", "N m", "2.2", "engine brake torque: the gear's; clutch slip: gear 1's "
+          "torque plus P_aux/w_idle; no load: P_aux/w; else 0",
+          f"=IF(OR({{state}}=1,{{state}}=6),INDEX({rng('T')},1,{{gear}}),IF({{state}}=2,"
+          f"{slip_torque},IF({{state}}=5,IF({{n_E}}>0,aux_power_W/({{n_E}}*{W}),0),0)))", None,
+          "T_E_Nm"),
+        C("cj", "j_c", "-", "part 1", "full-load curve: speed index at n_E",
+          _idx_col_f("engine_tmax_speed", "{n_E}"),
+          value=_cell_value(0, lambda d: d.engine.max_torque_speed_rpm,
+                            lambda c, d: c["n_E_rpm"])),
+        C("cf", "f_c", "-", "part 1", "full-load curve: fraction",
+          _frac_col("engine_tmax_speed", "{n_E}", "{cj}"),
+          value=_cell_value(1, lambda d: d.engine.max_torque_speed_rpm,
+                            lambda c, d: c["n_E_rpm"])),
+        C("T_max", "T_max", "N m", "part 1", "full-load torque at n_E, times k",
+          _curve("engine_tmax_torque", "{cj}", "{cf}", K), None, "T_max_E_Nm"),
+        C("j", "j_n", "-", "part 1", "engine map: speed column index at n_E",
+          _idx_row("engine_speed_axis", "{n_E}"),
+          value=_cell_value(0, lambda d: d.engine.speed_rpm, lambda c, d: c["n_E_rpm"])),
+        C("fn", "f_n", "-", "part 1", "engine map: fraction between speed columns",
+          _frac_row("engine_speed_axis", "{n_E}", "{j}"),
+          value=_cell_value(1, lambda d: d.engine.speed_rpm, lambda c, d: c["n_E_rpm"])),
+        C("i", "i_T", "-", "part 1", "engine map: torque row index of max(T_E, k T_1)/k",
+          _idx_col_f("engine_torque_axis", _map_torque("{T_E}")),
+          value=_cell_value(0, lambda d: d.engine.torque_Nm,
+                            lambda c, d: _map_torque_value(c["T_E_Nm"], d))),
+        C("fT", "f_T", "-", "part 1", "engine map: fraction between torque rows",
+          _frac_col("engine_torque_axis", _map_torque("{T_E}"), "{i}"),
+          value=_cell_value(1, lambda d: d.engine.torque_Nm,
+                            lambda c, d: _map_torque_value(c["T_E_Nm"], d))),
+        C("eta_map", "eta_E,map", "-", "part 1", "brake efficiency from the map at "
+          "max(T_E, k T_1) (bilinear)", _bilinear("engine_eff", "{i}", "{fT}", "{j}", "{fn}"),
+          value=lambda c, d: d.engine.efficiency_at(
+              np.maximum(np.maximum(c["T_E_Nm"], 0), d.k * d.t1), c["n_E_rpm"], d.k)),
+        C("P0", "P_0", "W", "part 1", "no-load fuel power at n_E",
+          _no_load("{n_E}", "{j}", "{fn}"),
+          value=lambda c, d: eng.no_load_fuel_power_W(d.engine, c["n_E_rpm"], d.k)),
+        C("P_map", "P_fuel(T_E, n_E)", "W", "part 1", "fuel power of the operating point",
+          _fuel("{T_E}", "{n_E}", "{eta_map}", "{P0}"),
+          value=lambda c, d: eng.fuel_power_W(d.engine, c["T_E_Nm"], c["n_E_rpm"], d.k)),
+        C("P_fuel", "ED_f,i", "W", "part 1", "fuel power of the second: idle fuel at standstill "
+          "and with the clutch open (0 stopped with stop-start), 0 in fuel cut-off, else "
+          "P_fuel(T_E, n_E)",
+          "=IF(OR({state}=0,{state}=4),IF(AND({state}=0,stop_start=1),0,r_idle_fuel_W),"
+          "IF({state}=3,0,{P_map}))", None, "P_fuel_W"),
+        C("over", "over", "1/0", "part 1", "1 where the engine cannot deliver T_E (no feasible "
+          "gear, or the slipping clutch above full load)",
+          "=IF(OR({state}=6,AND({state}=2,{T_E}>{T_max})),1,0)", None, "over_capability"),
+        C("eta_E", "eta_E", "-", "part 1", "engine brake efficiency T_E w_E / P_fuel(T_E, n_E) "
+          "(0 without load)", f"=IF(AND({{T_E}}>0,{{P_map}}>0),{{T_E}}*{{n_E}}*{W}/{{P_map}},0)",
+          None, "eta_E"),
+        C("P_E", "T_E w_E", "W", "part 1", "engine brake power", f"={{T_E}}*{{n_E}}*{W}", None,
+          "P_E_W"),
+    ]
+    return tuple(cols)
+
+
+def _map_torque_value(t, d):
+    """max(max(T, 0), k T_1) / k: the map torque of the Calc lookups (engine's rule)."""
+    return np.maximum(np.maximum(np.asarray(t, dtype=float), 0.0), d.k * d.t1) / d.k
+
+
+# -- Accel ---------------------------------------------------------------------------------------
+def _accel_columns(n: int, mass: str, scale: str) -> tuple[Column, ...]:
+    """Accel's columns with gears for a vehicle of ``mass`` and engine torque ``scale`` (names)."""
+    C = Column
+    gears = range(1, n + 1)
+
+    def rng(prefix):
+        return f"{{{prefix}1}}:{{{prefix}{n}}}"
+
+    def arr(key, g):
+        return lambda c, d: np.asarray(c[key][g - 1], dtype=float)
+
+    cols = [B.ACCEL_COLUMNS[B.ACCEL_COL_OF[k]] for k in ("x", "v")]
+    cols += [C(f"nw{g}", f"n_{g}", "rpm", "2.6", f"engine speed of gear {g} at the wheel speed",
+               f"={{v}}/tire_radius_m*{_ratio(g)}/({W})", None, value=arr("n_all_rpm", g))
+             for g in gears]
+    cols += [C(f"ne{g}", f"n_E,{g}", "rpm", "2.6",
+               "engine speed: gear 1 not below the launch speed (slipping clutch)" if g == 1 else
+               f"engine speed in gear {g}",
+               "=MAX({nw1},MIN(launch_speed_rpm,engine_speed_limit_rpm))" if g == 1 else
+               f"={{nw{g}}}", None, value=arr("n_engine_all_rpm", g)) for g in gears]
+    cols += [C(f"al{g}", f"allowed_{g}", "1/0", "2.6", f"1 where gear {g} is usable: n_{g} <= "
+               "n_max" + ("" if g == 1 else " and >= n_idle"),
+               "=IF({nw1}<=engine_speed_limit_rpm,1,0)" if g == 1 else
+               f"=IF(AND({{nw{g}}}<=engine_speed_limit_rpm,{{nw{g}}}>=idle_speed_rpm),1,0)", None,
+               value=arr("allowed_all", g)) for g in gears]
+    cols += [C(f"cj{g}", f"j_c,{g}", "-", "2.6", f"full-load curve: speed index (gear {g})",
+               _idx_col_f("engine_tmax_speed", f"{{ne{g}}}"),
+               value=_cell_value(0, lambda d: d.engine.max_torque_speed_rpm,
+                                 lambda c, d, g=g: c["n_engine_all_rpm"][g - 1])) for g in gears]
+    cols += [C(f"cf{g}", f"f_c,{g}", "-", "2.6", f"full-load curve: fraction (gear {g})",
+               _frac_col("engine_tmax_speed", f"{{ne{g}}}", f"{{cj{g}}}"),
+               value=_cell_value(1, lambda d: d.engine.max_torque_speed_rpm,
+                                 lambda c, d, g=g: c["n_engine_all_rpm"][g - 1])) for g in gears]
+    cols += [C(f"Tm{g}", f"T_max,{g}", "N m", "2.6", f"full-load torque at n_E,{g} times {scale}",
+               _curve("engine_tmax_torque", f"{{cj{g}}}", f"{{cf{g}}}", scale), None,
+               value=arr("T_max_all_Nm", g)) for g in gears]
+    cols += [C(f"F{g}", f"F_{g}", "N", "2.6", f"wheel force in gear {g}: T_max eta R / r "
+               "(0 where not usable)",
+               f"=IF({{al{g}}}=1,{{Tm{g}}}*{_eff(g)}*{_ratio(g)}/tire_radius_m,0)", None,
+               value=arr("F_all_N", g)) for g in gears]
+    cols += [
+        C("gear", "g", "-", "2.6", "gear of the largest force (ties: the lower)",
+          f"=MATCH(MAX({rng('F')}),{rng('F')},0)", None, "gear"),
+        C("n", "n_E", "rpm", "2.6", "engine speed in that gear",
+          f"=INDEX({rng('ne')},1,{{gear}})", None, "machine_speed_rpm"),
+        C("T_max", "T_max", "N m", "2.6", "full-load torque in that gear",
+          f"=INDEX({rng('Tm')},1,{{gear}})", None, "max_torque_Nm"),
+        C("F_max", "F_max", "N", "2.6", "the largest wheel force", f"=MAX({rng('F')})", None,
+          "max_force_N"),
+    ]
+    bev = {c.key: c for c in B._accel_columns(mass, scale)}
+    cols += [bev[k] for k in ("F_R", "F_D", "F_S", "F_net", "dt")]
+    return tuple(cols)
+
+
+# -- Results --------------------------------------------------------------------------------------
+def _result_rows(n: int):
+    R = ResultRow
+    L = "r_distance_km"
+
+    def per100(expr):
+        return f"=IF({L}>0,{expr}/(0.01*{L})/1000000,\"n/a\")"
+
+    idle = ("(SUMIF({calc:state},0,{calc:P_fuel})+SUMIF({calc:state},4,{calc:P_fuel}))")
+    main = [
+        R("cycle", "cycle", "", "2", "driving cycle", "=cycle_name", "cycle"),
+        R("distance_km", "L_DC", "km", "2.3", "cycle length sum(v)/1000", "=SUM({calc:v})/1000",
+          "distance_km"),
+        R("ED_T_MJ_per_100km", "ED_T", "MJ/100 km", "2.1", "energy demand at the tire patch",
+          per100("SUM({calc:P_T})"), "ED_T_MJ_per_100km"),
+        R("ED_f_MJ_per_100km", "ED_f", "MJ/100 km", "part 1", "fuel energy demand",
+          per100("SUM({calc:P_fuel})"), "ED_f_MJ_per_100km"),
+        R("efficiency", "eta = ED_T/ED_f", "-", "3.1", "powertrain efficiency",
+          '=IFERROR(r_ED_T_MJ_per_100km/r_ED_f_MJ_per_100km,"n/a")', "efficiency"),
+        R("fuel_L_per_100km", "FC", "L/100 km", "part 1", "fuel consumption ED_f / fuel energy "
+          "density", '=IFERROR(r_ED_f_MJ_per_100km/fuel_energy_density_MJ_per_L,"n/a")',
+          "fuel_L_per_100km"),
+        R("ED_E_MJ_per_100km", "ED_E", "MJ/100 km", "part 1", "engine brake energy (shaft work)",
+          per100('SUMIF({calc:P_E},">0")'), "ED_E_MJ_per_100km"),
+        R("engine_mean_efficiency", "ED_E/ED_f", "-", "part 1", "mean engine efficiency",
+          '=IFERROR(r_ED_E_MJ_per_100km/r_ED_f_MJ_per_100km,"n/a")', "engine_mean_efficiency"),
+        R("driveline_efficiency", "ED_T/ED_E", "-", "part 1", "gearbox, differential, clutch, "
+          "accessories", '=IFERROR(r_ED_T_MJ_per_100km/r_ED_E_MJ_per_100km,"n/a")',
+          "driveline_efficiency"),
+        R("idle_fuel_MJ_per_100km", "ED_f,idle", "MJ/100 km", "part 1", "fuel burnt at idle "
+          "(states 0 and 4)", per100(idle), "idle_fuel_MJ_per_100km"),
+        R("seconds_over_capability", "over", "s", "part 1", "seconds the engine cannot follow",
+          "=SUM({calc:over})", "seconds_over_capability"),
+        R("seconds_idle", "", "s", "part 1", "seconds idling (states 0 and 4 with fuel)",
+          '=COUNTIFS({calc:state},0,{calc:P_fuel},">0")+COUNTIFS({calc:state},4,'
+          '{calc:P_fuel},">0")', "seconds_idle"),
+        R("seconds_fuel_cut", "", "s", "part 1", "seconds with the fuel cut off (state 3)",
+          "=COUNTIF({calc:state},3)", "seconds_fuel_cut"),
+        R("seconds_clutch_slip", "", "s", "part 1", "seconds pulling away with a slipping clutch "
+          "(state 2)", "=COUNTIF({calc:state},2)", "seconds_clutch_slip"),
+        R("engine_torque_scale", "k", "-", "2.6", "engine torque scale used",
+          "=engine_torque_scale", "engine_torque_scale"),
+        R("t_0_60_s", "t_0-60", "s", "2.6", "0-60 mph time with gears (sum of Accel dt)",
+          '=IF(COUNTIF({accel:F_net},"<=0")>0,"not reached",SUM({accel:dt}))', "t_0_60_s",
+          none_text="not reached"),
+    ]
+    tk = "MAX(MAX(r_idle_T_aux_Nm,0),engine_torque_scale*engine_T1_Nm)/engine_torque_scale"
+    idle_rows = [
+        R("idle_j", "j_n(n_idle)", "-", "part 1", "engine map: speed column index at idle speed",
+          _idx_row("engine_speed_axis", "idle_speed_rpm"), value="idle_j"),
+        R("idle_fn", "f_n(n_idle)", "-", "part 1", "fraction between speed columns",
+          _frac_row("engine_speed_axis", "idle_speed_rpm", "r_idle_j"), value="idle_fn"),
+        R("idle_P0_W", "P_0(n_idle)", "W", "part 1", "no-load fuel power at idle speed",
+          _no_load("idle_speed_rpm", "r_idle_j", "r_idle_fn"), value="idle_P0_W"),
+        R("idle_T_aux_Nm", "P_aux/w_idle", "N m", "part 1", "accessory torque at idle speed",
+          f"=aux_power_W/(idle_speed_rpm*{W})", value="idle_T_aux_Nm"),
+        R("idle_i", "i_T(aux)", "-", "part 1", "engine map: torque row index of "
+          "max(P_aux/w_idle, k T_1)/k", _idx_col_f("engine_torque_axis", tk), value="idle_i"),
+        R("idle_fT", "f_T(aux)", "-", "part 1", "fraction between torque rows",
+          _frac_col("engine_torque_axis", tk, "r_idle_i"), value="idle_fT"),
+        R("idle_eta", "eta_E(aux)", "-", "part 1", "brake efficiency from the map there",
+          _bilinear("engine_eff", "r_idle_i", "r_idle_fT", "r_idle_j", "r_idle_fn"),
+          value="idle_eta"),
+        R("idle_P_aux_W", "P_fuel(P_aux/w_idle)", "W", "part 1", "fuel power at idle speed with "
+          "the accessory torque", _fuel("r_idle_T_aux_Nm", "idle_speed_rpm", "r_idle_eta",
+                                        "r_idle_P0_W"), value="idle_P_aux_W"),
+        R("idle_fuel_W", "P_f,idle", "W", "part 1", "idle fuel power: idle_fuel_power_W (else "
+          "P_0 at idle speed) plus the accessories' marginal fuel",
+          "=IF(ISNUMBER(idle_fuel_power_W),idle_fuel_power_W,r_idle_P0_W)+"
+          "IF(aux_power_W>0,r_idle_P_aux_W-r_idle_P0_W,0)", value="idle_fuel_W"),
+    ]
+    resize = [
+        R("t_0_60_baseline_s", "t_0-60,1", "s", "2.6",
+          "0-60 mph time of the baseline vehicle (Accel, right block)",
+          '=IF(COUNTIF({base:F_net},"<=0")>0,"not reached",SUM({base:dt}))',
+          none_text="not reached", value="t_0_60_baseline_s"),
+        R("t_0_60_target_s", "t_0-60,target", "s", "2.6",
+          "the time resizing restores: target_t_0_60_s, else the baseline's",
+          "=IF(ISNUMBER(target_t_0_60_s),target_t_0_60_s,r_t_0_60_baseline_s)",
+          none_text="not reached", value="t_0_60_target_s"),
+        R("t_0_60_gap_s", "t_0-60 - target", "s", "2.6",
+          "0 after resizing (within the goal seek's tolerance)",
+          '=IFERROR(r_t_0_60_s-r_t_0_60_target_s,"n/a")', value="t_0_60_gap_s"),
+        R("cycle_rows_ok", "Calc rows = cycle length", "", "2",
+          "FALSE: the cycle changed, run xlsim compute to lay Calc out anew",
+          "=AND(ISNUMBER(INDEX(cycle_data,COUNT({calc:t}),cycle_column)),"
+          "NOT(ISNUMBER(INDEX(cycle_data,COUNT({calc:t})+1,cycle_column))))",
+          value="cycle_rows_ok"),
+        R("gears_ok", f"gear blocks = n_gears ({n})", "", "2.2",
+          "FALSE: the gearbox changed on Inputs, run xlsim compute to lay Calc and Accel out anew",
+          f"=n_gears={n}", value="gears_ok"),
+    ]
+    return main, [("Idle fuel: engine map lookups at idle speed (part 1)", idle_rows),
+                  ("Engine resizing (2.6) and checks", resize)]
+
+
+RESULTS_COLUMNS = B.RESULTS_COLUMNS
+RESULTS_HEADER_ROW = B.RESULTS_HEADER_ROW
+RESULT_VALUE_COL = B.RESULT_VALUE_COL
+CALC_FIRST_ROW = B.CALC_FIRST_ROW
+ACCEL_FIRST_ROW = B.ACCEL_FIRST_ROW
+ACCEL_ROWS = B.ACCEL_ROWS
+ACCEL_GAP = B.ACCEL_GAP
+
+
+@dataclass(frozen=True)
+class ICVLayout:
+    """The gear-count-dependent part of the ICV workbook: Calc, Accel and Results."""
+
+    n_gears: int
+    calc_columns: tuple
+    accel_columns: tuple
+    base_columns: tuple
+    result_main: list
+    result_blocks: list
+
+    @property
+    def calc_col_of(self) -> dict[str, int]:
+        return {c.key: i for i, c in enumerate(self.calc_columns)}
+
+    @property
+    def accel_col_of(self) -> dict[str, int]:
+        return {c.key: i for i, c in enumerate(self.accel_columns)}
+
+    @property
+    def base_first_col(self) -> int:
+        return len(self.accel_columns) + ACCEL_GAP
+
+    def results_rows(self) -> list[tuple[str | None, ResultRow | None]]:
+        rows: list = [(None, r) for r in self.result_main]
+        for title, block in self.result_blocks:
+            rows.append((None, None))
+            rows.append((title, None))
+            rows += [(None, r) for r in block]
+        return rows
+
+    @property
+    def result_row_of(self) -> dict[str, int]:
+        out, r = {}, RESULTS_HEADER_ROW + 1
+        for _h, row in self.results_rows():
+            if row is not None:
+                out[row.key] = r
+            r += 1
+        return out
+
+    def result_ranges(self, n_rows: int) -> dict[str, str]:
+        out = {}
+        col_of = self.calc_col_of
+        for key in col_of:
+            out[f"calc:{key}"] = column_range(CALC, col_of, key, CALC_FIRST_ROW, n_rows)
+            out[f"calc_last:{key}"] = f"{CALC}!{cell(CALC_FIRST_ROW + n_rows - 1, col_of[key], True)}"
+        acc = self.accel_col_of
+        for key in acc:
+            out[f"accel:{key}"] = column_range(ACCEL, acc, key, ACCEL_FIRST_ROW, ACCEL_ROWS)
+            out[f"base:{key}"] = column_range(ACCEL, acc, key, ACCEL_FIRST_ROW, ACCEL_ROWS,
+                                              self.base_first_col)
+        return out
+
+    def defined_names_fixed(self) -> dict[str, str]:
+        names = {name: input_ref(name) for name in INPUT_ROW_OF}
+        for key, row in self.result_row_of.items():
+            names[f"r_{key}"] = f"{RESULTS}!{cell(row, RESULT_VALUE_COL, True)}"
+        return names
+
+    def lookup_pairs(self) -> list[tuple[str, int, int]]:
+        """(sheet, index column, fraction column) of every lookup pair (0-based columns)."""
+        cc, ac = self.calc_col_of, self.accel_col_of
+        out = []
+        for g in range(1, self.n_gears + 1):
+            for a, b in ((f"cj{g}", f"cf{g}"), (f"j{g}", f"fn{g}"), (f"i{g}", f"fT{g}")):
+                out.append((CALC, cc[a], cc[b]))
+            for off in (0, self.base_first_col):
+                out.append((ACCEL, ac[f"cj{g}"] + off, ac[f"cf{g}"] + off))
+        for a, b in (("cj", "cf"), ("j", "fn"), ("i", "fT")):
+            out.append((CALC, cc[a], cc[b]))
+        return out
+
+    def result_lookup_pairs(self) -> list[tuple[int, int]]:
+        rows = self.result_row_of
+        return [(rows["idle_j"], rows["idle_fn"]), (rows["idle_i"], rows["idle_fT"])]
+
+
+@lru_cache(maxsize=None)
+def icv_layout(n_gears: int) -> ICVLayout:
+    """The ICV workbook's computed sheets for a gearbox of ``n_gears`` gears (1 .. MAX_GEARS)."""
+    if not 1 <= n_gears <= MAX_GEARS:
+        raise ValueError(f"n_gears must be 1 .. {MAX_GEARS}, got {n_gears}")
+    main, blocks = _result_rows(n_gears)
+    return ICVLayout(n_gears, _calc_columns(n_gears),
+                     _accel_columns(n_gears, "mass_kg", K),
+                     _accel_columns(n_gears, "baseline_mass_used", "baseline_engine_torque_scale"),
+                     main, blocks)
+
+
+def engine_map_names(n_torque: int, n_speed: int, n_curve: int) -> dict[str, str]:
+    return ENGINE_SHEET.names(n_torque, n_speed, n_curve)
+
+
+assert set(ICV_SPECS) <= set(INPUT_ROW_OF)
+_ = area  # re-exported for symmetry with layout
