@@ -243,6 +243,8 @@ class ParityCase:
     recalculated: Path | None = None
     seconds: float = 0.0
     error: BaseException | None = None
+    pairs: list | None = None  # lookup pairs of the layout (None: the BEV layout's)
+    result_pairs: list | None = None
 
 
 def run_parity(case: ParityCase, workdir: Path, poison_sheets=CHECKED_SHEETS) -> ParityCase:
@@ -278,7 +280,8 @@ def parity_differences(case: ParityCase) -> list:
     compared like any other cell).
     """
     diffs = compare_values(case.expected, case.after, rel_tol=REL_TOL, abs_floor=ABS_FLOOR)
-    return drop_equivalent_lookups(diffs, case.expected, case.after)
+    return drop_equivalent_lookups(diffs, case.expected, case.after, case.pairs,
+                                   case.result_pairs)
 
 
 def _same(expected, actual) -> bool:

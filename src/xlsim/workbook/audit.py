@@ -74,7 +74,8 @@ def _result_pairs() -> list[tuple[int, int]]:
     return out
 
 
-def drop_equivalent_lookups(diffs: list[Difference], expected: dict, actual: dict
+def drop_equivalent_lookups(diffs: list[Difference], expected: dict, actual: dict,
+                            pairs: list | None = None, result_pairs: list | None = None
                             ) -> list[Difference]:
     """Remove differences of index/fraction helpers that name the same point of an axis.
 
@@ -86,11 +87,11 @@ def drop_equivalent_lookups(diffs: list[Difference], expected: dict, actual: dic
     from openpyxl.utils.cell import coordinate_from_string, column_index_from_string
 
     pair_of: dict[tuple[str, int], tuple[int, int]] = {}
-    for sheet, ci, cf in _pairs():
+    for sheet, ci, cf in (_pairs() if pairs is None else pairs):
         pair_of[(sheet, ci)] = (ci, cf)
         pair_of[(sheet, cf)] = (ci, cf)
     rpair_of = {}
-    for ri, rf in _result_pairs():
+    for ri, rf in (_result_pairs() if result_pairs is None else result_pairs):
         rpair_of[ri] = (ri, rf)
         rpair_of[rf] = (ri, rf)
 
@@ -120,18 +121,19 @@ def drop_equivalent_lookups(diffs: list[Difference], expected: dict, actual: dic
 
 
 # -- recalculation ----------------------------------------------------------------------------
-def recalculate(path: Path, evaluator: str = "auto", workdir: Path | None = None
-                ) -> tuple[dict, str]:
-    """Values of every cell after an independent recalculation with cached values removed."""
+def recalculate(path: Path, evaluator: str = "auto", workdir: Path | None = None,
+                sheets=L.SHEETS) -> tuple[dict, str]:
+    """Values of every cell of ``sheets`` (default: the BEV workbook's) after an independent
+    recalculation with cached values removed."""
     if evaluator == "auto":
         evaluator = "libreoffice" if find_soffice() else "formulas"
     with tempfile.TemporaryDirectory(prefix="xlsim-audit-") as tmp:
         tmp = Path(workdir) if workdir else Path(tmp)
         blank = tmp / "blank.xlsx"
-        poison_cached_values(path, blank, L.SHEETS, mode="remove")
+        poison_cached_values(path, blank, sheets, mode="remove")
         if evaluator == "libreoffice":
             out = recalc_libreoffice(blank, tmp / "lo")
-            return read_values(out, L.SHEETS), "LibreOffice (recalculation forced)"
+            return read_values(out, sheets), "LibreOffice (recalculation forced)"
         if evaluator == "formulas":
             import importlib.util
 
@@ -141,42 +143,77 @@ def recalculate(path: Path, evaluator: str = "auto", workdir: Path | None = None
                                     "(pip install formulas)")
             values = recalc_formulas(blank)
             # constants are not formulas: take them from the workbook itself
-            for key, v in read_values(path, L.SHEETS).items():
+            for key, v in read_values(path, sheets).items():
                 values.setdefault(key, v)
             return values, "formulas package"
     raise WorkbookError(f"unknown evaluator {evaluator!r}: expected libreoffice or formulas")
 
 
-def audit_model(path: str | Path, evaluator: str = "auto", rel_tol: float = DEFAULT_REL_TOL,
-                abs_floor: float = DEFAULT_ABS_FLOOR) -> AuditReport:
-    """Recalculate a model workbook independently; compare with its cached values and with the
-    engine run on the inputs it holds (cell by cell, through the layout)."""
+@dataclass
+class _Powertrain:
+    """What the audit needs of a workbook's powertrain: its sheets, its inputs and engine run,
+    the cells the engine says it must hold, and its lookup pairs."""
+
+    sheets: tuple
+    expected: dict
+    n_rows: int
+    pairs: list | None = None
+    result_pairs: list | None = None
+
+
+def _bev(path: Path) -> _Powertrain:
+    from ..simulate import simulate
     from .reader import read_workbook
     from .writer import expected_cells
-    from ..simulate import simulate
 
-    path = Path(path)
     model = read_workbook(path)
     result = simulate(model.params, model.cycle, model.data, model.mode)
     baseline = acceleration_for(model.baseline_params(), model.data.motor)
-    engine = expected_cells(model, result, baseline)
-    formulas = read_formulas(path, L.SHEETS)
-    cached = {k: v for k, v in read_values(path, L.SHEETS).items() if k in formulas}
+    return _Powertrain(L.SHEETS, expected_cells(model, result, baseline),
+                       model.cycle.duration_s)
+
+
+def _icv(path: Path) -> _Powertrain:
+    from . import icv_book as IB
+    from .icv_layout import SHEETS, icv_layout
+
+    model = IB.read_icv_workbook(path)
+    result = IB.simulate(model.params, model.cycle, model.engine)
+    baseline = IB.acceleration_for(model.baseline_params(), model.engine)
+    lay = icv_layout(model.params.n_gears)
+    return _Powertrain(SHEETS, IB.expected_cells(model, result, baseline),
+                       model.cycle.duration_s, lay.lookup_pairs(), lay.result_lookup_pairs())
+
+
+def audit_model(path: str | Path, evaluator: str = "auto", rel_tol: float = DEFAULT_REL_TOL,
+                abs_floor: float = DEFAULT_ABS_FLOOR) -> AuditReport:
+    """Recalculate a model workbook (BEV, or ICV with an EngineMap sheet) independently; compare
+    with its cached values and with the engine run on the inputs it holds (cell by cell, through
+    the layout)."""
+    from .reader import workbook_powertrain
+
+    path = Path(path)
+    pt = (_icv if workbook_powertrain(path) == "icv" else _bev)(path)
+    engine = pt.expected
+    formulas = read_formulas(path, pt.sheets)
+    cached = {k: v for k, v in read_values(path, pt.sheets).items() if k in formulas}
     for k in formulas:
         cached.setdefault(k, None)
-    recalculated, name = recalculate(path, evaluator)
+    recalculated, name = recalculate(path, evaluator, sheets=pt.sheets)
     report = AuditReport(evaluator=name)
-    if model.cycle.duration_s != sum(1 for (s, c) in formulas if s == L.CALC and
-                                     c.startswith("A") and c[1:].isdigit()):
+    if pt.n_rows != sum(1 for (s, c) in formulas if s == L.CALC and
+                        c.startswith("A") and c[1:].isdigit()):
         report.notes.append("Calc's rows do not match the chosen cycle's length: run xlsim "
                             "compute to lay Calc out anew")
     recal_f = {k: recalculated.get(k) for k in formulas}
     d1 = compare_values(cached, recal_f, rel_tol, abs_floor)
-    report.differences["cached"] = drop_equivalent_lookups(d1, cached, recal_f)
+    report.differences["cached"] = drop_equivalent_lookups(d1, cached, recal_f, pt.pairs,
+                                                           pt.result_pairs)
     report.checked["cached"] = len(formulas)
     recal_e = {k: recalculated.get(k) for k in engine}
     d2 = compare_values(engine, recal_e, rel_tol, abs_floor)
-    report.differences["engine"] = drop_equivalent_lookups(d2, engine, recal_e)
+    report.differences["engine"] = drop_equivalent_lookups(d2, engine, recal_e, pt.pairs,
+                                                           pt.result_pairs)
     report.checked["engine"] = len(engine)
     missing = [k for k in engine if k not in formulas]
     if missing:

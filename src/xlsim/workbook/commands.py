@@ -30,12 +30,19 @@ def register(sub) -> None:
                     "the computed sheets Calc (one row per second), Accel and Results as live "
                     "formulas, each with the engine's value cached.")
     p.add_argument("path", help="the workbook to write (.xlsx)")
-    p.add_argument("--preset", default="compact", help="compact or midsize (default: compact)")
+    p.add_argument("--preset", default=None,
+                   help="compact or midsize (BEV, default compact); compact-icv or midsize-icv "
+                        "(ICV, default compact-icv)")
+    p.add_argument("--powertrain", choices=["bev", "icv"], default=None,
+                   help="bev (Inputs, MotorMap, GeneratorMap, Battery) or icv (Inputs, EngineMap; "
+                        "Calc with one block of columns per gear); default: from --preset, else "
+                        "bev")
     p.add_argument("--cycle", default="udds",
                    help="the cycle chosen on Inputs: a bundled name or a CSV (added to Cycles)")
     p.add_argument("--speed-unit", choices=["m/s", "km/h", "mph"], default=None,
                    help="speed unit of a --cycle CSV whose header does not name it")
-    p.add_argument("--mode", choices=["cd", "cs"], default="cd", help="cd or cs (default cd)")
+    p.add_argument("--mode", choices=["cd", "cs"], default=None,
+                   help="cd or cs (BEV only; default cd)")
     p.add_argument("--set", dest="sets", action="append", default=[], metavar="NAME=VALUE",
                    help="change a parameter of the preset (repeatable)")
     p.add_argument("--force", action="store_true", help="overwrite an existing file")
@@ -71,18 +78,41 @@ def register(sub) -> None:
     p.set_defaults(func=cmd_audit)
 
 
+def _powertrain_of(args) -> str:
+    from ..errors import ParameterError
+    from ..icv.presets import ICV_PRESETS
+
+    powertrain = args.powertrain or ("icv" if args.preset in ICV_PRESETS else "bev")
+    if args.preset is None:
+        args.preset = "compact-icv" if powertrain == "icv" else "compact"
+    if powertrain == "icv" and args.preset not in ICV_PRESETS:
+        raise ParameterError(f"{args.preset!r} is not an ICV preset: expected one of "
+                             f"{', '.join(ICV_PRESETS)}", where="--preset")
+    if powertrain == "bev" and args.preset in ICV_PRESETS:
+        raise ParameterError(f"{args.preset!r} is an ICV preset, but --powertrain is bev",
+                             where="--preset")
+    if powertrain == "icv" and args.mode is not None:
+        raise ParameterError("an ICV has no charge-depleting or charge-sustaining mode",
+                             where="--mode", hint="leave --mode out for --powertrain icv")
+    return powertrain
+
+
 def cmd_new(args) -> int:
     from ..cli import warn
-    from ..params import parse_assignments
     from .compute import new_workbook
 
-    report = new_workbook(args.path, args.preset, _cycle_arg(args), args.mode, force=args.force,
+    powertrain = _powertrain_of(args)
+    if powertrain == "icv":
+        from ..icv.params import parse_assignments
+    else:
+        from ..params import parse_assignments
+    report = new_workbook(args.path, args.preset, _cycle_arg(args), args.mode or "cd",
+                          force=args.force, powertrain=powertrain,
                           overrides=parse_assignments(args.sets))
     warn(report.warnings)
     s = report.result.summary
     print(f"wrote {report.output}: {args.preset} on {report.model.cycle_name} "
-          f"({report.model.cycle.duration_s} rows in Calc); ED_el = "
-          f"{_f(s['ED_el_kWh_per_100km'])} kWh/100 km, t_0-60 = {_f(s['t_0_60_s'])} s")
+          f"({report.model.cycle.duration_s} rows in Calc); {_headline(report.model.mode, s)}")
     print("edit Inputs in Excel or LibreOffice (it recalculates), or run: xlsim compute "
           f"{report.output}")
     return 0
@@ -94,6 +124,18 @@ def _cycle_arg(args):
 
         return load_cycle(args.cycle, speed_unit=args.speed_unit)
     return args.cycle
+
+
+def _headline(mode: str, s: dict, digits: int = 4) -> str:
+    """The run's main figures in one line: electricity (CD), fuel (CS, ICV), 0-60, range."""
+    t = f"t_0-60 = {_f(s['t_0_60_s'], digits)} s"
+    if mode == "icv":
+        return (f"ED_f = {_f(s['ED_f_MJ_per_100km'], digits)} MJ/100 km "
+                f"({_f(s['fuel_L_per_100km'], digits)} L/100 km), {t}")
+    if mode == "cs":
+        return f"ED_f = {_f(s['ED_f_MJ_per_100km'], digits)} MJ/100 km, {t}"
+    return (f"ED_el = {_f(s['ED_el_kWh_per_100km'], digits)} kWh/100 km, {t}, range = "
+            f"{_f(s['range_km'], digits + 1)} km")
 
 
 def _f(x, digits=4):
@@ -116,15 +158,15 @@ def cmd_compute(args) -> int:
         print(json.dumps(out))
         return 0
     s = report.result.summary
-    print(f"computed {report.output}: {report.model.cycle_name}, mode {report.model.mode}, "
+    mode = report.model.mode
+    print(f"computed {report.output}: {report.model.cycle_name}, "
+          f"{'combustion vehicle' if mode == 'icv' else 'mode ' + mode}, "
           f"{report.model.cycle.duration_s} rows in Calc")
-    key = "ED_el_kWh_per_100km" if report.model.mode == "cd" else "ED_f_MJ_per_100km"
-    unit = "kWh/100 km" if report.model.mode == "cd" else "MJ/100 km"
-    print(f"  {key.split('_')[0]}_{key.split('_')[1]} = {_f(s[key], 6)} {unit}, "
-          f"t_0-60 = {_f(s['t_0_60_s'], 6)} s, range = {_f(s['range_km'], 5)} km")
+    print(f"  {_headline(mode, s, 6)}")
     r = report.resizing
     if r:
-        print(f"  motor resized: motor_torque_scale {r.torque_scale_before:.8g} -> "
+        what = "engine" if r.scale_name == "engine_torque_scale" else "motor"
+        print(f"  {what} resized: {r.scale_name} {r.torque_scale_before:.8g} -> "
               f"{r.torque_scale:.8g}; t_0-60 {_f(r.t_0_60_before_s, 6)} s -> "
               f"{_f(r.t_0_60_after_s, 6)} s (target {r.target_t_0_60_s:.6g} s, tolerance "
               f"{r.tolerance_s:g} s)")

@@ -103,12 +103,38 @@ def evaluate(model: WorkbookModel, resize: bool = True) -> tuple[WorkbookModel, 
             raise PerformanceError(exc.message, where=where,
                                    hint="change or empty the resizing inputs, or run compute "
                                         "with --no-resize") from None
+        from . import layout as L
+
         old = changed.motor_torque_scale
         if abs(resizing.torque_scale - old) > 1e-12 * max(1.0, abs(old)):
             model.motor_torque_scale_before_resize = old
-        model.params = changed.replace(motor_torque_scale=resizing.torque_scale)
+        model.params = resized_params(changed, resizing, L.INPUTS, L.INPUT_ROW_OF,
+                                      model.target_t_0_60_s)
     result = simulate(model.params, model.cycle, model.data, model.mode)
     return model, result, resizing
+
+
+def resized_params(params, resizing: Resizing, sheet: str, row_of: dict, target):
+    """``params`` with the resized torque scale; a scale outside its parameter's range is an
+    error naming the resizing input that asked for it (not the scale, which the user never typed).
+    """
+    from ..errors import ParameterError
+
+    try:
+        return params.replace(**{resizing.scale_name: resizing.torque_scale})
+    except ParameterError as exc:
+        name = "target_t_0_60_s" if target is not None else "baseline_mass_kg"
+        where = f"{sheet}!{_cell(row_of[name])} ({name})"
+        raise PerformanceError(
+            f"restoring a 0-60 mph time of {resizing.target_t_0_60_s:.6g} s needs "
+            f"{resizing.scale_name} = {resizing.torque_scale:.6g}: {exc.message}", where=where,
+            hint="change or empty the resizing inputs, or run compute with --no-resize") from None
+
+
+def _cell(row0: int) -> str:
+    from . import layout as L
+
+    return L.cell(row0, L.INPUT_VALUE_COL)
 
 
 def write_model(model: WorkbookModel, result: Result, target: Path,
@@ -138,16 +164,35 @@ def _vba_project(path: Path) -> bytes | None:
 
 def new_workbook(path: str | Path, preset: str = "compact", cycle: "str | Cycle" = "udds",
                  mode: str = "cd",
-                 force: bool = False, **kw) -> ComputeReport:
-    """``xlsim new``: a ready model workbook for a preset and cycle."""
+                 force: bool = False, powertrain: str = "bev", **kw) -> ComputeReport:
+    """``xlsim new``: a ready model workbook for a preset and cycle (``powertrain`` "icv": an ICV
+    workbook for an ICV preset, :mod:`xlsim.workbook.icv_book`; ``mode`` is then unused)."""
     path = _check_output_path(Path(path))
     if path.exists() and not force:
         raise WorkbookError("exists already: xlsim new does not overwrite a workbook",
                             where=str(path), hint="choose another name, or pass --force")
+    if powertrain == "icv":
+        from .icv_book import build_icv_model, evaluate_icv, write_icv_model
+
+        model = build_icv_model(preset, cycle, **kw)
+        model, result, _ = evaluate_icv(model, resize=False)
+        write_icv_model(model, result, path)
+        return ComputeReport(model, result, path, warnings=list(result.warnings))
     model = build_model(preset, cycle, mode, **kw)
     model, result, _ = evaluate(model, resize=False)
     write_model(model, result, path)
     return ComputeReport(model, result, path, warnings=list(result.warnings))
+
+
+def powertrain_functions(path: Path):
+    """(read, evaluate, write) of the workbook's powertrain (BEV, or ICV with an EngineMap)."""
+    from .reader import workbook_powertrain
+
+    if workbook_powertrain(path) == "icv":
+        from .icv_book import evaluate_icv, read_icv_workbook, write_icv_model
+
+        return read_icv_workbook, evaluate_icv, write_icv_model
+    return read_workbook, evaluate, write_model
 
 
 STALE_TEMP_S = 3600.0
@@ -185,7 +230,8 @@ def compute_workbook(path: str | Path, out: str | Path | None = None, backup: bo
     unless ``backup`` is False.
     """
     path = Path(path)
-    model = read_workbook(path)
+    read, evaluate_model, write = powertrain_functions(path)
+    model = read(path)
     target = _check_output_path(Path(out)) if out is not None else path
     in_place = target.resolve() == path.resolve()
     vba = _vba_project(path) if path.suffix.lower() == ".xlsm" else None
@@ -210,11 +256,11 @@ def compute_workbook(path: str | Path, out: str | Path | None = None, backup: bo
             raise WorkbookError(f"is open in a spreadsheet program (lock file {lock.name})",
                                 where=str(target), hint="close it there first")
     warnings += stale_temp_files(target)
-    model, result, resizing = evaluate(model, resize=resize)
+    model, result, resizing = evaluate_model(model, resize=resize)
     saved = None
     if backup and target.exists():  # the file about to be replaced, in place or at -o
         saved = backup_path_of(target)
         atomic_write(saved, lambda tmp: shutil.copyfile(target, tmp),
                      suffix=target.suffix.lower())
-    write_model(model, result, target, vba)
+    write(model, result, target, vba)
     return ComputeReport(model, result, target, resizing, saved, warnings + list(result.warnings))

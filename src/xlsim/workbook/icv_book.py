@@ -31,6 +31,7 @@ from . import icv_layout as IL
 from . import layout as B
 from .reader import (SheetReader, _foreign_content, _open, _read_map, _require_sheets,
                      check_workbook_file)
+from .compute import resized_params as _resized
 from .writer import (_column_values, _cycle_columns, _Formats, _num, _write_block, _write_cycles,
                      _write_map, _write_value)
 
@@ -111,7 +112,8 @@ def evaluate_icv(model: ICVWorkbookModel, resize: bool = True
         old = model.params.engine_torque_scale
         if abs(resizing.torque_scale - old) > 1e-12 * max(1.0, abs(old)):
             model.engine_torque_scale_before_resize = old
-        model.params = model.params.replace(engine_torque_scale=resizing.torque_scale)
+        model.params = _resized(model.params, resizing, IL.INPUTS, IL.INPUT_ROW_OF,
+                                model.target_t_0_60_s)
     result = simulate(model.params, model.cycle, model.engine)
     return model, result, resizing
 

@@ -735,6 +735,23 @@ def _foreign_content(path: Path, wb, sheets: dict, all_sheets=L.SHEETS,
     return found
 
 
+def workbook_powertrain(path: str | Path) -> str:
+    """"icv" for a workbook with an EngineMap sheet (xlsim's ICV workbook), else "bev".
+
+    Reads only the package's sheet list (after :func:`check_workbook_file`); a workbook with both
+    an EngineMap and a MotorMap sheet is refused as ambiguous.
+    """
+    path = check_workbook_file(path)
+    with zipfile.ZipFile(path) as z:
+        head = z.read("xl/workbook.xml")[:MAX_PART_BYTES].decode("utf-8", errors="replace")
+    sheets = set(re.findall(r'<(?:\w+:)?sheet\b[^>]*\bname="([^"]*)"', head))
+    if "EngineMap" in sheets and "MotorMap" in sheets:
+        raise WorkbookError("has both an EngineMap and a MotorMap sheet: xlsim cannot tell an ICV "
+                            "workbook from a BEV one", where=str(path),
+                            hint="delete the sheet of the powertrain this workbook does not model")
+    return "icv" if "EngineMap" in sheets else "bev"
+
+
 def lock_file_of(path: Path) -> Path | None:
     """The lock file Excel (``~$name``) or LibreOffice (``.~lock.name#``) keeps beside an open file."""
     for cand in (path.with_name("~$" + path.name), path.with_name(f".~lock.{path.name}#")):
@@ -749,5 +766,5 @@ def workbook_parts(path: Path) -> list[str]:
 
 
 __all__ = ["check_workbook_file", "check_cycle_name", "lock_file_of", "read_workbook",
-           "workbook_parts", "MAX_WORKBOOK_CYCLE_S"]
+           "workbook_parts", "workbook_powertrain", "MAX_WORKBOOK_CYCLE_S"]
 _ = os  # noqa

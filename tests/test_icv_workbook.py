@@ -1,0 +1,444 @@
+"""The ICV workbook against the ICV engine, cell by cell, with an independent evaluator.
+
+The same machinery as the BEV workbook's tests (tests/test_workbook.py): every workbook is written
+by xlsim with the engine's values cached; a copy has its cached values poisoned or removed (or, for
+a value typed over in the spreadsheet, left stale), LibreOffice recalculates it with recalculation
+forced, and every formula cell of Calc (the per-gear blocks, the shift strategy and the engine's
+operating point), Accel (0-60 mph with gears, both blocks), Results and the Inputs derived cells
+must equal the engine's value within a relative 1e-9.
+
+The cases cover both ICV presets, urban / highway / aggressive cycles, every engine state (clutch
+slip, fuel cut-off and its absence, stop-start, idle with the clutch open, over capability), a
+one-gear and a four-gear box, a graded custom cycle, coast-down coefficients, a given idle fuel
+power, an input typed over, and the engine resized by ``xlsim compute``.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from workbook_helpers import (CHECKED_SHEETS, SOFFICE_REASON, ParityCase, assert_parity,
+                              edit_cells, fast_cells, run_parity, short_cycle)
+from xlsim.cli import main
+from xlsim.errors import DataError, ParameterError, WorkbookError
+from xlsim.icv import gearbox
+from xlsim.workbook import icv_book as IB
+from xlsim.workbook import icv_layout as IL
+from xlsim.workbook import layout as L
+from xlsim.workbook.audit import audit_model, compare_workbooks
+from xlsim.workbook.compute import compute_workbook
+from xlsim.workbook.reader import workbook_powertrain
+from xlsim.workbook.recalc import (compare_values, find_soffice, poison_cached_values,
+                                   read_formulas, recalc_formulas)
+
+REPO = Path(__file__).resolve().parents[1]
+needs_soffice = pytest.mark.skipif(find_soffice() is None, reason=SOFFICE_REASON)
+NO_GEARS_ABOVE = lambda g: {f"gear_ratio_{k}": None for k in range(g + 1, 9)}  # noqa: E731
+
+
+def small_icv(preset="compact-icv", cycle="udds", keep=("hwfet",), extra_cycles=None,
+              **overrides) -> IB.ICVWorkbookModel:
+    """build_icv_model with the Cycles sheet cut to the chosen cycle and those in ``keep``."""
+    m = IB.build_icv_model(preset, cycle if extra_cycles is None else "udds",
+                           extra_cycles=extra_cycles, overrides=overrides or None)
+    if extra_cycles is not None:
+        m.cycle_name = cycle
+    names = [m.cycle_name] + [k for k in keep if k != m.cycle_name]
+    m.cycles = {k: m.cycles[k] for k in names}
+    return m
+
+
+def write_icv(path: Path, model, resize=False):
+    model, result, _ = IB.evaluate_icv(model, resize=resize)
+    IB.write_icv_model(model, result, path)
+    return model, result
+
+
+def icv_cells(model, result=None) -> dict:
+    if result is None:
+        result = IB.simulate(model.params, model.cycle, model.engine)
+    return IB.expected_cells(model, result, IB.acceleration_for(model.baseline_params(),
+                                                                model.engine))
+
+
+def icv_input(name: str) -> str:
+    return L.cell(IL.INPUT_ROW_OF[name], IL.INPUT_VALUE_COL)
+
+
+def icv_result(model, key: str) -> str:
+    return L.cell(IL.icv_layout(model.params.n_gears).result_row_of[key], IL.RESULT_VALUE_COL)
+
+
+def icv_calc(model, key: str, i: int) -> str:
+    lay = IL.icv_layout(model.params.n_gears)
+    return L.cell(IL.CALC_FIRST_ROW + i, lay.calc_col_of[key])
+
+
+def _case(name, path, model, result, mode) -> ParityCase:
+    lay = IL.icv_layout(model.params.n_gears)
+    return ParityCase(name, path, icv_cells(model, result), mode, model, result,
+                      pairs=lay.lookup_pairs(), result_pairs=lay.result_lookup_pairs())
+
+
+CASES = {
+    # name: (preset, cycle, overrides, poison mode)
+    "compact-udds": ("compact-icv", "udds", {}, "poison"),
+    "compact-us06": ("compact-icv", "us06", {}, "remove"),
+    "midsize-wltc": ("midsize-icv", "wltc_3b", {}, "poison"),
+    "stop-start-no-cutoff": ("compact-icv", "hwfet", {"stop_start": 1.0, "fuel_cutoff": 0.0,
+                                                      "aux_power_W": 0.0}, "remove"),
+    "one-gear-over": ("compact-icv", "artemis_urban", NO_GEARS_ABOVE(1), "poison"),
+    "four-gears-idle-fuel": ("midsize-icv", "nedc", {**NO_GEARS_ABOVE(4), "gear_ratio_4": 1.0,
+                                                     "idle_fuel_power_W": 1500.0,
+                                                     "mass_kg": 2400.0}, "remove"),
+    "road-load": ("compact-icv", "hwfet", {"road_load_A_N": 140.0, "road_load_B_N_per_mps": 1.5,
+                                           "road_load_C_N_per_mps2": 0.40}, "poison"),
+}
+SPECIAL = ["graded", "edited-mass", "resized"]
+
+
+def _special(name: str, folder: Path) -> ParityCase:
+    path = folder / f"{name}.xlsx"
+    if name == "graded":  # a custom cycle over a 5 % hill, up and down
+        n = 200
+        grade = 5.0 * np.sin(2 * np.pi * np.arange(n) / (n - 1))
+        cyc = short_cycle(n, "hill", grade_percent=grade)
+        m, r = write_icv(path, small_icv("compact-icv", "hill", keep=("udds",),
+                                         extra_cycles=[cyc]))
+        return _case(name, path, m, r, "remove")
+    if name == "edited-mass":  # 1099 kg typed over with 1250 kg: the file's values are stale
+        orig = folder / "mass-1099.xlsx"
+        write_icv(orig, small_icv())
+        edit_cells(orig, path, {(IL.INPUTS, icv_input("mass_kg")): 1250.0})
+        m = small_icv(mass_kg=1250.0)
+        return _case(name, path, m, IB.simulate(m.params, m.cycle, m.engine), "stale")
+    if name == "resized":  # baseline 1099 kg, this vehicle 1000 kg: compute resizes the engine
+        src = folder / "resize-input.xlsx"
+        m = small_icv(mass_kg=1000.0)
+        m.baseline_mass_kg = 1099.0
+        write_icv(src, m)
+        report = compute_workbook(src, out=path)
+        assert report.resizing is not None
+        return _case(name, path, report.model, report.result, "remove")
+    raise KeyError(name)
+
+
+@pytest.fixture(scope="module")
+def icv_cases(tmp_path_factory) -> dict[str, ParityCase]:
+    if find_soffice() is None:
+        pytest.skip(SOFFICE_REASON)
+    folder = tmp_path_factory.mktemp("icv-parity")
+    cases = []
+    for name, (preset, cycle, ov, mode) in CASES.items():
+        m, r = write_icv(folder / f"{name}.xlsx", small_icv(preset, cycle, **ov))
+        cases.append(_case(name, folder / f"{name}.xlsx", m, r, mode))
+    cases += [_special(n, folder) for n in SPECIAL]
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        done = list(pool.map(lambda c: run_parity(c, folder / c.name,
+                                                  () if c.poison_mode == "stale"
+                                                  else CHECKED_SHEETS), cases))
+    return {c.name: c for c in done}
+
+
+def _states(case) -> set[int]:
+    return {int(s) for s in case.result.per_second["state"]}
+
+
+@needs_soffice
+@pytest.mark.parametrize("name", list(CASES))
+def test_icv_libreoffice_parity(icv_cases, name):
+    case = icv_cases[name]
+    assert_parity(case)
+    m = case.model
+    assert case.expected[(IL.RESULTS, icv_result(m, "cycle"))] == CASES[name][1]
+    rows = [c for s, c in case.expected if s == IL.CALC and c.startswith("A") and c[1:].isdigit()]
+    assert len(rows) == m.cycle.duration_s
+    # LibreOffice's fuel figure is the engine's
+    key = (IL.RESULTS, icv_result(m, "fuel_L_per_100km"))
+    assert case.after[key] == pytest.approx(case.result.summary["fuel_L_per_100km"], rel=1e-9)
+
+
+@needs_soffice
+def test_icv_parity_cases_cover_every_engine_state(icv_cases):
+    seen = set().union(*(_states(c) for c in icv_cases.values()))
+    assert seen == set(gearbox.STATE_NAMES), f"states never exercised: " \
+                                             f"{set(gearbox.STATE_NAMES) - seen}"
+    assert icv_cases["one-gear-over"].result.summary["seconds_over_capability"] > 0
+    assert gearbox.NO_LOAD in _states(icv_cases["stop-start-no-cutoff"])
+    # gears: every gear of the 6-speed is used on WLTC, and the Calc gear column says so
+    case = icv_cases["midsize-wltc"]
+    gears = {case.after[(IL.CALC, icv_calc(case.model, "gear", i))]
+             for i in range(case.model.cycle.duration_s)}
+    assert gears == {0, 1, 2, 3, 4, 5, 6}
+
+
+@needs_soffice
+def test_icv_parity_graded_custom_cycle(icv_cases):
+    case = icv_cases["graded"]
+    assert_parity(case)
+    theta = [case.after[(IL.CALC, icv_calc(case.model, "theta", i))] for i in range(200)]
+    assert max(theta) > 0.04 and min(theta) < -0.04
+
+
+@needs_soffice
+def test_icv_libreoffice_follows_a_typed_over_mass(icv_cases):
+    case = icv_cases["edited-mass"]
+    if case.error is not None:
+        raise case.error
+    exp = case.expected
+    assert set(exp) == case.formula_cells
+    key = (IL.RESULTS, icv_result(case.model, "ED_f_MJ_per_100km"))
+    assert case.before[key] != pytest.approx(exp[key], rel=1e-4)  # stale 1099-kg value
+    from xlsim.workbook.audit import drop_equivalent_lookups
+
+    diffs = drop_equivalent_lookups(compare_values(exp, case.after, 1e-9, 1e-9), exp, case.after,
+                                    case.pairs, case.result_pairs)
+    assert not diffs, "; ".join(map(str, diffs[:8]))
+
+
+@needs_soffice
+def test_icv_parity_after_engine_resizing(icv_cases):
+    case = icv_cases["resized"]
+    assert_parity(case)
+    m = case.model
+    scale = case.after[(IL.INPUTS, icv_input("engine_torque_scale"))]
+    assert case.after[(IL.INPUTS, icv_input("engine_torque_scale_before_resize"))] == 1.0
+    assert 0.8 < scale < 1.0  # 99 kg lighter: a smaller engine restores the 0-60 time
+    gap = case.after[(IL.RESULTS, icv_result(m, "t_0_60_gap_s"))]
+    assert abs(gap) <= 1e-8
+    assert case.after[(IL.RESULTS, icv_result(m, "gears_ok"))] is True
+
+
+# ---------------------------------------------------------------------------------------------
+# The formulas package: a second evaluator where LibreOffice is absent (60 s, 3 gears)
+# ---------------------------------------------------------------------------------------------
+@pytest.mark.skipif(importlib.util.find_spec("formulas") is None,
+                    reason="the 'formulas' package is not installed: pip install formulas")
+def test_icv_formulas_package_parity(tmp_path):
+    cyc = short_cycle(60, "short60")
+    m = small_icv("compact-icv", "short60", keep=(), extra_cycles=[cyc], **NO_GEARS_ABOVE(3))
+    path = tmp_path / "short.xlsx"
+    m, r = write_icv(path, m)
+    blank = tmp_path / "blank.xlsx"
+    exp = icv_cells(m, r)
+    changed = poison_cached_values(path, blank, CHECKED_SHEETS, mode="remove")
+    assert changed == len(exp) == len(read_formulas(path, CHECKED_SHEETS))
+    values = recalc_formulas(blank)
+    lay = IL.icv_layout(3)
+    from xlsim.workbook.audit import drop_equivalent_lookups
+
+    diffs = drop_equivalent_lookups(compare_values(exp, values, 1e-9, 1e-9), exp, values,
+                                    lay.lookup_pairs(), lay.result_lookup_pairs())
+    assert not diffs, "; ".join(map(str, diffs[:8]))
+
+
+# ---------------------------------------------------------------------------------------------
+# compute, audit and the command line with an ICV workbook
+# ---------------------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def icv_book(tmp_path_factory):
+    path = tmp_path_factory.mktemp("icv-compute") / "icv.xlsx"
+    m, r = write_icv(path, small_icv())
+    return path, m, r
+
+
+def test_powertrain_is_told_by_the_engine_map_sheet(icv_book, tmp_path):
+    path, m, r = icv_book
+    assert workbook_powertrain(path) == "icv"
+    assert workbook_powertrain(REPO / "workbook" / "model.xlsx") == "bev"
+    read = IB.read_icv_workbook(path)
+    assert read.params == m.params and read.cycle_name == "udds" and read.foreign == []
+    assert np.array_equal(read.engine.efficiency, m.engine.efficiency)
+
+
+def test_compute_icv_workbook_equals_the_engine(icv_book, tmp_path, capsys):
+    path, m, r = icv_book
+    out = tmp_path / "out.xlsx"
+    assert main(["compute", str(path), "-o", str(out), "--json"]) == 0
+    s = json.loads(capsys.readouterr().out)
+    from xlsim.icv.simulate import ICV_SUMMARY_KEYS
+
+    assert list(s) == list(ICV_SUMMARY_KEYS)
+    assert s["fuel_L_per_100km"] == pytest.approx(r.summary["fuel_L_per_100km"], rel=1e-12)
+    assert s["ED_el_MJ_per_100km"] is None and s["range_km"] is None
+    # the computed workbook's cached values are the engine's, cell by cell
+    cached = fast_cells(out, CHECKED_SHEETS)
+    exp = icv_cells(IB.read_icv_workbook(out))
+    assert not compare_values(exp, {k: cached.get(k) for k in exp}, 1e-12, 1e-12)
+
+
+def test_compute_lays_out_a_changed_gearbox(icv_book, tmp_path):
+    """gear 6 emptied on Inputs: compute writes 5 gear blocks, and the Results check is TRUE."""
+    path, m, r = icv_book
+    edited = tmp_path / "five.xlsx"
+    edit_cells(path, edited, {(IL.INPUTS, icv_input("gear_ratio_6")): None})
+    report = compute_workbook(edited)
+    assert report.model.params.n_gears == 5
+    formulas = read_formulas(edited, [IL.CALC])
+    lay5 = IL.icv_layout(5)
+    assert len({c.rstrip("0123456789") for s, c in formulas}) == len(lay5.calc_columns)
+    assert not any("gear_ratio_6" in f for f in formulas.values())
+    five = IB.simulate(m.params.replace(gear_ratio_6=None), m.cycle, m.engine)
+    assert report.result.summary["ED_f_MJ_per_100km"] == \
+        pytest.approx(five.summary["ED_f_MJ_per_100km"], rel=1e-15)
+    assert five.summary["ED_f_MJ_per_100km"] != r.summary["ED_f_MJ_per_100km"]
+
+
+def test_compute_reads_an_edited_engine_map(icv_book, tmp_path):
+    """Every efficiency of the map lowered by 10 %: fuel rises by 1/0.9 where the map is read
+    (driving), idle and no-load fuel follow the Willans line, which scales the same way."""
+    path, m, r = icv_book
+    e = m.engine
+    edits = {}
+    for i in range(e.torque_Nm.size):
+        for j in range(e.speed_rpm.size):
+            edits[(IL.ENGINE, L.cell(L.MAP_AXIS_ROW + 1 + i, 1 + j))] = 0.9 * e.efficiency[i, j]
+    edited = tmp_path / "map.xlsx"
+    edit_cells(path, edited, edits)
+    report = compute_workbook(edited, backup=False)
+    assert report.result.summary["ED_f_MJ_per_100km"] == pytest.approx(
+        r.summary["ED_f_MJ_per_100km"] / 0.9, rel=1e-9)
+    assert report.result.summary["ED_T_MJ_per_100km"] == r.summary["ED_T_MJ_per_100km"]
+
+
+@needs_soffice
+def test_audit_icv_workbook_clean_then_mutation_found(icv_book, tmp_path, capsys):
+    path, m, r = icv_book
+    assert main(["audit", str(path)]) == 0
+    assert "no differences" in capsys.readouterr().out
+    ref = icv_calc(m, "Pf3", 200)
+    old = read_formulas(path, [IL.CALC])[(IL.CALC, ref)]
+    bad = tmp_path / "bad.xlsx"
+    assert old.startswith("=IF(")
+    edit_cells(path, bad, {}, replace_formula={(IL.CALC, ref): "=1.01*" + old[1:]})
+    report = audit_model(bad, evaluator="libreoffice")
+    engine = {(d.sheet, d.cell) for d in report.differences["engine"]}
+    assert (IL.CALC, ref) in engine
+    assert main(["audit", str(bad)]) == 1
+    assert f"Calc!{ref}: [engine]" in capsys.readouterr().out
+
+
+def test_new_icv_from_the_command_line(tmp_path, capsys):
+    out = tmp_path / "m.xlsx"
+    assert main(["new", str(out), "--powertrain", "icv", "--cycle", "hwfet",
+                 "--set", "mass_kg=1200"]) == 0
+    text = capsys.readouterr().out
+    assert "compact-icv on hwfet" in text and "L/100 km" in text
+    m = IB.read_icv_workbook(out)
+    assert m.params.mass_kg == 1200.0 and m.cycle_name == "hwfet"
+    assert main(["new", str(tmp_path / "x.xlsx"), "--preset", "midsize-icv"]) == 0
+    assert IB.read_icv_workbook(tmp_path / "x.xlsx").params.mass_kg == 1400.0
+
+
+@pytest.mark.parametrize("argv, where", [
+    (["--powertrain", "icv", "--mode", "cs"], "--mode"),
+    (["--powertrain", "icv", "--preset", "compact"], "--preset"),
+    (["--powertrain", "bev", "--preset", "compact-icv"], "--preset"),
+    (["--powertrain", "icv", "--set", "battery_capacity_Ah=60"], "battery_capacity_Ah"),
+])
+def test_new_icv_bad_options(tmp_path, capsys, argv, where):
+    assert main(["new", str(tmp_path / "m.xlsx"), *argv]) == 2
+    err = capsys.readouterr().err
+    assert where in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "m.xlsx").exists()
+
+
+@pytest.mark.parametrize("name, value, where, message", [
+    ("gear_ratio_3", 2.5, "gear_ratio_3", "fall from gear 1"),
+    ("gear_ratio_2", None, "gear_ratio_3", "without gaps"),
+    ("idle_speed_rpm", "fast", "idle_speed_rpm", "expected a number"),
+    ("mass_kg", -5.0, "mass_kg", "mass_kg"),
+    ("cycle_name", "nope", "cycle_name", "no cycle 'nope'"),
+    ("baseline_engine_torque_scale", 0.0, "baseline_engine_torque_scale", "not positive"),
+])
+def test_icv_workbook_input_errors_name_the_cell(icv_book, tmp_path, capsys, name, value, where,
+                                                 message):
+    path, m, r = icv_book
+    bad = tmp_path / "bad.xlsx"
+    edit_cells(path, bad, {(IL.INPUTS, icv_input(name)): value})
+    before = bad.read_bytes()
+    assert main(["compute", str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert where in err and message in err and "Traceback" not in err, err
+    assert bad.read_bytes() == before  # the user's workbook is untouched
+
+
+def test_icv_engine_map_needs_two_positive_torque_rows(icv_book, tmp_path):
+    path, m, r = icv_book
+    assert m.engine.torque_Nm[0] == 0 < m.engine.torque_Nm[1]
+    # the torque axis cut after its second row (0 and 10 N m): one row above 0
+    bad = tmp_path / "bad.xlsx"
+    edit_cells(path, bad, {(IL.ENGINE, L.cell(L.MAP_AXIS_ROW + 3, 0)): None})
+    with pytest.raises(DataError, match="two torque rows above 0"):
+        IB.read_icv_workbook(bad)
+
+
+def test_workbook_with_both_maps_is_refused(icv_book, tmp_path):
+    from workbook_helpers import openpyxl_edit
+
+    path, m, r = icv_book
+    bad = tmp_path / "both.xlsx"
+    openpyxl_edit(path, bad, lambda wb: wb.create_sheet("MotorMap"))
+    with pytest.raises(WorkbookError, match="both an EngineMap and a MotorMap"):
+        compute_workbook(bad)
+
+
+def test_icv_workbook_with_a_foreign_sheet_is_not_rewritten_in_place(icv_book, tmp_path):
+    from workbook_helpers import openpyxl_edit
+
+    path, m, r = icv_book
+    mine = tmp_path / "mine.xlsx"
+    openpyxl_edit(path, mine, lambda wb: wb.create_sheet("My notes"))
+    before = mine.read_bytes()
+    with pytest.raises(WorkbookError, match="My notes"):
+        compute_workbook(mine)
+    assert mine.read_bytes() == before
+    report = compute_workbook(mine, out=tmp_path / "copy.xlsx")
+    assert report.result.summary["ED_f_MJ_per_100km"] == pytest.approx(
+        r.summary["ED_f_MJ_per_100km"], rel=1e-12)
+
+
+def test_icv_resize_errors_name_the_input(icv_book, tmp_path, capsys):
+    path, m, r = icv_book
+    bad = tmp_path / "slow.xlsx"
+    # 1 ms would need an engine 3000 times as strong, beyond engine_torque_scale's range
+    edit_cells(path, bad, {(IL.INPUTS, icv_input("target_t_0_60_s")): 0.001})
+    before = bad.read_bytes()
+    assert main(["compute", str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert f"Inputs!{icv_input('target_t_0_60_s')} (target_t_0_60_s)" in err
+    assert "engine_torque_scale" in err and "Traceback" not in err
+    assert bad.read_bytes() == before
+
+
+@pytest.mark.parametrize("rel, preset", [("templates/compact-icv.xlsx", "compact-icv"),
+                                         ("templates/midsize-icv.xlsx", "midsize-icv")])
+def test_committed_icv_templates_are_current(tmp_path, rel, preset):
+    committed = REPO / rel
+    assert committed.is_file(), f"{rel} is missing: run workbook/regenerate.sh"
+    fresh = tmp_path / Path(rel).name
+    assert main(["new", str(fresh), "--preset", preset, "--cycle", "udds"]) == 0
+    report = compare_workbooks(committed, fresh)
+    assert report.checked["formulas"] > 100000
+    assert report.total == 0, "\n".join(report.lines(10)) + "\nregenerate: workbook/regenerate.sh"
+
+
+def test_icv_layout_declares_each_gear_block(icv_book):
+    """Calc has 16 columns per gear and Accel 7 per gear and block; headers carry units."""
+    for n in (1, 6, 8):
+        lay = IL.icv_layout(n)
+        base = IL.icv_layout(1)
+        assert len(lay.calc_columns) - len(base.calc_columns) == 16 * (n - 1)
+        assert len(lay.accel_columns) - len(base.accel_columns) == 7 * (n - 1)
+        assert len({c.key for c in lay.calc_columns}) == len(lay.calc_columns)
+    with pytest.raises(ValueError):
+        IL.icv_layout(9)
+    with pytest.raises(ParameterError, match="without gaps"):
+        small_icv(gear_ratio_8=0.5)  # gear 8 without gear 7
+    assert small_icv(gear_ratio_7=0.55, gear_ratio_8=0.45).params.n_gears == 8
