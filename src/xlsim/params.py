@@ -88,6 +88,31 @@ def _p(name, unit, default, low, high, symbol, section, description, **kw) -> Pa
     return ParamSpec(name, unit, default, low, high, symbol, section, description, **kw)
 
 
+MAX_BEV_GEARS = 4
+"""Most gears a BEV gearbox may have: gear 1 is ``transmission_ratio``/``transmission_efficiency``,
+gears 2 .. 4 are ``transmission_ratio_g``/``transmission_efficiency_g`` (docs/gears.md)."""
+
+
+def _bev_gear_rows() -> list[ParamSpec]:
+    """Optional rows of gears 2 .. :data:`MAX_BEV_GEARS` (paper 2.2 extended; docs/gears.md).
+
+    A gear is present when its ratio is given (gears contiguous, ratios strictly falling from gear
+    1 = ``transmission_ratio``); an empty efficiency means "the same as gear 1"
+    (``transmission_efficiency``).
+    """
+    rows = []
+    for g in range(2, MAX_BEV_GEARS + 1):
+        rows.append(_p(f"transmission_ratio_{g}", "-", None, 0, 100, f"R_G{g}", "2.2",
+                       f"transmission ratio of gear {g}, below gear {g - 1}'s (empty: no gear {g}; "
+                       f"gear 1 is transmission_ratio)", low_open=True, optional=True,
+                       group="gearbox"))
+    for g in range(2, MAX_BEV_GEARS + 1):
+        rows.append(_p(f"transmission_efficiency_{g}", "-", None, 0, 1, f"eta_G{g}", "2.2",
+                       f"transmission efficiency in gear {g} (empty: transmission_efficiency)",
+                       low_open=True, optional=True, group="gearbox"))
+    return rows
+
+
 PARAMETERS: tuple[ParamSpec, ...] = (
     # 2.1 force at the tire patch
     _p("mass_kg", "kg", 1500.0, 0, 100000, "M", "2.1", "vehicle test mass", low_open=True),
@@ -149,6 +174,8 @@ PARAMETERS: tuple[ParamSpec, ...] = (
        "coast-down B (replaces c_spin)", optional=True, group="road load"),
     _p("road_load_C_N_per_mps2", "N s2/m2", None, 0, 100, "C", "2.1",
        "coast-down C (replaces 0.5 rho c_D A_F)", optional=True, group="road load"),
+    # 2.2 extended (the paper's outlook): gears 2 .. 4 of a multi-speed BEV gearbox
+    *_bev_gear_rows(),
 )
 
 SPECS: dict[str, ParamSpec] = {s.name: s for s in PARAMETERS}
@@ -164,6 +191,39 @@ def check_road_load(params) -> None:
         raise ParameterError(
             f"road-load coefficients A, B and C go together: {', '.join(given)} given, "
             f"{', '.join(missing)} missing", where=missing[0])
+
+
+GEAR_RATIO_NAMES = ("transmission_ratio",) + tuple(
+    f"transmission_ratio_{g}" for g in range(2, MAX_BEV_GEARS + 1))
+GEAR_EFFICIENCY_NAMES = ("transmission_efficiency",) + tuple(
+    f"transmission_efficiency_{g}" for g in range(2, MAX_BEV_GEARS + 1))
+EXTRA_GEAR_NAMES = GEAR_RATIO_NAMES[1:] + GEAR_EFFICIENCY_NAMES[1:]
+"""The optional rows of gears 2 .. 4 (empty in a one-gear BEV)."""
+
+
+def check_bev_gears(params) -> None:
+    """Gears 1 .. n contiguous, ratios strictly falling, no efficiency for a missing gear (2.2).
+
+    Raises :class:`ParameterError` naming the offending parameter.
+    """
+    ratios = [getattr(params, n) for n in GEAR_RATIO_NAMES]
+    n = ratios.index(None) if None in ratios else len(ratios)
+    for g in range(n + 1, len(ratios) + 1):
+        if ratios[g - 1] is not None:
+            raise ParameterError(
+                f"gear {g} is given but gear {n + 1} is not: gears must be 1 .. n without gaps "
+                f"(set {GEAR_RATIO_NAMES[n]} first)", where=GEAR_RATIO_NAMES[g - 1])
+    for g in range(2, n + 1):
+        if not ratios[g - 1] < ratios[g - 2]:
+            raise ParameterError(
+                f"transmission ratios must fall from gear 1 up: gear {g - 1} is "
+                f"{ratios[g - 2]:g}, gear {g} is {ratios[g - 1]:g}",
+                where=GEAR_RATIO_NAMES[g - 1])
+    for g in range(n + 1, len(ratios) + 1):
+        if getattr(params, GEAR_EFFICIENCY_NAMES[g - 1]) is not None:
+            raise ParameterError(
+                f"an efficiency is given for gear {g}, but there is no gear {g} "
+                f"({GEAR_RATIO_NAMES[g - 1]} is empty)", where=GEAR_EFFICIENCY_NAMES[g - 1])
 
 
 class RoadLoadMixin:
@@ -220,6 +280,32 @@ class _ParametersMethods(RoadLoadMixin):
             raise ParameterError(
                 f"SOC_min = 1 - depth_of_discharge = {1 - self.depth_of_discharge:g} must be below "
                 f"soc_initial = {self.soc_initial:g}", where="depth_of_discharge")
+        check_bev_gears(self)
+
+    # -- gears (paper 2.2 extended, docs/gears.md) ----------------------------------------------
+    @property
+    def n_gears(self) -> int:
+        """Number of gears: 1 (``transmission_ratio`` only, the paper's BEV) up to 4."""
+        n = 1
+        while n < MAX_BEV_GEARS and getattr(self, f"transmission_ratio_{n + 1}") is not None:
+            n += 1
+        return n
+
+    @property
+    def gear_ratios(self) -> tuple[float, ...]:
+        """Transmission ratios R_G1 .. R_Gn of the gears present (without the differential's R_D)."""
+        return (self.transmission_ratio,) + tuple(
+            getattr(self, f"transmission_ratio_{g}") for g in range(2, self.n_gears + 1))
+
+    @property
+    def gear_efficiencies(self) -> tuple[float, ...]:
+        """Transmission efficiencies eta_G1 .. eta_Gn of the gears present (an empty
+        ``transmission_efficiency_g`` is gear 1's ``transmission_efficiency``)."""
+        out = [self.transmission_efficiency]
+        for g in range(2, self.n_gears + 1):
+            e = getattr(self, f"transmission_efficiency_{g}")
+            out.append(self.transmission_efficiency if e is None else e)
+        return tuple(out)
 
     @property
     def soc_min(self) -> float:

@@ -46,6 +46,7 @@ PER_SECOND: tuple[Quantity, ...] = (
     _q("Omega_B_rad_per_s", "Omega_B", "rad/s", "motor / generator speed", "2.2"),
     _q("n_B_rpm", "n_B", "rpm", "motor / generator speed", "2.2"),
     _q("T_B_Nm", "T_B", "N m", "torque at the motor / generator shaft", "2.2"),
+    _q("gear", "g", "-", "gear engaged, 1-based (always 1 with one gear; docs/gears.md)", "2.2"),
     _q("T_max_Nm", "T_max", "N m", "motor maximum torque at n_B (scaled)", "2.3"),
     _q("over_capability", "over", "1/0", "1 where the motor cannot deliver T_B at n_B", "2.3"),
     _q("eta_m", "eta_motor", "-", "motor efficiency at (T_B, n_B)", "2.3"),

@@ -12,12 +12,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import XlsimError
-from .params import MJ_PER_KWH, Parameters
+from .params import GRAVITY_MPS2, MJ_PER_KWH, MPH_MPS, Parameters
 from .physics import battery as bat
 from .physics import driveline, motor, regen, road_load
 from .physics.battery import VoltageDropTable
-from .physics.maps import MachineMap, rpm_from_rad_per_s, shares_axis
-from .physics.performance import Acceleration, acceleration_run
+from .physics.maps import RAD_PER_S_PER_RPM, MachineMap, linear, rpm_from_rad_per_s, shares_axis
+from .physics.performance import (INCREMENTS_MPH, MEAN_SPEED_MPS, Acceleration,
+                                  GearedAcceleration, acceleration_run)
 from .result import SUMMARY_KEYS, Result
 
 MODES = ("cd", "cs")
@@ -55,8 +56,15 @@ def default_data(battery: str = "compact") -> VehicleData:
 
 def acceleration_for(params: Parameters, motor_map: MachineMap, torque_scale: float | None = None
                      ) -> Acceleration:
-    """The 0-60 mph run (paper 2.6) of a vehicle with this motor map at its (or the given) scale."""
+    """The 0-60 mph run (paper 2.6) of a vehicle with this motor map at its (or the given) scale.
+
+    One gear: :func:`xlsim.physics.performance.acceleration_run`, as the paper. Several gears
+    (``params.n_gears > 1``): :func:`geared_acceleration_run`, each increment in the gear with the
+    largest wheel force.
+    """
     p = params
+    if p.n_gears > 1:
+        return geared_acceleration_run(p, motor_map, torque_scale)
     return acceleration_run(
         p.mass_kg, p.rotational_inertia_factor, p.rolling_resistance_used,
         p.air_density_kg_per_m3, p.drag_area_m2, p.spin_loss_used_N_per_mps, p.tire_radius_m,
@@ -64,6 +72,52 @@ def acceleration_for(params: Parameters, motor_map: MachineMap, torque_scale: fl
         driveline.overall_efficiency(p.differential_efficiency, p.transmission_efficiency),
         motor_map.max_torque_speed_rpm, motor_map.max_torque_Nm,
         p.motor_torque_scale if torque_scale is None else torque_scale)
+
+
+def gear_arrays(params: Parameters) -> tuple[np.ndarray, np.ndarray]:
+    """Overall ratios R_D R_Gg and efficiencies eta_D eta_Gg of the gears present (paper 2.2),
+    each of shape (n_gears, 1), gear 1 first."""
+    ratio = np.array([driveline.overall_ratio(params.differential_ratio, r)
+                      for r in params.gear_ratios], dtype=float)[:, None]
+    eff = np.array([driveline.overall_efficiency(params.differential_efficiency, e)
+                    for e in params.gear_efficiencies], dtype=float)[:, None]
+    return ratio, eff
+
+
+def geared_acceleration_run(params: Parameters, motor_map: MachineMap,
+                            torque_scale: float | None = None) -> GearedAcceleration:
+    """The 0-60 mph run of a BEV with a gearbox (paper 2.6 with the gears of 2.2; docs/gears.md).
+
+    For each one-mph increment at mean speed v (m/s) every gear g gives the wheel force
+    ``F_g = k T_max(n_g) eta_D eta_Gg R_D R_Gg / r`` (N) at its motor speed
+    ``n_g = 60/(2 pi) R_D R_Gg v / r`` (rpm). The increment uses the gear with the largest force
+    among those with ``n_g <= n_max`` (the motor map's speed limit); where no gear is in the speed
+    range, among all gears (the map clamped at its edge, as the one-gear run does). Then
+    ``dt_x = M (1 + k_rot) dv / (F_max - F_R - F_D - F_S)`` as for one gear. Every force scales with
+    k and the gear chosen does not depend on k, so the goal seek (:func:`resize_motor`) applies
+    unchanged. Ideal shifts: no shift time, no torque interruption.
+    """
+    p = params
+    k = p.motor_torque_scale if torque_scale is None else torque_scale
+    v = MEAN_SPEED_MPS
+    ratio, eff = gear_arrays(p)
+    n_g = v[None, :] / p.tire_radius_m * ratio / RAD_PER_S_PER_RPM
+    t_max = k * linear(motor_map.max_torque_speed_rpm, motor_map.max_torque_Nm, n_g)
+    force = t_max * eff * ratio / p.tire_radius_m
+    allowed = n_g <= motor_map.max_speed_rpm
+    allowed = np.where(allowed.any(axis=0)[None, :], allowed, True)
+    best = np.argmax(np.where(allowed, force, -np.inf), axis=0)
+    cols = np.arange(v.size)
+    f_max = force[best, cols]
+    f_r = np.full_like(v, p.mass_kg * GRAVITY_MPS2 * p.rolling_resistance_used)
+    f_d = 0.5 * p.air_density_kg_per_m3 * p.drag_area_m2 * v * v
+    f_s = p.spin_loss_used_N_per_mps * v
+    net = f_max - f_r - f_d - f_s
+    with np.errstate(divide="ignore", invalid="ignore"):
+        dt = np.where(net > 0, p.mass_kg * (1.0 + p.rotational_inertia_factor) * MPH_MPS / net,
+                      np.nan)
+    return GearedAcceleration(INCREMENTS_MPH, v, n_g[best, cols], t_max[best, cols], f_max, f_r,
+                              f_d, f_s, net, dt, gear=(best + 1).astype(float))
 
 
 TIRE_PATCH_KEYS = ("t_s", "v_mps", "grade_rad", "a_mps2", "F_R_N", "F_D_N", "F_S_N", "F_A_N",
@@ -101,6 +155,8 @@ def per_second(params: Parameters, speed_mps, grade_rad=None, data: VehicleData 
     k = p.motor_torque_scale
     # 2.1 tire patch
     cols = tire_patch(p, speed_mps, grade_rad)
+    if p.n_gears > 1:
+        return geared_per_second(p, cols, data)
     v, t_t, w_t = cols["v_mps"], cols["T_T_Nm"], cols["Omega_T_rad_per_s"]
     # 2.2 driveline
     ratio = driveline.overall_ratio(p.differential_ratio, p.transmission_ratio)
@@ -127,7 +183,86 @@ def per_second(params: Parameters, speed_mps, grade_rad=None, data: VehicleData 
         "Omega_B_rad_per_s": w_b, "n_B_rpm": n_b, "T_B_Nm": t_b, "T_max_Nm": t_max,
         "over_capability": over.astype(float), "eta_m": eta_m, "ED_m_W": ed_m, "SF": sf,
         "T_max_gen_Nm": t_max_gen, "T_reg_Nm": t_reg, "eta_gen": eta_gen, "E_regen_W": e_regen,
+        "gear": np.ones(v.size),
     })
+    return cols
+
+
+GEAR_ARRAY_KEYS = ("n_all_rpm", "T_all_Nm", "T_max_all_Nm", "ED_m_all_W", "E_regen_all_W",
+                   "P_all_W", "feasible_all")
+"""Per-gear arrays (shape (n_gears, N)) of a multi-gear run, in ``Result.extras["gears"]``."""
+
+
+def _machine_in_gears(p: Parameters, cols, data: VehicleData, ratio, eff) -> dict[str, np.ndarray]:
+    """Paper 2.2-2.4 in every gear at once: arrays of shape (n_gears, N) (ratio/eff (n_gears, 1)).
+
+    The same functions as the one-gear path, on 2-D arrays (elementwise: the same floats)."""
+    k = p.motor_torque_scale
+    v, t_t, w_t = cols["v_mps"], cols["T_T_Nm"], cols["Omega_T_rad_per_s"]
+    w_b = driveline.machine_speed_rad_per_s(w_t[None, :], ratio)
+    n_b = rpm_from_rad_per_s(w_b)
+    t_b = driveline.machine_torque_Nm(np.broadcast_to(t_t, w_b.shape), ratio, eff)
+    m = data.motor
+    cell = m.speed_cell(n_b)
+    t_max = m.max_torque_at(n_b, k, m.curve_cell(n_b, cell))
+    eta_m = m.efficiency_at(np.maximum(t_b, 0.0), n_b, k, cell)
+    over = motor.over_capability(t_b, t_max, n_b, m.max_speed_rpm)
+    ed_m = motor.motor_power_W(w_b, t_b, eta_m)
+    g = data.generator
+    gcell = cell if shares_axis(g.speed_rpm, m.speed_rpm) else g.speed_cell(n_b)
+    sf = regen.speed_factor(v, p.regen_max_fraction, p.regen_a, p.regen_b)
+    t_max_gen = g.max_torque_at(n_b, k, g.curve_cell(n_b, gcell))
+    t_reg = regen.regen_torque_Nm(t_b, sf[None, :], t_max_gen)
+    eta_gen = g.efficiency_at(t_reg, n_b, k, gcell)
+    e_regen = regen.regen_power_W(w_b, t_reg, eta_gen)
+    return {"Omega_B_rad_per_s": w_b, "n_B_rpm": n_b, "T_B_Nm": t_b, "T_max_Nm": t_max,
+            "over": over, "eta_m": eta_m, "ED_m_W": ed_m, "SF": np.broadcast_to(sf, w_b.shape),
+            "T_max_gen_Nm": t_max_gen, "T_reg_Nm": t_reg, "eta_gen": eta_gen,
+            "E_regen_W": e_regen}
+
+
+def choose_gears(p_all_W, feasible, speed_ok, torque_margin_Nm) -> tuple[np.ndarray, np.ndarray]:
+    """The shift strategy of a multi-gear BEV for every second (docs/gears.md; the ICV's rule,
+    :mod:`xlsim.icv.gearbox`, with electricity instead of fuel). Inputs have shape (n_gears, N).
+
+    The feasible gear with the lowest battery-side power ``P_g = ED_m,g - E_regen,g + P_aux`` (W)
+    is engaged (ties: the lower gear); when braking that is the gear recovering most. Where no gear
+    is feasible, the gear with the largest torque margin ``T_max,g - T_g`` among those in the speed
+    range, or the top gear (lowest motor speed) when none is, and the second is over capability.
+    Returns ``(index, over)``: the 0-based gear index per second and the over-capability mask.
+    """
+    n_gears = p_all_W.shape[0]
+    any_feasible = feasible.any(axis=0)
+    best = np.argmin(np.where(feasible, p_all_W, np.inf), axis=0)
+    margin = np.where(speed_ok, torque_margin_Nm, -np.inf)
+    fallback = np.where(speed_ok.any(axis=0), np.argmax(margin, axis=0), n_gears - 1)
+    return np.where(any_feasible, best, fallback), ~any_feasible
+
+
+def geared_per_second(p: Parameters, cols: dict[str, np.ndarray], data: VehicleData
+                      ) -> dict[str, np.ndarray]:
+    """Paper 2.2-2.4 for a BEV with ``p.n_gears > 1`` gears (docs/gears.md), after 2.1's ``cols``.
+
+    Every gear's motor speed, torque, T_max, ED_m and E_regen is computed
+    (:func:`_machine_in_gears`), the gear of each second is chosen by :func:`choose_gears` and its
+    values become the per-second columns (plus ``gear``, 1-based). The arrays of every gear are
+    returned under the keys of :data:`GEAR_ARRAY_KEYS` as well (popped into ``Result.extras``).
+    """
+    ratio, eff = gear_arrays(p)
+    allg = _machine_in_gears(p, cols, data, ratio, eff)
+    p_all = bat.battery_power_W(allg["ED_m_W"], allg["E_regen_W"], p.aux_power_W)
+    feasible = ~allg["over"]
+    speed_ok = allg["n_B_rpm"] <= data.motor.max_speed_rpm
+    idx, over = choose_gears(p_all, feasible, speed_ok, allg["T_max_Nm"] - allg["T_B_Nm"])
+    sec = np.arange(idx.size)
+    for key, arr in allg.items():
+        if key != "over":
+            cols[key] = np.ascontiguousarray(arr[idx, sec])
+    cols["over_capability"] = over.astype(float)
+    cols["gear"] = (idx + 1).astype(float)
+    cols.update({"n_all_rpm": allg["n_B_rpm"], "T_all_Nm": allg["T_B_Nm"],
+                 "T_max_all_Nm": allg["T_max_Nm"], "ED_m_all_W": allg["ED_m_W"],
+                 "E_regen_all_W": allg["E_regen_W"], "P_all_W": p_all, "feasible_all": feasible})
     return cols
 
 
@@ -150,6 +285,7 @@ def simulate(params: Parameters, cycle, data: VehicleData | None = None, mode: s
     if grade is not None and not np.any(grade):
         grade = None
     cols = per_second(p, v, grade, data)
+    gears = {k: cols.pop(k) for k in GEAR_ARRAY_KEYS if k in cols}
     # 2.5 battery
     power = bat.battery_power_W(cols["ED_m_W"], cols["E_regen_W"], p.aux_power_W)
     trace = bat.simulate_battery(power, data.battery, p.battery_voltage_V, p.battery_capacity_Ah,
@@ -160,8 +296,10 @@ def simulate(params: Parameters, cycle, data: VehicleData | None = None, mode: s
                  "recharge": trace.recharge, "SOC_next": trace.soc_next})
     acc = acceleration_for(p, data.motor)
     summary, warnings = summarise(p, cycle, cols, trace, acc, data, mode)
-    return Result(cols, summary, acc, mode, p, warnings,
-                  extras={"battery_iterations": trace.iterations})
+    extras = {"battery_iterations": trace.iterations}
+    if gears:
+        extras["gears"] = gears
+    return Result(cols, summary, acc, mode, p, warnings, extras=extras)
 
 
 def summarise(p: Parameters, cycle, cols, trace, acc: Acceleration, data: VehicleData, mode: str):

@@ -14,15 +14,13 @@ mean efficiency, idle fuel, and seconds idling, with the fuel cut off, with the 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
 from ..errors import XlsimError
 from ..params import GRAVITY_MPS2, MPH_MPS
 from ..physics import road_load
 from ..physics.maps import RAD_PER_S_PER_RPM, MachineMap
-from ..physics.performance import INCREMENTS_MPH, MEAN_SPEED_MPS, Acceleration
+from ..physics.performance import INCREMENTS_MPH, MEAN_SPEED_MPS, Acceleration, GearedAcceleration
 from ..result import PER_SECOND as BEV_PER_SECOND
 from ..result import SUMMARY as BEV_SUMMARY
 from ..result import SUMMARY_KEYS as BEV_SUMMARY_KEYS
@@ -86,14 +84,6 @@ assert ICV_SUMMARY_KEYS[:len(BEV_SUMMARY_KEYS)] == BEV_SUMMARY_KEYS
 
 
 # -- 2.6 performance with gears ---------------------------------------------------------------------
-@dataclass(frozen=True)
-class GearedAcceleration(Acceleration):
-    """The 0-60 mph run of an ICV: :class:`~xlsim.physics.performance.Acceleration` plus the gear
-    of each increment (``machine_speed_rpm`` is the engine speed, ``max_torque_Nm`` its torque)."""
-
-    gear: np.ndarray = None
-
-
 def acceleration_for(params: ICVParameters, engine: MachineMap, torque_scale: float | None = None
                      ) -> GearedAcceleration:
     """The 0-60 mph run with gears (paper 2.6, part 1 by analogy).

@@ -58,6 +58,15 @@ class Acceleration:
         return float(self.speed_from_mph[bad[0]]) if bad.size else None
 
 
+@dataclass(frozen=True)
+class GearedAcceleration(Acceleration):
+    """A 0-60 mph run with gears (paper 2.6 with a gearbox): :class:`Acceleration` plus the gear
+    (1-based) of each increment; ``machine_speed_rpm`` and ``max_torque_Nm`` are the machine's
+    (motor's or engine's) in that gear."""
+
+    gear: np.ndarray = None
+
+
 def acceleration_run(mass_kg, rotational_inertia_factor, rolling_resistance, air_density_kg_per_m3,
                      drag_area_m2, spin_loss_N_per_mps, tire_radius_m, ratio, efficiency,
                      max_torque_speed_rpm, max_torque_Nm, torque_scale=1.0) -> Acceleration:
