@@ -33,6 +33,10 @@ variants). Values that ``simulate`` reports as None (range in charge sustaining 
 empty cells in CSV output. The per-second traces and the user warnings of single runs are not kept.
 
 Missing values (None, NaN or an empty string) in a table cell mean "the preset's value".
+
+One gear only: a variant with gears 2 .. 4 (``transmission_ratio_2`` ..., docs/gears.md) is
+refused with a :class:`BatchParameterError` naming its row and column; run multi-gear BEVs one by
+one with :func:`xlsim.simulate.simulate`.
 """
 
 from __future__ import annotations
@@ -44,7 +48,8 @@ from typing import Any, Callable, Mapping, Sequence
 import numpy as np
 
 from .errors import ParameterError, PerformanceError, XlsimError
-from .params import GRAVITY_MPS2, MJ_PER_KWH, MPH_MPS, NAMES, ROAD_LOAD_NAMES, SPECS, Parameters
+from .params import (EXTRA_GEAR_NAMES, GRAVITY_MPS2, MJ_PER_KWH, MPH_MPS, NAMES, ROAD_LOAD_NAMES,
+                     SPECS, Parameters)
 from .physics import battery as bat
 from .physics import jit as _jit
 from .physics.maps import RAD_PER_S_PER_RPM, MachineMap
@@ -88,7 +93,7 @@ class ParameterTable:
     """A validated table of variants: every parameter as a float array (NaN = None, road load)."""
 
     columns: dict[str, np.ndarray]
-    """All 29 parameters, shape (n,) each."""
+    """All parameters, shape (n,) each (the optional gears 2 .. 4 always NaN: one gear only)."""
     given: tuple[str, ...]
     """The columns the input had, in its order."""
     n: int
@@ -257,6 +262,14 @@ def parameter_table(table, preset: str = "compact", base: Parameters | None = No
         raise BatchParameterError(
             f"road-load coefficients A, B and C go together: {', '.join(have)} given, "
             f"{', '.join(missing)} missing", r, missing[0])
+    geared = np.stack([~np.isnan(cols[k]) for k in EXTRA_GEAR_NAMES])
+    bad = np.flatnonzero(geared.any(axis=0))
+    if bad.size:
+        r = int(bad[0])
+        name = EXTRA_GEAR_NAMES[int(np.argmax(geared[:, r]))]
+        raise BatchParameterError(
+            "the batch engine models one gear: multi-gear BEVs (transmission_ratio_2 .. 4) run "
+            "in the single-run engine only (xlsim run, xlsim.simulate.simulate)", r, name)
     soc_min = 1.0 - cols["depth_of_discharge"]
     bad = np.flatnonzero(soc_min >= cols["soc_initial"])
     if bad.size:

@@ -379,3 +379,240 @@ def table2(rows):
     t["resizing"] = t["resized"].map(RESIZING_LABELS)
     t = t.set_index(["mode", "resizing", "cycle"])[list(TABLE2_COLUMNS)]
     return t.rename(columns=TABLE2_COLUMNS)
+
+
+# -- gears (the paper's outlook; docs/gears.md) -------------------------------------------------
+DEFAULT_GEAR_STEP = 2.0
+"""Ratio of gear 1 to the top gear of the default gearbox of ``xlsim erv --gears N``.
+
+The top gear keeps the vehicle's own ``transmission_ratio`` (so the one-gear top speed and cruise
+operating points are kept: the compact's 150 km/h stays below 8000 rpm), gear 1 is 2.0 times it
+(close to the ~1.9 step of production two-speed BEV gearboxes), and gears in between are spaced
+geometrically. With 2.0 the compact's gear 1 still reaches 60 mph below the motor's 8000 rpm."""
+
+MAX_GEARS_SPEC = 4
+"""Most gears ``--gears`` accepts (``transmission_ratio`` plus ``transmission_ratio_2`` .. 4)."""
+
+GEARS_COLUMNS = (
+    "mode", "cycle", "ED_1gear_kWh_per_100km", "ED_geared_kWh_per_100km", "ED_change_pct",
+    "eta_1gear", "eta_geared", "eta_change", "ERV_1gear_MJ_per_100km_100kg",
+    "ERV_geared_MJ_per_100km_100kg", "ERV_change_MJ_per_100km_100kg",
+    "ERV_resized_1gear_MJ_per_100km_100kg", "ERV_resized_geared_MJ_per_100km_100kg",
+    "ERV_resized_change_MJ_per_100km_100kg", "t_0_60_1gear_s", "t_0_60_geared_s",
+    "t_0_60_change_s", "seconds_over_capability_1gear", "seconds_over_capability_geared",
+)
+"""Columns of :attr:`GearsAnalysis.comparison` (then ``seconds_in_gear_1`` .. ``_n``)."""
+
+
+def parse_gears(spec, base_ratio: float = 1.0, where: str = "--gears") -> tuple[float, ...]:
+    """Gear ratios R_G1 > ... > R_Gn (2 <= n <= 4) from a ``--gears`` spec (paper 2.2 extended).
+
+    ``"N"`` (an integer 2 .. 4): the default gearbox, top gear ``base_ratio`` (the vehicle's own
+    transmission_ratio), gear 1 :data:`DEFAULT_GEAR_STEP` times it, geometric steps between.
+    ``"R1,R2,..."``: explicit transmission ratios (relative to the differential), strictly
+    falling. Anything else raises :class:`ParameterError` naming ``where``.
+    """
+    text = str(spec).strip()
+    if "," not in text:
+        try:
+            n = int(text)
+        except ValueError:
+            raise ParameterError(
+                f"expected a number of gears 2 .. {MAX_GEARS_SPEC} or 2 .. {MAX_GEARS_SPEC} "
+                f"comma-separated ratios falling from gear 1 (e.g. 1.8,1.0), got {text!r}",
+                where=where) from None
+        if not 2 <= n <= MAX_GEARS_SPEC:
+            raise ParameterError(f"the number of gears must be 2 .. {MAX_GEARS_SPEC}, got {n}",
+                                 where=where)
+        return tuple(base_ratio * DEFAULT_GEAR_STEP ** ((n - 1 - i) / (n - 1)) for i in range(n))
+    parts = [t.strip() for t in text.split(",")]
+    ratios = []
+    for t in parts:
+        try:
+            r = float(t)
+        except ValueError:
+            raise ParameterError(f"expected comma-separated gear ratios, got {t!r} in {text!r}",
+                                 where=where) from None
+        if not (np.isfinite(r) and 0.0 < r <= 100.0):
+            raise ParameterError(f"a gear ratio must be in (0, 100], got {t}", where=where)
+        ratios.append(r)
+    if not 2 <= len(ratios) <= MAX_GEARS_SPEC:
+        raise ParameterError(f"give 2 .. {MAX_GEARS_SPEC} gear ratios, got {len(ratios)}",
+                             where=where)
+    for g in range(1, len(ratios)):
+        if not ratios[g] < ratios[g - 1]:
+            raise ParameterError(f"gear ratios must fall strictly from gear 1 up: gear {g} is "
+                                 f"{ratios[g - 1]:g}, gear {g + 1} is {ratios[g]:g}", where=where)
+    return tuple(ratios)
+
+
+def parse_gear_efficiency(spec, n_gears: int, default: float,
+                          where: str = "--gear-efficiency") -> tuple[float, ...]:
+    """Efficiencies of n gears from ``--gear-efficiency``: one value for every gear, or one per
+    gear (comma-separated); None: ``default`` (the vehicle's transmission_efficiency)."""
+    if spec is None:
+        return (float(default),) * n_gears
+    parts = [t.strip() for t in str(spec).split(",")]
+    out = []
+    for t in parts:
+        try:
+            e = float(t)
+        except ValueError:
+            raise ParameterError(f"expected an efficiency in (0, 1], got {t!r}",
+                                 where=where) from None
+        if not (np.isfinite(e) and 0.0 < e <= 1.0):
+            raise ParameterError(f"an efficiency must be in (0, 1], got {t}", where=where)
+        out.append(e)
+    if len(out) == 1:
+        return tuple(out) * n_gears
+    if len(out) != n_gears:
+        raise ParameterError(f"give one efficiency or one per gear ({n_gears}), got {len(out)}",
+                             where=where)
+    return tuple(out)
+
+
+def one_gear(params: Parameters) -> Parameters:
+    """``params`` with gears 2 .. 4 removed: gear 1 (transmission_ratio/_efficiency) only."""
+    from ..params import EXTRA_GEAR_NAMES
+
+    return params.replace(**{n: None for n in EXTRA_GEAR_NAMES})
+
+
+def with_gears(params: Parameters, ratios: Sequence[float], efficiencies: Sequence[float]
+               ) -> Parameters:
+    """``params`` with the gearbox R_G1 .. R_Gn, eta_G1 .. eta_Gn (gear 1 in transmission_ratio
+    and transmission_efficiency, gears 2 .. n in transmission_ratio_g/_efficiency_g)."""
+    from ..params import EXTRA_GEAR_NAMES
+
+    changes = {n: None for n in EXTRA_GEAR_NAMES}
+    changes.update(transmission_ratio=ratios[0], transmission_efficiency=efficiencies[0])
+    for g in range(2, len(ratios) + 1):
+        changes[f"transmission_ratio_{g}"] = ratios[g - 1]
+        changes[f"transmission_efficiency_{g}"] = efficiencies[g - 1]
+    return params.replace(**changes)
+
+
+@dataclass
+class GearsAnalysis:
+    """Result of :func:`erv_gears`: the one-gear vehicle and the geared one side by side.
+
+    Attributes
+    ----------
+    comparison : pandas.DataFrame
+        One row per mode x cycle, columns :data:`GEARS_COLUMNS` plus ``seconds_in_gear_g`` (moving
+        seconds of the geared vehicle 1 in each gear; None for us_combined).
+    one_gear, geared : ErvAnalysis
+        The two ERV analyses (rows, vehicle tables, resizing).
+    ratios, efficiencies : the geared vehicle's R_G and eta_G per gear.
+    """
+
+    comparison: object
+    one_gear: ErvAnalysis
+    geared: ErvAnalysis
+    ratios: tuple[float, ...]
+    efficiencies: tuple[float, ...]
+    one_gear_ratio: float
+    one_gear_efficiency: float
+    warnings: list[str] = field(default_factory=list)
+
+    def to_dict(self) -> dict:
+        """Everything as plain JSON-ready data."""
+        return {
+            "preset": self.geared.preset, "delta_mass_kg": self.geared.delta_mass_kg,
+            "modes": list(self.geared.modes), "cycles": list(self.geared.cycles),
+            "one_gear": {"ratios": [self.one_gear_ratio],
+                         "efficiencies": [self.one_gear_efficiency],
+                         "resizing": self.one_gear.resizing.to_dict()},
+            "geared": {"ratios": list(self.ratios), "efficiencies": list(self.efficiencies),
+                       "resizing": self.geared.resizing.to_dict()},
+            "units": {"ED": "kWh/100 km", "ERV": ERV_UNIT, "t_0_60": "s"},
+            "comparison": records(self.comparison), "warnings": list(self.warnings),
+        }
+
+
+def erv_gears(preset="compact", gears="2", *, gear_efficiency=None,
+              params: Parameters | None = None, data: VehicleData | None = None,
+              delta_mass_kg: float = DEFAULT_DELTA_MASS_KG, cycles: Iterable[str] | None = None,
+              modes: Iterable[str] = MODES, progress: bool | None = None) -> GearsAnalysis:
+    """How a gearbox changes ED, eta and the ERV (paper 3.3 with 2.2's gears; docs/gears.md).
+
+    The vehicle (``preset`` or ``params``) with one gear (its ``transmission_ratio`` and
+    ``transmission_efficiency``; any gears 2 .. 4 it has are removed) and the same vehicle with the
+    gearbox ``gears`` (:func:`parse_gears`: ``"2"`` .. ``"4"`` or explicit ratios ``"1.8,1.0"``;
+    efficiencies :func:`parse_gear_efficiency`, default the vehicle's transmission_efficiency) are
+    each analysed by :func:`erv` (the motor of vehicle 2 resized to each vehicle 1's own 0-60 mph
+    time). Per mode and cycle: ED in kWh/100 km (ED_el in CD, the fuel energy ED_f in CS), eta =
+    ED_T / ED, ERV without and with resizing, t_0-60, the differences (geared - one gear) and the
+    geared vehicle 1's seconds in each gear.
+    """
+    from ..params import MJ_PER_KWH
+    from ..cycles import load_cycle
+
+    pre, p, d = _vehicle(preset, params, data)
+    p = p.resolve_road_load()
+    warnings: list[str] = []
+    if p.n_gears > 1:
+        warnings.append(f"the vehicle has {p.n_gears} gears; the one-gear reference keeps gear 1 "
+                        f"(transmission_ratio {p.transmission_ratio:g})")
+    p1 = one_gear(p)
+    ratios = parse_gears(gears, p1.transmission_ratio)
+    effs = parse_gear_efficiency(gear_efficiency, len(ratios), p1.transmission_efficiency)
+    try:
+        pg = with_gears(p1, ratios, effs)
+    except ParameterError as exc:
+        raise ParameterError(exc.message, where="--gears") from None
+    a1 = erv(pre, params=p1, data=d, delta_mass_kg=delta_mass_kg, cycles=cycles, modes=modes,
+             progress=progress)
+    ag = erv(pre, params=pg, data=d, delta_mass_kg=delta_mass_kg, cycles=cycles, modes=modes,
+             progress=progress)
+    for w in a1.warnings:
+        warnings.append(f"one gear: {w}")
+    for w in ag.warnings:
+        warnings.append(f"{len(ratios)} gears: {w}")
+    use = {}
+    for cname in ag.cycles:
+        if cname == US_COMBINED:
+            continue
+        r = simulate(pg, load_cycle(cname), d, ag.modes[0])
+        moving = r.per_second["v_mps"] > 0
+        gear = r.per_second["gear"][moving]
+        use[cname] = [int(np.sum(gear == g)) for g in range(1, len(ratios) + 1)]
+    rows = []
+    key = ["mode", "resized", "cycle"]
+    r1 = a1.rows.set_index(key)
+    rg = ag.rows.set_index(key)
+    for mode in ag.modes:
+        for cname in ag.cycles:
+            o, g = r1.loc[(mode, False, cname)], rg.loc[(mode, False, cname)]
+            o_r, g_r = r1.loc[(mode, True, cname)], rg.loc[(mode, True, cname)]
+            ed_o = float(o["ED_1_MJ_per_100km"]) / MJ_PER_KWH
+            ed_g = float(g["ED_1_MJ_per_100km"]) / MJ_PER_KWH
+            t_o, t_g = o["t_0_60_1_s"], g["t_0_60_1_s"]
+            row = {
+                "mode": mode, "cycle": cname,
+                "ED_1gear_kWh_per_100km": ed_o, "ED_geared_kWh_per_100km": ed_g,
+                "ED_change_pct": (ed_g - ed_o) / ed_o * 100.0 if ed_o else float("nan"),
+                "eta_1gear": float(o["eta_1"]), "eta_geared": float(g["eta_1"]),
+                "eta_change": float(g["eta_1"]) - float(o["eta_1"]),
+                "ERV_1gear_MJ_per_100km_100kg": float(o["ERV_MJ_per_100km_100kg"]),
+                "ERV_geared_MJ_per_100km_100kg": float(g["ERV_MJ_per_100km_100kg"]),
+                "ERV_change_MJ_per_100km_100kg": float(g["ERV_MJ_per_100km_100kg"])
+                - float(o["ERV_MJ_per_100km_100kg"]),
+                "ERV_resized_1gear_MJ_per_100km_100kg": float(o_r["ERV_MJ_per_100km_100kg"]),
+                "ERV_resized_geared_MJ_per_100km_100kg": float(g_r["ERV_MJ_per_100km_100kg"]),
+                "ERV_resized_change_MJ_per_100km_100kg": float(g_r["ERV_MJ_per_100km_100kg"])
+                - float(o_r["ERV_MJ_per_100km_100kg"]),
+                "t_0_60_1gear_s": t_o, "t_0_60_geared_s": t_g,
+                "t_0_60_change_s": (t_g - t_o) if (t_o is not None and t_g is not None)
+                else None,
+                "seconds_over_capability_1gear": int(o["seconds_over_capability_1"]),
+                "seconds_over_capability_geared": int(g["seconds_over_capability_1"]),
+            }
+            for gi in range(len(ratios)):
+                row[f"seconds_in_gear_{gi + 1}"] = use[cname][gi] if cname in use else None
+            rows.append(row)
+    pd = _pd()
+    cols = list(GEARS_COLUMNS) + [f"seconds_in_gear_{g}" for g in range(1, len(ratios) + 1)]
+    frame = pd.DataFrame(rows, columns=cols)
+    return GearsAnalysis(frame, a1, ag, tuple(ratios), tuple(effs), p1.transmission_ratio,
+                         p1.transmission_efficiency, warnings)
