@@ -313,7 +313,8 @@ def summarise(p: Parameters, cycle, cols, trace, acc: Acceleration, data: Vehicl
     if over:
         warnings.append(
             f"the vehicle cannot follow the cycle in {over} s: the motor's maximum torque (or speed "
-            f"range) is exceeded there; those seconds are computed with the clamped efficiency")
+            f"range) is exceeded there{' in every gear' if p.n_gears > 1 else ''}; those seconds "
+            f"are computed with the clamped efficiency")
     p_max = float(np.max(np.abs(cols["P_W"]))) if cols["P_W"].size else 0.0
     if p_max > data.battery.power_W[-1]:
         beyond = int(np.sum(np.abs(cols["P_W"]) > data.battery.power_W[-1]))

@@ -2,6 +2,7 @@
 
 * :func:`erv` - energy reduction values for a mass reduction, with and without motor resizing, in
   charge depleting and charge sustaining mode (paper Table 1), and their decomposition (Table 2).
+* :func:`erv_gears` - how a multi-speed gearbox changes ED, eta and the ERV (docs/gears.md).
 * :func:`sensitivity` - energy demand against M, A_F, f_R in % of the baseline (Fig. 4).
 * :func:`mass_sweep`, :func:`parameter_sweep` - energy demand and 0-60 mph time against mass or any
   parameter (Fig. 5).
@@ -17,11 +18,11 @@ The command line is ``xlsim erv`` and ``xlsim sweep`` (:mod:`xlsim.analysis.comm
 pictures are drawn by :mod:`xlsim.plots`.
 """
 
-from .erv import (DEFAULT_ERV_CYCLES, ERV_UNIT, US_COMBINED, ErvAnalysis, erv, erv_row, table1,
-                  table2)
+from .erv import (DEFAULT_ERV_CYCLES, ERV_UNIT, US_COMBINED, ErvAnalysis, GearsAnalysis, erv,
+                  erv_gears, erv_row, table1, table2)
 from .sweep import (DEFAULT_STEPS_PCT, DEFAULT_VARY, FIG4_CYCLES, FIG5_CYCLES, SHORT_NAMES,
                     mass_sweep, parameter_sweep, sensitivity, slopes, wide)
 
 __all__ = ["DEFAULT_ERV_CYCLES", "DEFAULT_STEPS_PCT", "DEFAULT_VARY", "ERV_UNIT", "ErvAnalysis",
-           "FIG4_CYCLES", "FIG5_CYCLES", "SHORT_NAMES", "US_COMBINED", "erv", "erv_row",
+           "GearsAnalysis", "erv_gears", "FIG4_CYCLES", "FIG5_CYCLES", "SHORT_NAMES", "US_COMBINED", "erv", "erv_row",
            "mass_sweep", "parameter_sweep", "sensitivity", "slopes", "table1", "table2", "wide"]

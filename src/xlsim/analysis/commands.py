@@ -21,6 +21,16 @@ examples:
   xlsim erv --preset midsize --decompose       Tables 1 and 2 for the midsize vehicle
   xlsim erv --decompose --plot erv.png --xlsx erv.xlsx
   xlsim erv --delta-mass-kg 200 --cycles udds,hwfet,us_combined --modes cd --json
+  xlsim erv --gears 2                          one gear vs the default 2-speed (docs/gears.md)
+  xlsim erv --gears 1.8,1.0 --gear-efficiency 0.98 --modes cd --csv gears.csv
+
+--gears SPEC compares the vehicle with one gear (its transmission_ratio) and with a gearbox:
+SPEC is a number of gears N = 2 .. 4 (top gear = the vehicle's transmission_ratio, gear 1 = 2.0
+times it, geometric steps between) or 2 .. 4 transmission ratios R_G falling from gear 1,
+comma-separated (relative to the differential: the motor turns at R_D R_G times the wheel). Each
+second the gear with the lowest battery power among those the motor can drive is engaged (no
+shift losses, no hysteresis: a lower bound). The table gives, per cycle, ED (kWh/100 km), eta,
+ERV without and with resizing, t_0-60 and the differences (geared - one gear).
 """
 
 SWEEP_EPILOG = """\
@@ -109,6 +119,14 @@ def register(subparsers) -> None:
     p.add_argument("--decompose", action="store_true",
                    help="also print Table 2, the decomposition into tire-patch and efficiency "
                         "terms")
+    p.add_argument("--gears", default=None, metavar="SPEC",
+                   help="compare one gear with a gearbox: N = 2 .. 4 gears (the default "
+                        "gearbox: top gear = transmission_ratio, gear 1 = 2.0 x it) or ratios "
+                        "R_G1,R_G2,... falling from gear 1 (e.g. 1.8,1.0); see below")
+    p.add_argument("--gear-efficiency", default=None, metavar="ETA",
+                   help="with --gears: efficiency of every gear, or one per gear comma-separated "
+                        "(default: the vehicle's transmission_efficiency, 1 for the presets, so "
+                        "that only the ratios change)")
     _add_outputs(p)
     p.set_defaults(func=cmd_erv)
 
@@ -181,6 +199,10 @@ def cmd_erv(args) -> int:
     from .output import csv_text, format_table, json_text, write_text
 
     _check_outputs(args)
+    if args.gears is not None:
+        return cmd_erv_gears(args)
+    if args.gear_efficiency is not None:
+        raise ParameterError("--gear-efficiency needs --gears", where="--gear-efficiency")
     preset, params, data = vehicle_from_args(args)
     a = erv(preset, params=params, data=data, delta_mass_kg=args.delta_mass_kg,
             cycles=_split(args.cycles), modes=_split(args.modes), progress=_progress(args))
@@ -217,6 +239,76 @@ def cmd_erv(args) -> int:
                       f"{ERV_UNIT}; ED_T in MJ/100 km; eta = ED_T/ED (above 1 with regeneration)"))
     for flag, path in (("csv", args.csv), ("json", args.json), ("xlsx", args.xlsx),
                        ("plot", args.plot)):
+        if path not in (None, "-"):
+            print(f"wrote {path}", file=sys.stderr)
+    return 0
+
+
+GEARS_SHORT = {
+    "ED_1gear_kWh_per_100km": "ED 1g", "ED_geared_kWh_per_100km": "ED {n}g",
+    "ED_change_pct": "dED %", "eta_1gear": "eta 1g", "eta_geared": "eta {n}g",
+    "eta_change": "d eta", "ERV_1gear_MJ_per_100km_100kg": "ERV 1g",
+    "ERV_geared_MJ_per_100km_100kg": "ERV {n}g", "ERV_change_MJ_per_100km_100kg": "d ERV",
+    "ERV_resized_1gear_MJ_per_100km_100kg": "ERVres 1g",
+    "ERV_resized_geared_MJ_per_100km_100kg": "ERVres {n}g",
+    "ERV_resized_change_MJ_per_100km_100kg": "d ERVres",
+}
+"""Short headers of the terminal table of ``xlsim erv --gears``."""
+
+
+def cmd_erv_gears(args) -> int:
+    """``xlsim erv --gears SPEC``: one gear vs a gearbox (docs/gears.md)."""
+    from ..cli import vehicle_from_args
+    from .erv import ERV_UNIT, erv_gears, parse_gear_efficiency, parse_gears
+    from .output import Sheet, csv_text, format_table, json_text, write_text, write_xlsx
+
+    for flag, on in (("--decompose", args.decompose), ("--plot", args.plot)):
+        if on:
+            raise ParameterError(f"{flag} is not available with --gears", where="--gears")
+    parse_gears(args.gears)  # a bad spec fails before any run
+    preset, params, data = vehicle_from_args(args)
+    base = params if params is not None else preset.parameters()
+    n = len(parse_gears(args.gears, base.transmission_ratio))
+    parse_gear_efficiency(args.gear_efficiency, n, base.transmission_efficiency)
+    a = erv_gears(preset, args.gears, gear_efficiency=args.gear_efficiency, params=params,
+                  data=data, delta_mass_kg=args.delta_mass_kg, cycles=_split(args.cycles),
+                  modes=_split(args.modes), progress=_progress(args))
+    warn(a.warnings)
+    c = a.comparison
+    if args.csv is not None:
+        write_text(csv_text(c), args.csv, "--csv")
+    if args.json is not None:
+        write_text(json_text(a.to_dict()), args.json, "--json")
+    if args.xlsx:
+        write_xlsx(args.xlsx, [
+            Sheet("Gears", c, title=f"One gear vs {n} gears, {a.geared.preset} vehicle; ED in "
+                                    f"kWh/100 km, ERV in {ERV_UNIT}"),
+            Sheet("One gear", a.one_gear.rows, title="ERV rows, one gear"),
+            Sheet(f"{n} gears", a.geared.rows, title=f"ERV rows, {n} gears")])
+    if _quiet(args):
+        return 0
+    ratios = ", ".join(f"{r:.4g}" for r in a.ratios)
+    effs = ", ".join(f"{e:.4g}" for e in a.efficiencies)
+    print(f"xlsim erv --gears: {a.geared.preset} vehicle, one gear (R_G {a.one_gear_ratio:g}, "
+          f"eta_G {a.one_gear_efficiency:g}) vs {n} gears (R_G {ratios}; eta_G {effs}); "
+          f"R_D {base.differential_ratio:g}")
+    r1, rg = a.one_gear.resizing, a.geared.resizing
+    print(f"0-60 mph: {r1.target_t_0_60_s:.4f} s with one gear, {rg.target_t_0_60_s:.4f} s with "
+          f"{n} gears; resized vehicle 2 (M - {a.geared.delta_mass_kg:g} kg): motor_torque_scale "
+          f"{r1.torque_scale:.6f} (one gear), {rg.torque_scale:.6f} ({n} gears)")
+    print("shift strategy: each second the feasible gear with the lowest battery power (a lower "
+          "bound: no shift losses, no hysteresis)")
+    labels = {"cd": "CD: ED = plug electricity ED_el", "cs": "CS: ED = fuel energy ED_f"}
+    gear_cols = [k for k in c.columns if k.startswith("seconds_in_gear_")]
+    for mode in dict.fromkeys(c["mode"]):
+        block = c[c["mode"] == mode]
+        t = block[["cycle"] + list(GEARS_SHORT) + gear_cols].rename(
+            columns={**{k: v.format(n=n) for k, v in GEARS_SHORT.items()},
+                     **{k: "s in g" + k.rsplit("_", 1)[1] for k in gear_cols}})
+        print()
+        print(format_table(t, index=False, title=f"{labels[mode]} in kWh/100 km; eta = ED_T/ED; "
+                                                  f"ERV in {ERV_UNIT}; d = {n} gears - one gear"))
+    for flag, path in (("csv", args.csv), ("json", args.json), ("xlsx", args.xlsx)):
         if path not in (None, "-"):
             print(f"wrote {path}", file=sys.stderr)
     return 0
