@@ -149,7 +149,11 @@ def tire_patch(params, speed_mps, grade_rad=None) -> dict[str, np.ndarray]:
 
 def per_second(params: Parameters, speed_mps, grade_rad=None, data: VehicleData | None = None
                ) -> dict[str, np.ndarray]:
-    """Paper 2.1-2.4 for every second: forces, torques, speeds, motor and regeneration (no battery)."""
+    """Paper 2.1-2.4 for every second: forces, torques, speeds, motor and regeneration (no battery).
+
+    One gear (the paper): the chain below. ``params.n_gears > 1``: :func:`geared_per_second`
+    (docs/gears.md), which also returns the per-gear arrays of :data:`GEAR_ARRAY_KEYS`.
+    """
     p = params
     data = data or default_data()
     k = p.motor_torque_scale
