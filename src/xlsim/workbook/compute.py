@@ -52,8 +52,11 @@ def build_model(preset: str = "compact", cycle: "str | Cycle" = "udds", mode: st
                 data: VehicleData | None = None, overrides: dict | None = None) -> WorkbookModel:
     """A new model: a preset, all bundled cycles (and ``extra_cycles``), the chosen cycle
     (a bundled name, a CSV path, or a loaded :class:`~xlsim.cycles.Cycle`)."""
+    from .reader import check_one_gear
+
     pre = get_preset(preset)
     params = pre.parameters(**(overrides or {}))
+    check_one_gear(params, "--set transmission_ratio_2")
     cycles = {name: load_cycle(name) for name in bundled_cycles()}
     for c in extra_cycles or []:
         cycles[c.name] = c

@@ -439,6 +439,16 @@ class SheetReader:
         return cycles
 
 
+def check_one_gear(params, where: str) -> None:
+    """The BEV workbook's Calc models one gear (R_G = transmission_ratio): refuse a gearbox."""
+    if getattr(params, "n_gears", 1) > 1:
+        raise WorkbookError(
+            f"a BEV with {params.n_gears} gears: the workbook's Calc models one gear "
+            f"(transmission_ratio); multi-gear BEVs run in the engine only", where=where,
+            hint="empty transmission_ratio_2 .. 4 here, or use xlsim run --set "
+                 "transmission_ratio_2=... / xlsim erv --gears")
+
+
 def read_workbook(path: str | Path) -> WorkbookModel:
     """The model a workbook describes (Inputs, Cycles, maps, battery table), validated.
 
@@ -450,6 +460,7 @@ def read_workbook(path: str | Path) -> WorkbookModel:
         _require_sheets(wb, path)
         rd = SheetReader(wb, path)
         params = rd.parameters(PARAMETERS, Parameters)
+        check_one_gear(params, rd.value_of("transmission_ratio_2")[1] + " (transmission_ratio_2)")
         raw, where = rd.value_of("run_mode")
         mode = str(raw).strip().lower() if raw is not None else ""
         if mode not in MODES:
