@@ -1,8 +1,9 @@
-"""Workbook benchmark (issue 3): whole-process time of `xlsim new` and `xlsim compute` on a WLTC 3b
-workbook, and of LibreOffice's forced recalculation of the same file, in one run.
+"""Workbook benchmark (issues 3 and 7): whole-process time of `xlsim new` and `xlsim compute` on a
+WLTC 3b workbook, BEV and ICV (6-speed), and of LibreOffice's forced recalculation of the same files,
+in one run.
 
 Run: python benchmarks/bench_workbook.py [--repeat 5]
-Prints medians (s) of separate processes, as a user would see them. Target: compute <= 1.5 s.
+Prints medians (s) of separate processes, as a user would see them. Target (BEV): compute <= 1.5 s.
 """
 
 from __future__ import annotations
@@ -36,32 +37,34 @@ def main() -> int:
     sys.path.insert(0, str(ROOT / "src"))
     from xlsim.workbook.recalc import find_soffice, recalc_libreoffice
 
-    with tempfile.TemporaryDirectory() as tmp:
-        tmp = Path(tmp)
-        book = tmp / "wltc.xlsx"
-        news, computes, los = [], [], []
-        for _ in range(args.repeat):
-            book.unlink(missing_ok=True)
-            news.append(timed(py + ["new", str(book), "--cycle", "wltc_3b"], env))
-            computes.append(timed(py + ["compute", str(book), "--no-backup"], env))
-            if find_soffice():
-                t = time.perf_counter()
-                recalc_libreoffice(book, tmp / "lo")
-                los.append(time.perf_counter() - t)
-        size = book.stat().st_size
     print(f"machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}")
-    print(f"workbook: compact BEV on WLTC 3b (1801 rows in Calc), {size / 1e6:.2f} MB")
-    print(f"xlsim new      (whole process): median {statistics.median(news):.3f} s "
-          f"(min {min(news):.3f}, n={len(news)})")
-    print(f"xlsim compute  (whole process): median {statistics.median(computes):.3f} s "
-          f"(min {min(computes):.3f}, n={len(computes)}); target <= 1.5 s: "
-          f"{'met' if statistics.median(computes) <= 1.5 else 'MISSED'}")
-    if los:
-        print(f"LibreOffice forced recalculation: median {statistics.median(los):.3f} s "
-              f"(min {min(los):.3f}); compute / LibreOffice = "
-              f"{statistics.median(computes) / statistics.median(los):.2f}")
-    else:
-        print("LibreOffice not installed: no recalculation timing")
+    for label, extra in (("compact BEV", []), ("compact-icv ICV, 6 gears", ["--powertrain", "icv"])):
+        with tempfile.TemporaryDirectory() as tmp:
+            tmp = Path(tmp)
+            book = tmp / "wltc.xlsx"
+            news, computes, los = [], [], []
+            for _ in range(args.repeat):
+                book.unlink(missing_ok=True)
+                news.append(timed(py + ["new", str(book), "--cycle", "wltc_3b", *extra], env))
+                computes.append(timed(py + ["compute", str(book), "--no-backup"], env))
+                if find_soffice():
+                    t = time.perf_counter()
+                    recalc_libreoffice(book, tmp / "lo")
+                    los.append(time.perf_counter() - t)
+            size = book.stat().st_size
+        print(f"workbook: {label} on WLTC 3b (1801 rows in Calc), {size / 1e6:.2f} MB")
+        print(f"  xlsim new      (whole process): median {statistics.median(news):.3f} s "
+              f"(min {min(news):.3f}, n={len(news)})")
+        target = "" if extra else (f"; target <= 1.5 s: "
+                                   f"{'met' if statistics.median(computes) <= 1.5 else 'MISSED'}")
+        print(f"  xlsim compute  (whole process): median {statistics.median(computes):.3f} s "
+              f"(min {min(computes):.3f}, n={len(computes)}){target}")
+        if los:
+            print(f"  LibreOffice forced recalculation: median {statistics.median(los):.3f} s "
+                  f"(min {min(los):.3f}); compute / LibreOffice = "
+                  f"{statistics.median(computes) / statistics.median(los):.2f}")
+        else:
+            print("  LibreOffice not installed: no recalculation timing")
     return 0
 
 
