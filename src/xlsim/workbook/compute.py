@@ -57,6 +57,19 @@ def build_model(preset: str = "compact", cycle: "str | Cycle" = "udds", mode: st
     pre = get_preset(preset)
     params = pre.parameters(**(overrides or {}))
     check_one_gear(params, "--set transmission_ratio_2")
+    cycles, cycle = workbook_cycles(cycle, extra_cycles)
+    if data is None:
+        data = VehicleData.load(None, None, pre.battery_table)
+    sources = {"motor_map_source": data.motor.name, "generator_map_source": data.generator.name,
+               "battery_table_source": data.battery.name}
+    return WorkbookModel(params, cycle, mode, cycles, data, sources=sources)
+
+
+def workbook_cycles(cycle: "str | Cycle", extra_cycles: list[Cycle] | None = None
+                    ) -> tuple[dict[str, Cycle], str]:
+    """The Cycles sheet of a new workbook: every bundled cycle, ``extra_cycles`` and the chosen
+    one (a bundled name, a CSV path or a Cycle), each checked to fit a workbook; and the chosen
+    cycle's name."""
     cycles = {name: load_cycle(name) for name in bundled_cycles()}
     for c in extra_cycles or []:
         cycles[c.name] = c
@@ -69,11 +82,7 @@ def build_model(preset: str = "compact", cycle: "str | Cycle" = "udds", mode: st
         cycle = chosen.name
     for c in cycles.values():
         _check_workbook_cycle(c)
-    if data is None:
-        data = VehicleData.load(None, None, pre.battery_table)
-    sources = {"motor_map_source": data.motor.name, "generator_map_source": data.generator.name,
-               "battery_table_source": data.battery.name}
-    return WorkbookModel(params, cycle, mode, cycles, data, sources=sources)
+    return cycles, cycle
 
 
 def _check_workbook_cycle(c: Cycle) -> None:

@@ -17,7 +17,7 @@ from types import SimpleNamespace
 import numpy as np
 import xlsxwriter
 
-from ..cycles import Cycle, bundled_cycles, load_cycle
+from ..cycles import Cycle
 from ..errors import DataError, PerformanceError
 from ..files import atomic_write
 from ..icv import engine as eng
@@ -29,17 +29,19 @@ from ..result import Result
 from ..simulate import Resizing
 from . import icv_layout as IL
 from . import layout as B
+from .model import ResizingInputs
 from .reader import (SheetReader, _foreign_content, _open, _read_map, _require_sheets,
                      check_workbook_file)
 from .compute import resized_params as _resized
-from .writer import (_column_values, _cycle_columns, _Formats, _num, _write_block, _write_cycles,
-                     _write_map, _write_value)
+from .writer import (_column_values, _cycle_columns, _Formats, _write_block, _write_cycles,
+                     _write_map, cycle_name_validation, expected_block, write_input_sheet,
+                     write_results_sheet)
 
 MODE = "icv"
 
 
 @dataclass
-class ICVWorkbookModel:
+class ICVWorkbookModel(ResizingInputs):
     """Everything the Inputs, Cycles and EngineMap sheets of an ICV workbook hold."""
 
     params: ICVParameters
@@ -53,20 +55,7 @@ class ICVWorkbookModel:
     sources: dict[str, str] = field(default_factory=lambda: {"engine_map_source": "default"})
     foreign: list[str] = field(default_factory=list)
     mode: str = MODE
-
-    @property
-    def cycle(self) -> Cycle:
-        return self.cycles[self.cycle_name]
-
-    @property
-    def wants_resizing(self) -> bool:
-        return self.baseline_mass_kg is not None or self.target_t_0_60_s is not None
-
-    def baseline_params(self) -> ICVParameters:
-        """The baseline vehicle of the resizing: Inputs with the baseline mass and torque scale."""
-        p = self.params.resolve_road_load()
-        mass = self.baseline_mass_kg if self.baseline_mass_kg is not None else p.mass_kg
-        return p.replace(mass_kg=mass, engine_torque_scale=self.baseline_engine_torque_scale)
+    SCALE = "engine_torque_scale"
 
 
 # -- building, evaluating ---------------------------------------------------------------------------
@@ -74,22 +63,11 @@ def build_icv_model(preset: str = "compact-icv", cycle: "str | Cycle" = "udds",
                     extra_cycles: list[Cycle] | None = None, overrides: dict | None = None
                     ) -> ICVWorkbookModel:
     """A new ICV model: an ICV preset, all bundled cycles (and ``extra_cycles``), the chosen one."""
-    from .compute import _check_workbook_cycle
+    from .compute import workbook_cycles
 
     pre = get_icv_preset(preset)
     params = pre.parameters(**(overrides or {}))
-    cycles = {name: load_cycle(name) for name in bundled_cycles()}
-    for c in extra_cycles or []:
-        cycles[c.name] = c
-    if isinstance(cycle, Cycle):
-        cycles[cycle.name] = cycle
-        cycle = cycle.name
-    if cycle not in cycles:
-        chosen = load_cycle(cycle)
-        cycles[chosen.name] = chosen
-        cycle = chosen.name
-    for c in cycles.values():
-        _check_workbook_cycle(c)
+    cycles, cycle = workbook_cycles(cycle, extra_cycles)
     engine = eng.engine_map_from(pre.engine_map)
     return ICVWorkbookModel(params, cycle, cycles, engine,
                             sources={"engine_map_source": engine.name})
@@ -288,55 +266,22 @@ def write_icv_workbook(path: str | Path, model: ICVWorkbookModel, result: Result
 
 
 def _write_inputs(wb, fm, model: ICVWorkbookModel) -> None:
-    ws = wb.add_worksheet(IL.INPUTS)
-    ws.write(0, 0, "xlsim model inputs: combustion vehicle (Geyer & Malen, part 1: ICV)", fm.title)
-    ws.write(1, 0, "Edit the yellow cells. Each value cell is a defined name equal to its name in "
-                   "column A; Calc, Accel and Results refer to them by name. Green cells are "
-                   "formulas. A gear is present when its ratio is given.", fm.note)
-    for c, h in enumerate(B.INPUTS_COLUMNS):
-        ws.write(B.INPUTS_HEADER_ROW, c, h, fm.head)
-    ws.set_column(0, 0, 34)
-    ws.set_column(1, 1, 14)
-    ws.set_column(2, 4, 10)
-    ws.set_column(5, 5, 70)
-    ws.set_column(6, 6, 22)
     p = model.params
-    derived = _derived_values(model)
-    resize = {"baseline_mass_kg": model.baseline_mass_kg,
-              "baseline_engine_torque_scale": model.baseline_engine_torque_scale,
-              "target_t_0_60_s": model.target_t_0_60_s,
-              "engine_torque_scale_before_resize": model.engine_torque_scale_before_resize}
-    r = B.INPUTS_HEADER_ROW + 1
-    for heading, row in IL.INPUT_LAYOUT:
-        if row is None:
-            ws.write(r, 0, heading, fm.group)
-            r += 1
-            continue
-        ws.write(r, 0, row.name)
-        if row.kind == "param":
-            _write_value(ws, r, 1, getattr(p, row.name), fm.input)
-        elif row.kind == "run":
-            ws.write_string(r, 1, model.cycle_name, fm.input)
-        elif row.kind == "resize":
-            _write_value(ws, r, 1, resize[row.name], fm.input)
-        elif row.kind == "constant":
-            ws.write_number(r, 1, row.default, fm.input)
-        elif row.kind == "derived":
-            ws.write_formula(r, 1, row.formula, fm.derived, _num(derived[row.name]))
-        elif row.kind == "info":
-            ws.write_string(r, 1, str(model.sources.get(row.name, row.default)), fm.input)
-        for c, text in ((2, row.unit), (3, row.symbol), (4, row.section), (5, row.description),
-                        (6, row.valid)):
-            if text:
-                ws.write_string(r, c, text)
-        r += 1
-    n_cols = len(_cycle_columns(model)) + B.CYCLES_SPARE_COLUMNS
-    ws.data_validation(IL.INPUT_ROW_OF["cycle_name"], 1, IL.INPUT_ROW_OF["cycle_name"], 1,
-                       {"validate": "list", "source": "=" + B.area(
-                           B.CYCLES, 0, B.CYCLES_FIRST_COL, 0, B.CYCLES_FIRST_COL + n_cols - 1),
-                        "error_type": "warning"})
-    ws.freeze_panes(B.INPUTS_HEADER_ROW + 1, 1)
-    ws.activate()
+    values = {r.name: getattr(p, r.name) for r in IL.INPUT_ROWS.values() if r.kind == "param"}
+    values.update({
+        "cycle_name": model.cycle_name, "baseline_mass_kg": model.baseline_mass_kg,
+        "baseline_engine_torque_scale": model.baseline_engine_torque_scale,
+        "target_t_0_60_s": model.target_t_0_60_s,
+        "engine_torque_scale_before_resize": model.engine_torque_scale_before_resize})
+    for name, row in IL.INPUT_ROWS.items():
+        if row.kind == "info":
+            values[name] = str(model.sources.get(name, row.default))
+    ws = write_input_sheet(
+        wb, fm, "xlsim model inputs: combustion vehicle (Geyer & Malen, part 1: ICV)",
+        "Edit the yellow cells. Each value cell is a defined name equal to its name in column A; "
+        "Calc, Accel and Results refer to them by name. Green cells are formulas. A gear is "
+        "present when its ratio is given.", IL.INPUT_LAYOUT, values, _derived_values(model))
+    cycle_name_validation(ws, IL.INPUT_ROW_OF["cycle_name"], model)
 
 
 def _result_value(row, result: Result, helpers: dict):
@@ -345,32 +290,11 @@ def _result_value(row, result: Result, helpers: dict):
 
 
 def _write_results(wb, fm, model, result, baseline, n_rows, lay) -> None:
-    ws = wb.add_worksheet(IL.RESULTS)
-    ws.write(0, 0, f"xlsim results: combustion vehicle on {model.cycle_name} (every value is a "
-                   f"formula over Calc and Accel)", fm.title)
-    for c, h in enumerate(IL.RESULTS_COLUMNS):
-        ws.write(IL.RESULTS_HEADER_ROW, c, h, fm.head)
-    ranges = lay.result_ranges(n_rows)
     helpers = result_helper_values(model, result, baseline)
-    r = IL.RESULTS_HEADER_ROW + 1
-    for heading, row in lay.results_rows():
-        if row is None:
-            if heading:
-                ws.write(r, 0, heading, fm.group)
-            r += 1
-            continue
-        value = _result_value(row, result, helpers)
-        formula = B.expand(row.formula, lay.calc_col_of, 0, ranges=ranges)
-        ws.write_string(r, 0, row.key)
-        ws.write_formula(r, 1, formula, fm.derived, _num(value) if not isinstance(value, str)
-                         else value)
-        for c, text in ((2, row.unit), (3, row.symbol), (4, row.section), (5, row.description)):
-            if text:
-                ws.write_string(r, c, text)
-        r += 1
-    ws.set_column(0, 0, 28)
-    ws.set_column(1, 1, 16)
-    ws.set_column(5, 5, 80)
+    write_results_sheet(
+        wb, fm, f"xlsim results: combustion vehicle on {model.cycle_name} (every value is a "
+                f"formula over Calc and Accel)", lay.results_rows(), lay.calc_col_of,
+        lay.result_ranges(n_rows), lambda row: _result_value(row, result, helpers))
 
 
 def expected_cells(model: ICVWorkbookModel, result: Result, baseline
@@ -384,20 +308,12 @@ def expected_cells(model: ICVWorkbookModel, result: Result, baseline
             out[(IL.INPUTS, B.cell(IL.INPUT_ROW_OF[name], IL.INPUT_VALUE_COL))] = derived[name]
     ctx = _ctx(model, model.params.engine_torque_scale)
     n = result.per_second["t_s"].size
-
-    def block(sheet, columns, values, first_row0, rows, off):
-        for j, _c in enumerate(columns):
-            vals = values[j]
-            for i in range(rows):
-                v = float(vals[i])
-                out[(sheet, B.cell(first_row0 + i, off + j))] = "#N/A" if v != v else v
-
-    block(IL.CALC, lay.calc_columns, _column_values(lay.calc_columns, _calc_values(result), ctx),
-          IL.CALC_FIRST_ROW, n, 0)
+    expected_block(out, IL.CALC, _column_values(lay.calc_columns, _calc_values(result), ctx),
+                   IL.CALC_FIRST_ROW, n, 0)
     for cols, a, off in ((lay.accel_columns, result.acceleration, 0),
                          (lay.base_columns, baseline, lay.base_first_col)):
-        block(IL.ACCEL, cols, _column_values(cols, _acc_dict(a), ctx), IL.ACCEL_FIRST_ROW,
-              IL.ACCEL_ROWS, off)
+        expected_block(out, IL.ACCEL, _column_values(cols, _acc_dict(a), ctx),
+                       IL.ACCEL_FIRST_ROW, IL.ACCEL_ROWS, off)
     helpers = result_helper_values(model, result, baseline)
     rows = {r.key: r for _, r in lay.results_rows() if r is not None}
     for key, row0 in lay.result_row_of.items():

@@ -9,8 +9,30 @@ from ..params import Parameters
 from ..simulate import VehicleData
 
 
+class ResizingInputs:
+    """The resizing inputs' logic shared by the BEV and ICV workbook models (paper 2.6): the
+    scale parameter ``SCALE`` of the machine, and ``baseline_<SCALE>`` of the baseline vehicle."""
+
+    SCALE = "motor_torque_scale"
+
+    @property
+    def cycle(self) -> Cycle:
+        return self.cycles[self.cycle_name]
+
+    @property
+    def wants_resizing(self) -> bool:
+        """True when Inputs asks for resizing: a baseline mass or a target time is given."""
+        return self.baseline_mass_kg is not None or self.target_t_0_60_s is not None
+
+    def baseline_params(self):
+        """The baseline vehicle of the resizing: Inputs with the baseline mass and torque scale."""
+        p = self.params.resolve_road_load()
+        mass = self.baseline_mass_kg if self.baseline_mass_kg is not None else p.mass_kg
+        return p.replace(mass_kg=mass, **{self.SCALE: getattr(self, "baseline_" + self.SCALE)})
+
+
 @dataclass
-class WorkbookModel:
+class WorkbookModel(ResizingInputs):
     """Everything the Inputs, Cycles, MotorMap, GeneratorMap and Battery sheets hold.
 
     Attributes
@@ -46,17 +68,3 @@ class WorkbookModel:
     foreign: list[str] = field(default_factory=list)
     """What the reader found that xlsim did not write (extra sheets, charts, macros, cells)."""
 
-    @property
-    def cycle(self) -> Cycle:
-        return self.cycles[self.cycle_name]
-
-    @property
-    def wants_resizing(self) -> bool:
-        """True when Inputs asks for motor resizing: a baseline mass or a target time is given."""
-        return self.baseline_mass_kg is not None or self.target_t_0_60_s is not None
-
-    def baseline_params(self) -> Parameters:
-        """The baseline vehicle of the resizing: Inputs with the baseline mass and torque scale."""
-        p = self.params.resolve_road_load()
-        mass = self.baseline_mass_kg if self.baseline_mass_kg is not None else p.mass_kg
-        return p.replace(mass_kg=mass, motor_torque_scale=self.baseline_motor_torque_scale)

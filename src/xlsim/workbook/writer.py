@@ -84,12 +84,14 @@ def write_workbook(path: str | Path, model: WorkbookModel, result: Result,
 
 
 # -- Inputs -----------------------------------------------------------------------------------------
-def _write_inputs(wb, fm, model: WorkbookModel, result: Result):
+def write_input_sheet(wb, fm, title: str, note: str, input_layout, values: dict,
+                      derived: dict):
+    """The Inputs sheet: one row per entry of ``input_layout`` ((heading, None) or (None,
+    InputRow)); ``values[name]`` for the typed rows (param, run, resize, info: a number, a text or
+    None), constants from the layout, derived rows as formulas caching ``derived[name]``."""
     ws = wb.add_worksheet(L.INPUTS)
-    ws.write(0, 0, "xlsim model inputs (Geyer & Malen 2020, part 2: BEV and series PHEV)", fm.title)
-    ws.write(1, 0, "Edit the yellow cells. Each value cell is a defined name equal to its name in "
-                   "column A; Calc, Accel and Results refer to them by name. Green cells are "
-                   "formulas.", fm.note)
+    ws.write(0, 0, title, fm.title)
+    ws.write(1, 0, note, fm.note)
     for c, h in enumerate(L.INPUTS_COLUMNS):
         ws.write(L.INPUTS_HEADER_ROW, c, h, fm.head)
     ws.set_column(0, 0, 34)
@@ -97,48 +99,63 @@ def _write_inputs(wb, fm, model: WorkbookModel, result: Result):
     ws.set_column(2, 4, 10)
     ws.set_column(5, 5, 70)
     ws.set_column(6, 6, 22)
-    p = model.params
-    derived = _derived_values(model, result)
     r = L.INPUTS_HEADER_ROW + 1
-    for heading, row in L.INPUT_LAYOUT:
+    for heading, row in input_layout:
         if row is None:
             ws.write(r, 0, heading, fm.group)
             r += 1
             continue
         ws.write(r, 0, row.name)
-        if row.kind == "param":
-            value = getattr(p, row.name)
-            _write_value(ws, r, 1, value, fm.input)
-        elif row.kind == "run":
-            ws.write_string(r, 1, model.cycle_name if row.name == "cycle_name" else model.mode,
-                            fm.input)
-        elif row.kind == "resize":
-            value = {"baseline_mass_kg": model.baseline_mass_kg,
-                     "baseline_motor_torque_scale": model.baseline_motor_torque_scale,
-                     "target_t_0_60_s": model.target_t_0_60_s,
-                     "motor_torque_scale_before_resize": model.motor_torque_scale_before_resize,
-                     }[row.name]
-            _write_value(ws, r, 1, value, fm.input)
-        elif row.kind == "constant":
+        if row.kind == "constant":
             ws.write_number(r, 1, row.default, fm.input)
         elif row.kind == "derived":
             ws.write_formula(r, 1, row.formula, fm.derived, _num(derived[row.name]))
-        elif row.kind == "info":
-            ws.write_string(r, 1, str(model.sources.get(row.name, row.default)), fm.input)
+        else:
+            value = values[row.name]
+            if isinstance(value, str):
+                ws.write_string(r, 1, value, fm.input)
+            else:
+                _write_value(ws, r, 1, value, fm.input)
         for c, text in ((2, row.unit), (3, row.symbol), (4, row.section), (5, row.description),
                         (6, row.valid)):
             if text:
                 ws.write_string(r, c, text)
         r += 1
-    ws.data_validation(L.INPUT_ROW_OF["run_mode"], 1, L.INPUT_ROW_OF["run_mode"], 1,
-                       {"validate": "list", "source": ["cd", "cs"]})
-    n_cols = len(model.cycles) + L.CYCLES_SPARE_COLUMNS
-    ws.data_validation(L.INPUT_ROW_OF["cycle_name"], 1, L.INPUT_ROW_OF["cycle_name"], 1,
+    ws.freeze_panes(L.INPUTS_HEADER_ROW + 1, 1)
+    ws.activate()
+    return ws
+
+
+def cycle_name_validation(ws, row0: int, model) -> None:
+    """The cycle_name cell's drop-down list: the names in Cycles row 1 (a warning, not a stop)."""
+    n_cols = len(_cycle_columns(model)) + L.CYCLES_SPARE_COLUMNS
+    ws.data_validation(row0, 1, row0, 1,
                        {"validate": "list", "source": "=" + L.area(
                            L.CYCLES, 0, L.CYCLES_FIRST_COL, 0, L.CYCLES_FIRST_COL + n_cols - 1),
                         "error_type": "warning"})
-    ws.freeze_panes(L.INPUTS_HEADER_ROW + 1, 1)
-    ws.activate()
+
+
+def _write_inputs(wb, fm, model: WorkbookModel, result: Result):
+    p = model.params
+    values = {s: getattr(p, s) for s in L.INPUT_ROWS if L.INPUT_ROWS[s].kind == "param"}
+    values.update({
+        "cycle_name": model.cycle_name, "run_mode": model.mode,
+        "baseline_mass_kg": model.baseline_mass_kg,
+        "baseline_motor_torque_scale": model.baseline_motor_torque_scale,
+        "target_t_0_60_s": model.target_t_0_60_s,
+        "motor_torque_scale_before_resize": model.motor_torque_scale_before_resize})
+    for name, row in L.INPUT_ROWS.items():
+        if row.kind == "info":
+            values[name] = str(model.sources.get(name, row.default))
+    derived = _derived_values(model, result)
+    ws = write_input_sheet(
+        wb, fm, "xlsim model inputs (Geyer & Malen 2020, part 2: BEV and series PHEV)",
+        "Edit the yellow cells. Each value cell is a defined name equal to its name in column A; "
+        "Calc, Accel and Results refer to them by name. Green cells are formulas.",
+        L.INPUT_LAYOUT, values, derived)
+    ws.data_validation(L.INPUT_ROW_OF["run_mode"], 1, L.INPUT_ROW_OF["run_mode"], 1,
+                       {"validate": "list", "source": ["cd", "cs"]})
+    cycle_name_validation(ws, L.INPUT_ROW_OF["cycle_name"], model)
     return derived
 
 
@@ -360,27 +377,22 @@ def result_helper_values(model: WorkbookModel, result: Result, baseline: Acceler
     return out
 
 
-def _write_results(wb, fm, model: WorkbookModel, result: Result, baseline: Acceleration,
-                   n_rows: int):
+def write_results_sheet(wb, fm, title: str, rows, col_of: dict, ranges: dict, value_of) -> None:
+    """The Results sheet: ``rows`` ((heading, None) or (None, ResultRow)), each a formula over
+    ``ranges`` caching ``value_of(row)`` (a number, a bool or the text the formula shows)."""
     ws = wb.add_worksheet(L.RESULTS)
-    ws.write(0, 0, f"xlsim results: {model.cycle_name}, "
-                   f"{'charge depleting' if model.mode == 'cd' else 'charge sustaining'} mode "
-                   f"(every value is a formula over Calc and Accel)", fm.title)
+    ws.write(0, 0, title, fm.title)
     for c, h in enumerate(L.RESULTS_COLUMNS):
         ws.write(L.RESULTS_HEADER_ROW, c, h, fm.head)
-    ranges = L.result_ranges(n_rows)
-    helpers = result_helper_values(model, result, baseline)
     r = L.RESULTS_HEADER_ROW + 1
-    for heading, row in L.results_rows():
+    for heading, row in rows:
         if row is None:
             if heading:
                 ws.write(r, 0, heading, fm.group)
             r += 1
             continue
-        value = result.summary[row.result_key] if row.result_key else helpers[row.key]
-        if value is None:
-            value = row.none_text
-        formula = L.expand(row.formula, L.CALC_COL_OF, 0, ranges=ranges)
+        value = value_of(row)
+        formula = L.expand(row.formula, col_of, 0, ranges=ranges)
         ws.write_string(r, 0, row.key)
         ws.write_formula(r, 1, formula, fm.derived, _num(value) if not isinstance(value, str)
                          else value)
@@ -388,9 +400,34 @@ def _write_results(wb, fm, model: WorkbookModel, result: Result, baseline: Accel
             if text:
                 ws.write_string(r, c, text)
         r += 1
-    ws.set_column(0, 0, 26)
+    ws.set_column(0, 0, 28)
     ws.set_column(1, 1, 16)
     ws.set_column(5, 5, 80)
+
+
+def _result_value(row, result: Result, helpers: dict):
+    """The engine's value of a Results row (summary key, or helper), or the text shown for None."""
+    v = result.summary[row.result_key] if row.result_key else helpers[row.key]
+    return row.none_text if v is None else v
+
+
+def _write_results(wb, fm, model: WorkbookModel, result: Result, baseline: Acceleration,
+                   n_rows: int):
+    helpers = result_helper_values(model, result, baseline)
+    write_results_sheet(
+        wb, fm, f"xlsim results: {model.cycle_name}, "
+                f"{'charge depleting' if model.mode == 'cd' else 'charge sustaining'} mode "
+                f"(every value is a formula over Calc and Accel)",
+        L.results_rows(), L.CALC_COL_OF, L.result_ranges(n_rows),
+        lambda row: _result_value(row, result, helpers))
+
+
+def expected_block(out: dict, sheet: str, values, first_row0: int, rows: int, off: int) -> None:
+    """Cells of a block of columns (one array per column) into ``out``; NaN is "#N/A"."""
+    for j, vals in enumerate(values):
+        for i in range(rows):
+            v = float(vals[i])
+            out[(sheet, L.cell(first_row0 + i, off + j))] = "#N/A" if v != v else v
 
 
 def expected_cells(model: WorkbookModel, result: Result, baseline: Acceleration
@@ -408,23 +445,15 @@ def expected_cells(model: WorkbookModel, result: Result, baseline: Acceleration
     ctx = SimpleNamespace(motor=model.data.motor, generator=model.data.generator,
                           battery=model.data.battery, k=model.params.motor_torque_scale)
     n = result.per_second["t_s"].size
-
-    def block(sheet, columns, values, first_row0, rows, off):
-        for j, _c in enumerate(columns):
-            vals = values[j]
-            for i in range(rows):
-                v = float(vals[i])
-                out[(sheet, L.cell(first_row0 + i, off + j))] = "#N/A" if v != v else v
-
-    block(L.CALC, L.CALC_COLUMNS, _column_values(L.CALC_COLUMNS, result.per_second, ctx),
-          L.CALC_FIRST_ROW, n, 0)
+    expected_block(out, L.CALC, _column_values(L.CALC_COLUMNS, result.per_second, ctx),
+                   L.CALC_FIRST_ROW, n, 0)
     for cols, a, off in ((L.ACCEL_COLUMNS, result.acceleration, 0),
                          (L.BASE_COLUMNS, baseline, L.BASE_FIRST_COL)):
-        block(L.ACCEL, cols, _column_values(cols, _acc_dict(a), ctx), L.ACCEL_FIRST_ROW,
-              L.ACCEL_ROWS, off)
+        expected_block(out, L.ACCEL, _column_values(cols, _acc_dict(a), ctx), L.ACCEL_FIRST_ROW,
+                       L.ACCEL_ROWS, off)
     helpers = result_helper_values(model, result, baseline)
+    rows = {r.key: r for _, r in L.results_rows() if r is not None}
     for key, row0 in L.RESULT_ROW_OF.items():
-        row = next(r for _, r in L.results_rows() if r is not None and r.key == key)
-        v = result.summary[row.result_key] if row.result_key else helpers[key]
-        out[(L.RESULTS, L.cell(row0, L.RESULT_VALUE_COL))] = row.none_text if v is None else v
+        out[(L.RESULTS, L.cell(row0, L.RESULT_VALUE_COL))] = _result_value(rows[key], result,
+                                                                           helpers)
     return out
