@@ -12,13 +12,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import XlsimError
-from .params import GRAVITY_MPS2, MJ_PER_KWH, MPH_MPS, Parameters
+from .params import MJ_PER_KWH, Parameters
 from .physics import battery as bat
 from .physics import driveline, motor, regen, road_load
 from .physics.battery import VoltageDropTable
 from .physics.maps import RAD_PER_S_PER_RPM, MachineMap, linear, rpm_from_rad_per_s, shares_axis
 from .physics.performance import (INCREMENTS_MPH, MEAN_SPEED_MPS, Acceleration,
-                                  GearedAcceleration, acceleration_run)
+                                  GearedAcceleration, acceleration_run, increment_forces)
 from .result import SUMMARY_KEYS, Result
 
 MODES = ("cd", "cs")
@@ -109,13 +109,7 @@ def geared_acceleration_run(params: Parameters, motor_map: MachineMap,
     best = np.argmax(np.where(allowed, force, -np.inf), axis=0)
     cols = np.arange(v.size)
     f_max = force[best, cols]
-    f_r = np.full_like(v, p.mass_kg * GRAVITY_MPS2 * p.rolling_resistance_used)
-    f_d = 0.5 * p.air_density_kg_per_m3 * p.drag_area_m2 * v * v
-    f_s = p.spin_loss_used_N_per_mps * v
-    net = f_max - f_r - f_d - f_s
-    with np.errstate(divide="ignore", invalid="ignore"):
-        dt = np.where(net > 0, p.mass_kg * (1.0 + p.rotational_inertia_factor) * MPH_MPS / net,
-                      np.nan)
+    f_r, f_d, f_s, net, dt = increment_forces(p, f_max)
     return GearedAcceleration(INCREMENTS_MPH, v, n_g[best, cols], t_max[best, cols], f_max, f_r,
                               f_d, f_s, net, dt, gear=(best + 1).astype(float))
 

@@ -17,10 +17,10 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import XlsimError
-from ..params import GRAVITY_MPS2, MPH_MPS
 from ..physics import road_load
 from ..physics.maps import RAD_PER_S_PER_RPM, MachineMap
-from ..physics.performance import INCREMENTS_MPH, MEAN_SPEED_MPS, Acceleration, GearedAcceleration
+from ..physics.performance import (INCREMENTS_MPH, MEAN_SPEED_MPS, Acceleration,
+                                   GearedAcceleration, increment_forces)
 from ..result import PER_SECOND as BEV_PER_SECOND
 from ..result import SUMMARY as BEV_SUMMARY
 from ..result import SUMMARY_KEYS as BEV_SUMMARY_KEYS
@@ -110,13 +110,7 @@ def acceleration_for(params: ICVParameters, engine: MachineMap, torque_scale: fl
     best = np.argmax(force, axis=0)
     cols = np.arange(v.size)
     f_max = force[best, cols]
-    f_r = np.full_like(v, p.mass_kg * GRAVITY_MPS2 * p.rolling_resistance_used)
-    f_d = 0.5 * p.air_density_kg_per_m3 * p.drag_area_m2 * v * v
-    f_s = p.spin_loss_used_N_per_mps * v
-    net = f_max - f_r - f_d - f_s
-    with np.errstate(divide="ignore", invalid="ignore"):
-        dt = np.where(net > 0, p.mass_kg * (1.0 + p.rotational_inertia_factor) * MPH_MPS / net,
-                      np.nan)
+    f_r, f_d, f_s, net, dt = increment_forces(p, f_max)
     return GearedAcceleration(INCREMENTS_MPH, v, n_eng[best, cols], t_max[best, cols], f_max, f_r,
                               f_d, f_s, net, dt, gear=(best + 1).astype(float), n_all_rpm=n_g,
                               n_engine_all_rpm=n_eng, allowed_all=allowed.astype(float),

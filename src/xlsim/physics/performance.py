@@ -75,6 +75,22 @@ class GearedAcceleration(Acceleration):
     F_all_N: np.ndarray = None
 
 
+def increment_forces(p, max_force_N):
+    """Resistances, net force and time of each one-mph increment for full wheel forces
+    ``max_force_N`` (paper 2.6): ``(F_R, F_D, F_S, F_net, dt)`` in N and s, for a parameter set
+    ``p`` (BEV or ICV: mass, rolling resistance, drag area and spin loss used, rotational inertia);
+    dt is NaN where the net force is not positive."""
+    v = MEAN_SPEED_MPS
+    f_r = np.full_like(v, p.mass_kg * GRAVITY_MPS2 * p.rolling_resistance_used)
+    f_d = 0.5 * p.air_density_kg_per_m3 * p.drag_area_m2 * v * v
+    f_s = p.spin_loss_used_N_per_mps * v
+    net = max_force_N - f_r - f_d - f_s
+    with np.errstate(divide="ignore", invalid="ignore"):
+        dt = np.where(net > 0, p.mass_kg * (1.0 + p.rotational_inertia_factor) * MPH_MPS / net,
+                      np.nan)
+    return f_r, f_d, f_s, net, dt
+
+
 def acceleration_run(mass_kg, rotational_inertia_factor, rolling_resistance, air_density_kg_per_m3,
                      drag_area_m2, spin_loss_N_per_mps, tire_radius_m, ratio, efficiency,
                      max_torque_speed_rpm, max_torque_Nm, torque_scale=1.0) -> Acceleration:
