@@ -110,3 +110,57 @@ def test_recalc_shows_input_errors(tmp_path):
     book = FakeBook(path)
     msg = excel.recalc(book)
     assert "not a workbook" in msg and book.alerts == [msg]
+
+
+# -- the same buttons in an ICV workbook ----------------------------------------------------------
+def _icv_book(tmp_path, **overrides):
+    from xlsim.workbook import icv_book as IB
+
+    m = IB.build_icv_model("compact-icv", "udds", overrides=overrides or None)
+    m.cycles = {k: v for k, v in m.cycles.items() if k in ("udds", "hwfet")}
+    return m, IB
+
+
+class FakeICVBook(FakeBook):
+    def set_value(self, name, value):
+        from xlsim.workbook import icv_layout as IL
+
+        assert name in IL.INPUT_ROW_OF, name
+        self.values[name] = value
+
+
+def test_resize_button_in_an_icv_workbook_sets_the_engine_scale(tmp_path):
+    m, IB = _icv_book(tmp_path, mass_kg=1000.0)
+    m.baseline_mass_kg = 1099.0
+    path = tmp_path / "icv.xlsx"
+    m, r, _ = IB.evaluate_icv(m, resize=False)
+    IB.write_icv_model(m, r, path)
+    book = FakeICVBook(path)
+    k = excel.resize_engine(book)
+    base = IB.acceleration_for(m.params.replace(mass_kg=1099.0, engine_torque_scale=1.0),
+                               m.engine).t_0_60_s
+    assert IB.acceleration_for(m.params, m.engine, torque_scale=k).t_0_60_s == \
+        pytest.approx(base, abs=1e-8)
+    assert book.values == {"engine_torque_scale": k, "engine_torque_scale_before_resize": 1.0}
+    assert 0.8 < k < 1.0 and not book.alerts
+
+
+def test_recalc_button_lays_out_an_icv_workbook_whose_gearbox_changed(tmp_path):
+    import sys
+
+    sys.path.insert(0, str(Path(__file__).parent))
+    from workbook_helpers import edit_cells
+
+    from xlsim.workbook import icv_layout as IL
+
+    m, IB = _icv_book(tmp_path)
+    path = tmp_path / "icv.xlsx"
+    m, r, _ = IB.evaluate_icv(m, resize=False)
+    IB.write_icv_model(m, r, path)
+    assert excel.recalc(FakeICVBook(path)) == "calculated"
+    edited = tmp_path / "five.xlsx"
+    edit_cells(path, edited, {(IL.INPUTS, L.cell(IL.INPUT_ROW_OF["gear_ratio_6"], 1)): None})
+    book = FakeICVBook(edited)
+    assert excel.recalc(book) == "laid out anew" and book.reopened == 1
+    assert excel._gear_blocks(edited) == 5
+    assert excel.recalc(FakeICVBook(edited)) == "calculated"

@@ -7,7 +7,8 @@ A button in the model workbook runs, through xlwings' ``RunPython``::
 
 Both take the calling workbook (``xw.Book.caller()``), save it, and go through the same code as
 ``xlsim compute`` (:mod:`xlsim.workbook.reader` to read and validate, :func:`xlsim.simulate.resize_motor`
-for the goal seek). Excel recalculates the live formulas itself, so:
+for the goal seek; an ICV workbook, told by its EngineMap sheet, goes through
+:mod:`xlsim.workbook.icv_book` and :func:`xlsim.icv.simulate.resize_engine`). Excel recalculates the live formulas itself, so:
 
 * ``resize_motor()`` writes the goal seek's motor_torque_scale (and the scale before it) into the
   Inputs cells; Excel's own recalculation then shows the resized vehicle;
@@ -93,18 +94,26 @@ def _caller() -> Book:
     return XlwingsBook(xw.Book.caller())
 
 
+def _functions(path: Path):
+    """(read, evaluate) of the workbook's powertrain (BEV, or ICV with an EngineMap sheet)."""
+    from .workbook.compute import powertrain_functions
+
+    read, evaluate, _write = powertrain_functions(path)
+    return read, evaluate
+
+
 def resize_motor(book: Book | None = None) -> float | None:
-    """Goal seek (paper 2.6) from the Inputs sheet: set motor_torque_scale; returns it.
+    """Goal seek (paper 2.6) from the Inputs sheet: set the machine's torque scale (the motor's,
+    or in an ICV workbook ``engine_torque_scale``); returns it.
 
     Shows a message and returns None when Inputs does not ask for resizing or on bad input.
     """
-    from .workbook.compute import evaluate
-    from .workbook.reader import read_workbook
-
     book = book or _caller()
     try:
         book.save()
-        model = read_workbook(Path(book.fullname))
+        path = Path(book.fullname)
+        read, evaluate = _functions(path)
+        model = read(path)
         if not model.wants_resizing:
             book.alert("Inputs asks for no resizing: fill in baseline_mass_kg or target_t_0_60_s.")
             return None
@@ -112,31 +121,55 @@ def resize_motor(book: Book | None = None) -> float | None:
     except XlsimError as exc:
         book.alert(exc.one_line())
         return None
-    if model.motor_torque_scale_before_resize is not None:
-        book.set_value("motor_torque_scale_before_resize", model.motor_torque_scale_before_resize)
-    book.set_value("motor_torque_scale", resizing.torque_scale)
+    scale = resizing.scale_name
+    before = getattr(model, f"{scale}_before_resize")
+    if before is not None:
+        book.set_value(f"{scale}_before_resize", before)
+    book.set_value(scale, resizing.torque_scale)
     book.calculate()
     return resizing.torque_scale
 
 
+resize_engine = resize_motor
+"""The same button in an ICV workbook (it sets ``engine_torque_scale``)."""
+
+
+def _gear_blocks(path: Path) -> int | None:
+    """Gear blocks of an ICV workbook's Calc as the file holds them (None for a BEV workbook)."""
+    import openpyxl
+
+    wb = openpyxl.load_workbook(path, read_only=True)
+    try:
+        if "EngineMap" not in wb.sheetnames:
+            return None
+        row = next(wb[L.CALC].iter_rows(min_row=1, max_row=1, values_only=True), ())
+        return sum(1 for h in row if isinstance(h, str) and h.startswith("n_E,"))
+    finally:
+        wb.close()
+
+
 def recalc(book: Book | None = None) -> str:
-    """Validate, resize if asked, and recalculate; lay Calc out anew when the cycle changed.
+    """Validate, resize if asked, and recalculate; lay Calc out anew when the cycle changed (or,
+    in an ICV workbook, the number of gears).
 
     Returns what was done: "calculated", "resized" or "laid out anew" (or the error shown).
     """
     from .workbook.compute import compute_workbook
-    from .workbook.reader import read_workbook
 
     book = book or _caller()
     try:
         book.save()
-        model = read_workbook(Path(book.fullname))
+        path = Path(book.fullname)
+        read, _evaluate = _functions(path)
+        model = read(path)
+        blocks = _gear_blocks(path)
     except XlsimError as exc:
         book.alert(exc.one_line())
         return exc.one_line()
-    if model.cycle.duration_s != book.calc_rows():
+    if model.cycle.duration_s != book.calc_rows() or (
+            blocks is not None and blocks != model.params.n_gears):
         def relayout():
-            compute_workbook(Path(book.fullname))
+            compute_workbook(path)
 
         try:
             book.reopen_after(relayout)
