@@ -301,9 +301,7 @@ def cmd_erv_gears(args) -> int:
     labels = {"cd": "CD: ED = plug electricity ED_el", "cs": "CS: ED = fuel energy ED_f"}
     gear_cols = [k for k in c.columns if k.startswith("seconds_in_gear_")]
     for mode in dict.fromkeys(c["mode"]):
-        block = c[c["mode"] == mode].round({"ED_change_pct": 2, "eta_change": 4,
-                                            "ERV_change_MJ_per_100km_100kg": 3,
-                                            "ERV_resized_change_MJ_per_100km_100kg": 3})
+        block = c[c["mode"] == mode]
         t = block[["cycle"] + list(GEARS_SHORT) + gear_cols].rename(
             columns={**{k: v.format(n=n) for k, v in GEARS_SHORT.items()},
                      **{k: "s in g" + k.rsplit("_", 1)[1] for k in gear_cols}})
