@@ -442,3 +442,15 @@ def test_icv_layout_declares_each_gear_block(icv_book):
     with pytest.raises(ParameterError, match="without gaps"):
         small_icv(gear_ratio_8=0.5)  # gear 8 without gear 7
     assert small_icv(gear_ratio_7=0.55, gear_ratio_8=0.45).params.n_gears == 8
+
+
+@needs_soffice
+def test_audit_says_when_the_gear_blocks_are_stale(icv_book, tmp_path):
+    """gear 6 emptied but not computed: the audit finds differences and says why."""
+    path, m, r = icv_book
+    edited = tmp_path / "stale.xlsx"
+    edit_cells(path, edited, {(IL.INPUTS, icv_input("gear_ratio_6")): None})
+    report = audit_model(edited, evaluator="libreoffice")
+    assert report.total > 0
+    assert any("gear blocks do not match" in n for n in report.notes)
+    assert not any("gear blocks" in n for n in audit_model(path, "libreoffice").notes)

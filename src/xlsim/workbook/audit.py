@@ -159,6 +159,8 @@ class _Powertrain:
     n_rows: int
     pairs: list | None = None
     result_pairs: list | None = None
+    calc_columns: int | None = None
+    """Calc columns the layout declares (the ICV's depend on the gear count); None: not checked."""
 
 
 def _bev(path: Path) -> _Powertrain:
@@ -182,7 +184,8 @@ def _icv(path: Path) -> _Powertrain:
     baseline = IB.acceleration_for(model.baseline_params(), model.engine)
     lay = icv_layout(model.params.n_gears)
     return _Powertrain(SHEETS, IB.expected_cells(model, result, baseline),
-                       model.cycle.duration_s, lay.lookup_pairs(), lay.result_lookup_pairs())
+                       model.cycle.duration_s, lay.lookup_pairs(), lay.result_lookup_pairs(),
+                       len(lay.calc_columns))
 
 
 def audit_model(path: str | Path, evaluator: str = "auto", rel_tol: float = DEFAULT_REL_TOL,
@@ -205,6 +208,10 @@ def audit_model(path: str | Path, evaluator: str = "auto", rel_tol: float = DEFA
                         c.startswith("A") and c[1:].isdigit()):
         report.notes.append("Calc's rows do not match the chosen cycle's length: run xlsim "
                             "compute to lay Calc out anew")
+    if pt.calc_columns is not None and pt.calc_columns != len(
+            {c.rstrip("0123456789") for s, c in formulas if s == L.CALC}):
+        report.notes.append("Calc's gear blocks do not match the gearbox on Inputs: run xlsim "
+                            "compute to lay Calc and Accel out anew")
     recal_f = {k: recalculated.get(k) for k in formulas}
     d1 = compare_values(cached, recal_f, rel_tol, abs_floor)
     report.differences["cached"] = drop_equivalent_lookups(d1, cached, recal_f, pt.pairs,
