@@ -100,7 +100,18 @@ CASES = {
     "road-load": ("compact-icv", "hwfet", {"road_load_A_N": 140.0, "road_load_B_N_per_mps": 1.5,
                                            "road_load_C_N_per_mps2": 0.40}, "poison"),
 }
-SPECIAL = ["graded", "edited-mass", "resized"]
+SPECIAL = ["graded", "edited-mass", "resized", "flat-map"]
+
+
+def flat_engine(eta: float = 0.3):
+    """The default engine with one efficiency everywhere: every feasible gear needs the same
+    fuel (up to rounding), so the gear choice is decided by the tie rule alone."""
+    from xlsim.icv.engine import engine_map_from
+    from xlsim.physics.maps import MachineMap
+
+    e = engine_map_from(None)
+    return MachineMap(e.torque_Nm, e.speed_rpm, np.full_like(e.efficiency, eta),
+                      e.max_torque_speed_rpm, e.max_torque_Nm, name="flat 0.3")
 
 
 def _special(name: str, folder: Path) -> ParityCase:
@@ -126,6 +137,11 @@ def _special(name: str, folder: Path) -> ParityCase:
         report = compute_workbook(src, out=path)
         assert report.resizing is not None
         return _case(name, path, report.model, report.result, "remove")
+    if name == "flat-map":  # ties between gears in every driving second
+        m = small_icv()
+        m.engine, m.sources = flat_engine(), {"engine_map_source": "flat 0.3"}
+        m, r = write_icv(path, m)
+        return _case(name, path, m, r, "poison")
     raise KeyError(name)
 
 
@@ -176,6 +192,23 @@ def test_icv_parity_cases_cover_every_engine_state(icv_cases):
     gears = {case.after[(IL.CALC, icv_calc(case.model, "gear", i))]
              for i in range(case.model.cycle.duration_s)}
     assert gears == {0, 1, 2, 3, 4, 5, 6}
+
+
+@needs_soffice
+def test_icv_parity_when_gears_tie(icv_cases):
+    """A flat efficiency map: in gear, every feasible gear needs the same fuel; the engine and
+    LibreOffice both take the lowest tied gear (within the tie band), cell for cell."""
+    case = icv_cases["flat-map"]
+    assert_parity(case)
+    ps, x = case.result.per_second, case.result.extras
+    drive = ps["state"] == gearbox.DRIVE
+    first_feasible = np.argmax(x["feasible_all"], axis=0) + 1
+    assert np.array_equal(ps["gear"][drive], first_feasible[drive])
+    # and the ties are real: some second has several feasible gears with the same fuel
+    fz = np.where(x["feasible_all"], x["fuel_all_W"], np.inf)
+    with np.errstate(invalid="ignore"):
+        tied = np.sum(np.abs(fz - fz.min(axis=0)) <= 1e-9 * np.abs(fz.min(axis=0)) + 1e-6, axis=0)
+    assert np.max(tied[drive]) >= 3
 
 
 @needs_soffice
@@ -350,8 +383,10 @@ def test_new_icv_bad_options(tmp_path, capsys, argv, where):
 
 
 @pytest.mark.parametrize("name, value, where, message", [
-    ("gear_ratio_3", 2.5, "gear_ratio_3", "fall from gear 1"),
-    ("gear_ratio_2", None, "gear_ratio_3", "without gaps"),
+    ("gear_ratio_3", 2.5, f"Inputs!{icv_input('gear_ratio_3')} (gear_ratio_3)", "fall from gear 1"),
+    ("gear_ratio_2", None, f"Inputs!{icv_input('gear_ratio_3')} (gear_ratio_3)", "without gaps"),
+    ("max_engine_speed_rpm", 900.0, f"Inputs!{icv_input('max_engine_speed_rpm')}", "above"),
+    ("fuel_cutoff", 0.5, f"Inputs!{icv_input('fuel_cutoff')} (fuel_cutoff)", "1 (on) or 0"),
     ("idle_speed_rpm", "fast", "idle_speed_rpm", "expected a number"),
     ("mass_kg", -5.0, "mass_kg", "mass_kg"),
     ("cycle_name", "nope", "cycle_name", "no cycle 'nope'"),
@@ -430,12 +465,12 @@ def test_committed_icv_templates_are_current(tmp_path, rel, preset):
 
 
 def test_icv_layout_declares_each_gear_block(icv_book):
-    """Calc has 16 columns per gear and Accel 7 per gear and block; headers carry units."""
+    """Calc has 17 columns per gear and Accel 8 per gear and block."""
     for n in (1, 6, 8):
         lay = IL.icv_layout(n)
         base = IL.icv_layout(1)
-        assert len(lay.calc_columns) - len(base.calc_columns) == 16 * (n - 1)
-        assert len(lay.accel_columns) - len(base.accel_columns) == 7 * (n - 1)
+        assert len(lay.calc_columns) - len(base.calc_columns) == 17 * (n - 1)
+        assert len(lay.accel_columns) - len(base.accel_columns) == 8 * (n - 1)
         assert len({c.key for c in lay.calc_columns}) == len(lay.calc_columns)
     with pytest.raises(ValueError):
         IL.icv_layout(9)

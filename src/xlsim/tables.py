@@ -241,7 +241,7 @@ def _check_table_values(table, row_axis, col_axis, row_label, col_label, where: 
 def machine_map_from_arrays(torque_Nm, speed_rpm, efficiency, max_torque_speed_rpm,
                             max_torque_Nm, name: str = "map", where_prefix: str = "map",
                             kind: str = "motor", *, map_where=None,
-                            max_torque_where=None) -> MachineMap:
+                            max_torque_where=None, label: str | None = None) -> MachineMap:
     """Validate arrays and build a :class:`~xlsim.physics.maps.MachineMap` (paper 2.3, 2.4).
 
     Parameters
@@ -258,6 +258,8 @@ def machine_map_from_arrays(torque_Nm, speed_rpm, efficiency, max_torque_speed_r
     where_prefix : str
         Location for messages (file, sheet name).
     kind : "motor" or "generator"
+    label : str, optional
+        What the map is called in messages (default: ``kind``; "engine" for an ICV's map).
     map_where, max_torque_where : internal
         Line numbers of the efficiency table and the curve (used by the CSV readers).
 
@@ -274,7 +276,7 @@ def machine_map_from_arrays(torque_Nm, speed_rpm, efficiency, max_torque_speed_r
     speed = _check_axis(speed_rpm, "speed", "rpm", getattr(mw, "header_point", lambda k: mw.header()),
                         min_value=0.0)
     eta = _check_table_values(efficiency, torque, speed, ("torque", "N m"), ("speed", "rpm"), mw,
-                              f"{kind} efficiency", 0.0, kind == "motor", 1.0)
+                              f"{label or kind} efficiency", 0.0, kind == "motor", 1.0)
     mt_speed = _check_axis(max_torque_speed_rpm, "max-torque speed", "rpm", cw.row, min_value=0.0)
     mt_torque = np.asarray(max_torque_Nm, dtype=float)
     if mt_torque.shape != mt_speed.shape:
@@ -283,7 +285,7 @@ def machine_map_from_arrays(torque_Nm, speed_rpm, efficiency, max_torque_speed_r
     for k, v in enumerate(mt_torque):
         if not math.isfinite(v) or v < 0:
             raise DataError(f"maximum torque {v:g} N m at {mt_speed[k]:g} rpm must be a finite "
-                            "number >= 0", where=cw.row(k))
+                            "number >= 0", where=getattr(cw, "torque_row", cw.row)(k))
     return MachineMap(torque_Nm=torque, speed_rpm=speed, efficiency=eta,
                       max_torque_speed_rpm=mt_speed, max_torque_Nm=mt_torque, name=name)
 

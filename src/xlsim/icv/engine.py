@@ -57,8 +57,9 @@ def engine_map_from(spec=None, max_torque_csv=None) -> MachineMap:
     return load_machine_map(spec, max_torque_csv, kind="motor")
 
 
-def _first_rows(engine: MachineMap) -> tuple[int, int]:
-    """Indices of the first two torque rows above zero (the Willans extrapolation's)."""
+def first_torque_rows(engine: MachineMap) -> tuple[int, int]:
+    """Indices of T_1 and T_2, the first two torque rows above zero (the Willans line's); ValueError
+    when the map has fewer than two."""
     pos = np.flatnonzero(engine.torque_Nm > 0)
     if pos.size < 2:
         raise ValueError("an engine map needs at least two torque rows above 0 N m")
@@ -67,7 +68,7 @@ def _first_rows(engine: MachineMap) -> tuple[int, int]:
 
 def no_load_fuel_power_W(engine: MachineMap, speed_rpm, torque_scale=1.0):
     """P_0(n): fuel power at zero brake torque from the Willans line through rows T_1, T_2, W."""
-    i1, i2 = _first_rows(engine)
+    i1, i2 = first_torque_rows(engine)
     t1, t2 = engine.torque_Nm[i1], engine.torque_Nm[i2]
     w = np.asarray(speed_rpm, dtype=float) * RAD_PER_S_PER_RPM
     p1 = torque_scale * t1 * w / engine.efficiency_at(t1, speed_rpm)
@@ -84,7 +85,7 @@ def fuel_power_W(engine: MachineMap, torque_Nm, speed_rpm, torque_scale=1.0):
     t = np.maximum(np.asarray(torque_Nm, dtype=float), 0.0)
     n = np.asarray(speed_rpm, dtype=float)
     w = n * RAD_PER_S_PER_RPM
-    i1, _ = _first_rows(engine)
+    i1, _ = first_torque_rows(engine)
     t1k = k * engine.torque_Nm[i1]
     eta = engine.efficiency_at(np.maximum(t, t1k), n, k)
     p_map = np.maximum(t, t1k) * w / eta

@@ -128,6 +128,12 @@ class _ICVParametersMethods(RoadLoadMixin):
             if getattr(self, flag) not in (0.0, 1.0):
                 raise ParameterError(f"expected 1 (on) or 0 (off), got {getattr(self, flag):g}",
                                      where=flag)
+        n_max = self.max_engine_speed_rpm
+        if n_max is not None and n_max <= self.min_engine_speed_rpm:
+            raise ParameterError(
+                f"max_engine_speed_rpm {n_max:g} must be above min_engine_speed_rpm "
+                f"{self.min_engine_speed_rpm:g} (and idle_speed_rpm {self.idle_speed_rpm:g}): no "
+                f"gear could drive", where="max_engine_speed_rpm")
         if self.min_engine_speed_rpm < self.idle_speed_rpm:
             raise ParameterError(
                 f"min_engine_speed_rpm {self.min_engine_speed_rpm:g} must not be below "

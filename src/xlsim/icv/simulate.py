@@ -93,7 +93,8 @@ def acceleration_for(params: ICVParameters, engine: MachineMap, torque_scale: fl
     1 below ``launch_speed_rpm``: the clutch slips, the engine turns at the launch speed and the
     clutch passes its full-load torque, n_g -> n_launch); gears 2 and up need n_g >= n_idle. The
     increment uses the gear with the largest force (ideal, instantaneous shifts), then
-    ``dt_x = M (1 + k_rot) dv / (F_max - F_R - F_D - F_S)`` as for the BEV.
+    ``dt_x = M (1 + k_rot) dv / (F_max - F_R - F_D - F_S)`` as for the BEV. Forces within
+    :func:`xlsim.icv.gearbox.tie_band` of the largest are tied: the lower gear is taken.
     """
     p = params
     k = p.engine_torque_scale if torque_scale is None else torque_scale
@@ -107,7 +108,8 @@ def acceleration_for(params: ICVParameters, engine: MachineMap, torque_scale: fl
     allowed[1:] &= n_g[1:] >= p.idle_speed_rpm
     t_max = engine.max_torque_at(n_eng, k)
     force = np.where(allowed, t_max * eff * ratio / p.tire_radius_m, 0.0)
-    best = np.argmax(force, axis=0)
+    largest = np.max(force, axis=0)
+    best = np.argmax(force >= largest - gearbox.tie_band(largest), axis=0)
     cols = np.arange(v.size)
     f_max = force[best, cols]
     f_r, f_d, f_s, net, dt = increment_forces(p, f_max)

@@ -49,9 +49,11 @@ def register(sub) -> None:
     p.set_defaults(func=cmd_new)
 
     p = sub.add_parser(
-        "compute", help="recompute a model workbook from its Inputs (and resize the motor)",
-        description="Read Inputs, Cycles, the maps and the battery table, validate, resize the "
-                    "motor when Inputs asks for it (baseline_mass_kg or target_t_0_60_s), "
+        "compute", help="recompute a model workbook from its Inputs (and resize the motor or "
+                        "engine)",
+        description="Read Inputs, Cycles, the maps and the battery table (an ICV workbook: "
+                    "Inputs, Cycles, EngineMap), validate, resize the motor (engine) when Inputs "
+                    "asks for it (baseline_mass_kg or target_t_0_60_s), "
                     "recompute and rewrite the workbook atomically, keeping a backup "
                     "<name>.backup.xlsx. A workbook holding things xlsim would not write again "
                     "(your own sheets, charts, macros) is not rewritten: use -o.")
@@ -60,7 +62,8 @@ def register(sub) -> None:
                    help="write the computed workbook here instead of replacing PATH")
     p.add_argument("--no-backup", action="store_true", help="do not keep <name>.backup.xlsx")
     p.add_argument("--no-resize", action="store_true",
-                   help="ignore the resizing inputs (keep motor_torque_scale)")
+                   help="ignore the resizing inputs (keep motor_torque_scale, or "
+                        "engine_torque_scale in an ICV workbook)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.set_defaults(func=cmd_compute)
 
@@ -197,9 +200,9 @@ def cmd_audit(args) -> int:
         report = compare_workbooks(*args.workbooks, rel_tol=args.rel_tol or DEFAULT_REL_TOL)
     else:
         raise WorkbookError("expected one or two workbooks", where="audit")
+    for note in report.notes:  # first: a note explains the differences below
+        print(f"note: {note}", file=sys.stderr)
     for line in report.lines(args.limit):
         print(line)
-    for note in report.notes:
-        print(f"note: {note}", file=sys.stderr)
     print(report.summary())
     return 1 if report.total else 0

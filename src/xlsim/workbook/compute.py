@@ -121,32 +121,29 @@ def evaluate(model: WorkbookModel, resize: bool = True) -> tuple[WorkbookModel, 
         if abs(resizing.torque_scale - old) > 1e-12 * max(1.0, abs(old)):
             model.motor_torque_scale_before_resize = old
         model.params = resized_params(changed, resizing, L.INPUTS, L.INPUT_ROW_OF,
-                                      model.target_t_0_60_s)
+                                      model.target_t_0_60_s, L.INPUT_VALUE_COL)
     result = simulate(model.params, model.cycle, model.data, model.mode)
     return model, result, resizing
 
 
-def resized_params(params, resizing: Resizing, sheet: str, row_of: dict, target):
+def resized_params(params, resizing: Resizing, sheet: str, row_of: dict, target,
+                   value_col: int = 1):
     """``params`` with the resized torque scale; a scale outside its parameter's range is an
-    error naming the resizing input that asked for it (not the scale, which the user never typed).
+    error naming the resizing input (``row_of[name]``, 0-based, in column ``value_col`` of
+    ``sheet``) that asked for it, not the scale, which the user never typed.
     """
     from ..errors import ParameterError
+    from . import layout as L
 
     try:
         return params.replace(**{resizing.scale_name: resizing.torque_scale})
     except ParameterError as exc:
         name = "target_t_0_60_s" if target is not None else "baseline_mass_kg"
-        where = f"{sheet}!{_cell(row_of[name])} ({name})"
+        where = f"{sheet}!{L.cell(row_of[name], value_col)} ({name})"
         raise PerformanceError(
             f"restoring a 0-60 mph time of {resizing.target_t_0_60_s:.6g} s needs "
             f"{resizing.scale_name} = {resizing.torque_scale:.6g}: {exc.message}", where=where,
             hint="change or empty the resizing inputs, or run compute with --no-resize") from None
-
-
-def _cell(row0: int) -> str:
-    from . import layout as L
-
-    return L.cell(row0, L.INPUT_VALUE_COL)
 
 
 def write_model(model: WorkbookModel, result: Result, target: Path,
@@ -180,6 +177,11 @@ def new_workbook(path: str | Path, preset: str = "compact", cycle: "str | Cycle"
     """``xlsim new``: a ready model workbook for a preset and cycle (``powertrain`` "icv": an ICV
     workbook for an ICV preset, :mod:`xlsim.workbook.icv_book`; ``mode`` is then unused)."""
     path = _check_output_path(Path(path))
+    if path.suffix.lower() == ".xlsm":
+        raise WorkbookError("xlsim new writes .xlsx: an .xlsm is a workbook with macros, and a new "
+                            "one has none (Excel refuses an .xlsm without them)", where=str(path),
+                            hint="name it .xlsx; save it as .xlsm from Excel once it has macros, "
+                                 "and xlsim compute keeps them")
     if path.exists() and not force:
         raise WorkbookError("exists already: xlsim new does not overwrite a workbook",
                             where=str(path), hint="choose another name, or pass --force")
@@ -248,6 +250,10 @@ def compute_workbook(path: str | Path, out: str | Path | None = None, backup: bo
     in_place = target.resolve() == path.resolve()
     vba = _vba_project(path) if path.suffix.lower() == ".xlsm" else None
     warnings = []
+    if vba is None and target.suffix.lower() == ".xlsm":
+        raise WorkbookError("an .xlsm holds macros, and this workbook has none to write into it "
+                            "(Excel refuses an .xlsm without them)", where=str(target),
+                            hint="write an .xlsx (-o NAME.xlsx)")
     if vba is not None and target.suffix.lower() != ".xlsm":
         warnings.append(f"the macros of {path.name} are not copied into {target.name} (an .xlsx "
                         f"holds no macros)")

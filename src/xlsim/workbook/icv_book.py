@@ -21,6 +21,7 @@ from ..cycles import Cycle
 from ..errors import DataError, PerformanceError
 from ..files import atomic_write
 from ..icv import engine as eng
+from ..icv import gearbox
 from ..icv.params import ICV_PARAMETERS, ICVParameters
 from ..icv.presets import get_icv_preset
 from ..icv.simulate import acceleration_for, resize_engine, simulate
@@ -91,7 +92,7 @@ def evaluate_icv(model: ICVWorkbookModel, resize: bool = True
         if abs(resizing.torque_scale - old) > 1e-12 * max(1.0, abs(old)):
             model.engine_torque_scale_before_resize = old
         model.params = _resized(model.params, resizing, IL.INPUTS, IL.INPUT_ROW_OF,
-                                model.target_t_0_60_s)
+                                model.target_t_0_60_s, IL.INPUT_VALUE_COL)
     result = simulate(model.params, model.cycle, model.engine)
     return model, result, resizing
 
@@ -128,10 +129,12 @@ def read_icv_workbook(path: str | Path) -> ICVWorkbookModel:
         cycles = rd.cycles(cycle_name, where_cycle)
         engine = _read_map(rd.cells_of(IL.ENGINE), IL.ENGINE_SHEET, "motor",
                            sources["engine_map_source"], label="engine")
-        if int(np.sum(engine.torque_Nm > 0)) < 2:
+        try:
+            eng.first_torque_rows(engine)
+        except ValueError:
             raise DataError("the engine map needs at least two torque rows above 0 N m (the "
                             "Willans line below the first is drawn through them)",
-                            where=f"{IL.ENGINE}!A{B.MAP_AXIS_ROW + 2}")
+                            where=f"{IL.ENGINE}!A{B.MAP_AXIS_ROW + 2}") from None
         lay = IL.icv_layout(params.n_gears)
         foreign = _foreign_content(
             path, wb, rd.sheets, IL.SHEETS, len(IL.INPUT_LAYOUT),
@@ -151,7 +154,8 @@ def read_icv_workbook(path: str | Path) -> ICVWorkbookModel:
 
 # -- writing ----------------------------------------------------------------------------------------
 def _t1(engine: MachineMap) -> float:
-    return float(engine.torque_Nm[engine.torque_Nm > 0][0])
+    """T_1, N m: the first torque row above 0 (:func:`xlsim.icv.engine.first_torque_rows`)."""
+    return float(engine.torque_Nm[eng.first_torque_rows(engine)[0]])
 
 
 def _ctx(model: ICVWorkbookModel, torque_scale: float) -> SimpleNamespace:
@@ -175,17 +179,16 @@ def _acc_dict(acc) -> dict[str, np.ndarray]:
 def _derived_values(model: ICVWorkbookModel) -> dict[str, object]:
     p, e = model.params, model.engine
     headers = [c[0] for c in _cycle_columns(model)]
-    i1 = int(np.flatnonzero(e.torque_Nm > 0)[0])
+    i1, i2 = eng.first_torque_rows(e)
     return {
         "f_R_used": p.rolling_resistance_used,
         "c_spin_used": p.spin_loss_used_N_per_mps,
         "drag_area_used": p.drag_area_m2,
         "n_gears": p.n_gears,
-        "engine_speed_limit_rpm": (p.max_engine_speed_rpm if p.max_engine_speed_rpm is not None
-                                   else e.max_speed_rpm),
+        "engine_speed_limit_rpm": gearbox.max_engine_speed_rpm(p, e),
         "engine_T1_row": i1 + 1,
         "engine_T1_Nm": float(e.torque_Nm[i1]),
-        "engine_T2_Nm": float(e.torque_Nm[i1 + 1]),
+        "engine_T2_Nm": float(e.torque_Nm[i2]),
         "cycle_column": headers.index(model.cycle_name) + 1,
         "cycle_grade_column": (headers.index(model.cycle_name + B.GRADE_SUFFIX) + 1
                                if model.cycle_name + B.GRADE_SUFFIX in headers else 0),

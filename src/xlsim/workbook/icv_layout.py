@@ -33,11 +33,12 @@ from functools import lru_cache
 import numpy as np
 
 from ..icv import engine as eng
+from ..icv.gearbox import TIE_ABS, TIE_REL, tie_band
 from ..icv.params import ICV_PARAMETERS, MAX_GEARS
 from ..icv.params import SPECS as ICV_SPECS
 from . import layout as B
 from .layout import (Column, InputRow, MapSheet, ResultRow, _bilinear, _cell_value, _curve,
-                     _frac_col, _frac_row, _idx_col_f, _idx_row, area, cell, column_range)
+                     _frac_col, _frac_row, _idx_col_f, _idx_row, cell, column_range)
 
 INPUTS, CYCLES, ENGINE, CALC, ACCEL, RESULTS = (B.INPUTS, B.CYCLES, "EngineMap", B.CALC, B.ACCEL,
                                                 B.RESULTS)
@@ -86,6 +87,11 @@ def _input_rows() -> list[tuple[str | None, InputRow | None]]:
         ("Constants", None),
         (None, bev["g_mps2"]),
         (None, bev["mph_mps"]),
+        (None, InputRow("gear_tie_rel", "-", "", "2.2", "relative band within which gears' fuel "
+                        "powers (0-60 mph: wheel forces) count as tied; the lower gear is taken",
+                        "constant", TIE_REL)),
+        (None, InputRow("gear_tie_abs", "W or N", "", "2.2", "absolute floor of that band (fuel "
+                        "power in W, wheel force in N)", "constant", TIE_ABS)),
         ("Derived (formulas)", None),
         (None, bev["f_R_used"]),
         (None, bev["c_spin_used"]),
@@ -158,12 +164,14 @@ def _fuel(t: str, n: str, eta: str, p0: str) -> str:
     return f"=IF({tp}>={K}*engine_T1_Nm,{pm},{p0}+({pm}-{p0})*{tp}/({K}*engine_T1_Nm))"
 
 
-_E = lambda d: d.engine  # noqa: E731
-
-
 def _per_gear(key: str, g: int):
     """Value of the engine's all-gears array ``key`` for gear g (1-based)."""
     return lambda c, d: np.asarray(c[key][g - 1], dtype=float)
+
+
+def _row_range(prefix: str, n: int) -> str:
+    """Template of the same-row range from column ``<prefix>1`` to ``<prefix>n``."""
+    return f"{{{prefix}1}}:{{{prefix}{n}}}"
 
 
 def _ratio(g: int) -> str:
@@ -186,10 +194,9 @@ def _calc_columns(n: int) -> tuple[Column, ...]:
     C = Column
     gears = range(1, n + 1)
     cols = [B.CALC_COLUMNS[B.CALC_COL_OF[k]] for k in TIRE_PATCH_COLUMNS]
-    last = n
 
     def rng(prefix):
-        return f"{{{prefix}1}}:{{{prefix}{last}}}"
+        return _row_range(prefix, n)
 
     cols += [C(f"n{g}", f"n_E,{g}", "rpm", "2.2", f"engine speed in gear {g}: R_D R_{g} Omega_T",
                f"={_ratio(g)}*{{Omega_T}}/({W})", None, value=_per_gear("n_all_rpm", g))
@@ -262,6 +269,11 @@ def _calc_columns(n: int) -> tuple[Column, ...]:
                value=lambda c, d, g=g: np.where(c["speed_ok_all"][g - 1],
                                                 c["T_max_all_Nm"][g - 1] - c["T_all_Nm"][g - 1],
                                                 -1e300)) for g in gears]
+    cols += [C(f"bf{g}", f"least_{g}", "1/0", "part 1", f"1 where gear {g}'s fuel (if feasible) "
+               f"is the least, within gear_tie_rel", f"=IF({{fz{g}}}<=MIN({rng('fz')})+"
+               f"MAX(gear_tie_rel*ABS(MIN({rng('fz')})),gear_tie_abs),1,0)", None,
+               value=lambda c, d, g=g: _least(c["feasible_all"], c["fuel_all_W"], g))
+             for g in gears]
     top_ok = "MAX(" + ",".join(f"{{ok{g}}}*{g}" for g in gears) + ")"
     slip_torque = (f"{{T_T}}/({_eff(1)}*{_ratio(1)})+aux_power_W/(idle_speed_rpm*{W})")
     cols += [
@@ -275,7 +287,7 @@ def _calc_columns(n: int) -> tuple[Column, ...]:
         C("gear", "g", "-", "2.2", "gear engaged (0: clutch open): the feasible gear of least "
           "fuel (ties: the lower); over capability: the largest margin; braking/coasting: the "
           "highest in range; clutch slip: 1",
-          f"=IF({{state}}=1,MATCH(MIN({rng('fz')}),{rng('fz')},0),IF({{state}}=6,IF({{any_ok}}=1,"
+          f"=IF({{state}}=1,MATCH(1,{rng('bf')},0),IF({{state}}=6,IF({{any_ok}}=1,"
           f"MATCH(MAX({rng('mg')}),{rng('mg')},0),n_gears),IF(OR({{state}}=3,{{state}}=5),"
           f"{top_ok},IF({{state}}=2,1,0))))", None, "gear"),
         C("n_E", "n_E", "rpm", "2.2", "engine speed: the gear's; idle speed at standstill, with the "
@@ -338,6 +350,19 @@ def _calc_columns(n: int) -> tuple[Column, ...]:
     return tuple(cols)
 
 
+def _least(feasible, fuel, g):
+    """1 where gear g's fuel is within TIE_REL of the least feasible fuel (gearbox.shift's rule)."""
+    fz = np.where(feasible, fuel, 1e300)
+    lowest = np.min(fz, axis=0)
+    return (fz[g - 1] <= lowest + tie_band(lowest)).astype(float)
+
+
+def _largest(force, g):
+    """1 where gear g's force is within the tie band of the largest (acceleration_for's rule)."""
+    largest = np.max(force, axis=0)
+    return (force[g - 1] >= largest - tie_band(largest)).astype(float)
+
+
 def _map_torque_value(t, d):
     """max(max(T, 0), k T_1) / k: the map torque of the Calc lookups (engine's rule)."""
     return np.maximum(np.maximum(np.asarray(t, dtype=float), 0.0), d.k * d.t1) / d.k
@@ -350,10 +375,9 @@ def _accel_columns(n: int, mass: str, scale: str) -> tuple[Column, ...]:
     gears = range(1, n + 1)
 
     def rng(prefix):
-        return f"{{{prefix}1}}:{{{prefix}{n}}}"
+        return _row_range(prefix, n)
 
-    def arr(key, g):
-        return lambda c, d: np.asarray(c[key][g - 1], dtype=float)
+    arr = _per_gear
 
     cols = [B.ACCEL_COLUMNS[B.ACCEL_COL_OF[k]] for k in ("x", "v")]
     cols += [C(f"nw{g}", f"n_{g}", "rpm", "2.6", f"engine speed of gear {g} at the wheel speed",
@@ -384,9 +408,14 @@ def _accel_columns(n: int, mass: str, scale: str) -> tuple[Column, ...]:
                "(0 where not usable)",
                f"=IF({{al{g}}}=1,{{Tm{g}}}*{_eff(g)}*{_ratio(g)}/tire_radius_m,0)", None,
                value=arr("F_all_N", g)) for g in gears]
+    cols += [C(f"bF{g}", f"largest_{g}", "1/0", "2.6", f"1 where gear {g}'s force is the "
+               "largest, within gear_tie_rel",
+               f"=IF({{F{g}}}>=MAX({rng('F')})-MAX(gear_tie_rel*ABS(MAX({rng('F')})),"
+               f"gear_tie_abs),1,0)", None,
+               value=lambda c, d, g=g: _largest(c["F_all_N"], g)) for g in gears]
     cols += [
         C("gear", "g", "-", "2.6", "gear of the largest force (ties: the lower)",
-          f"=MATCH(MAX({rng('F')}),{rng('F')},0)", None, "gear"),
+          f"=MATCH(1,{rng('bF')},0)", None, "gear"),
         C("n", "n_E", "rpm", "2.6", "engine speed in that gear",
           f"=INDEX({rng('ne')},1,{{gear}})", None, "machine_speed_rpm"),
         C("T_max", "T_max", "N m", "2.6", "full-load torque in that gear",
@@ -598,4 +627,3 @@ def engine_map_names(n_torque: int, n_speed: int, n_curve: int) -> dict[str, str
 
 
 assert set(ICV_SPECS) <= set(INPUT_ROW_OF)
-_ = area  # re-exported for symmetry with layout

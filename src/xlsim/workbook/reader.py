@@ -398,7 +398,10 @@ class SheetReader:
         try:
             return factory(**values)
         except ParameterError as exc:
-            raise ParameterError(exc.message, where=f"{L.INPUTS} ({exc.where})") from None
+            names = {spec.name for spec in specs}
+            where = (f"{self.value_of(exc.where)[1]} ({exc.where})" if exc.where in names
+                     else f"{L.INPUTS} ({exc.where})")
+            raise ParameterError(exc.message, where=where, hint=exc.hint) from None
 
     def cycle_name(self) -> tuple[str, str]:
         """(cycle_name, its cell) as typed on Inputs (text, not a formula, not empty)."""
@@ -669,7 +672,7 @@ def _read_map(cells, ms: L.MapSheet, kind: str, source: str, label: str | None =
     return machine_map_from_arrays(
         torque, speed, eff, mt_speed, mt_torque, name=source or sheet, where_prefix=sheet,
         kind=kind, map_where=_SheetWhere(sheet, r0, r0 + 1),
-        max_torque_where=_CurveWhere(sheet, r0 + 1, cc))
+        max_torque_where=_CurveWhere(sheet, r0 + 1, cc), label=label)
 
 
 class _CurveWhere(_SheetWhere):
@@ -679,6 +682,10 @@ class _CurveWhere(_SheetWhere):
 
     def row(self, i: int) -> str:
         return f"{self.prefix}!{L.cell(self.r0 + i, self.c)}"
+
+    def torque_row(self, i: int) -> str:
+        """The torque cell of curve point i (the column right of the speeds)."""
+        return f"{self.prefix}!{L.cell(self.r0 + i, self.c + 1)}"
 
 
 def _read_battery(cells, source: str):
