@@ -106,7 +106,11 @@ def geared_acceleration_run(params: Parameters, motor_map: MachineMap,
     force = t_max * eff * ratio / p.tire_radius_m
     allowed = n_g <= motor_map.max_speed_rpm
     allowed = np.where(allowed.any(axis=0)[None, :], allowed, True)
-    best = np.argmax(np.where(allowed, force, -np.inf), axis=0)
+    from .physics.driveline import tie_band
+
+    usable = np.where(allowed, force, -np.inf)
+    largest = np.max(usable, axis=0)
+    best = np.argmax(usable >= largest - tie_band(largest), axis=0)  # ties: the lower gear
     cols = np.arange(v.size)
     f_max = force[best, cols]
     f_r, f_d, f_s, net, dt = increment_forces(p, f_max)
@@ -224,14 +228,19 @@ def choose_gears(p_all_W, feasible, speed_ok, torque_margin_Nm) -> tuple[np.ndar
     :mod:`xlsim.icv.gearbox`, with electricity instead of fuel). Inputs have shape (n_gears, N).
 
     The feasible gear with the lowest battery-side power ``P_g = ED_m,g - E_regen,g + P_aux`` (W)
-    is engaged (ties: the lower gear); when braking that is the gear recovering most. Where no gear
+    is engaged (ties, within :func:`xlsim.physics.driveline.tie_band`: the lower gear); when braking that is the gear recovering most. Where no gear
     is feasible, the gear with the largest torque margin ``T_max,g - T_g`` among those in the speed
     range, or the top gear (lowest motor speed) when none is, and the second is over capability.
     Returns ``(index, over)``: the 0-based gear index per second and the over-capability mask.
     """
     n_gears = p_all_W.shape[0]
     any_feasible = feasible.any(axis=0)
-    best = np.argmin(np.where(feasible, p_all_W, np.inf), axis=0)
+    from .physics.driveline import tie_band
+
+    p_ok = np.where(feasible, p_all_W, np.inf)
+    lowest = np.min(p_ok, axis=0)
+    with np.errstate(invalid="ignore"):  # no feasible gear: inf - inf, handled by the fallback
+        best = np.argmax(p_ok <= lowest + tie_band(lowest), axis=0)
     margin = np.where(speed_ok, torque_margin_Nm, -np.inf)
     fallback = np.where(speed_ok.any(axis=0), np.argmax(margin, axis=0), n_gears - 1)
     return np.where(any_feasible, best, fallback), ~any_feasible

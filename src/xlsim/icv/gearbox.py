@@ -10,9 +10,10 @@ Shift strategy, evaluated for every second independently (all gears at once, an 
    ``stop_start = 1``, is off.
 2. **Traction** (v > 0, T_T > 0): gear g is *feasible* when ``n_low,g <= n_g <= n_max`` and
    ``T_g <= k T_max(n_g)``, with ``n_low,1 = n_idle`` and ``n_low,g = n_lug`` for g >= 2. The engine
-   takes the feasible gear with the **lowest fuel power** (ties: the lower gear; fuel powers within
-   :func:`tie_band` (relative 1e-9, at least 1e-6 W) of the lowest count as tied, so that the choice does not hang on
-   rounding, e.g. in a flat region of the map where every gear needs the same fuel). If gear 1 turns
+   takes the feasible gear with the **lowest fuel power** (ties: the lower gear; fuel powers
+   within :func:`xlsim.physics.driveline.tie_band`, relative 1e-9 and at least 1e-6 W, of the
+   lowest count as tied, so that the choice does not hang on rounding, e.g. in a flat region of the
+   map where every gear needs the same fuel). If gear 1 turns
    below idle speed (pulling away), the **clutch slips**: the engine runs at idle speed with the
    torque of gear 1, ``T_1`` (the slip power ``T_1 (w_idle - w_1)`` is lost in the clutch). If no
    gear is feasible otherwise, the second is *over capability*: the gear with the largest torque
@@ -33,20 +34,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..physics.driveline import tie_band
 from ..physics.maps import RAD_PER_S_PER_RPM, MachineMap
 from . import engine as eng
-
-TIE_REL = 1e-9
-"""Relative band within which two gears' fuel powers (and, in the 0-60 run, wheel forces) are tied:
-the lower gear is taken. The workbook applies the same band (its ``least_g`` / ``largest_g``
-columns)."""
-TIE_ABS = 1e-6
-"""Absolute floor of the tie band, W (fuel) or N (force): near zero, rounding is absolute."""
-
-
-def tie_band(x):
-    """Half-width of the tie band around ``x`` (W or N): max(TIE_REL |x|, TIE_ABS)."""
-    return np.maximum(TIE_REL * np.abs(x), TIE_ABS)
 
 STANDSTILL, DRIVE, CLUTCH_SLIP, FUEL_CUT, IDLE_ROLLING, NO_LOAD, OVER = 0, 1, 2, 3, 4, 5, 6
 """Engine states per second (the ``state`` column)."""

@@ -94,7 +94,7 @@ def acceleration_for(params: ICVParameters, engine: MachineMap, torque_scale: fl
     clutch passes its full-load torque, n_g -> n_launch); gears 2 and up need n_g >= n_idle. The
     increment uses the gear with the largest force (ideal, instantaneous shifts), then
     ``dt_x = M (1 + k_rot) dv / (F_max - F_R - F_D - F_S)`` as for the BEV. Forces within
-    :func:`xlsim.icv.gearbox.tie_band` of the largest are tied: the lower gear is taken.
+    :func:`xlsim.physics.driveline.tie_band` of the largest are tied: the lower gear is taken.
     """
     p = params
     k = p.engine_torque_scale if torque_scale is None else torque_scale

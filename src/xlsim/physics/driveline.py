@@ -35,3 +35,16 @@ def machine_torque_Nm(wheel_torque_Nm, ratio, efficiency):
 def wheel_force_from_machine_torque_N(machine_torque_Nm, ratio, efficiency, tire_radius_m):
     """Force at the tire patch from a machine torque while motoring: T eta R / r (2.6), N."""
     return np.asarray(machine_torque_Nm) * efficiency * ratio / tire_radius_m
+
+
+TIE_REL = 1e-9
+"""Relative band within which two gears' powers (fuel or battery) or 0-60 mph wheel forces are
+tied (paper 2.2 with a gearbox, both powertrains): the lower gear is taken. The ICV workbook applies
+the same band (its ``least_g`` / ``largest_g`` columns, ``gear_tie_rel`` on Inputs)."""
+TIE_ABS = 1e-6
+"""Absolute floor of the tie band, W or N: near zero, rounding is absolute."""
+
+
+def tie_band(x):
+    """Half-width of the gear tie band around ``x`` (W or N): max(TIE_REL |x|, TIE_ABS)."""
+    return np.maximum(TIE_REL * np.abs(x), TIE_ABS)

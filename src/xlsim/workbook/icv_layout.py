@@ -33,7 +33,7 @@ from functools import lru_cache
 import numpy as np
 
 from ..icv import engine as eng
-from ..icv.gearbox import TIE_ABS, TIE_REL, tie_band
+from ..physics.driveline import TIE_ABS, TIE_REL, tie_band
 from ..icv.params import ICV_PARAMETERS, MAX_GEARS
 from ..icv.params import SPECS as ICV_SPECS
 from . import layout as B
