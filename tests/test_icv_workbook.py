@@ -489,3 +489,30 @@ def test_audit_says_when_the_gear_blocks_are_stale(icv_book, tmp_path):
     assert report.total > 0
     assert any("gear blocks do not match" in n for n in report.notes)
     assert not any("gear blocks" in n for n in audit_model(path, "libreoffice").notes)
+
+
+def test_an_xlsm_without_macros_is_refused(icv_book, tmp_path, capsys):
+    """Excel refuses an .xlsm whose package declares no macros: xlsim never writes one."""
+    path, m, r = icv_book
+    assert main(["new", str(tmp_path / "n.xlsm"), "--powertrain", "icv"]) == 2
+    assert "xlsim new writes .xlsx" in capsys.readouterr().err
+    assert main(["compute", str(path), "-o", str(tmp_path / "o.xlsm")]) == 2
+    assert "has none" in capsys.readouterr().err
+    assert not (tmp_path / "n.xlsm").exists() and not (tmp_path / "o.xlsm").exists()
+
+
+def test_engine_map_errors_say_engine_and_name_the_cell(icv_book, tmp_path, capsys):
+    path, m, r = icv_book
+    e = m.engine
+    bad = tmp_path / "eff.xlsx"
+    ref = L.cell(L.MAP_AXIS_ROW + 1 + 6, 1 + 4)
+    edit_cells(path, bad, {(IL.ENGINE, ref): 0.0})
+    assert main(["compute", str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert "engine efficiency" in err and "motor" not in err
+    curve_col = 1 + e.speed_rpm.size + L.MAP_CURVE_GAP + 1  # the torque column of the curve
+    ref = L.cell(L.MAP_AXIS_ROW + 1 + 3, curve_col)
+    edit_cells(path, bad, {(IL.ENGINE, ref): -5.0})
+    assert main(["compute", str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert f"EngineMap!{ref}:" in err and "maximum torque -5" in err
