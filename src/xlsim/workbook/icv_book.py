@@ -31,11 +31,11 @@ from ..simulate import Resizing
 from . import icv_layout as IL
 from . import layout as B
 from .model import ResizingInputs
-from .reader import (SheetReader, _foreign_content, _open, _read_map, _require_sheets,
-                     check_workbook_file)
 from .compute import resized_params as _resized
-from .writer import (_column_values, _cycle_columns, _Formats, _write_block, _write_cycles,
-                     _write_map, cycle_name_validation, expected_block, write_input_sheet,
+from .reader import (SheetReader, check_workbook_file, foreign_content, open_workbook,
+                     read_map_sheet, require_sheets)
+from .writer import (Formats, column_values, cycle_columns, cycle_name_validation, expected_block,
+                     write_block, write_cycles_sheet, write_input_sheet, write_map_sheet,
                      write_results_sheet)
 
 MODE = "icv"
@@ -114,9 +114,9 @@ def read_icv_workbook(path: str | Path) -> ICVWorkbookModel:
     """The ICV model a workbook describes (Inputs, Cycles, EngineMap), validated; errors name
     ``Sheet!Cell`` and what was expected."""
     path = check_workbook_file(path)
-    wb = _open(path)
+    wb = open_workbook(path)
     try:
-        _require_sheets(wb, path, IL.INPUT_SHEETS)
+        require_sheets(wb, path, IL.INPUT_SHEETS)
         rd = SheetReader(wb, path, input_ref=lambda n: IL.input_ref(n) if n in IL.INPUT_ROW_OF
                          else "")
         params = rd.parameters(ICV_PARAMETERS, ICVParameters)
@@ -127,7 +127,7 @@ def read_icv_workbook(path: str | Path) -> ICVWorkbookModel:
                                       ("engine_torque_scale_before_resize", True)))
         sources = rd.texts(("engine_map_source",))
         cycles = rd.cycles(cycle_name, where_cycle)
-        engine = _read_map(rd.cells_of(IL.ENGINE), IL.ENGINE_SHEET, "motor",
+        engine = read_map_sheet(rd.cells_of(IL.ENGINE), IL.ENGINE_SHEET, "motor",
                            sources["engine_map_source"], label="engine")
         try:
             eng.first_torque_rows(engine)
@@ -136,7 +136,7 @@ def read_icv_workbook(path: str | Path) -> ICVWorkbookModel:
                             "Willans line below the first is drawn through them)",
                             where=f"{IL.ENGINE}!A{B.MAP_AXIS_ROW + 2}") from None
         lay = IL.icv_layout(params.n_gears)
-        foreign = _foreign_content(
+        foreign = foreign_content(
             path, wb, rd.sheets, IL.SHEETS, len(IL.INPUT_LAYOUT),
             {IL.CALC: len(lay.calc_columns) + 8 * 20,  # room for a changed gearbox's columns
              IL.ACCEL: lay.base_first_col + len(lay.base_columns) + 2 * 8 * 7,
@@ -178,7 +178,7 @@ def _acc_dict(acc) -> dict[str, np.ndarray]:
 
 def _derived_values(model: ICVWorkbookModel) -> dict[str, object]:
     p, e = model.params, model.engine
-    headers = [c[0] for c in _cycle_columns(model)]
+    headers = [c[0] for c in cycle_columns(model)]
     i1, i2 = eng.first_torque_rows(e)
     return {
         "f_R_used": p.rolling_resistance_used,
@@ -232,17 +232,17 @@ def write_icv_workbook(path: str | Path, model: ICVWorkbookModel, result: Result
         import io
 
         wb.add_vba_project(io.BytesIO(vba_project), is_stream=True)
-    fm = _Formats(wb)
+    fm = Formats(wb)
     names = dict(lay.defined_names_fixed())
     n_rows = result.per_second["t_s"].size
     _write_inputs(wb, fm, model)
-    names.update(_write_cycles(wb, fm, model))
-    names.update(_write_map(wb, fm, IL.ENGINE_SHEET, model.engine))
+    names.update(write_cycles_sheet(wb, fm, model))
+    names.update(write_map_sheet(wb, fm, IL.ENGINE_SHEET, model.engine))
     ctx = _ctx(model, model.params.engine_torque_scale)
     # Calc
     ws = wb.add_worksheet(IL.CALC)
-    values = _column_values(lay.calc_columns, _calc_values(result), ctx)
-    _write_block(ws, fm, lay.calc_columns, lay.calc_col_of, values, IL.CALC_FIRST_ROW, n_rows)
+    values = column_values(lay.calc_columns, _calc_values(result), ctx)
+    write_block(ws, fm, lay.calc_columns, lay.calc_col_of, values, IL.CALC_FIRST_ROW, n_rows)
     ws.set_row(1, 60)
     ws.set_column(0, len(lay.calc_columns) - 1, 11)
     ws.freeze_panes(IL.CALC_FIRST_ROW, 2)
@@ -253,8 +253,8 @@ def write_icv_workbook(path: str | Path, model: ICVWorkbookModel, result: Result
                                     "baseline_engine_torque_scale)", fm.title)
     for cols, a, off in ((lay.accel_columns, result.acceleration, 0),
                          (lay.base_columns, baseline, lay.base_first_col)):
-        vals = _column_values(cols, _acc_dict(a), ctx)
-        _write_block(ws, fm, cols, lay.accel_col_of, vals, IL.ACCEL_FIRST_ROW, IL.ACCEL_ROWS, off,
+        vals = column_values(cols, _acc_dict(a), ctx)
+        write_block(ws, fm, cols, lay.accel_col_of, vals, IL.ACCEL_FIRST_ROW, IL.ACCEL_ROWS, off,
                      header_row0=1)
     ws.set_row(2, 45)
     ws.set_column(0, lay.base_first_col + len(lay.base_columns), 10)
@@ -311,11 +311,11 @@ def expected_cells(model: ICVWorkbookModel, result: Result, baseline
             out[(IL.INPUTS, B.cell(IL.INPUT_ROW_OF[name], IL.INPUT_VALUE_COL))] = derived[name]
     ctx = _ctx(model, model.params.engine_torque_scale)
     n = result.per_second["t_s"].size
-    expected_block(out, IL.CALC, _column_values(lay.calc_columns, _calc_values(result), ctx),
+    expected_block(out, IL.CALC, column_values(lay.calc_columns, _calc_values(result), ctx),
                    IL.CALC_FIRST_ROW, n, 0)
     for cols, a, off in ((lay.accel_columns, result.acceleration, 0),
                          (lay.base_columns, baseline, lay.base_first_col)):
-        expected_block(out, IL.ACCEL, _column_values(cols, _acc_dict(a), ctx),
+        expected_block(out, IL.ACCEL, column_values(cols, _acc_dict(a), ctx),
                        IL.ACCEL_FIRST_ROW, IL.ACCEL_ROWS, off)
     helpers = result_helper_values(model, result, baseline)
     rows = {r.key: r for _, r in lay.results_rows() if r is not None}

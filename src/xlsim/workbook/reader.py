@@ -212,7 +212,7 @@ def _read_error(exc: BaseException, where: str, what: str) -> WorkbookError:
                               "backup (<name>.backup.xlsx)")
 
 
-def _open(path: Path):
+def open_workbook(path: Path):
     import warnings
 
     import openpyxl
@@ -276,7 +276,7 @@ def _cycles_too_long(r0: int) -> CycleError:
                       hint="run longer traces with the engine: xlsim run --cycle FILE.csv")
 
 
-def _require_sheets(wb, path: Path, sheets=L.INPUT_SHEETS) -> None:
+def require_sheets(wb, path: Path, sheets=L.INPUT_SHEETS) -> None:
     present = wb.sheetnames
     lower = {s.lower(): s for s in present}
     for sheet in sheets:
@@ -458,9 +458,9 @@ def read_workbook(path: str | Path) -> WorkbookModel:
     Raises :class:`~xlsim.errors.XlsimError` subclasses naming ``Sheet!Cell`` and what was expected.
     """
     path = check_workbook_file(path)
-    wb = _open(path)
+    wb = open_workbook(path)
     try:
-        _require_sheets(wb, path)
+        require_sheets(wb, path)
         rd = SheetReader(wb, path)
         params = rd.parameters(PARAMETERS, Parameters)
         check_one_gear(params, rd.value_of("transmission_ratio_2")[1] + " (transmission_ratio_2)")
@@ -476,12 +476,12 @@ def read_workbook(path: str | Path) -> WorkbookModel:
                                       ("motor_torque_scale_before_resize", True)))
         sources = rd.texts(("motor_map_source", "generator_map_source", "battery_table_source"))
         cycles = rd.cycles(cycle_name, where_cycle)
-        motor = _read_map(rd.cells_of(L.MOTOR), L.MOTOR_SHEET, "motor",
+        motor = read_map_sheet(rd.cells_of(L.MOTOR), L.MOTOR_SHEET, "motor",
                           sources["motor_map_source"])
-        generator = _read_map(rd.cells_of(L.GENERATOR), L.GENERATOR_SHEET, "generator",
+        generator = read_map_sheet(rd.cells_of(L.GENERATOR), L.GENERATOR_SHEET, "generator",
                               sources["generator_map_source"])
         battery = _read_battery(rd.cells_of(L.BATTERY), sources["battery_table_source"])
-        foreign = _foreign_content(path, wb, rd.sheets)
+        foreign = foreign_content(path, wb, rd.sheets)
     finally:
         wb.close()
     return WorkbookModel(params=params, cycle_name=cycle_name, mode=mode, cycles=cycles,
@@ -645,7 +645,7 @@ def _matrix(cells, sheet, r0, n_rows, n_cols, what) -> np.ndarray:
     return m
 
 
-def _read_map(cells, ms: L.MapSheet, kind: str, source: str, label: str | None = None):
+def read_map_sheet(cells, ms: L.MapSheet, kind: str, source: str, label: str | None = None):
     sheet, r0 = ms.sheet, L.MAP_AXIS_ROW
     speed = _axis_run(cells, r0, 1, 0, 1, sheet)
     torque = _axis_run(cells, r0 + 1, 0, 1, 0, sheet)
@@ -717,7 +717,7 @@ FOREIGN_PARTS = {
 }
 
 
-def _foreign_content(path: Path, wb, sheets: dict, all_sheets=L.SHEETS,
+def foreign_content(path: Path, wb, sheets: dict, all_sheets=L.SHEETS,
                      n_input_rows: int = len(L.INPUT_LAYOUT), limits: dict | None = None
                      ) -> list[str]:
     """What the workbook holds that xlsim's writer would not write again (to refuse losing it).

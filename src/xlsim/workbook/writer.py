@@ -32,7 +32,7 @@ def _num(x):
     return x
 
 
-class _Formats:
+class Formats:
     def __init__(self, wb):
         self.title = wb.add_format({"bold": True, "font_size": 13})
         self.head = wb.add_format({"bold": True, "bg_color": "#DDEBF7", "border": 1,
@@ -60,14 +60,14 @@ def write_workbook(path: str | Path, model: WorkbookModel, result: Result,
         import io
 
         wb.add_vba_project(io.BytesIO(vba_project), is_stream=True)
-    fm = _Formats(wb)
+    fm = Formats(wb)
     names = dict(L.defined_names_fixed())
     n_rows = result.per_second["t_s"].size
     inputs_values = _write_inputs(wb, fm, model, result)
-    names.update(_write_cycles(wb, fm, model))
+    names.update(write_cycles_sheet(wb, fm, model))
     for sheet, mp in ((L.MOTOR_SHEET, model.data.motor), (L.GENERATOR_SHEET,
                                                           model.data.generator)):
-        names.update(_write_map(wb, fm, sheet, mp))
+        names.update(write_map_sheet(wb, fm, sheet, mp))
     names.update(_write_battery(wb, fm, model.data.battery))
     ctx = SimpleNamespace(motor=model.data.motor, generator=model.data.generator,
                           battery=model.data.battery, k=model.params.motor_torque_scale)
@@ -128,7 +128,7 @@ def write_input_sheet(wb, fm, title: str, note: str, input_layout, values: dict,
 
 def cycle_name_validation(ws, row0: int, model) -> None:
     """The cycle_name cell's drop-down list: the names in Cycles row 1 (a warning, not a stop)."""
-    n_cols = len(_cycle_columns(model)) + L.CYCLES_SPARE_COLUMNS
+    n_cols = len(cycle_columns(model)) + L.CYCLES_SPARE_COLUMNS
     ws.data_validation(row0, 1, row0, 1,
                        {"validate": "list", "source": "=" + L.area(
                            L.CYCLES, 0, L.CYCLES_FIRST_COL, 0, L.CYCLES_FIRST_COL + n_cols - 1),
@@ -166,7 +166,7 @@ def _write_value(ws, r, c, value, fmt):
         ws.write_number(r, c, float(value), fmt)
 
 
-def _cycle_columns(model: WorkbookModel) -> list[tuple[str, str, str, np.ndarray]]:
+def cycle_columns(model: WorkbookModel) -> list[tuple[str, str, str, np.ndarray]]:
     """(header, unit label, source, values) of each Cycles column, grade columns after speeds."""
     cols = []
     for name, cyc in model.cycles.items():
@@ -179,7 +179,7 @@ def _cycle_columns(model: WorkbookModel) -> list[tuple[str, str, str, np.ndarray
 
 def _derived_values(model: WorkbookModel, result: Result) -> dict[str, object]:
     p = model.params
-    cols = _cycle_columns(model)
+    cols = cycle_columns(model)
     headers = [c[0] for c in cols]
     mm = model.data.motor
     return {
@@ -200,9 +200,9 @@ def _derived_values(model: WorkbookModel, result: Result) -> dict[str, object]:
 
 
 # -- Cycles and data sheets --------------------------------------------------------------------
-def _write_cycles(wb, fm, model: WorkbookModel) -> dict[str, str]:
+def write_cycles_sheet(wb, fm, model: WorkbookModel) -> dict[str, str]:
     ws = wb.add_worksheet(L.CYCLES)
-    cols = _cycle_columns(model)
+    cols = cycle_columns(model)
     n_max = max(v.size for *_, v in cols)
     ws.write(L.CYCLES_NAME_ROW, 0, "t (s)", fm.head)
     ws.write(L.CYCLES_UNIT_ROW, 0, "cycle ->", fm.head)
@@ -241,7 +241,7 @@ def _write_matrix(ws, fm, r0: int, corner: str, col_axis, row_axis, table) -> No
         ws.write_row(r0 + 1 + i, 1, [float(x) for x in table[i]])
 
 
-def _write_map(wb, fm, sheet: L.MapSheet, mp) -> dict[str, str]:
+def write_map_sheet(wb, fm, sheet: L.MapSheet, mp) -> dict[str, str]:
     ws = wb.add_worksheet(sheet.sheet)
     ws.write(0, 0, sheet.title, fm.title)
     ws.write(1, 0, f"source: {mp.name}", fm.note)
@@ -269,7 +269,7 @@ def _write_battery(wb, fm, table) -> dict[str, str]:
 
 
 # -- computed sheets -----------------------------------------------------------------------------
-def _column_values(columns, engine: dict, ctx) -> list[np.ndarray]:
+def column_values(columns, engine: dict, ctx) -> list[np.ndarray]:
     out = []
     for c in columns:
         if c.result_key is not None:
@@ -279,7 +279,7 @@ def _column_values(columns, engine: dict, ctx) -> list[np.ndarray]:
     return out
 
 
-def _write_block(ws, fm, columns, col_of, values, first_row0, n, col_offset=0, header_row0=0):
+def write_block(ws, fm, columns, col_of, values, first_row0, n, col_offset=0, header_row0=0):
     for j, c in enumerate(columns):
         col = col_offset + j
         ws.write_string(header_row0, col, c.header, fm.head)
@@ -326,8 +326,8 @@ def _write_formula_column(ws, col, first_row0, n, first, rest, vals):
 def _write_calc(wb, fm, result: Result, ctx):
     ws = wb.add_worksheet(L.CALC)
     n = result.per_second["t_s"].size
-    values = _column_values(L.CALC_COLUMNS, result.per_second, ctx)
-    _write_block(ws, fm, L.CALC_COLUMNS, L.CALC_COL_OF, values, L.CALC_FIRST_ROW, n)
+    values = column_values(L.CALC_COLUMNS, result.per_second, ctx)
+    write_block(ws, fm, L.CALC_COLUMNS, L.CALC_COL_OF, values, L.CALC_FIRST_ROW, n)
     ws.set_row(1, 60)
     ws.set_column(0, len(L.CALC_COLUMNS) - 1, 12)
     ws.freeze_panes(L.CALC_FIRST_ROW, 2)
@@ -345,8 +345,8 @@ def _write_accel(wb, fm, acc: Acceleration, baseline: Acceleration, ctx):
     ws.write(0, L.BASE_FIRST_COL, "the baseline vehicle of the resizing (baseline_mass_used, "
                                   "baseline_motor_torque_scale)", fm.title)
     for cols, a, off in ((L.ACCEL_COLUMNS, acc, 0), (L.BASE_COLUMNS, baseline, L.BASE_FIRST_COL)):
-        values = _column_values(cols, _acc_dict(a), ctx)
-        _write_block(ws, fm, cols, L.ACCEL_COL_OF, values, L.ACCEL_FIRST_ROW, L.ACCEL_ROWS, off,
+        values = column_values(cols, _acc_dict(a), ctx)
+        write_block(ws, fm, cols, L.ACCEL_COL_OF, values, L.ACCEL_FIRST_ROW, L.ACCEL_ROWS, off,
                      header_row0=1)
     ws.set_row(2, 45)
     ws.set_column(0, L.BASE_FIRST_COL + len(L.BASE_COLUMNS), 11)
@@ -445,11 +445,11 @@ def expected_cells(model: WorkbookModel, result: Result, baseline: Acceleration
     ctx = SimpleNamespace(motor=model.data.motor, generator=model.data.generator,
                           battery=model.data.battery, k=model.params.motor_torque_scale)
     n = result.per_second["t_s"].size
-    expected_block(out, L.CALC, _column_values(L.CALC_COLUMNS, result.per_second, ctx),
+    expected_block(out, L.CALC, column_values(L.CALC_COLUMNS, result.per_second, ctx),
                    L.CALC_FIRST_ROW, n, 0)
     for cols, a, off in ((L.ACCEL_COLUMNS, result.acceleration, 0),
                          (L.BASE_COLUMNS, baseline, L.BASE_FIRST_COL)):
-        expected_block(out, L.ACCEL, _column_values(cols, _acc_dict(a), ctx), L.ACCEL_FIRST_ROW,
+        expected_block(out, L.ACCEL, column_values(cols, _acc_dict(a), ctx), L.ACCEL_FIRST_ROW,
                        L.ACCEL_ROWS, off)
     helpers = result_helper_values(model, result, baseline)
     rows = {r.key: r for _, r in L.results_rows() if r is not None}
