@@ -47,6 +47,7 @@ from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
+from .cycles import cycle_arrays
 from .errors import ParameterError, PerformanceError, XlsimError
 from .params import (EXTRA_GEAR_NAMES, GRAVITY_MPS2, MJ_PER_KWH, MPH_MPS, NAMES, ROAD_LOAD_NAMES,
                      SPECS, Parameters)
@@ -385,12 +386,7 @@ def prepare_cycle(cycle) -> _PreparedCycle:
     """Per-cycle work done once for all variants (acceleration, standstill mask, distance, grade)."""
     from .physics import road_load
 
-    v = np.asarray(cycle.speed_mps, dtype=float)
-    if v.size == 0:
-        raise XlsimError("the cycle has no points", where=getattr(cycle, "name", "cycle"))
-    grade = getattr(cycle, "grade_rad", None)
-    if grade is not None and not np.any(grade):
-        grade = None
+    v, grade = cycle_arrays(cycle)
     a = road_load.acceleration_mps2(v)
     cos_g = sin_g = None
     if grade is not None:

@@ -136,6 +136,20 @@ class Cycle:
 
 # --- units -------------------------------------------------------------------------------------
 
+def cycle_arrays(cycle) -> tuple[np.ndarray, np.ndarray | None]:
+    """``(speed_mps, grade_rad)`` of a cycle for the engines: speeds in m/s as floats, the grade
+    in rad or None when the cycle is flat. XlsimError for a cycle without points."""
+    from .errors import XlsimError
+
+    v = np.asarray(cycle.speed_mps, dtype=float)
+    if v.size == 0:
+        raise XlsimError("the cycle has no points", where=getattr(cycle, "name", "cycle"))
+    grade = getattr(cycle, "grade_rad", None)
+    if grade is not None and not np.any(grade):
+        grade = None
+    return v, grade
+
+
 def normalize_speed_unit(unit: str, where: str = "speed unit") -> str:
     """Canonical speed unit ("m/s", "km/h", "mph") of a user's spelling; CycleError if unknown."""
     key = str(unit).strip().lower().replace(" ", "")

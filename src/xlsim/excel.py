@@ -94,12 +94,15 @@ def _caller() -> Book:
     return XlwingsBook(xw.Book.caller())
 
 
-def _functions(path: Path):
-    """(read, evaluate) of the workbook's powertrain (BEV, or ICV with an EngineMap sheet)."""
+def _read_saved(book: Book):
+    """Save the book, then read and validate it as ``xlsim compute`` does (BEV, or ICV with an
+    EngineMap sheet): ``(path, model, evaluate)``."""
     from .workbook.compute import powertrain_functions
 
+    book.save()
+    path = Path(book.fullname)
     read, evaluate, _write = powertrain_functions(path)
-    return read, evaluate
+    return path, read(path), evaluate
 
 
 def resize_motor(book: Book | None = None) -> float | None:
@@ -110,10 +113,7 @@ def resize_motor(book: Book | None = None) -> float | None:
     """
     book = book or _caller()
     try:
-        book.save()
-        path = Path(book.fullname)
-        read, evaluate = _functions(path)
-        model = read(path)
+        _path, model, evaluate = _read_saved(book)
         if not model.wants_resizing:
             book.alert("Inputs asks for no resizing: fill in baseline_mass_kg or target_t_0_60_s.")
             return None
@@ -158,10 +158,7 @@ def recalc(book: Book | None = None) -> str:
 
     book = book or _caller()
     try:
-        book.save()
-        path = Path(book.fullname)
-        read, _evaluate = _functions(path)
-        model = read(path)
+        path, model, _evaluate = _read_saved(book)
         blocks = _gear_blocks(path)
     except XlsimError as exc:
         book.alert(exc.one_line())

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .cycles import cycle_arrays
 from .errors import XlsimError
 from .params import MJ_PER_KWH, Parameters
 from .physics import battery as bat
@@ -154,18 +155,40 @@ def per_second(params: Parameters, speed_mps, grade_rad=None, data: VehicleData 
     """
     p = params
     data = data or default_data()
-    k = p.motor_torque_scale
     # 2.1 tire patch
     cols = tire_patch(p, speed_mps, grade_rad)
     if p.n_gears > 1:
         return geared_per_second(p, cols, data)
-    v, t_t, w_t = cols["v_mps"], cols["T_T_Nm"], cols["Omega_T_rad_per_s"]
     # 2.2 driveline
     ratio = driveline.overall_ratio(p.differential_ratio, p.transmission_ratio)
     eff = driveline.overall_efficiency(p.differential_efficiency, p.transmission_efficiency)
+    machine = _machine(p, cols, data, ratio, eff)  # 2.2-2.4
+    cols.update({("over_capability" if key == "over" else key):
+                 (arr.astype(float) if key == "over" else arr) for key, arr in machine.items()})
+    cols["gear"] = np.ones(cols["v_mps"].size)
+    return cols
+
+
+GEAR_ARRAY_KEYS = ("n_all_rpm", "T_all_Nm", "T_max_all_Nm", "ED_m_all_W", "E_regen_all_W",
+                   "P_all_W", "feasible_all")
+"""Per-gear arrays (shape (n_gears, N)) of a multi-gear run, in ``Result.extras["gears"]``."""
+
+
+def _machine(p: Parameters, cols, data: VehicleData, ratio, eff) -> dict[str, np.ndarray]:
+    """Paper 2.2-2.4 after 2.1's ``cols``: motor speed and torque (2.2), T_max, efficiency,
+    over capability and electricity of the motor (2.3), speed factor, generator capacity,
+    regenerative torque, efficiency and electricity (2.4).
+
+    ``ratio`` = R_D R_G and ``eff`` = eta_D eta_G are scalars (one gear: arrays of shape (N,)) or
+    of shape (n_gears, 1) (every gear at once: arrays of shape (n_gears, N)); the operations are
+    elementwise, so a gear's values are the same floats either way. ``SF`` depends on the speed
+    only and stays of shape (N,); ``over`` is boolean.
+    """
+    k = p.motor_torque_scale
+    v, t_t, w_t = cols["v_mps"], cols["T_T_Nm"], cols["Omega_T_rad_per_s"]
     w_b = driveline.machine_speed_rad_per_s(w_t, ratio)
     n_b = rpm_from_rad_per_s(w_b)
-    t_b = driveline.machine_torque_Nm(t_t, ratio, eff)
+    t_b = driveline.machine_torque_Nm(np.broadcast_to(t_t, w_b.shape), ratio, eff)
     # 2.3 motor
     m = data.motor
     cell = m.speed_cell(n_b)  # one speed lookup serves every map on the same speed axis
@@ -181,44 +204,8 @@ def per_second(params: Parameters, speed_mps, grade_rad=None, data: VehicleData 
     t_reg = regen.regen_torque_Nm(t_b, sf, t_max_gen)
     eta_gen = g.efficiency_at(t_reg, n_b, k, gcell)
     e_regen = regen.regen_power_W(w_b, t_reg, eta_gen)
-    cols.update({
-        "Omega_B_rad_per_s": w_b, "n_B_rpm": n_b, "T_B_Nm": t_b, "T_max_Nm": t_max,
-        "over_capability": over.astype(float), "eta_m": eta_m, "ED_m_W": ed_m, "SF": sf,
-        "T_max_gen_Nm": t_max_gen, "T_reg_Nm": t_reg, "eta_gen": eta_gen, "E_regen_W": e_regen,
-        "gear": np.ones(v.size),
-    })
-    return cols
-
-
-GEAR_ARRAY_KEYS = ("n_all_rpm", "T_all_Nm", "T_max_all_Nm", "ED_m_all_W", "E_regen_all_W",
-                   "P_all_W", "feasible_all")
-"""Per-gear arrays (shape (n_gears, N)) of a multi-gear run, in ``Result.extras["gears"]``."""
-
-
-def _machine_in_gears(p: Parameters, cols, data: VehicleData, ratio, eff) -> dict[str, np.ndarray]:
-    """Paper 2.2-2.4 in every gear at once: arrays of shape (n_gears, N) (ratio/eff (n_gears, 1)).
-
-    The same functions as the one-gear path, on 2-D arrays (elementwise: the same floats)."""
-    k = p.motor_torque_scale
-    v, t_t, w_t = cols["v_mps"], cols["T_T_Nm"], cols["Omega_T_rad_per_s"]
-    w_b = driveline.machine_speed_rad_per_s(w_t[None, :], ratio)
-    n_b = rpm_from_rad_per_s(w_b)
-    t_b = driveline.machine_torque_Nm(np.broadcast_to(t_t, w_b.shape), ratio, eff)
-    m = data.motor
-    cell = m.speed_cell(n_b)
-    t_max = m.max_torque_at(n_b, k, m.curve_cell(n_b, cell))
-    eta_m = m.efficiency_at(np.maximum(t_b, 0.0), n_b, k, cell)
-    over = motor.over_capability(t_b, t_max, n_b, m.max_speed_rpm)
-    ed_m = motor.motor_power_W(w_b, t_b, eta_m)
-    g = data.generator
-    gcell = cell if shares_axis(g.speed_rpm, m.speed_rpm) else g.speed_cell(n_b)
-    sf = regen.speed_factor(v, p.regen_max_fraction, p.regen_a, p.regen_b)
-    t_max_gen = g.max_torque_at(n_b, k, g.curve_cell(n_b, gcell))
-    t_reg = regen.regen_torque_Nm(t_b, sf[None, :], t_max_gen)
-    eta_gen = g.efficiency_at(t_reg, n_b, k, gcell)
-    e_regen = regen.regen_power_W(w_b, t_reg, eta_gen)
     return {"Omega_B_rad_per_s": w_b, "n_B_rpm": n_b, "T_B_Nm": t_b, "T_max_Nm": t_max,
-            "over": over, "eta_m": eta_m, "ED_m_W": ed_m, "SF": np.broadcast_to(sf, w_b.shape),
+            "over": over, "eta_m": eta_m, "ED_m_W": ed_m, "SF": sf,
             "T_max_gen_Nm": t_max_gen, "T_reg_Nm": t_reg, "eta_gen": eta_gen,
             "E_regen_W": e_regen}
 
@@ -251,19 +238,21 @@ def geared_per_second(p: Parameters, cols: dict[str, np.ndarray], data: VehicleD
     """Paper 2.2-2.4 for a BEV with ``p.n_gears > 1`` gears (docs/gears.md), after 2.1's ``cols``.
 
     Every gear's motor speed, torque, T_max, ED_m and E_regen is computed
-    (:func:`_machine_in_gears`), the gear of each second is chosen by :func:`choose_gears` and its
+    (:func:`_machine`), the gear of each second is chosen by :func:`choose_gears` and its
     values become the per-second columns (plus ``gear``, 1-based). The arrays of every gear are
     returned under the keys of :data:`GEAR_ARRAY_KEYS` as well (popped into ``Result.extras``).
     """
     ratio, eff = gear_arrays(p)
-    allg = _machine_in_gears(p, cols, data, ratio, eff)
+    allg = _machine(p, cols, data, ratio, eff)
     p_all = bat.battery_power_W(allg["ED_m_W"], allg["E_regen_W"], p.aux_power_W)
     feasible = ~allg["over"]
     speed_ok = allg["n_B_rpm"] <= data.motor.max_speed_rpm
     idx, over = choose_gears(p_all, feasible, speed_ok, allg["T_max_Nm"] - allg["T_B_Nm"])
     sec = np.arange(idx.size)
     for key, arr in allg.items():
-        if key != "over":
+        if key == "SF":
+            cols[key] = arr
+        elif key != "over":
             cols[key] = np.ascontiguousarray(arr[idx, sec])
     cols["over_capability"] = over.astype(float)
     cols["gear"] = (idx + 1).astype(float)
@@ -285,12 +274,7 @@ def simulate(params: Parameters, cycle, data: VehicleData | None = None, mode: s
                          f"(charge sustaining)", where="mode")
     p = params
     data = data or default_data()
-    v = np.asarray(cycle.speed_mps, dtype=float)
-    if v.size == 0:
-        raise XlsimError("the cycle has no points", where=getattr(cycle, "name", "cycle"))
-    grade = getattr(cycle, "grade_rad", None)
-    if grade is not None and not np.any(grade):
-        grade = None
+    v, grade = cycle_arrays(cycle)
     cols = per_second(p, v, grade, data)
     gears = {k: cols.pop(k) for k in GEAR_ARRAY_KEYS if k in cols}
     # 2.5 battery

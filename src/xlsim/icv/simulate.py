@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..errors import XlsimError
+from ..cycles import cycle_arrays
 from ..physics import road_load
 from ..physics.maps import RAD_PER_S_PER_RPM, MachineMap
 from ..physics.performance import (INCREMENTS_MPH, MEAN_SPEED_MPS, Acceleration,
@@ -155,16 +155,12 @@ def simulate(params: ICVParameters, cycle, engine: MachineMap | None = None) -> 
 
     Returns a :class:`xlsim.result.Result` with ``mode == "icv"``, the per-second table of
     :data:`ICV_PER_SECOND` and the summary of :data:`ICV_SUMMARY` (``extras`` holds the arrays of
-    every gear: ``n_all_rpm``, ``T_all_Nm``, ``fuel_all_W``, ``feasible_all``).
+    every gear: ``n_all_rpm``, ``T_all_Nm``, ``T_max_all_Nm``, ``speed_ok_all``, ``fuel_all_W``,
+    ``feasible_all``).
     """
     p = params
     engine = engine or eng.engine_map_from(None)
-    v = np.asarray(cycle.speed_mps, dtype=float)
-    if v.size == 0:
-        raise XlsimError("the cycle has no points", where=getattr(cycle, "name", "cycle"))
-    grade = getattr(cycle, "grade_rad", None)
-    if grade is not None and not np.any(grade):
-        grade = None
+    v, grade = cycle_arrays(cycle)
     cols, sh = per_second(p, v, grade, engine)
     acc = acceleration_for(p, engine)
     summary, warnings = summarise(p, cycle, cols, acc)

@@ -98,52 +98,51 @@ def _check_workbook_cycle(c: Cycle) -> None:
                             hint="run it with the engine: xlsim run --cycle FILE.csv")
 
 
-def evaluate(model: WorkbookModel, resize: bool = True) -> tuple[WorkbookModel, Result,
-                                                                   Resizing | None]:
-    """Resize the motor if the model asks for it, then run the engine on the chosen cycle."""
-    resizing = None
-    if resize and model.wants_resizing:
-        changed = model.params
-        try:
-            resizing = resize_motor(changed, model.data.motor, baseline=model.baseline_params(),
-                                    target_t_0_60_s=model.target_t_0_60_s)
-        except PerformanceError as exc:
-            from . import layout as L
+def apply_resizing(model, resize, row_of: dict, value_col: int) -> Resizing:
+    """Resize the machine as Inputs asks (paper 2.6) and set it in ``model`` (BEV or ICV).
 
-            name = "target_t_0_60_s" if model.target_t_0_60_s is not None else "baseline_mass_kg"
-            where = f"{L.INPUTS}!{L.cell(L.INPUT_ROW_OF[name], L.INPUT_VALUE_COL)} ({name})"
-            raise PerformanceError(exc.message, where=where,
-                                   hint="change or empty the resizing inputs, or run compute "
-                                        "with --no-resize") from None
-        from . import layout as L
-
-        old = changed.motor_torque_scale
-        if abs(resizing.torque_scale - old) > 1e-12 * max(1.0, abs(old)):
-            model.motor_torque_scale_before_resize = old
-        model.params = resized_params(changed, resizing, L.INPUTS, L.INPUT_ROW_OF,
-                                      model.target_t_0_60_s, L.INPUT_VALUE_COL)
-    result = simulate(model.params, model.cycle, model.data, model.mode)
-    return model, result, resizing
-
-
-def resized_params(params, resizing: Resizing, sheet: str, row_of: dict, target,
-                   value_col: int = 1):
-    """``params`` with the resized torque scale; a scale outside its parameter's range is an
-    error naming the resizing input (``row_of[name]``, 0-based, in column ``value_col`` of
-    ``sheet``) that asked for it, not the scale, which the user never typed.
+    ``resize(params, baseline=, target_t_0_60_s=)`` is the powertrain's goal seek; the scale it
+    sets is ``model.SCALE`` (motor_torque_scale or engine_torque_scale), and the scale before it is
+    recorded in ``<SCALE>_before_resize`` when it changed. Errors name the resizing input that
+    asked (``row_of[name]``, 0-based, column ``value_col`` of Inputs), never the scale, which the
+    user never typed.
     """
     from ..errors import ParameterError
     from . import layout as L
 
+    name = "target_t_0_60_s" if model.target_t_0_60_s is not None else "baseline_mass_kg"
+    where = f"{L.INPUTS}!{L.cell(row_of[name], value_col)} ({name})"
+    hint = "change or empty the resizing inputs, or run compute with --no-resize"
     try:
-        return params.replace(**{resizing.scale_name: resizing.torque_scale})
+        resizing = resize(model.params, baseline=model.baseline_params(),
+                          target_t_0_60_s=model.target_t_0_60_s)
+    except PerformanceError as exc:
+        raise PerformanceError(exc.message, where=where, hint=hint) from None
+    old = getattr(model.params, model.SCALE)
+    if abs(resizing.torque_scale - old) > 1e-12 * max(1.0, abs(old)):
+        setattr(model, f"{model.SCALE}_before_resize", old)
+    try:
+        model.params = model.params.replace(**{model.SCALE: resizing.torque_scale})
     except ParameterError as exc:
-        name = "target_t_0_60_s" if target is not None else "baseline_mass_kg"
-        where = f"{sheet}!{L.cell(row_of[name], value_col)} ({name})"
         raise PerformanceError(
             f"restoring a 0-60 mph time of {resizing.target_t_0_60_s:.6g} s needs "
-            f"{resizing.scale_name} = {resizing.torque_scale:.6g}: {exc.message}", where=where,
-            hint="change or empty the resizing inputs, or run compute with --no-resize") from None
+            f"{model.SCALE} = {resizing.torque_scale:.6g}: {exc.message}", where=where,
+            hint=hint) from None
+    return resizing
+
+
+def evaluate(model: WorkbookModel, resize: bool = True) -> tuple[WorkbookModel, Result,
+                                                                   Resizing | None]:
+    """Resize the motor if the model asks for it, then run the engine on the chosen cycle."""
+    from . import layout as L
+
+    resizing = None
+    if resize and model.wants_resizing:
+        resizing = apply_resizing(
+            model, lambda p, **kw: resize_motor(p, model.data.motor, **kw), L.INPUT_ROW_OF,
+            L.INPUT_VALUE_COL)
+    result = simulate(model.params, model.cycle, model.data, model.mode)
+    return model, result, resizing
 
 
 def write_model(model: WorkbookModel, result: Result, target: Path,

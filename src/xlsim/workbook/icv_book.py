@@ -15,10 +15,9 @@ from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
-import xlsxwriter
 
 from ..cycles import Cycle
-from ..errors import DataError, PerformanceError
+from ..errors import DataError
 from ..files import atomic_write
 from ..icv import engine as eng
 from ..icv import gearbox
@@ -31,12 +30,12 @@ from ..simulate import Resizing
 from . import icv_layout as IL
 from . import layout as B
 from .model import ResizingInputs
-from .compute import resized_params as _resized
+from .compute import apply_resizing
 from .reader import (SheetReader, check_workbook_file, foreign_content, open_workbook,
                      read_map_sheet, require_sheets)
-from .writer import (Formats, column_values, cycle_columns, cycle_name_validation, expected_block,
-                     write_block, write_cycles_sheet, write_input_sheet, write_map_sheet,
-                     write_results_sheet)
+from .writer import (column_values, cycle_columns, cycle_name_validation, expected_block,
+                     input_values, new_xlsx, write_block, write_cycles_sheet, write_input_sheet,
+                     write_map_sheet, write_results_sheet)
 
 MODE = "icv"
 
@@ -79,20 +78,9 @@ def evaluate_icv(model: ICVWorkbookModel, resize: bool = True
     """Resize the engine if Inputs asks for it, then run the ICV engine on the chosen cycle."""
     resizing = None
     if resize and model.wants_resizing:
-        try:
-            resizing = resize_engine(model.params, model.engine, baseline=model.baseline_params(),
-                                     target_t_0_60_s=model.target_t_0_60_s)
-        except PerformanceError as exc:
-            name = "target_t_0_60_s" if model.target_t_0_60_s is not None else "baseline_mass_kg"
-            where = f"{IL.INPUTS}!{B.cell(IL.INPUT_ROW_OF[name], IL.INPUT_VALUE_COL)} ({name})"
-            raise PerformanceError(exc.message, where=where,
-                                   hint="change or empty the resizing inputs, or run compute "
-                                        "with --no-resize") from None
-        old = model.params.engine_torque_scale
-        if abs(resizing.torque_scale - old) > 1e-12 * max(1.0, abs(old)):
-            model.engine_torque_scale_before_resize = old
-        model.params = _resized(model.params, resizing, IL.INPUTS, IL.INPUT_ROW_OF,
-                                model.target_t_0_60_s, IL.INPUT_VALUE_COL)
+        resizing = apply_resizing(
+            model, lambda p, **kw: resize_engine(p, model.engine, **kw), IL.INPUT_ROW_OF,
+            IL.INPUT_VALUE_COL)
     result = simulate(model.params, model.cycle, model.engine)
     return model, result, resizing
 
@@ -226,13 +214,7 @@ def write_icv_workbook(path: str | Path, model: ICVWorkbookModel, result: Result
                        vba_project: bytes | None = None) -> None:
     """Write the whole ICV workbook to ``path`` (a new file; the caller makes it atomic)."""
     lay = IL.icv_layout(model.params.n_gears)
-    wb = xlsxwriter.Workbook(str(path), {"strings_to_numbers": False, "strings_to_formulas": False,
-                                         "strings_to_urls": False, "nan_inf_to_errors": True})
-    if vba_project is not None:
-        import io
-
-        wb.add_vba_project(io.BytesIO(vba_project), is_stream=True)
-    fm = Formats(wb)
+    wb, fm = new_xlsx(path, vba_project)
     names = dict(lay.defined_names_fixed())
     n_rows = result.per_second["t_s"].size
     _write_inputs(wb, fm, model)
@@ -269,21 +251,12 @@ def write_icv_workbook(path: str | Path, model: ICVWorkbookModel, result: Result
 
 
 def _write_inputs(wb, fm, model: ICVWorkbookModel) -> None:
-    p = model.params
-    values = {r.name: getattr(p, r.name) for r in IL.INPUT_ROWS.values() if r.kind == "param"}
-    values.update({
-        "cycle_name": model.cycle_name, "baseline_mass_kg": model.baseline_mass_kg,
-        "baseline_engine_torque_scale": model.baseline_engine_torque_scale,
-        "target_t_0_60_s": model.target_t_0_60_s,
-        "engine_torque_scale_before_resize": model.engine_torque_scale_before_resize})
-    for name, row in IL.INPUT_ROWS.items():
-        if row.kind == "info":
-            values[name] = str(model.sources.get(name, row.default))
     ws = write_input_sheet(
         wb, fm, "xlsim model inputs: combustion vehicle (Geyer & Malen, part 1: ICV)",
         "Edit the yellow cells. Each value cell is a defined name equal to its name in column A; "
         "Calc, Accel and Results refer to them by name. Green cells are formulas. A gear is "
-        "present when its ratio is given.", IL.INPUT_LAYOUT, values, _derived_values(model))
+        "present when its ratio is given.", IL.INPUT_LAYOUT, input_values(model, IL.INPUT_ROWS),
+        _derived_values(model))
     cycle_name_validation(ws, IL.INPUT_ROW_OF["cycle_name"], model)
 
 

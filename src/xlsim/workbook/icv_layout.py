@@ -169,6 +169,27 @@ def _per_gear(key: str, g: int):
     return lambda c, d: np.asarray(c[key][g - 1], dtype=float)
 
 
+def _full_load_blocks(gears, section: str, speed_key: str, speed_array: str, torque_key: str,
+                      scale: str, torque_text: str) -> list[Column]:
+    """The full-load curve lookup of every gear, grouped by quantity: speed index ``cj<g>``,
+    fraction ``cf<g>`` and torque ``<torque_key><g>`` (N m, times ``scale``) at the speed column
+    ``<speed_key><g>``, whose engine values are the all-gears array ``speed_array``; the torque's
+    value is the engine's ``T_max_all_Nm``."""
+    C = Column
+    axis = lambda d: d.engine.max_torque_speed_rpm  # noqa: E731
+    cols = [C(f"cj{g}", f"j_c,{g}", "-", section, f"full-load curve: speed index (gear {g})",
+              _idx_col_f("engine_tmax_speed", f"{{{speed_key}{g}}}"),
+              value=_cell_value(0, axis, lambda c, d, g=g: c[speed_array][g - 1])) for g in gears]
+    cols += [C(f"cf{g}", f"f_c,{g}", "-", section, f"full-load curve: fraction (gear {g})",
+               _frac_col("engine_tmax_speed", f"{{{speed_key}{g}}}", f"{{cj{g}}}"),
+               value=_cell_value(1, axis, lambda c, d, g=g: c[speed_array][g - 1]))
+             for g in gears]
+    cols += [C(f"{torque_key}{g}", f"T_max,{g}", "N m", section, torque_text.format(g=g),
+               _curve("engine_tmax_torque", f"{{cj{g}}}", f"{{cf{g}}}", scale), None,
+               value=_per_gear("T_max_all_Nm", g)) for g in gears]
+    return cols
+
+
 def _row_range(prefix: str, n: int) -> str:
     """Template of the same-row range from column ``<prefix>1`` to ``<prefix>n``."""
     return f"{{{prefix}1}}:{{{prefix}{n}}}"
@@ -211,17 +232,8 @@ def _calc_columns(n: int) -> tuple[Column, ...]:
                f"=IF(AND({{n{g}}}>={'idle_speed_rpm' if g == 1 else 'min_engine_speed_rpm'},"
                f"{{n{g}}}<=engine_speed_limit_rpm),1,0)", None, value=_per_gear("speed_ok_all", g))
              for g in gears]
-    cols += [C(f"cj{g}", f"j_c,{g}", "-", "part 1", f"full-load curve: speed index (gear {g})",
-               _idx_col_f("engine_tmax_speed", f"{{n{g}}}"),
-               value=_cell_value(0, lambda d: d.engine.max_torque_speed_rpm,
-                                 lambda c, d, g=g: c["n_all_rpm"][g - 1])) for g in gears]
-    cols += [C(f"cf{g}", f"f_c,{g}", "-", "part 1", f"full-load curve: fraction (gear {g})",
-               _frac_col("engine_tmax_speed", f"{{n{g}}}", f"{{cj{g}}}"),
-               value=_cell_value(1, lambda d: d.engine.max_torque_speed_rpm,
-                                 lambda c, d, g=g: c["n_all_rpm"][g - 1])) for g in gears]
-    cols += [C(f"Tmax{g}", f"T_max,{g}", "N m", "part 1", f"full-load torque at n_E,{g}, times k",
-               _curve("engine_tmax_torque", f"{{cj{g}}}", f"{{cf{g}}}", K), None,
-               value=_per_gear("T_max_all_Nm", g)) for g in gears]
+    cols += _full_load_blocks(gears, "part 1", "n", "n_all_rpm", "Tmax", K,
+                              "full-load torque at n_E,{g}, times k")
     cols += [C(f"fe{g}", f"feasible_{g}", "1/0", "part 1", f"1 where gear {g} is in its speed "
                f"range and T_E,{g} <= T_max,{g}",
                f"=IF(AND({{ok{g}}}=1,{{T{g}}}<={{Tmax{g}}}),1,0)", None,
@@ -393,17 +405,8 @@ def _accel_columns(n: int, mass: str, scale: str) -> tuple[Column, ...]:
                "=IF({nw1}<=engine_speed_limit_rpm,1,0)" if g == 1 else
                f"=IF(AND({{nw{g}}}<=engine_speed_limit_rpm,{{nw{g}}}>=idle_speed_rpm),1,0)", None,
                value=arr("allowed_all", g)) for g in gears]
-    cols += [C(f"cj{g}", f"j_c,{g}", "-", "2.6", f"full-load curve: speed index (gear {g})",
-               _idx_col_f("engine_tmax_speed", f"{{ne{g}}}"),
-               value=_cell_value(0, lambda d: d.engine.max_torque_speed_rpm,
-                                 lambda c, d, g=g: c["n_engine_all_rpm"][g - 1])) for g in gears]
-    cols += [C(f"cf{g}", f"f_c,{g}", "-", "2.6", f"full-load curve: fraction (gear {g})",
-               _frac_col("engine_tmax_speed", f"{{ne{g}}}", f"{{cj{g}}}"),
-               value=_cell_value(1, lambda d: d.engine.max_torque_speed_rpm,
-                                 lambda c, d, g=g: c["n_engine_all_rpm"][g - 1])) for g in gears]
-    cols += [C(f"Tm{g}", f"T_max,{g}", "N m", "2.6", f"full-load torque at n_E,{g} times {scale}",
-               _curve("engine_tmax_torque", f"{{cj{g}}}", f"{{cf{g}}}", scale), None,
-               value=arr("T_max_all_Nm", g)) for g in gears]
+    cols += _full_load_blocks(gears, "2.6", "ne", "n_engine_all_rpm", "Tm", scale,
+                              "full-load torque at n_E,{g} times " + scale)
     cols += [C(f"F{g}", f"F_{g}", "N", "2.6", f"wheel force in gear {g}: T_max eta R / r "
                "(0 where not usable)",
                f"=IF({{al{g}}}=1,{{Tm{g}}}*{_eff(g)}*{_ratio(g)}/tire_radius_m,0)", None,

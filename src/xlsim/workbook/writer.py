@@ -54,13 +54,7 @@ def write_workbook(path: str | Path, model: WorkbookModel, result: Result,
     ``baseline`` the baseline vehicle's 0-60 run (Accel's right block). ``vba_project`` is the
     ``xl/vbaProject.bin`` of an .xlsm whose macros are to be kept.
     """
-    wb = xlsxwriter.Workbook(str(path), {"strings_to_numbers": False, "strings_to_formulas": False,
-                                         "strings_to_urls": False, "nan_inf_to_errors": True})
-    if vba_project is not None:
-        import io
-
-        wb.add_vba_project(io.BytesIO(vba_project), is_stream=True)
-    fm = Formats(wb)
+    wb, fm = new_xlsx(path, vba_project)
     names = dict(L.defined_names_fixed())
     n_rows = result.per_second["t_s"].size
     inputs_values = _write_inputs(wb, fm, model, result)
@@ -81,6 +75,18 @@ def write_workbook(path: str | Path, model: WorkbookModel, result: Result,
                                    "with cached values; edit Inputs, Cycles and the map sheets."})
     wb.close()
     return inputs_values
+
+
+def new_xlsx(path, vba_project: bytes | None = None):
+    """A new XlsxWriter workbook at ``path`` (texts stay texts, NaN is #N/A) with xlsim's formats,
+    and the VBA project of an .xlsm whose macros are kept: ``(workbook, formats)``."""
+    wb = xlsxwriter.Workbook(str(path), {"strings_to_numbers": False, "strings_to_formulas": False,
+                                         "strings_to_urls": False, "nan_inf_to_errors": True})
+    if vba_project is not None:
+        import io
+
+        wb.add_vba_project(io.BytesIO(vba_project), is_stream=True)
+    return wb, Formats(wb)
 
 
 # -- Inputs -----------------------------------------------------------------------------------------
@@ -135,24 +141,28 @@ def cycle_name_validation(ws, row0: int, model) -> None:
                         "error_type": "warning"})
 
 
-def _write_inputs(wb, fm, model: WorkbookModel, result: Result):
-    p = model.params
-    values = {s: getattr(p, s) for s in L.INPUT_ROWS if L.INPUT_ROWS[s].kind == "param"}
-    values.update({
-        "cycle_name": model.cycle_name, "run_mode": model.mode,
-        "baseline_mass_kg": model.baseline_mass_kg,
-        "baseline_motor_torque_scale": model.baseline_motor_torque_scale,
-        "target_t_0_60_s": model.target_t_0_60_s,
-        "motor_torque_scale_before_resize": model.motor_torque_scale_before_resize})
-    for name, row in L.INPUT_ROWS.items():
-        if row.kind == "info":
+def input_values(model, input_rows: dict) -> dict:
+    """The typed Inputs cells of a workbook model (BEV or ICV): parameters from ``model.params``,
+    run and resizing rows from the model's attributes of the same name (``run_mode``: its mode),
+    data-table sources from ``model.sources``."""
+    values = {}
+    for name, row in input_rows.items():
+        if row.kind == "param":
+            values[name] = getattr(model.params, name)
+        elif row.kind in ("run", "resize"):
+            values[name] = getattr(model, "mode" if name == "run_mode" else name)
+        elif row.kind == "info":
             values[name] = str(model.sources.get(name, row.default))
+    return values
+
+
+def _write_inputs(wb, fm, model: WorkbookModel, result: Result):
     derived = _derived_values(model, result)
     ws = write_input_sheet(
         wb, fm, "xlsim model inputs (Geyer & Malen 2020, part 2: BEV and series PHEV)",
         "Edit the yellow cells. Each value cell is a defined name equal to its name in column A; "
         "Calc, Accel and Results refer to them by name. Green cells are formulas.",
-        L.INPUT_LAYOUT, values, derived)
+        L.INPUT_LAYOUT, input_values(model, L.INPUT_ROWS), derived)
     ws.data_validation(L.INPUT_ROW_OF["run_mode"], 1, L.INPUT_ROW_OF["run_mode"], 1,
                        {"validate": "list", "source": ["cd", "cs"]})
     cycle_name_validation(ws, L.INPUT_ROW_OF["cycle_name"], model)
