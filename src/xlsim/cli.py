@@ -97,10 +97,17 @@ def cmd_run(args) -> int:
         from .icv.commands import cmd_run_icv
 
         return cmd_run_icv(args)
+    per_second = getattr(args, "per_second", None)
+    if per_second:
+        from .export import check_per_second_target
+
+        check_per_second_target(per_second)
     _, params, data = vehicle_from_args(args)
     cycle = load_cycle(args.cycle, speed_unit=args.speed_unit)
     result = simulate(params, cycle, data, args.mode)
     warn(result.warnings)
+    if per_second:
+        write_per_second_file(result, per_second)
     if args.json:
         print(result.to_json())
         return 0
@@ -110,6 +117,15 @@ def cmd_run(args) -> int:
             for q in SUMMARY if q.key != "cycle"]
     print_table(rows, ("quantity", "value", "unit", "meaning"))
     return 0
+
+
+def write_per_second_file(result, path) -> None:
+    """``--per-second FILE`` of ``run``: the per-second table, then one line on stderr."""
+    from .export import write_per_second
+
+    write_per_second(result, path)
+    print(f"xlsim: wrote the per-second table ({result.per_second['t_s'].size} s x "
+          f"{len(result.per_second_quantities)} columns) to {path}", file=sys.stderr)
 
 
 def cmd_cycles(args) -> int:
@@ -211,6 +227,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="cd: charge depleting, plug electricity (default); cs: charge sustaining "
                         "(series PHEV), fuel")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
+    p.add_argument("--per-second", metavar="FILE", default=None,
+                   help="also write the per-second table (one row per second, headers with the "
+                        "paper's symbol and unit, e.g. 'F_T (N)'): .csv, .parquet (needs "
+                        "pyarrow) or .xlsx by the suffix; BEV and ICV")
     p.add_argument("--powertrain", choices=["bev", "icv"], default="bev",
                    help="bev: battery electric / series PHEV (default); icv: combustion engine "
                         "with gears (presets compact-icv, midsize-icv; docs/icv.md)")

@@ -25,6 +25,13 @@ class Quantity:
     description: str
     section: str
 
+    @property
+    def header(self) -> str:
+        """Column header with the paper's symbol and unit, e.g. ``"F_T (N)"`` (the per-second file
+        of ``xlsim run --per-second``); the key alone where there is no symbol."""
+        name = self.symbol or self.key
+        return f"{name} ({self.unit})" if self.unit else name
+
 
 def _q(*args) -> Quantity:
     return Quantity(*args)
@@ -128,10 +135,21 @@ class Result:
         """The summary as one JSON object with exactly the keys of :data:`SUMMARY`."""
         return json.dumps(self.to_dict(), **kw)
 
+    @property
+    def per_second_quantities(self) -> tuple[Quantity, ...]:
+        """The declarations of this run's per-second columns, in order: :data:`PER_SECOND` for a
+        BEV / PHEV, :data:`xlsim.icv.simulate.ICV_PER_SECOND` for an ICV run."""
+        if self.mode == "icv":
+            from .icv.simulate import ICV_PER_SECOND
+
+            return ICV_PER_SECOND
+        return PER_SECOND
+
     def to_frame(self):
-        """The per-second table as a pandas DataFrame (requires pandas)."""
+        """The per-second table as a pandas DataFrame (requires pandas); columns are the keys of
+        :attr:`per_second_quantities` (BEV or ICV)."""
         try:
             import pandas as pd
         except ImportError as exc:  # pragma: no cover - depends on the environment
             raise ImportError("to_frame() needs pandas: pip install pandas") from exc
-        return pd.DataFrame({k: self.per_second[k] for k in PER_SECOND_KEYS})
+        return pd.DataFrame({q.key: self.per_second[q.key] for q in self.per_second_quantities})

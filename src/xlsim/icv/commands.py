@@ -66,10 +66,19 @@ def cmd_run_icv(args) -> int:
 
     if getattr(args, "list_params", False):
         return _list_params(args)
+    per_second = getattr(args, "per_second", None)
+    if per_second:
+        from ..export import check_per_second_target
+
+        check_per_second_target(per_second)
     preset, params, engine = icv_vehicle(args.preset, args.sets, getattr(args, "engine_map", None))
     cycle = load_cycle(args.cycle, speed_unit=getattr(args, "speed_unit", None))
     result = simulate(params, cycle, engine)
     warn(result.warnings)
+    if per_second:
+        from ..cli import write_per_second_file
+
+        write_per_second_file(result, per_second)
     if args.json:
         print(result.to_json())
         return 0
@@ -191,6 +200,8 @@ def register(subparsers) -> None:
                    help="engine efficiency map CSV (torque_Nm rows x speed_rpm columns, like the "
                         "motor map); full-load curve in <stem>_max_torque.csv")
     p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--per-second", metavar="FILE", default=None,
+                   help="also write the per-second table: .csv, .parquet (needs pyarrow) or .xlsx")
     p.add_argument("--list-params", action="store_true",
                    help="list the ICV parameters (unit, default, range) and exit")
     p.set_defaults(func=cmd_run_icv)
