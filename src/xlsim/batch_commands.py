@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import csv
 import math
+import re
 import sys
 import time
 
@@ -46,6 +47,77 @@ def read_parameter_csv(path: str):
             cols[h].append(cell)
         linenos.append(lineno)
     return cols, header_line, linenos
+
+
+LABEL_NAMES = ("name", "id", "label", "variant", "case", "scenario", "group", "tag",
+               "description", "note", "notes", "comment", "source")
+"""Column names always read as labels (case-insensitive), whatever their cells hold."""
+
+_NUMBER = re.compile(r"^[+-]?(\d+([.,]\d*)?|[.,]\d+)([eE][+-]?\d+)?$")
+"""A cell that looks like a number (decimal point or comma): such a column is not a label."""
+
+
+def split_label_columns(cols: dict, labels=(), where: str = "params.csv") -> tuple[dict, list]:
+    """The parameter columns of a batch table and the names of its label columns.
+
+    A column named like a parameter (`xlsim params`) is a parameter. Any other column is a
+    *label*, passed through to the output unchanged as text, when its name is one of
+    :data:`LABEL_NAMES` or in ``labels`` (``--label``), or when its cells are text (not every
+    non-empty cell looks like a number) and its name is not a near miss of a parameter name.
+    An unknown column of numbers, or a near miss, is a :class:`ParameterError` with a
+    did-you-mean (difflib), naming ``where`` (``file:line`` of the header).
+    """
+    import difflib
+
+    from .batch import RESULT_KEYS
+    from .params import SPECS
+
+    forced = {str(x).strip() for x in labels}
+    unknown_forced = forced - set(cols)
+    if unknown_forced:
+        raise ParameterError(f"--label {sorted(unknown_forced)[0]!r} is not a column of the file",
+                             where=where, hint=f"the columns are {', '.join(cols)}")
+    params, label_names = {}, []
+    for name, cells in cols.items():
+        if name in SPECS and name not in forced:
+            params[name] = cells
+            continue
+        if name in SPECS:
+            raise ParameterError(f"{name!r} is a parameter, it cannot be a label", where=where)
+        if name == "cycle" or name in RESULT_KEYS:
+            raise ParameterError(f"column {name!r} has the name of an output column",
+                                 where=where, hint="rename it, e.g. to name or id")
+        near = difflib.get_close_matches(name, list(SPECS), n=1)
+        filled = [c.strip() for c in cells if c.strip()]
+        numeric = bool(filled) and all(_NUMBER.match(c) for c in filled)
+        is_label = name in forced or name.lower() in LABEL_NAMES or not (
+            numeric or difflib.get_close_matches(name, list(SPECS), n=1, cutoff=0.85))
+        if not is_label:
+            what = "holds numbers" if numeric else "is a near miss of a parameter name"
+            raise ParameterError(
+                f"unknown parameter column {name!r} ({what})", where=where,
+                hint=(f"did you mean {near[0]}? " if near else "`xlsim params` lists the names; ")
+                + f"to keep it as a label column, pass --label {name}")
+        label_names.append(name)
+    return params, label_names
+
+
+def with_labels(out: dict, cols: dict, order: list, label_names: list, n_cycles: int) -> dict:
+    """The batch output with the label columns put back: the input's columns in its order (labels
+    as text, repeated for each cycle, variant-major), then ``cycle`` and the results."""
+    import numpy as np
+
+    merged = {}
+    for name in order:
+        if name in label_names:
+            merged[name] = np.repeat(np.array(list(cols[name]), dtype=object),
+                                     n_cycles)
+        elif name in out:
+            merged[name] = out[name]
+    for name, values in out.items():
+        if name not in merged:
+            merged[name] = values
+    return merged
 
 
 class _Progress:
@@ -128,14 +200,12 @@ def cmd_batch(args) -> int:
     cols, header_line, linenos = read_parameter_csv(args.params)
     import numpy as np
 
-    from .params import check_names
-
-    try:
-        check_names(cols)
-    except ParameterError as exc:
-        raise ParameterError(f"unknown parameter column {exc.where!r}",
-                             where=f"{args.params}:{header_line}", hint=exc.hint) from None
-    table = {k: np.array(v, dtype=object) for k, v in cols.items()}
+    params, label_names = split_label_columns(cols, getattr(args, "labels", ()) or (),
+                                              where=f"{args.params}:{header_line}")
+    n_rows = len(linenos)
+    placeholder = not params  # labels only: every parameter is the preset's
+    table = {k: np.array(v, dtype=object) for k, v in params.items()} if params else \
+        {"mass_kg": np.array([""] * n_rows, dtype=object)}
     try:
         pt = parameter_table(table, args.preset)
     except BatchParameterError as exc:
@@ -162,6 +232,9 @@ def cmd_batch(args) -> int:
                             chunk_elements=chunk_elements, progress=bar, as_frame=False)
     finally:
         bar.close(f", {pt.n} variants x {len(cycles)} cycles -> {args.output}")
+    if placeholder:
+        out.pop("mass_kg", None)
+    out = with_labels(out, cols, list(cols), label_names, len(cycles))
     write_csv_atomic(args.output, out)
     _warn_flagged(out)
     return 0
@@ -192,8 +265,16 @@ def register(subparsers) -> None:
                     "`xlsim params`, missing ones and empty cells take the preset's values) "
                     "through each cycle. Writes one row per variant and cycle, variant-major in "
                     "input order: the input's columns, `cycle`, then the keys of "
-                    "`xlsim run --json`.")
-    p.add_argument("params", help="CSV of parameter sets, header = parameter names")
+                    "`xlsim run --json`. Label columns (to tell the variants apart) pass through "
+                    "unchanged as text: a column named name, id, label, variant, case, scenario, "
+                    "group, tag, description, note(s), comment or source, any other column of "
+                    "text whose name is not close to a parameter's, and any column given with "
+                    "--label. An unknown column of numbers is an error with a did-you-mean.")
+    p.add_argument("params", help="CSV of parameter sets, header = parameter names (and label "
+                                  "columns)")
+    p.add_argument("--label", dest="labels", action="append", default=[], metavar="COLUMN",
+                   help="keep this column as a label, passed through as text (repeatable; "
+                        "needed only for a column of numbers, e.g. a numeric run number)")
     p.add_argument("--cycles", default="udds",
                    help="comma-separated bundled cycle names or CSV paths (default: udds)")
     p.add_argument("--preset", default="compact",
