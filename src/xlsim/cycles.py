@@ -19,7 +19,9 @@ Header names are case-insensitive. 1 mph = 0.44704 m/s, 1 km/h = 1/3.6 m/s.
 from __future__ import annotations
 
 import csv
+import functools
 import io
+import re
 from array import array
 import math
 import os
@@ -380,14 +382,14 @@ def _parse_header(cells, where, speed_unit):
     return i_time, i_speed, unit, i_grade, grade_unit
 
 
-def _split_csv_line(line: str, where: str) -> list[str]:
+def _split_csv_line(line: str, where: str, delimiter: str = ",") -> list[str]:
     """The stripped cells of one CSV line; CycleError for what the csv module cannot split (a NUL
     byte, a field longer than its limit)."""
     if len(line) > MAX_LINE_CHARS:
         raise CycleError(f"a line of {len(line)} characters, more than {MAX_LINE_CHARS}: not a "
                          "cycle CSV row (time,speed[,grade])", where=where)
     try:
-        return [c.strip() for c in next(csv.reader([line]))]
+        return [c.strip() for c in next(csv.reader([line], delimiter=delimiter))]
     except (csv.Error, StopIteration) as exc:
         raise CycleError(f"cannot split the line into CSV cells ({exc or 'empty'})", where=where,
                          hint="save the file as plain comma-separated text (UTF-8)") from None
@@ -408,16 +410,23 @@ class _FileLines:
 
 
 def cycle_from_csv_text(text: str, source: str, name: str, speed_unit: str | None = None) -> Cycle:
-    """Parse cycle CSV text (format: module docstring); ``source`` names the file in messages."""
+    """Parse cycle CSV text (format: module docstring); ``source`` names the file in messages.
+
+    Comma- or semicolon-separated, with a decimal point or (semicolon-separated only) a decimal
+    comma, as a European spreadsheet exports it: :func:`detect_csv_dialect`, with a note."""
+    delimiter, decimal_comma, dialect_notes = detect_csv_dialect(text)
     header = None
     # compact arrays, not lists of floats: a 10-million-row file stays within ~300 MB
     times, speeds, grades, lines = array("d"), array("d"), array("d"), array("q")
     for lineno, line in enumerate(io.StringIO(text), start=1):
         stripped = line.strip()
-        if not stripped or stripped.startswith("#"):
+        if not stripped or stripped.startswith("#") or (
+                header is None and stripped.lower().startswith("sep=")):
             continue
         where = f"{source}:{lineno}"
-        cells = _split_csv_line(stripped, where)
+        cells = _split_csv_line(stripped, where, delimiter)
+        if decimal_comma and header is not None:
+            cells = [c.replace(",", ".") for c in cells]
         if header is None:
             header = cells
             i_time, i_speed, unit, i_grade, grade_unit = _parse_header(cells, where, speed_unit)
@@ -449,7 +458,175 @@ def cycle_from_csv_text(text: str, source: str, name: str, speed_unit: str | Non
     return cycle_from_arrays(np.frombuffer(times), np.frombuffer(speeds), speed_unit=unit,
                              grade=np.frombuffer(grades) if i_grade is not None else None,
                              grade_unit=grade_unit or "percent", name=name, where=source,
-                             source=source, point_where=_FileLines(source, lines))
+                             source=source, point_where=_FileLines(source, lines),
+                             notes=dialect_notes)
+
+
+# --- CSV dialects and speed-unit plausibility ----------------------------------------------------
+
+_DECIMAL_COMMA = re.compile(r"^[+-]?\d*,\d+([eE][+-]?\d+)?$")
+
+
+def _first_rows(text: str, n: int = 50) -> list[str]:
+    rows = []
+    for line in io.StringIO(text):
+        stripped = line.strip()
+        if stripped and not stripped.startswith("#"):
+            rows.append(stripped)
+            if len(rows) >= n:
+                break
+    return rows
+
+
+def detect_csv_dialect(text: str) -> tuple[str, bool, tuple[str, ...]]:
+    """``(delimiter, decimal_comma, notes)`` of a cycle CSV's text.
+
+    The separator is a semicolon when the header line (the first line that is not blank or
+    ``#``; an Excel ``sep=;`` line names it outright) splits at semicolons into two or more
+    names, a tab likewise, else a comma. With a semicolon or tab, numbers may have a decimal comma
+    (``12,5``): decided from the first 50 data rows. Anything but the plain comma-and-point CSV
+    gives a note for the user (:attr:`Cycle.notes`).
+    """
+    rows = _first_rows(text)
+    delimiter = ","
+    if rows and rows[0].lower().startswith("sep="):
+        delimiter = rows[0][4:5] or ","
+        rows = rows[1:]
+    elif rows:
+        for cand in (";", "\t"):
+            if len([c for c in rows[0].split(cand) if c.strip()]) >= 2:
+                delimiter = cand
+                break
+    decimal_comma = False
+    if delimiter != ",":
+        decimal_comma = any(_DECIMAL_COMMA.match(c.strip()) for r in rows[1:]
+                            for c in r.split(delimiter))
+    notes = []
+    if delimiter != "," or decimal_comma:
+        sep = {";": "semicolon", "\t": "tab"}.get(delimiter, repr(delimiter))
+        notes.append(f"read as {sep}-separated"
+                     + (" with decimal commas (12,5 = 12.5)" if decimal_comma else "")
+                     + " CSV")
+    return delimiter, decimal_comma, tuple(notes)
+
+
+def _declared_unit(text: str, speed_unit: str | None) -> str | None:
+    """The speed unit a cycle CSV declares (its header, else ``speed_unit``)."""
+    delimiter, _, _ = detect_csv_dialect(text)
+    rows = [r for r in _first_rows(text, 2) if not r.lower().startswith("sep=")]
+    if not rows:
+        return None
+    for cell in rows[0].split(delimiter):
+        unit = SPEED_COLUMNS.get(cell.strip().strip('"').lower(), "")
+        if unit != "":
+            return unit if unit is not None else (
+                normalize_speed_unit(speed_unit) if speed_unit else None)
+    return None
+
+
+PLAUSIBLE_TOP_SPEED_MPS = 250.0 / 3.6
+"""Top speed beyond ordinary road driving, m/s (250 km/h)."""
+SLOW_TRACE = (40.0 / 3.6, 0.6)
+"""A gentle trace, (top speed m/s, 99th-percentile |a| m/s2): below both (40 km/h and 0.6 m/s2;
+the bundled cycles accelerate at 1.3 .. 3.0 m/s2) a trace of :data:`SLOW_TRACE_MIN_S` or more is
+more likely m/s values under a km/h header."""
+PLAUSIBLE_ACCELERATION_MPS2 = 5.0
+"""Ordinary driving stays below this acceleration or deceleration (99th percentile of |a| over the
+moving seconds), m/s2: US06, the most aggressive bundled cycle, peaks at 3.8 m/s2."""
+SLOW_TRACE_MIN_S = 300
+"""A trace must last this long (5 minutes) before it is called too gentle (:data:`SLOW_TRACE`)."""
+_UNIT_MATCH_REL = 0.01
+"""Relative residual below which a trace is a bundled cycle scaled by a unit factor."""
+
+
+def _trace_stats(v_mps: np.ndarray) -> tuple[float, float]:
+    """Top speed, m/s, and the 99th percentile of |a| over the moving seconds, m/s2."""
+    if v_mps.size < 2:
+        return (float(v_mps.max()) if v_mps.size else 0.0), 0.0
+    a = np.abs(np.diff(v_mps))
+    moving = (v_mps[1:] > 0) | (v_mps[:-1] > 0)
+    a99 = float(np.percentile(a[moving], 99)) if moving.any() else 0.0
+    return float(v_mps.max()), a99
+
+
+def _implausible(v_max: float, a99: float, duration_s: int) -> str | None:
+    if v_max > PLAUSIBLE_TOP_SPEED_MPS:
+        return f"a top speed of {v_max * 3.6:.0f} km/h"
+    if a99 > PLAUSIBLE_ACCELERATION_MPS2:
+        return f"accelerations of {a99:.1f} m/s2 (99th percentile)"
+    if (0 < v_max < SLOW_TRACE[0] and a99 < SLOW_TRACE[1] and duration_s >= SLOW_TRACE_MIN_S):
+        return (f"a top speed of only {v_max * 3.6:.1f} km/h and accelerations below "
+                f"{a99:.2f} m/s2 over {duration_s} s")
+    return None
+
+
+@functools.lru_cache(maxsize=1)
+def _bundled_speeds() -> tuple[tuple[str, np.ndarray], ...]:
+    out = []
+    for name in BUNDLED_CYCLES:
+        try:
+            out.append((name, load_cycle(name).speed_mps))
+        except CycleError:  # pragma: no cover - a broken installation
+            continue
+    return tuple(out)
+
+
+def _bundled_scale_match(v_mps: np.ndarray) -> tuple[str, float] | None:
+    """``(bundled cycle, scale)`` when ``v_mps`` is a bundled cycle times a constant (<1 %)."""
+    for name, ref in _bundled_speeds():
+        if ref.size != v_mps.size or not np.any(ref):
+            continue
+        k = float(np.dot(v_mps, ref) / np.dot(ref, ref))
+        resid = np.linalg.norm(v_mps - k * ref) / max(np.linalg.norm(v_mps), 1e-12)
+        if resid < _UNIT_MATCH_REL:
+            return name, k
+    return None
+
+
+def unit_plausibility(cycle: Cycle, declared_unit: str | None) -> str | None:
+    """A warning when the speed unit of a cycle looks wrong, else None.
+
+    Two checks, on the trace as read with ``declared_unit``: it is a bundled cycle scaled by the
+    ratio of two speed units (UDDS in mph under a km/h header: 0.621 times UDDS), or its top
+    speed or accelerations are impossible for ordinary driving (:data:`PLAUSIBLE_TOP_SPEED_MPS`,
+    :data:`PLAUSIBLE_ACCELERATION_MPS2`, :data:`SLOW_TRACE`) while those of another unit are
+    ordinary. mph and km/h differ by only 1.6, so between them only the first check can tell.
+    """
+    if declared_unit is None or cycle.speed_mps.size == 0:
+        return None
+    v = np.asarray(cycle.speed_mps, dtype=float)
+    f_decl = _MPS_PER_UNIT[declared_unit]
+    others = [u for u in _MPS_PER_UNIT if u != declared_unit]
+    match = _bundled_scale_match(v)
+    if match is not None:
+        name, k = match
+        for u in others:
+            if abs(k - f_decl / _MPS_PER_UNIT[u]) < 0.01 * k:
+                return (f"the speeds are the bundled cycle {name} x {k:.3f}: they look like {u} "
+                        f"values under a {declared_unit} declaration (the distance would be "
+                        f"{cycle.distance_km / k:.2f} km, not {cycle.distance_km:.2f} km); check "
+                        f"the speed column's unit")
+        return None
+    v_max, a99 = _trace_stats(v)
+    why = _implausible(v_max, a99, int(v.size))
+    if why is None:
+        return None
+    for u in others:
+        r = _MPS_PER_UNIT[u] / f_decl
+        if _implausible(v_max * r, a99 * r, int(v.size)) is None:
+            return (f"{why} is not ordinary driving in {declared_unit}; read as {u} the trace "
+                    f"would top {v_max * r * 3.6:.0f} km/h: check the speed column's unit")
+    return None
+
+
+def with_unit_plausibility(cycle: Cycle, declared_unit: str | None) -> Cycle:
+    """``cycle`` with :func:`unit_plausibility`'s warning added to its notes (when there is one)."""
+    text = unit_plausibility(cycle, declared_unit)
+    if text is None:
+        return cycle
+    from dataclasses import replace
+
+    return replace(cycle, notes=cycle.notes + (text,))
 
 
 # --- bundled cycles and loading ----------------------------------------------------------------
@@ -505,7 +682,8 @@ def load_cycle(spec: str | os.PathLike, speed_unit: str | None = None) -> Cycle:
                          hint="save it as CSV UTF-8 (comma delimited)") from None
     except OSError as exc:
         raise CycleError(f"cannot read the file: {exc.strerror or exc}", where=str(p)) from None
-    return cycle_from_csv_text(text, str(p), p.stem, speed_unit)
+    cycle = cycle_from_csv_text(text, str(p), p.stem, speed_unit)
+    return with_unit_plausibility(cycle, _declared_unit(text, speed_unit))
 
 
 def describe(cycle: Cycle) -> str:
