@@ -121,42 +121,22 @@ def with_labels(out: dict, cols: dict, order: list, label_names: list, n_cycles:
 
 
 class _Progress:
-    """tqdm on stderr when available and stderr is a terminal; else a final line only."""
+    """The batch's progress (:mod:`xlsim.progress`: a bar only on a terminal), then one final
+    line on stderr with the number of runs and the time."""
 
-    def __init__(self, total: int, desc: str):
+    def __init__(self, total: int, desc: str, enabled: bool | None = None):
+        from .progress import progress_bar
+
         self.total, self.done, self.t0 = total, 0, time.perf_counter()
-        self.bar = None
-        if sys.stderr.isatty():
-            try:
-                from tqdm import tqdm
-
-                self.bar = tqdm(total=total, desc=desc, unit="run", file=sys.stderr,
-                                dynamic_ncols=True)
-            except ImportError:
-                self.bar = None
-            self._simple = self.bar is None
-        else:
-            self._simple = False
-        self._last = 0.0
+        self._cm = progress_bar(total, desc, enabled)
+        self.bar = self._cm.__enter__()
 
     def __call__(self, k: int) -> None:
         self.done += k
-        if self.bar is not None:
-            self.bar.update(k)
-        elif self._simple:
-            now = time.perf_counter()
-            if now - self._last > 0.2 or self.done >= self.total:
-                self._last = now
-                width = 30
-                filled = int(width * self.done / max(self.total, 1))
-                print(f"\r[{'#' * filled}{'.' * (width - filled)}] {self.done}/{self.total}",
-                      end="", file=sys.stderr, flush=True)
+        self.bar.update(k)
 
     def close(self, extra: str = "") -> None:
-        if self.bar is not None:
-            self.bar.close()
-        elif self._simple:
-            print(file=sys.stderr)
+        self._cm.__exit__(None, None, None)
         dt = time.perf_counter() - self.t0
         print(f"xlsim: {self.done} runs in {dt:.2f} s{extra}", file=sys.stderr)
 
@@ -221,7 +201,8 @@ def cmd_batch(args) -> int:
     cycles = [load_cycle(c) for c in names]
     chunk_elements = args.chunk_size * max(c.duration_s for c in cycles) if args.chunk_size \
         else None
-    bar = _Progress(pt.n * len(cycles), "xlsim batch")
+    bar = _Progress(pt.n * len(cycles), "xlsim batch",
+                    False if getattr(args, "no_progress", False) else None)
     try:
         if args.dask or args.workers:
             out = run_batch_dask(pt, cycles, preset=args.preset, mode=args.mode,
@@ -286,6 +267,9 @@ def register(subparsers) -> None:
                    help="run on a dask.distributed scheduler (needs xlsim[dask])")
     p.add_argument("--workers", type=int, default=None, metavar="N",
                    help="run on a local dask cluster of N worker processes")
+    p.add_argument("--no-progress", action="store_true",
+                   help="never show a progress bar (by default one appears on a terminal, not in "
+                        "a pipe, after 1 s; XLSIM_PROGRESS=0 or 1 switches it everywhere)")
     p.add_argument("--chunk-size", type=int, default=None, metavar="K",
                    help="variants per chunk (default: about 256k variant-seconds per chunk; with "
                         "dask: about four chunks per worker)")

@@ -131,13 +131,14 @@ def summarise_results(results, keys=STAT_KEYS):
 
 def monte_carlo(distributions: Mapping[str, tuple], n: int, cycles="udds", *,
                 preset: str = "compact", mode: str = "cd", seed=None, fixed=None,
-                out_of_range: str = "error", data=None, dask: dict | None = None
-                ) -> MonteCarloResult:
+                out_of_range: str = "error", data=None, dask: dict | None = None,
+                progress: bool | None = None) -> MonteCarloResult:
     """Draw ``n`` variants, run them on ``cycles`` (:func:`xlsim.batch.run_batch`), summarise.
 
     ``fixed`` sets other parameters for every draw (a dict of values); the rest are the preset's.
     ``dask`` (a dict of :func:`xlsim.batch.run_batch_dask` keywords, e.g. ``{"workers": 2}``)
     distributes the runs. The summary holds both ED_el and ED_f (one of them is 0 in each mode).
+    ``progress``: a bar on stderr (:mod:`xlsim.progress`; None: only on a terminal, after 1 s).
     """
     import pandas as pd
 
@@ -150,9 +151,15 @@ def monte_carlo(distributions: Mapping[str, tuple], n: int, cycles="udds", *,
         cols[name] = np.full(n, value, dtype=object if value is None else float)
     check_names(cols)
     draws = pd.DataFrame(cols)
-    if dask:
-        results = run_batch_dask(draws, cycles, preset=preset, mode=mode, data=data, **dask)
-    else:
-        results = run_batch(draws, cycles, preset=preset, mode=mode, data=data)
+    from .batch import _cycles
+    from .progress import progress_bar
+
+    cycles = _cycles(cycles)
+    with progress_bar(n * len(cycles), "monte carlo", progress) as bar:
+        if dask:
+            results = run_batch_dask(draws, cycles, preset=preset, mode=mode, data=data,
+                                     progress=bar, **dask)
+        else:
+            results = run_batch(draws, cycles, preset=preset, mode=mode, data=data, progress=bar)
     results.insert(0, "draw", np.repeat(np.arange(n), results.shape[0] // n))
     return MonteCarloResult(draws, results, summarise_results(results))

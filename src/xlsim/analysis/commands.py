@@ -89,7 +89,8 @@ def _add_outputs(p) -> None:
     p.add_argument("--plot", metavar="FILE.png", default=None,
                    help="draw the figure with matplotlib (png, also pdf/svg by extension)")
     p.add_argument("--no-progress", action="store_true",
-                   help="never show a progress bar (by default it appears on a terminal after 1 s)")
+                   help="never show a progress bar (by default it appears on a terminal, not in a "
+                        "pipe, after 1 s; XLSIM_PROGRESS=0 or 1 switches it everywhere)")
 
 
 def register(subparsers) -> None:

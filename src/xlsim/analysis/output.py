@@ -22,33 +22,7 @@ from ..errors import XlsimError
 
 
 # -- progress ------------------------------------------------------------------------------------
-class _NoBar:
-    def update(self, n: int = 1) -> None:
-        pass
-
-
-@contextlib.contextmanager
-def progress_bar(total: int, desc: str, enabled: bool | None = None) -> Iterator:
-    """A tqdm progress bar on stderr (a silent stand-in when tqdm is missing or ``enabled`` False).
-
-    ``enabled=None`` (the default) shows the bar only on a terminal and only once the work has taken
-    more than a second (tqdm's ``delay``): a fast analysis prints nothing.
-    """
-    if enabled is False or total <= 1:
-        yield _NoBar()
-        return
-    try:
-        from tqdm import tqdm
-    except ImportError:  # pragma: no cover - tqdm is optional
-        yield _NoBar()
-        return
-    disable = None if enabled is None else False
-    bar = tqdm(total=total, desc=desc, unit="run", file=sys.stderr, leave=False, delay=1.0,
-               disable=disable)
-    try:
-        yield bar
-    finally:
-        bar.close()
+from ..progress import progress_bar  # noqa: E402,F401 - the analyses' bar (xlsim.progress)
 
 
 # -- terminal tables -----------------------------------------------------------------------------

@@ -189,20 +189,32 @@ def _icv(path: Path) -> _Powertrain:
 
 
 def audit_model(path: str | Path, evaluator: str = "auto", rel_tol: float = DEFAULT_REL_TOL,
-                abs_floor: float = DEFAULT_ABS_FLOOR) -> AuditReport:
+                abs_floor: float = DEFAULT_ABS_FLOOR, progress: bool | None = None
+                ) -> AuditReport:
     """Recalculate a model workbook (BEV, or ICV with an EngineMap sheet) independently; compare
     with its cached values and with the engine run on the inputs it holds (cell by cell, through
-    the layout)."""
+    the layout). ``progress``: a bar of the four stages on stderr (:mod:`xlsim.progress`; None:
+    only on a terminal, after 1 s)."""
+    from ..progress import progress_bar
     from .reader import workbook_powertrain
 
     path = Path(path)
-    pt = (_icv if workbook_powertrain(path) == "icv" else _bev)(path)
-    engine = pt.expected
-    formulas = read_formulas(path, pt.sheets)
-    cached = {k: v for k, v in read_values(path, pt.sheets).items() if k in formulas}
-    for k in formulas:
-        cached.setdefault(k, None)
-    recalculated, name = recalculate(path, evaluator, sheets=pt.sheets)
+    with progress_bar(4, "audit: engine", progress, unit="step") as bar:
+        pt = (_icv if workbook_powertrain(path) == "icv" else _bev)(path)
+        bar.set_description_str("audit: formulas")
+        bar.update(1)
+        engine = pt.expected
+        formulas = read_formulas(path, pt.sheets)
+        bar.set_description_str("audit: cached values")
+        bar.update(1)
+        cached = {k: v for k, v in read_values(path, pt.sheets).items() if k in formulas}
+        for k in formulas:
+            cached.setdefault(k, None)
+        bar.set_description_str("audit: recalculating")
+        bar.update(1)
+        recalculated, name = recalculate(path, evaluator, sheets=pt.sheets)
+        bar.set_description_str("audit: comparing")
+        bar.update(1)
     report = AuditReport(evaluator=name)
     if pt.n_rows != sum(1 for (s, c) in formulas if s == L.CALC and
                         c.startswith("A") and c[1:].isdigit()):

@@ -78,6 +78,9 @@ def register(sub) -> None:
     p.add_argument("--evaluator", choices=["auto", "libreoffice", "formulas"], default="auto",
                    help="independent evaluator for a single workbook (default: auto)")
     p.add_argument("--limit", type=int, default=50, help="differences to print per comparison")
+    p.add_argument("--no-progress", action="store_true",
+                   help="never show a progress bar of the audit's stages (by default one appears "
+                        "on a terminal, not in a pipe, after 1 s)")
     p.set_defaults(func=cmd_audit)
 
 
@@ -195,7 +198,8 @@ def cmd_audit(args) -> int:
                               **({"rel_tol": args.rel_tol} if args.rel_tol else {}))
     elif len(args.workbooks) == 1:
         report = audit_model(args.workbooks[0], args.evaluator,
-                             args.rel_tol or DEFAULT_REL_TOL)
+                             args.rel_tol or DEFAULT_REL_TOL,
+                             progress=False if getattr(args, "no_progress", False) else None)
     elif len(args.workbooks) == 2:
         report = compare_workbooks(*args.workbooks, rel_tol=args.rel_tol or DEFAULT_REL_TOL)
     else:
