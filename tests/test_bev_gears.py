@@ -244,6 +244,8 @@ def test_erv_gears_matches_independent_runs(cycles):
         s1 = simulate(BASE, cycles[name], DATA, "cd").summary
         sg = simulate(geared, cycles[name], DATA, "cd").summary
         row = c.loc[name]
+        assert row["ED_1gear_MJ_per_100km"] == pytest.approx(s1["ED_el_MJ_per_100km"], rel=1e-12)
+        assert row["ED_geared_MJ_per_100km"] == pytest.approx(sg["ED_el_MJ_per_100km"], rel=1e-12)
         assert row["ED_1gear_kWh_per_100km"] == pytest.approx(s1["ED_el_kWh_per_100km"], rel=1e-12)
         assert row["ED_geared_kWh_per_100km"] == pytest.approx(sg["ED_el_kWh_per_100km"], rel=1e-12)
         assert row["eta_geared"] == pytest.approx(sg["efficiency"], rel=1e-12)

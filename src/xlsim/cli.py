@@ -155,6 +155,10 @@ def print_parameters(specs, as_json: bool = False) -> int:
 
 
 def cmd_params(args) -> int:
+    if getattr(args, "powertrain", "bev") == "icv":
+        from .icv.params import ICV_PARAMETERS
+
+        return print_parameters(ICV_PARAMETERS, args.json)
     from .params import PARAMETERS
 
     return print_parameters(PARAMETERS, args.json)
@@ -243,6 +247,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("params", help="list every parameter with its unit, default and range")
     p.add_argument("--json", action="store_true", help="print JSON")
+    p.add_argument("--powertrain", choices=["bev", "icv"], default="bev",
+                   help="bev: the BEV / series PHEV parameters (default); icv: the combustion "
+                        "vehicle's (`run --powertrain icv --set`, docs/icv.md)")
     p.set_defaults(func=cmd_params)
 
     p = sub.add_parser(

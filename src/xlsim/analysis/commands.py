@@ -29,7 +29,8 @@ SPEC is a number of gears N = 2 .. 4 (top gear = the vehicle's transmission_rati
 times it, geometric steps between) or 2 .. 4 transmission ratios R_G falling from gear 1,
 comma-separated (relative to the differential: the motor turns at R_D R_G times the wheel). Each
 second the gear with the lowest battery power among those the motor can drive is engaged (no
-shift losses, no hysteresis: a lower bound). The table gives, per cycle, ED (kWh/100 km), eta,
+shift losses, no hysteresis: a lower bound). The table gives, per cycle, ED (MJ/100 km; in CD
+also kWh/100 km), eta,
 ERV without and with resizing, t_0-60 and the differences (geared - one gear).
 """
 
@@ -246,7 +247,8 @@ def cmd_erv(args) -> int:
 
 
 GEARS_SHORT = {
-    "ED_1gear_kWh_per_100km": "ED 1g", "ED_geared_kWh_per_100km": "ED {n}g",
+    "ED_1gear_MJ_per_100km": "ED 1g", "ED_geared_MJ_per_100km": "ED {n}g",
+    "ED_1gear_kWh_per_100km": "kWh 1g", "ED_geared_kWh_per_100km": "kWh {n}g",
     "ED_change_pct": "dED %", "eta_1gear": "eta 1g", "eta_geared": "eta {n}g",
     "eta_change": "d eta", "ERV_1gear_MJ_per_100km_100kg": "ERV 1g",
     "ERV_geared_MJ_per_100km_100kg": "ERV {n}g", "ERV_change_MJ_per_100km_100kg": "d ERV",
@@ -283,7 +285,7 @@ def cmd_erv_gears(args) -> int:
     if args.xlsx:
         write_xlsx(args.xlsx, [
             Sheet("Gears", c, title=f"One gear vs {n} gears, {a.geared.preset} vehicle; ED in "
-                                    f"kWh/100 km, ERV in {ERV_UNIT}"),
+                                    f"MJ/100 km (CD also in kWh/100 km), ERV in {ERV_UNIT}"),
             Sheet("One gear", a.one_gear.rows, title="ERV rows, one gear"),
             Sheet(f"{n} gears", a.geared.rows, title=f"ERV rows, {n} gears")])
     if _quiet(args):
@@ -303,12 +305,15 @@ def cmd_erv_gears(args) -> int:
     gear_cols = [k for k in c.columns if k.startswith("seconds_in_gear_")]
     for mode in dict.fromkeys(c["mode"]):
         block = c[c["mode"] == mode]
-        t = block[["cycle"] + list(GEARS_SHORT) + gear_cols].rename(
+        shown = [k for k in GEARS_SHORT if mode == "cd" or "kWh" not in k]
+        t = block[["cycle"] + shown + gear_cols].rename(
             columns={**{k: v.format(n=n) for k, v in GEARS_SHORT.items()},
                      **{k: "s in g" + k.rsplit("_", 1)[1] for k in gear_cols}})
         print()
-        print(format_table(t, index=False, title=f"{labels[mode]} in kWh/100 km; eta = ED_T/ED; "
-                                                  f"ERV in {ERV_UNIT}; d = {n} gears - one gear"))
+        kwh = ", kWh columns in kWh/100 km" if mode == "cd" else ""
+        print(format_table(t, index=False, title=f"{labels[mode]} in MJ/100 km{kwh}; eta = "
+                                                  f"ED_T/ED; ERV in {ERV_UNIT}; d = {n} gears - "
+                                                  f"one gear"))
     for flag, path in (("csv", args.csv), ("json", args.json), ("xlsx", args.xlsx)):
         if path not in (None, "-"):
             print(f"wrote {path}", file=sys.stderr)

@@ -394,14 +394,17 @@ MAX_GEARS_SPEC = 4
 """Most gears ``--gears`` accepts (``transmission_ratio`` plus ``transmission_ratio_2`` .. 4)."""
 
 GEARS_COLUMNS = (
-    "mode", "cycle", "ED_1gear_kWh_per_100km", "ED_geared_kWh_per_100km", "ED_change_pct",
+    "mode", "cycle", "ED_1gear_MJ_per_100km", "ED_geared_MJ_per_100km",
+    "ED_1gear_kWh_per_100km", "ED_geared_kWh_per_100km", "ED_change_pct",
     "eta_1gear", "eta_geared", "eta_change", "ERV_1gear_MJ_per_100km_100kg",
     "ERV_geared_MJ_per_100km_100kg", "ERV_change_MJ_per_100km_100kg",
     "ERV_resized_1gear_MJ_per_100km_100kg", "ERV_resized_geared_MJ_per_100km_100kg",
     "ERV_resized_change_MJ_per_100km_100kg", "t_0_60_1gear_s", "t_0_60_geared_s",
     "t_0_60_change_s", "seconds_over_capability_1gear", "seconds_over_capability_geared",
 )
-"""Columns of :attr:`GearsAnalysis.comparison` (then ``seconds_in_gear_1`` .. ``_n``)."""
+"""Columns of :attr:`GearsAnalysis.comparison` (then ``seconds_in_gear_1`` .. ``_n``). ED is in
+MJ/100 km like every other table; the kWh/100 km columns beside it are filled for CD (plug
+electricity) and empty for CS (fuel)."""
 
 
 def parse_gears(spec, base_ratio: float = 1.0, where: str = "--gears") -> tuple[float, ...]:
@@ -525,7 +528,8 @@ class GearsAnalysis:
                          "resizing": self.one_gear.resizing.to_dict()},
             "geared": {"ratios": list(self.ratios), "efficiencies": list(self.efficiencies),
                        "resizing": self.geared.resizing.to_dict()},
-            "units": {"ED": "kWh/100 km", "ERV": ERV_UNIT, "t_0_60": "s"},
+            "units": {"ED": "MJ/100 km", "ED_kWh": "kWh/100 km (CD only)", "ERV": ERV_UNIT,
+                      "t_0_60": "s"},
             "comparison": records(self.comparison), "warnings": list(self.warnings),
         }
 
@@ -541,7 +545,8 @@ def erv_gears(preset="compact", gears="2", *, gear_efficiency=None,
     gearbox ``gears`` (:func:`parse_gears`: ``"2"`` .. ``"4"`` or explicit ratios ``"1.8,1.0"``;
     efficiencies :func:`parse_gear_efficiency`, default the vehicle's transmission_efficiency) are
     each analysed by :func:`erv` (the motor of vehicle 2 resized to each vehicle 1's own 0-60 mph
-    time). Per mode and cycle: ED in kWh/100 km (ED_el in CD, the fuel energy ED_f in CS), eta =
+    time). Per mode and cycle: ED in MJ/100 km (ED_el in CD, the fuel energy ED_f in CS; the
+    plug electricity also in kWh/100 km in CD), eta =
     ED_T / ED, ERV without and with resizing, t_0-60, the differences (geared - one gear) and the
     geared vehicle 1's seconds in each gear.
     """
@@ -585,12 +590,14 @@ def erv_gears(preset="compact", gears="2", *, gear_efficiency=None,
         for cname in ag.cycles:
             o, g = r1.loc[(mode, False, cname)], rg.loc[(mode, False, cname)]
             o_r, g_r = r1.loc[(mode, True, cname)], rg.loc[(mode, True, cname)]
-            ed_o = float(o["ED_1_MJ_per_100km"]) / MJ_PER_KWH
-            ed_g = float(g["ED_1_MJ_per_100km"]) / MJ_PER_KWH
+            ed_o = float(o["ED_1_MJ_per_100km"])
+            ed_g = float(g["ED_1_MJ_per_100km"])
+            kwh = (lambda x: x / MJ_PER_KWH) if mode == "cd" else (lambda x: None)
             t_o, t_g = o["t_0_60_1_s"], g["t_0_60_1_s"]
             row = {
                 "mode": mode, "cycle": cname,
-                "ED_1gear_kWh_per_100km": ed_o, "ED_geared_kWh_per_100km": ed_g,
+                "ED_1gear_MJ_per_100km": ed_o, "ED_geared_MJ_per_100km": ed_g,
+                "ED_1gear_kWh_per_100km": kwh(ed_o), "ED_geared_kWh_per_100km": kwh(ed_g),
                 "ED_change_pct": (ed_g - ed_o) / ed_o * 100.0 if ed_o else float("nan"),
                 "eta_1gear": float(o["eta_1"]), "eta_geared": float(g["eta_1"]),
                 "eta_change": float(g["eta_1"]) - float(o["eta_1"]),

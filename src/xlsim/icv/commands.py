@@ -169,7 +169,7 @@ def cmd_compare(args) -> int:
           f"{ir.torque_scale_before:g} -> {ir.torque_scale:.6f} (0-60 mph "
           f"{ir.target_t_0_60_s:.3f} s); us_combined = 0.55 UDDS + 0.45 HWFET")
     print("note: the BEV's eta counts traction only against net plug electricity, so it exceeds 1 "
-          "with regeneration (MODEL.md 5)")
+          "with regeneration (docs/model.md, section 5)")
     for path in (args.csv, args.json):
         if path not in (None, "-"):
             print(f"wrote {path}", file=sys.stderr)
