@@ -85,6 +85,20 @@ BUNDLED_CYCLES = {
 }
 """Bundled cycles (file stems in ``xlsim/data/cycles``) and their descriptions (PROVENANCE.md)."""
 
+DISPLAY_NAMES = {
+    "udds": "UDDS", "hwfet": "HWFET", "us06": "US06", "wltc_3b": "WLTC 3b",
+    "wltc_3a": "WLTC 3a", "nedc": "NEDC", "artemis_urban": "Artemis urban",
+    "artemis_rural": "Artemis rural", "artemis_motorway_130": "Artemis motorway 130",
+    "artemis_motorway_150": "Artemis motorway 150",
+}
+"""The name of each bundled cycle for people (plot labels, legends), e.g. "Artemis motorway 130";
+the file stem (``artemis_motorway_130``) stays the name typed on the command line and in tables."""
+
+
+def display_name(name: str) -> str:
+    """A cycle's name for people: :data:`DISPLAY_NAMES` for a bundled cycle, else ``name``."""
+    return DISPLAY_NAMES.get(str(name), str(name))
+
 
 @dataclass(frozen=True, eq=False)
 class Cycle:
@@ -709,5 +723,6 @@ def cycle_table() -> list[tuple[str, int, float, float, str]]:
 __all__ = [
     "Cycle", "bundled_cycles", "load_cycle", "cycle_from_arrays", "cycle_from_csv_text",
     "cycle_table", "describe", "speed_to_mps", "grade_rad_from_percent", "normalize_speed_unit",
+    "display_name", "DISPLAY_NAMES",
     "M_PER_S_PER_MPH", "M_PER_S_PER_KMH", "MAX_POINTS", "MAX_CSV_BYTES",
 ]

@@ -353,6 +353,7 @@ def _erv_xlsx(path, a, t1, t2, decompose: bool) -> None:
 # -- sweep ----------------------------------------------------------------------------------------
 def cmd_sweep(args) -> int:
     from ..cli import vehicle_from_args
+    from ..plots import STEP_WORDING
     from . import sweep as sw
     from .output import csv_text, format_table, json_text, write_text
     from .erv import records
@@ -416,7 +417,7 @@ def cmd_sweep(args) -> int:
         g = frame[frame["parameter"] == name]
         base, unit = g["baseline"].iloc[0], g["unit"].iloc[0]
         b = block.drop(columns=["parameter"]).rename(
-            columns={"value": f"{name} ({unit})", "step_pct": "change %"})
+            columns={"value": f"{name} ({unit})", "step_pct": STEP_WORDING})
         print()
         print(format_table(b, index=False, title=f"{name}: baseline {base:g} {unit}"))
     for flag, path in (("csv", args.csv), ("json", args.json), ("xlsx", args.xlsx),
@@ -427,6 +428,7 @@ def cmd_sweep(args) -> int:
 
 
 def _sweep_xlsx(path, frame, table, kind: str) -> None:
+    from ..plots import STEP_WORDING
     from .output import Chart, Sheet, write_xlsx
 
     modes = list(dict.fromkeys(frame["mode"]))
@@ -438,8 +440,8 @@ def _sweep_xlsx(path, frame, table, kind: str) -> None:
         base, unit = g["baseline"].iloc[0], g["unit"].iloc[0]
         b = block.drop(columns=["parameter"]).reset_index(drop=True)
         if kind == "percent":
-            b.insert(0, "pct_of_baseline", 100.0 + b["step_pct"])
-            x, x_title = "pct_of_baseline", f"{name} in % of baseline (100 % = {base:g} {unit})"
+            b = b.rename(columns={"step_pct": STEP_WORDING})
+            x, x_title = STEP_WORDING, f"{name}: {STEP_WORDING}, 0 % = {base:g} {unit}"
         else:
             x, x_title = "value", f"{name} ({unit})"
         series = [c for c in b.columns if c.startswith("ED ")]

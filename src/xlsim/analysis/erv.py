@@ -39,6 +39,8 @@ US_COMBINED = "us_combined"
 """Name of the US combined cycle, 0.55 UDDS + 0.45 HWFET by energy per distance (paper 3.3)."""
 
 US_COMBINED_WEIGHTS = {"udds": 0.55, "hwfet": 0.45}
+US_COMBINED_DISPLAY = "US combined"
+"""The US combined cycle's name for people (plots)."""
 
 DEFAULT_ERV_CYCLES = ("udds", "hwfet", US_COMBINED, "us06", "nedc", "wltc_3b", "artemis_urban",
                       "artemis_rural", "artemis_motorway_130")
