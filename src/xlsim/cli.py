@@ -19,12 +19,14 @@ EPILOG = """\
 examples:
   xlsim run --cycle udds                         the compact BEV on UDDS, a readable table
   xlsim run --cycle wltc_3b --preset midsize --json
-  xlsim run --cycle my_trip.csv --speed-unit km/h --set mass_kg=1650 --mode cs
+  xlsim run --cycle examples/trip.csv --set mass_kg=1650 --mode cs   a CSV of your own
+  xlsim run --cycle udds --per-second seconds.csv   the per-second table (also .parquet, .xlsx)
   xlsim resize --preset compact --set mass_kg=1400
   xlsim run --powertrain icv --preset compact-icv --json   the combustion car (docs/icv.md)
   xlsim compare --bev compact --icv compact-icv     BEV against ICV (paper Table 3)
   xlsim cycles                                   the bundled driving cycles
   xlsim params                                   every parameter with unit, default and range
+  xlsim params --powertrain icv                  the ICV's parameters
 """
 
 
