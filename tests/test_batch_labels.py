@@ -5,13 +5,8 @@ import csv
 import pytest
 
 import xlsim
+from cli_helpers import run_cli
 from xlsim.cli import main
-
-
-def run_cli(capsys, *argv):
-    rc = main(list(argv))
-    out, err = capsys.readouterr()
-    return rc, out, err
 
 
 def read(path):

@@ -7,14 +7,8 @@ import numpy as np
 import pytest
 
 import xlsim
-from xlsim.cli import main
+from cli_helpers import run_cli
 from xlsim.result import PER_SECOND
-
-
-def run_cli(capsys, *argv):
-    rc = main(list(argv))
-    out, err = capsys.readouterr()
-    return rc, out, err
 
 
 def read_csv(path):
