@@ -13,7 +13,10 @@ CSV import (:func:`load_cycle`): a header is required; ``#`` lines and blank lin
   with the unit given as ``speed_unit`` ("m/s", "km/h", "mph"; the command line's --speed-unit);
 * optional grade: ``grade`` or ``grade_percent`` (percent, 100 tan(theta)) or ``grade_rad``.
 
-Header names are case-insensitive. 1 mph = 0.44704 m/s, 1 km/h = 1/3.6 m/s.
+Header names are case-insensitive. 1 mph = 0.44704 m/s, 1 km/h = 1/3.6 m/s. Separators: comma,
+or semicolon / tab (then decimal commas are read too), detected with a note
+(:func:`detect_csv_dialect`); a file whose speeds look like another unit than the declared one
+gets a warning (:func:`unit_plausibility`).
 """
 
 from __future__ import annotations
