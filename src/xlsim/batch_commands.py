@@ -247,10 +247,10 @@ def register(subparsers) -> None:
                     "through each cycle. Writes one row per variant and cycle, variant-major in "
                     "input order: the input's columns, `cycle`, then the keys of "
                     "`xlsim run --json`. Label columns (to tell the variants apart) pass through "
-                    "unchanged as text: a column named name, id, label, variant, case, scenario, "
-                    "group, tag, description, note(s), comment or source, any other column of "
-                    "text whose name is not close to a parameter's, and any column given with "
-                    "--label. An unknown column of numbers is an error with a did-you-mean.")
+                    f"unchanged as text: a column named {', '.join(LABEL_NAMES)}; any other "
+                    "column of text whose name is not close to a parameter's; and any column "
+                    "given with --label. An unknown column of numbers is an error with a "
+                    "did-you-mean.")
     p.add_argument("params", help="CSV of parameter sets, header = parameter names (and label "
                                   "columns)")
     p.add_argument("--label", dest="labels", action="append", default=[], metavar="COLUMN",
