@@ -7,7 +7,6 @@ LibreOffice (or the ``formulas`` package) with its cached values *removed*, reca
 
 from __future__ import annotations
 
-import json
 import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -260,85 +259,22 @@ def _norm_formula(f):
 
 
 # -- foreign workbooks ------------------------------------------------------------------------
-def audit_mapped(map_path: str | Path, workbook: str | Path, rel_tol: float = 1e-6,
-                 abs_floor: float = DEFAULT_ABS_FLOOR) -> AuditReport:
-    """Compare a foreign workbook's outputs with the engine run on its inputs, via a mapping file.
+def audit_mapped(map_path: str | Path, workbook: str | Path, rel_tol: float | None = None,
+                 abs_floor: float = DEFAULT_ABS_FLOOR, report_path: str | Path | None = None
+                 ) -> AuditReport:
+    """Compare a foreign workbook with the engine run on its inputs, via a mapping file
+    (docs/audit.md; :func:`xlsim.workbook.diagnose.audit_foreign`): the mapped outputs as
+    ``differences["mapped"]``, the per-second cells as ``differences["per_second"]`` with a
+    diagnosis per column. ``report_path`` (.xlsx or .html) also writes a report."""
+    from .diagnose import audit_foreign
 
-    The mapping (JSON)::
+    if report_path is not None:
+        from .report import check_report_path
 
-        {"preset": "compact", "mode": "cd", "cycle": "udds",
-         "inputs": {"mass_kg": "Data!C4", ...},          # parameter -> Sheet!Cell
-         "outputs": {"ED_el_MJ_per_100km": "Out!F12"},  # summary key -> Sheet!Cell
-         "rel_tol": 1e-6}
+        check_report_path(report_path)
+    report = audit_foreign(map_path, workbook, rel_tol, abs_floor)
+    if report_path is not None:
+        from .report import write_report
 
-    ``cycle`` and ``mode`` may also be {"cell": "Sheet!A1"}. Parameters not mapped take the
-    preset's values. Outputs are read as the workbook's cached values.
-    """
-    from ..cycles import load_cycle
-    from ..errors import ParameterError
-    from ..params import SPECS, check_names
-    from ..presets import get_preset
-    from ..result import SUMMARY_KEYS
-    from ..simulate import VehicleData, simulate
-    from .reader import check_workbook_file
-
-    map_path = Path(map_path)
-    try:
-        mapping = json.loads(map_path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise WorkbookError("no such mapping file", where=str(map_path)) from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise WorkbookError(f"not valid JSON: {exc}", where=str(map_path)) from None
-    if not isinstance(mapping, dict) or not isinstance(mapping.get("outputs"), dict):
-        raise WorkbookError("expected a JSON object with 'inputs' and 'outputs' (see xlsim audit "
-                            "--help)", where=str(map_path))
-    inputs = mapping.get("inputs", {})
-    check_names(inputs, where=f"{map_path.name}: inputs")
-    for key in mapping["outputs"]:
-        if key not in SUMMARY_KEYS:
-            raise WorkbookError(f"unknown output {key!r}: expected one of {', '.join(SUMMARY_KEYS)}",
-                                where=f"{map_path.name}: outputs")
-    workbook = check_workbook_file(workbook)
-    values = read_values(workbook)
-
-    def at(ref: str, what: str):
-        if not isinstance(ref, str) or "!" not in ref:
-            raise WorkbookError(f"{what}: expected 'Sheet!A1', got {ref!r}", where=map_path.name)
-        sheet, c = ref.rsplit("!", 1)
-        sheet = sheet.strip("'")
-        return values.get((sheet, c.replace("$", "").upper())), ref
-
-    preset = get_preset(mapping.get("preset", "compact"))
-    overrides = {}
-    for name, ref in inputs.items():
-        v, where = at(ref, name)
-        try:
-            overrides[name] = SPECS[name].check(v)
-        except ParameterError as exc:
-            raise ParameterError(exc.message, where=f"{where} ({name})") from None
-    params = preset.parameters(**overrides)
-
-    def setting(key, default):
-        s = mapping.get(key, default)
-        if isinstance(s, dict):
-            v, _ = at(s.get("cell"), key)
-            return str(v)
-        return s
-
-    cycle = load_cycle(setting("cycle", "udds"))
-    mode = setting("mode", "cd")
-    data = VehicleData.load(mapping.get("motor_map"), mapping.get("generator_map"),
-                            mapping.get("battery_table", preset.battery_table))
-    result = simulate(params, cycle, data, mode)
-    expected, actual = {}, {}
-    for key, ref in mapping["outputs"].items():
-        v, where = at(ref, key)
-        sheet, c = where.rsplit("!", 1)
-        cell_key = (sheet.strip("'"), c.replace("$", "").upper())
-        expected[cell_key] = result.summary[key]
-        actual[cell_key] = v
-    tol = float(mapping.get("rel_tol", rel_tol))
-    report = AuditReport(evaluator="engine on the mapped inputs")
-    report.differences["mapped"] = compare_values(expected, actual, tol, abs_floor)
-    report.checked["mapped"] = len(expected)
+        write_report(report, report_path)
     return report

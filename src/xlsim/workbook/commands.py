@@ -12,13 +12,23 @@ xlsim audit MODEL.xlsx         recompute MODEL's formulas independently (LibreOf
                                and compare every cell with its cached value and with the engine
 xlsim audit A.xlsx B.xlsx      compare two workbooks cell by cell: values within --rel-tol,
                                formulas as text
-xlsim audit --map MAP.json ORIGINAL.xlsx
-                               read a foreign workbook's inputs through a mapping file, run the
-                               engine on them and compare the mapped outputs. MAP.json:
-                               {"preset": "compact", "mode": "cd", "cycle": "udds",
+xlsim audit --guess-map ORIGINAL.xlsx -o MAP.json
+                               draft a mapping from the labels ORIGINAL holds (parameter names,
+                               symbols, units in brackets, per-second headers, maps); prints each
+                               match with its confidence and the labels it could not place
+xlsim audit --map MAP.json ORIGINAL.xlsx [--report AUDIT.xlsx|AUDIT.html]
+                               read a foreign workbook's inputs, cycle and tables through a
+                               mapping file, run the engine on them and compare the mapped
+                               outputs and per-second columns cell by cell, with a diagnosis per
+                               column (offset of one second, sign, unit factor, ...). MAP.json:
+                               {"preset": "compact", "mode": "cd",
+                                "cycle": {"speed": "Drive!B2:B1370", "unit": "km/h"},
                                 "inputs": {"mass_kg": "Inputs!C5", ...},
                                 "outputs": {"ED_el_MJ_per_100km": "Results!D9", ...},
+                                "per_second": {"F_T_N": "Calc!F5:F1373", ...},
+                                "motor_map": {"speed_rpm": ..., "torque_Nm": ..., ...},
                                 "rel_tol": 1e-6}
+                               (docs/audit.md describes every key)
 exit status: 0 no differences, 1 differences found, 2 bad input
 """
 
@@ -72,7 +82,15 @@ def register(sub) -> None:
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("workbooks", nargs="+", metavar="WORKBOOK", help="one or two workbooks")
     p.add_argument("--map", default=None, metavar="MAP.json",
-                   help="audit a foreign workbook through a mapping file")
+                   help="audit a foreign workbook through a mapping file (docs/audit.md)")
+    p.add_argument("--guess-map", action="store_true",
+                   help="draft a mapping file for a foreign workbook (write it with -o)")
+    p.add_argument("-o", "--output", default=None, metavar="MAP.json",
+                   help="with --guess-map: the mapping file to write (never overwritten); "
+                        "without -o the draft is printed")
+    p.add_argument("--report", default=None, metavar="AUDIT.xlsx",
+                   help="with --map: also write a report, .xlsx (one sheet per mapped block, "
+                        "charts) or .html (tables and plots)")
     p.add_argument("--rel-tol", type=float, default=None,
                    help="relative tolerance (default 1e-9; for --map, the file's or 1e-6)")
     p.add_argument("--evaluator", choices=["auto", "libreoffice", "formulas"], default="auto",
@@ -188,11 +206,19 @@ def cmd_audit(args) -> int:
         raise WorkbookError(f"expected a finite tolerance >= 0, got {args.rel_tol}",
                             where="--rel-tol")
 
+    if args.guess_map:
+        return _guess_map(args)
+    if args.output:
+        raise WorkbookError("-o goes with --guess-map (the report of --map is --report)",
+                            where="audit")
+    if args.report and not args.map:
+        raise WorkbookError("--report goes with --map", where="audit")
     if args.map:
         if len(args.workbooks) != 1:
             raise WorkbookError("--map takes exactly one workbook", where="audit")
         report = audit_mapped(args.map, args.workbooks[0],
-                              **({"rel_tol": args.rel_tol} if args.rel_tol else {}))
+                              **({"rel_tol": args.rel_tol} if args.rel_tol else {}),
+                              report_path=args.report)
     elif len(args.workbooks) == 1:
         report = audit_model(args.workbooks[0], args.evaluator,
                              args.rel_tol or DEFAULT_REL_TOL)
@@ -206,3 +232,29 @@ def cmd_audit(args) -> int:
         print(line)
     print(report.summary())
     return 1 if report.total else 0
+
+
+def _guess_map(args) -> int:
+    import json
+
+    from ..errors import WorkbookError
+    from .guess import guess_mapping, write_guess
+
+    if len(args.workbooks) != 1 or args.map:
+        raise WorkbookError("--guess-map takes exactly one workbook (and no --map)", where="audit")
+    if args.output:
+        from ..files import check_output_file
+
+        check_output_file(args.output, (".json",))
+    guess = guess_mapping(args.workbooks[0])
+    if args.output:
+        write_guess(guess, args.output)
+        for line in guess.lines():
+            print(line)
+        print(f"wrote {args.output}: correct it, then run xlsim audit --map {args.output} "
+              f"{args.workbooks[0]}")
+    else:
+        for line in guess.lines():
+            print(line, file=sys.stderr)
+        print(json.dumps(guess.mapping, indent=1, ensure_ascii=False))
+    return 0

@@ -1,0 +1,248 @@
+"""``xlsim audit --guess-map`` / ``--map`` / ``--report`` on spreadsheets of the model in layouts
+nobody here designed (docs/audit.md).
+
+Each foreign workbook is built by the test: its numbers come from the independent reference model
+(tests/reference_model.py, run on the data arrays of xlsim's tables) or from formulas the test
+writes and LibreOffice evaluates, never from xlsim's engine. Each is audited with a mapping the
+guess drafted and the test corrected: the identical workbook passes; seeded differences (an input
+changed, a column shifted by one second, a unit slip, a map cell changed, a sign convention, a
+typed-over cell) are found and diagnosed.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import math
+import types
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import reference_model as ref
+from xlsim.cli import main
+from xlsim.cycles import load_cycle
+from xlsim.presets import get_preset
+from xlsim.simulate import default_data
+from xlsim.workbook.diagnose import audit_foreign
+from xlsim.workbook.guess import guess_mapping
+from xlsim.workbook.recalc import find_soffice
+
+MPH = 0.44704
+
+
+def run(capsys, *argv) -> tuple[int, str, str]:
+    capsys.readouterr()
+    code = main(["audit", *map(str, argv)])
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def _data_copy(changed_cell=None, factor=1.0):
+    """The arrays of xlsim's default tables as plain lists (the reference model's data), with one
+    motor-efficiency value scaled when ``changed_cell`` = (i, j) is given."""
+    d = default_data("compact")
+    eff = [list(map(float, row)) for row in d.motor.efficiency]
+    if changed_cell is not None:
+        i, j = changed_cell
+        eff[i][j] = eff[i][j] * factor
+    motor = types.SimpleNamespace(torque_Nm=list(map(float, d.motor.torque_Nm)),
+                                  speed_rpm=list(map(float, d.motor.speed_rpm)), efficiency=eff,
+                                  max_torque_speed_rpm=list(map(float,
+                                                                d.motor.max_torque_speed_rpm)),
+                                  max_torque_Nm=list(map(float, d.motor.max_torque_Nm)))
+    gen = d.generator
+    battery = d.battery
+    return types.SimpleNamespace(motor=motor, generator=gen, battery=battery)
+
+
+def _write(path: Path, sheets: dict) -> Path:
+    """A workbook of {sheet: {(row0, col0): value}} written by XlsxWriter (values, no formulas)."""
+    import xlsxwriter
+
+    wb = xlsxwriter.Workbook(str(path))
+    for name, cells in sheets.items():
+        ws = wb.add_worksheet(name)
+        for (r, c), v in cells.items():
+            ws.write(r, c, v)
+    wb.close()
+    return path
+
+
+def _save_map(path: Path, mapping: dict) -> Path:
+    m = {k: v for k, v in mapping.items() if not k.startswith("_")}
+    path.write_text(json.dumps(m, indent=1))
+    return path
+
+
+# ---------------------------------------------------------------------------------------------
+# Layout A: label/value pairs in another order with units in the labels (tire radius in mm),
+# the cycle in km/h on its own sheet below a title, per-second columns under headers with units,
+# battery power in kW, a summary with kWh/100 km.
+# ---------------------------------------------------------------------------------------------
+A_INPUTS = [  # (label, value as written, parameter, value in xlsim's unit)
+    ("Battery capacity (Ah)", 66.0, "battery_capacity_Ah", 66.0),
+    ("Vehicle mass (kg)", 1620.0, "mass_kg", 1620.0),
+    ("Tyre pressure (bar)", 2.5, None, None),
+    ("Tire radius (mm)", 315.0, "tire_radius_m", 0.315),
+    ("Cd", 0.29, "drag_coefficient", 0.29),
+    ("Frontal area [m2]", 2.3, "frontal_area_m2", 2.3),
+    ("Final drive ratio", 9.1, "differential_ratio", 9.1),
+    ("Rolling resistance coefficient", 0.009, "rolling_resistance", 0.009),
+]
+A_COLUMNS = [  # (header, key, factor from xlsim's unit to the sheet's)
+    ("Time (s)", "t_s", 1.0),
+    ("Speed (km/h)", "v", 3.6),
+    ("Rolling resistance force (N)", "F_R_N", 1.0),
+    ("Tractive force F_T (N)", "F_T_N", 1.0),
+    ("Motor speed (rpm)", "n_B_rpm", 1.0),
+    ("Motor efficiency", "eta_m", 1.0),
+    ("Battery power (kW)", "P_W", 1e-3),
+    ("SOC (%)", "SOC", 100.0),
+]
+
+
+def _reference(values: dict, cycle="udds", data=None):
+    p = get_preset("compact").parameters(**values)
+    cyc = load_cycle(cycle)
+    cols, s = ref.run(p, cyc.speed_mps, data or _data_copy(), "cd")
+    cols["t_s"] = [float(i) for i in range(cyc.duration_s)]
+    cols["v"] = [float(v) for v in cyc.speed_mps]
+    return cols, s, cyc
+
+
+def layout_a(path: Path, *, computed_with=None, shift=None, kw_slip=False, typed_over=None,
+             data=None) -> Path:
+    values = {p: v for _, _, p, v in A_INPUTS if p}
+    cols, s, cyc = _reference({**values, **(computed_with or {})}, data=data)
+    veh = {(0, 1): "Our BEV model, vehicle data", (1, 1): "(edit the blue cells)"}
+    for k, (label, shown, _, _) in enumerate(A_INPUTS):
+        veh[(3 + 2 * k, 1)] = label  # every other row, column B; values in column D
+        veh[(3 + 2 * k, 3)] = shown
+    drive = {(0, 0): "Drive cycle UDDS, second by second", (2, 0): "Time (s)",
+             (2, 1): "Speed (km/h)"}
+    calc = {(0, 0): "Calculation"}
+    for c, (header, key, f) in enumerate(A_COLUMNS):
+        calc[(2, c)] = header
+        series = [f * x for x in cols[key]]
+        if shift == key:
+            series = [series[0]] + series[:-1]  # row i holds second i-1
+        if kw_slip and key == "P_W":
+            series = list(cols[key])  # kW in the header, W in the cells
+        if typed_over and typed_over[0] == key:
+            series[typed_over[1]] = series[typed_over[1]] * 1.01
+        for i, x in enumerate(series):
+            calc[(3 + i, c)] = x
+    for i, v in enumerate(cyc.speed_mps):
+        drive[(3 + i, 0)] = float(i)
+        drive[(3 + i, 1)] = 3.6 * float(v)
+    summary = {(1, 0): "Range (km)", (1, 1): s["range_km"],
+               (2, 0): "Energy consumption (kWh/100 km)", (2, 1): s["ED_el_kWh_per_100km"],
+               (3, 0): "0-60 mph time (s)", (3, 1): s["t_0_60_s"]}
+    return _write(path, {"Vehicle": veh, "Drive": drive, "Calc": calc, "Summary": summary})
+
+
+def _matches(guess) -> dict:
+    return {(m.part, m.target): m for m in guess.matches}
+
+
+@pytest.fixture(scope="module")
+def book_a(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("layout_a")
+    return folder, layout_a(folder / "theirs.xlsx")
+
+
+@pytest.fixture(scope="module")
+def map_a(book_a):
+    """The guess for layout A, checked and corrected as a user would."""
+    folder, book = book_a
+    g = guess_mapping(book)
+    mp = copy.deepcopy(g.mapping)
+    # the guess's SOC and speed columns duplicate the cycle; t_s compares the time column
+    mp["per_second"].pop("v_mps", None)
+    return g, mp
+
+
+def test_guess_a_finds_inputs_with_units(map_a, book_a, tmp_path, capsys):
+    g, mp = map_a
+    found = _matches(g)
+    for label, _, p, _ in A_INPUTS:
+        if p:
+            assert ("inputs", p) in found, (p, [m.line() for m in g.matches])
+    assert mp["inputs"]["tire_radius_m"] == {"cell": "Vehicle!D10", "unit": "mm"}
+    assert mp["inputs"]["mass_kg"] == "Vehicle!D6"
+    assert found[("inputs", "mass_kg")].confidence == "high"
+    assert mp["cycle"] == {"speed": "Drive!B4:B1373", "unit": "km/h"}
+    assert mp["per_second"]["P_W"] == {"range": "Calc!G4:G1373", "unit": "kW"}
+    assert mp["per_second"]["SOC"] == {"range": "Calc!H4:H1373", "unit": "%"}
+    assert mp["per_second"]["F_T_N"] == "Calc!D4:D1373"
+    assert mp["outputs"]["ED_el_MJ_per_100km"] == {"cell": "Summary!B3", "unit": "kWh/100 km"}
+    assert mp["outputs"]["range_km"] == "Summary!B2"
+    # not guessed silently: what matched nothing is listed, in the JSON too
+    assert any("Tyre pressure" in label for _, label, _ in g.unplaced)
+    assert any("Tyre pressure" in u for u in mp["_review"]["unplaced"])
+    # the CLI writes it and never overwrites a mapping
+    out = tmp_path / "map.json"
+    code, text, err = run(capsys, "--guess-map", book_a[1], "-o", out)
+    assert code == 0, err
+    assert "high   inputs.mass_kg <- Vehicle!D6" in text and "could not place" in text
+    assert json.loads(out.read_text())["inputs"]["mass_kg"] == "Vehicle!D6"
+    code, _, err = run(capsys, "--guess-map", book_a[1], "-o", out)
+    assert code == 2 and "map.json" in err and "not overwritten" in err
+
+
+def test_identical_a_passes(map_a, book_a, tmp_path, capsys):
+    _, mp = map_a
+    m = _save_map(tmp_path / "map.json", mp)
+    code, out, err = run(capsys, "--map", m, book_a[1])
+    assert code == 0, out + err
+    assert "no differences" in out
+    rep = audit_foreign(m, book_a[1])
+    assert rep.checked["per_second"] == 1370 * len(mp["per_second"])
+    assert {c.key for c in rep.columns} >= {"F_R_N", "F_T_N", "eta_m", "P_W", "SOC", "t_s"}
+
+
+def test_input_changed_a(map_a, tmp_path, capsys):
+    """The original's columns were computed with 1600 kg, its mass cell says 1620."""
+    _, mp = map_a
+    book = layout_a(tmp_path / "t.xlsx", computed_with={"mass_kg": 1600.0})
+    code, out, _ = run(capsys, "--map", _save_map(tmp_path / "m.json", mp), book)
+    assert code == 1
+    rep = audit_foreign(tmp_path / "m.json", book)
+    col = {c.key: c for c in rep.columns}
+    assert "a constant ratio: the original is 0.987654 x xlsim's" in col["F_R_N"].diagnosis
+    assert col["t_s"].n_diff == 0 and col["n_B_rpm"].n_diff == 0  # speeds do not depend on mass
+    assert rep.first_parting()[1].key == "F_R_N"
+    assert "first parting: second" in out and "F_R_N" in out
+
+
+def test_shifted_column_a(map_a, tmp_path, capsys):
+    _, mp = map_a
+    book = layout_a(tmp_path / "t.xlsx", shift="F_T_N")
+    code, out, _ = run(capsys, "--map", _save_map(tmp_path / "m.json", mp), book)
+    assert code == 1
+    assert "diagnosis: an offset of one second: the original is one second late" in out
+    rep = audit_foreign(tmp_path / "m.json", book)
+    bad = [c.key for c in rep.columns if c.n_diff]
+    assert bad == ["F_T_N"]
+
+
+def test_unit_slip_a(map_a, tmp_path, capsys):
+    _, mp = map_a
+    book = layout_a(tmp_path / "t.xlsx", kw_slip=True)
+    code, out, _ = run(capsys, "--map", _save_map(tmp_path / "m.json", mp), book)
+    assert code == 1
+    assert "a unit factor: the original is 1000 x xlsim's (a k prefix" in out
+
+
+def test_typed_over_cell_a(map_a, tmp_path, capsys):
+    _, mp = map_a
+    book = layout_a(tmp_path / "t.xlsx", typed_over=("eta_m", 500))
+    code, out, _ = run(capsys, "--map", _save_map(tmp_path / "m.json", mp), book)
+    assert code == 1
+    rep = audit_foreign(tmp_path / "m.json", book)
+    col = {c.key: c for c in rep.columns}["eta_m"]
+    assert col.n_diff == 1 and col.cells[col.first] == "Calc!F504"
+    assert col.diagnosis.startswith("one cell differs (second 500)")
+    assert math.isclose(col.worst_rel, 0.01, rel_tol=1e-6)
