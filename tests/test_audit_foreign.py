@@ -246,3 +246,166 @@ def test_typed_over_cell_a(map_a, tmp_path, capsys):
     assert col.n_diff == 1 and col.cells[col.first] == "Calc!F504"
     assert col.diagnosis.startswith("one cell differs (second 500)")
     assert math.isclose(col.worst_rel, 0.01, rel_tol=1e-6)
+
+
+# ---------------------------------------------------------------------------------------------
+# Layout B: the paper's symbols as labels in a row with the values below, the motor map on its own
+# sheet with the speed down the rows and the torque across (transposed from xlsim's), efficiencies
+# in percent, its maximum-torque curve beside it; the per-second data transposed (one row per
+# quantity, units in column B, seconds across from column C).
+# ---------------------------------------------------------------------------------------------
+B_INPUTS = [("M (kg)", "mass_kg", 1710.0), ("c_D", "drag_coefficient", 0.27),
+            ("A_F (m2)", "frontal_area_m2", 2.45), ("f_R", "rolling_resistance", 0.0078),
+            ("r (m)", "tire_radius_m", 0.33), ("R_D", "differential_ratio", 8.6),
+            ("Q_0 (Ah)", "battery_capacity_Ah", 72.0), ("V_nominal (V)", "battery_voltage_V", 355.0)]
+B_ROWS = [("t", "s", "t_s", 1.0), ("v", "m/s", "v", 1.0), ("F_T", "N", "F_T_N", 1.0),
+          ("T_B", "N m", "T_B_Nm", 1.0), ("eta_m", "-", "eta_m", 1.0),
+          ("E_regen", "W", "E_regen_W", 1.0), ("SOC", "-", "SOC", 1.0)]
+B_CYCLE = "hwfet"
+
+
+def layout_b(path: Path, *, data=None, shown=None, regen_sign=1.0) -> Path:
+    """``data``: the tables the original computed with; ``shown``: the tables its map sheet shows
+    (default: the same)."""
+    data = data or _data_copy()
+    shown = shown or data
+    values = {p: v for _, p, v in B_INPUTS}
+    cols, s, cyc = _reference(values, B_CYCLE, data=data)
+    params = {(1, 1): "Vehicle parameters"}
+    for k, (label, _, v) in enumerate(B_INPUTS):
+        params[(3, 1 + k)] = label
+        params[(4, 1 + k)] = v
+    mot = {(0, 0): "Traction motor", (1, 2): "Motor efficiency (%)",
+           (3, 2): "n (rpm) \\ T (N m)"}
+    m = shown.motor
+    for j, t in enumerate(m.torque_Nm):
+        mot[(3, 3 + j)] = t
+    for i, n in enumerate(m.speed_rpm):
+        mot[(4 + i, 2)] = n
+        for j in range(len(m.torque_Nm)):
+            mot[(4 + i, 3 + j)] = 100.0 * m.efficiency[j][i]
+    c0 = 4 + len(m.torque_Nm) + 2
+    mot[(3, c0)] = "Speed (rpm)"
+    mot[(3, c0 + 1)] = "Max torque (N m)"
+    for k, (n, t) in enumerate(zip(m.max_torque_speed_rpm, m.max_torque_Nm)):
+        mot[(4 + k, c0)] = n
+        mot[(4 + k, c0 + 1)] = t
+    ts = {}
+    for r, (label, unit, key, f) in enumerate(B_ROWS):
+        ts[(2 + r, 0)] = label
+        ts[(2 + r, 1)] = unit
+        sign = regen_sign if key == "E_regen_W" else 1.0
+        for i, x in enumerate(cols[key] if key != "T_B_Nm" else cols["T_B_Nm"]):
+            ts[(2 + r, 2 + i)] = sign * f * x
+    return _write(path, {"Params": params, "Motor map": mot, "Time series": ts})
+
+
+@pytest.fixture(scope="module")
+def map_b(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("layout_b")
+    book = layout_b(folder / "theirs.xlsx")
+    g = guess_mapping(book)
+    mp = copy.deepcopy(g.mapping)
+    return folder, book, g, mp
+
+
+def test_guess_b_symbols_transposed_and_maps(map_b):
+    folder, book, g, mp = map_b
+    found = _matches(g)
+    n = load_cycle(B_CYCLE).duration_s
+    last = _col_letter(2 + n)
+    assert mp["inputs"]["mass_kg"] == "Params!B5"
+    assert found[("inputs", "mass_kg")].confidence == "low"  # one letter: M
+    assert found[("inputs", "tire_radius_m")].confidence == "low"  # r
+    assert found[("inputs", "drag_coefficient")].confidence == "high"  # c_D
+    assert mp["inputs"]["battery_voltage_V"] == "Params!I5"
+    assert mp["cycle"] == {"speed": f"'Time series'!C4:{last}4", "unit": "m/s"}
+    assert found[("cycle", "speed")].confidence == "low"  # "v", unit from column B
+    assert mp["per_second"]["F_T_N"] == f"'Time series'!C5:{last}5"
+    assert mp["per_second"]["SOC"] == f"'Time series'!C9:{last}9"
+    nt, ns = 14, 33
+    assert mp["motor_map"] == {
+        "speed_rpm": f"'Motor map'!C5:C{4 + ns}", "torque_Nm": f"'Motor map'!D4:{_col_letter(3 + nt)}4",
+        "efficiency": f"'Motor map'!D5:{_col_letter(3 + nt)}{4 + ns}", "efficiency_unit": "%",
+        "max_torque_speed_rpm": f"'Motor map'!{_col_letter(5 + nt + 2)}5:{_col_letter(5 + nt + 2)}{4 + ns}",
+        "max_torque_Nm": f"'Motor map'!{_col_letter(5 + nt + 3)}5:{_col_letter(5 + nt + 3)}{4 + ns}"}
+    low = {m.target for m in g.matches if m.confidence == "low"}
+    assert {"mass_kg", "tire_radius_m", "speed"} <= low
+    assert all(any(t in line for line in mp["_review"]["low_confidence"])
+               for t in ("mass_kg", "tire_radius_m"))
+
+
+def _busiest_point(cycle, values) -> tuple[int, int]:
+    """The motor-map point (i torque, j speed) the most seconds of the reference run interpolate
+    (the map changes in parallel work, so the point is found, not fixed)."""
+    cols, _, _ = _reference(values, cycle)
+    m = _data_copy().motor
+    count: dict = {}
+    for t, n in zip(cols["T_B_Nm"], cols["n_B_rpm"]):
+        if t <= 0:
+            continue
+        pts = []
+        for axis, x in ((m.torque_Nm, t), (m.speed_rpm, n)):
+            k = max(i for i in range(len(axis) - 1) if axis[i] <= x or i == 0)
+            f = (min(max(x, axis[0]), axis[-1]) - axis[k]) / (axis[k + 1] - axis[k])
+            pts.append([k] if f == 0 else [k + 1] if f == 1 else [k, k + 1])
+        for i in pts[0]:
+            for j in pts[1]:
+                count[(i, j)] = count.get((i, j), 0) + 1
+    return max(count, key=count.get)
+
+
+def _col_letter(c1: int) -> str:
+    from openpyxl.utils import get_column_letter
+
+    return get_column_letter(c1)
+
+
+def test_identical_b_passes_on_the_originals_map(map_b, tmp_path, capsys):
+    """The low-confidence guesses were checked (they are right); the engine runs on the original's
+    transposed, percent motor map."""
+    folder, book, g, mp = map_b
+    m = _save_map(tmp_path / "map.json", mp)
+    code, out, err = run(capsys, "--map", m, book)
+    assert code == 0, out + err
+    rep = audit_foreign(m, book)
+    assert rep.setup.tables_from["motor_map"].startswith("speed_rpm 'Motor map'!C5")
+    np.testing.assert_allclose(rep.setup.data.motor.efficiency, default_data().motor.efficiency,
+                               rtol=1e-15)  # read in percent, transposed
+
+
+def test_map_cell_changed_b(map_b, tmp_path, capsys):
+    """The original computed with one motor-map value 3 % lower (and shows it): auditing on its own
+    map passes; on xlsim's map the efficiency differs exactly where that point is used."""
+    folder, book, g, mp = map_b
+    cell = _busiest_point(B_CYCLE, {p: v for _, p, v in B_INPUTS})
+    changed = _data_copy(cell, 0.97)
+    theirs = layout_b(tmp_path / "t.xlsx", data=changed)
+    m = _save_map(tmp_path / "map.json", mp)
+    code, out, err = run(capsys, "--map", m, theirs)
+    assert code == 0, out + err
+    mp2 = {k: v for k, v in mp.items() if k != "motor_map"}
+    m2 = _save_map(tmp_path / "map2.json", mp2)
+    code, out, _ = run(capsys, "--map", m2, theirs)
+    assert code == 1
+    rep = audit_foreign(m2, theirs)
+    col = {c.key: c for c in rep.columns}["eta_m"]
+    d = default_data().motor
+    t, n = d.torque_Nm[cell[0]], d.speed_rpm[cell[1]]
+    assert f"T = {t:g} N m, n = {n:g} rpm" in col.diagnosis
+    assert rep.first_parting()[1].key == "eta_m"
+    # the map sheet shows the change but the original computed without it: the cell is named
+    shown_only = layout_b(tmp_path / "s.xlsx", shown=changed)
+    rep = audit_foreign(m, shown_only)
+    col = {c.key: c for c in rep.columns}["eta_m"]
+    assert col.n_diff > 0
+    where = f"'Motor map'!{_col_letter(4 + cell[0])}{5 + cell[1]}"
+    assert f"the original's motor_map cell {where}" in col.diagnosis, col.diagnosis
+
+
+def test_sign_convention_b(map_b, tmp_path, capsys):
+    folder, book, g, mp = map_b
+    theirs = layout_b(tmp_path / "t.xlsx", regen_sign=-1.0)
+    code, out, _ = run(capsys, "--map", _save_map(tmp_path / "map.json", mp), theirs)
+    assert code == 1
+    assert "E_regen_W" in out and "a sign convention: the original is -1 x xlsim's" in out

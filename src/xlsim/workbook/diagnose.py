@@ -385,8 +385,8 @@ def audit_foreign(mapping: str | Mapping, workbook, rel_tol: float | None = None
                 report.notes.append(f"per_second.{e.key} covers seconds {col.seconds[0]} .. "
                                     f"{col.seconds[-1]} of the cycle's 0 .. {full.size - 1}")
             for k in np.flatnonzero(col.differs):
-                sheet, cell = col.cells[k].rsplit("!", 1)
-                diffs.append(Difference(sheet, cell, float(col.engine[k]), col.found[k],
+                cell = col.cells[k].rsplit("!", 1)[1]
+                diffs.append(Difference(e.ref.sheet, cell, float(col.engine[k]), col.found[k],
                                         "value" if not np.isnan(col.original[k]) else "type"))
             report.columns.append(col)
         report.differences["per_second"] = diffs

@@ -73,7 +73,7 @@ class Ref:
         """``Sheet!A1`` of cell (i, j) (0-based within the range)."""
         from openpyxl.utils import get_column_letter
 
-        return f"{self.sheet}!{get_column_letter(self.min_col + j)}{self.min_row + i}"
+        return f"{quote_sheet(self.sheet)}!{get_column_letter(self.min_col + j)}{self.min_row + i}"
 
     def line_cells(self) -> list[str]:
         """The cells of a one-row or one-column range, in order."""
@@ -81,6 +81,14 @@ class Ref:
         if n_cols == 1:
             return [self.cell(i, 0) for i in range(n_rows)]
         return [self.cell(0, j) for j in range(n_cols)]
+
+
+def quote_sheet(name: str) -> str:
+    """A sheet name as a reference writes it: quoted when it holds anything but letters, digits
+    and ``_`` (``'Motor map'``), inner quotes doubled."""
+    if re.fullmatch(r"[A-Za-z_][A-Za-z0-9_.]*", name):
+        return name
+    return "'" + name.replace("'", "''") + "'"
 
 
 _REF = re.compile(r"^(?:'(?P<q>(?:[^']|'')+)'|(?P<s>[^!]+))!(?P<a>\$?[A-Za-z]{1,3}\$?\d+)"

@@ -273,8 +273,9 @@ def _num(v) -> bool:
 def _a1(sheet: str, r: int, c: int) -> str:
     from openpyxl.utils import get_column_letter
 
-    q = f"'{sheet}'" if re.search(r"[^A-Za-z0-9_]", sheet) else sheet
-    return f"{q}!{get_column_letter(c)}{r}"
+    from .foreign import quote_sheet
+
+    return f"{quote_sheet(sheet)}!{get_column_letter(c)}{r}"
 
 
 def _range(sheet: str, r0: int, c0: int, r1: int, c1: int) -> str:
@@ -443,6 +444,24 @@ def _near_text(cells: dict, b: _Block) -> str:
     return " ".join(bits)
 
 
+def _is_curve_pair(cells: dict, r: int, c: int) -> bool:
+    """True when (r, c) and (r, c + 1) head a maximum-torque curve: a speed header ("rpm",
+    "speed") over strictly increasing numbers beside a maximum-torque header ("max")."""
+    left, right = cells.get((r, c)), cells.get((r, c + 1))
+    if not (isinstance(left, str) and isinstance(right, str)):
+        return False
+    lw, rw = _words(left), _words(right)
+    if not (("rpm" in lw or "speed" in lw) and "max" in rw):
+        return False
+    n = _run(cells, r + 1, c, 1, 0)
+    return n >= 2 and _increasing([cells[(r + 1 + k, c)] for k in range(n)]) and \
+        _run(cells, r + 1, c + 1, 1, 0) >= n
+
+
+def _curve_header(cells: dict, r: int, c: int) -> bool:
+    return _is_curve_pair(cells, r, c) or _is_curve_pair(cells, r, c - 1)
+
+
 def _speed_axis_is_rows(cells: dict, b: _Block) -> bool | None:
     """True when the labels say the row axis (left) is the speed, False when the column axis (top)
     is, None when they do not say. The corner may read ``T (N m) \\ n (rpm)`` (rows \\ columns)."""
@@ -509,7 +528,13 @@ def guess_mapping(path: str | Path) -> Guess:
         for (r, c), v in sorted(cells.items()):
             if not isinstance(v, str):
                 continue
+            if _curve_header(cells, r, c):
+                continue  # a maximum-torque curve (step 4)
             for dr, dc in ((1, 0), (0, 1)):
+                if _num(cells.get((r + dc, c + dr))) and _num(cells.get((r + 1, c + 1))):
+                    continue  # the corner of a 2-D block: its axes are no series (step 3)
+                if isinstance(cells.get((r - dr, c - dc)), str) and U.known(v.strip("()[] ")):
+                    continue  # the unit cell under (beside) a header
                 skip, unit_cell = 0, None
                 nxt = cells.get((r + dr, c + dc))
                 if isinstance(nxt, str) and (U.known(nxt.strip("()[] ")) or nxt.strip().startswith(
@@ -554,8 +579,11 @@ def guess_mapping(path: str | Path) -> Guess:
     # 2. labels with a value: inputs and outputs
     for sheet, cells in sheets.items():
         for (r, c), v in sorted(cells.items()):
-            if not isinstance(v, str) or (sheet, r, c) in used:
+            if not isinstance(v, str) or (sheet, r, c) in used or _curve_header(cells, r, c):
                 continue
+            if _num(cells.get((r, c + 1))) and _num(cells.get((r + 1, c))) and _num(
+                    cells.get((r + 1, c + 1))):
+                continue  # the corner of a 2-D block (step 3)
             label_cell = _a1(sheet, r, c)
             cand = []
             unit_cell = None
@@ -658,15 +686,11 @@ def guess_mapping(path: str | Path) -> Guess:
         for (r, c), v in sorted(cells.items()):
             if not isinstance(v, str):
                 continue
-            right = cells.get((r, c + 1))
-            if not isinstance(right, str):
+            if not _is_curve_pair(cells, r, c):
                 continue
+            right = cells[(r, c + 1)]
             lw, rw = _words(v), _words(right)
-            if not (("rpm" in lw or "speed" in lw) and ("max" in rw or "t max" in rw)):
-                continue
             n = _run(cells, r + 1, c, 1, 0)
-            if n < 2 or _run(cells, r + 1, c + 1, 1, 0) < n:
-                continue
             near = " ".join(str(cells.get(k, "")).lower() for k in ((r - 1, c), (r - 2, c))) + \
                 " " + sheet.lower() + " " + lw + " " + rw
             table = "generator_map" if "gen" in near else "motor_map"
