@@ -409,3 +409,233 @@ def test_sign_convention_b(map_b, tmp_path, capsys):
     code, out, _ = run(capsys, "--map", _save_map(tmp_path / "map.json", mp), theirs)
     assert code == 1
     assert "E_regen_W" in out and "a sign convention: the original is -1 x xlsim's" in out
+
+
+# ---------------------------------------------------------------------------------------------
+# Layout C: label | unit | value rows; the cycle in mph below a title, a header row and a unit
+# row; per-second columns as formulas written by the test (paper 2.1 and 2.2, by its own
+# formulas) and evaluated by LibreOffice, wheel power in kW.
+# ---------------------------------------------------------------------------------------------
+C_INPUTS = [("Mass", "kg", 1480.0, "mass_kg"), ("Drag coefficient", "-", 0.3, "drag_coefficient"),
+            ("Frontal area", "m²", 2.35, "frontal_area_m2"),
+            ("Rolling resistance", "-", 0.0092, "rolling_resistance"),
+            ("Rotational inertia factor", "-", 0.04, "rotational_inertia_factor"),
+            ("Spin loss", "N s/m", 2.6, "spin_loss_N_per_mps"),
+            ("Air density", "kg/m3", 1.18, "air_density_kg_per_m3"),
+            ("Tire radius", "m", 0.32, "tire_radius_m"), ("Final drive", "-", 8.2,
+                                                          "differential_ratio"),
+            ("Differential efficiency", "-", 0.96, "differential_efficiency")]
+C_COLUMNS = ["Time", "Speed", "Acceleration", "Rolling resistance", "Aerodynamic drag",
+             "Spin loss", "Acceleration force", "Tractive force", "Wheel power", "Motor speed",
+             "Motor torque"]
+C_UNITS = ["s", "mph", "m/s2", "N", "N", "N", "N", "N", "kW", "rpm", "N m"]
+C_KEYS = ["t_s", None, "a_mps2", "F_R_N", "F_D_N", "F_S_N", "F_A_N", "F_T_N", "P_T_W", "n_B_rpm",
+          "T_B_Nm"]
+C_CYCLE = "udds"
+
+
+def layout_c(path: Path) -> Path:
+    """Formulas (cached values 0): LibreOffice computes them."""
+    import xlsxwriter
+
+    wb = xlsxwriter.Workbook(str(path))
+    data = wb.add_worksheet("Data")
+    data.write_row(0, 0, ("Quantity", "Unit", "Value"))
+    at = {}
+    for k, (label, unit, v, p) in enumerate(C_INPUTS):
+        data.write_row(1 + k, 0, (label, unit, v))
+        at[p] = f"Data!$C${2 + k}"
+    calc = wb.add_worksheet("Calc")
+    calc.write(0, 0, "Road load, second by second")
+    calc.write_row(7, 0, C_COLUMNS)
+    calc.write_row(8, 0, C_UNITS)
+    speeds = load_cycle(C_CYCLE).speed_mps
+    for i, v in enumerate(speeds):
+        R = 10 + i  # the row's number in A1 notation
+        vm = f"(B{R}*0.44704)"
+        calc.write_number(R - 1, 0, i)
+        calc.write_number(R - 1, 1, float(v) / MPH)
+        calc.write_formula(R - 1, 2, "=0" if i == 0 else f"=(B{R}-B{R - 1})*0.44704")
+        calc.write_formula(R - 1, 3, f"=IF(B{R}>0,{at['mass_kg']}*9.81*{at['rolling_resistance']},0)")
+        calc.write_formula(R - 1, 4, f"=0.5*{at['air_density_kg_per_m3']}*{at['drag_coefficient']}"
+                                     f"*{at['frontal_area_m2']}*{vm}^2")
+        calc.write_formula(R - 1, 5, f"={at['spin_loss_N_per_mps']}*{vm}")
+        calc.write_formula(R - 1, 6, f"={at['mass_kg']}*(1+{at['rotational_inertia_factor']})*C{R}")
+        calc.write_formula(R - 1, 7, f"=D{R}+E{R}+F{R}+G{R}")
+        calc.write_formula(R - 1, 8, f"=IF(H{R}>0,H{R}*{vm},0)/1000")
+        calc.write_formula(R - 1, 9, f"={vm}/{at['tire_radius_m']}*{at['differential_ratio']}*60"
+                                     f"/(2*PI())")
+        r, d, e = at["tire_radius_m"], at["differential_ratio"], at["differential_efficiency"]
+        calc.write_formula(R - 1, 10, f"=IF(H{R}*{r}>0,H{R}*{r}/({e}*{d}),H{R}*{r}*{e}/{d})")
+    wb.close()
+    return path
+
+
+@pytest.fixture(scope="module")
+def book_c(tmp_path_factory):
+    if find_soffice() is None:
+        pytest.skip("LibreOffice (soffice) is not installed: apt-get install libreoffice-calc")
+    from xlsim.workbook.recalc import recalc_libreoffice
+
+    folder = tmp_path_factory.mktemp("layout_c")
+    blank = layout_c(folder / "formulas.xlsx")
+    return folder, recalc_libreoffice(blank, folder / "lo")
+
+
+def test_layout_c_formulas_by_libreoffice(book_c, tmp_path, capsys):
+    folder, book = book_c
+    g = guess_mapping(book)
+    mp = copy.deepcopy(g.mapping)
+    assert mp["cycle"] == {"speed": "Calc!B10:B1379", "unit": "mph"}
+    for key, col in zip(C_KEYS, "ABCDEFGHIJK"):
+        if key:
+            entry = mp["per_second"][key]
+            assert (entry if isinstance(entry, str) else entry["range"]) == \
+                f"Calc!{col}10:{col}1379", key
+    assert mp["per_second"]["P_T_W"]["unit"] == "kW"
+    for k, (_, unit, _, p) in enumerate(C_INPUTS):
+        entry = mp["inputs"][p]
+        assert (entry if isinstance(entry, str) else entry["cell"]) == f"Data!C{2 + k}", p
+    m = _save_map(tmp_path / "map.json", mp)
+    code, out, err = run(capsys, "--map", m, book)
+    assert code == 0, out + err
+    assert "per_second: 13700 cells checked, 0 different" in out
+    # the mapping misses one input: the preset's rolling resistance is used, F_R parts by f_R
+    missing = copy.deepcopy(mp)
+    del missing["inputs"]["rolling_resistance"]
+    m2 = _save_map(tmp_path / "map2.json", missing)
+    code, out, _ = run(capsys, "--map", m2, book)
+    assert code == 1
+    rep = audit_foreign(m2, book)
+    col = {c.key: c for c in rep.columns}
+    f_r = get_preset("compact").parameters().rolling_resistance
+    assert f"a constant ratio: the original is {0.0092 / f_r:.6g} x xlsim's" in col["F_R_N"].diagnosis
+    assert col["F_D_N"].n_diff == 0 and col["n_B_rpm"].n_diff == 0
+    assert rep.first_parting()[1].key == "F_R_N"
+
+
+# ---------------------------------------------------------------------------------------------
+# Reports
+# ---------------------------------------------------------------------------------------------
+def test_report_xlsx_and_html(map_a, tmp_path, capsys):
+    import base64
+    import re
+    import zipfile
+
+    import openpyxl
+
+    _, mp = map_a
+    mp = copy.deepcopy(mp)
+    mp["per_second"] = {k: v for k, v in mp["per_second"].items() if k in ("F_T_N", "SOC", "P_W")}
+    book = layout_a(tmp_path / "t.xlsx", shift="F_T_N")
+    m = _save_map(tmp_path / "m.json", mp)
+    rep = audit_foreign(m, book)
+    n_diff = {c.key: c.n_diff for c in rep.columns}["F_T_N"]
+    assert n_diff > 0
+    code, out, err = run(capsys, "--map", m, book, "--report", tmp_path / "audit.xlsx")
+    assert code == 1, err
+    wb = openpyxl.load_workbook(tmp_path / "audit.xlsx")
+    assert {"Summary", "Inputs", "F_T_N", "SOC", "P_W"} <= set(wb.sheetnames)
+    ws = wb["F_T_N"]
+    header = [c.value for c in ws[1]]
+    assert header[:8] == ["second", "cell", "original (as found)", "original", "xlsim",
+                          "difference", "relative difference", "differs"]
+    flagged = [r for r in ws.iter_rows(min_row=2, values_only=False) if r[7].value == 1]
+    assert len(flagged) == n_diff
+    assert flagged[0][0].fill.fgColor.rgb.endswith("FFC7CE")
+    row = flagged[0]
+    assert row[5].value == pytest.approx(row[3].value - row[4].value)
+    with zipfile.ZipFile(tmp_path / "audit.xlsx") as z:
+        charts = [n for n in z.namelist() if n.startswith("xl/charts/chart")]
+    assert len(charts) == 2 * len(rep.columns)  # traces and difference per column
+    summary = [[c.value for c in r] for r in wb["Summary"].iter_rows()]
+    assert any(r[0] == "F_T_N" and "one second late" in str(r[8]) for r in summary)
+    inputs = {r[0].value: r for r in wb["Inputs"].iter_rows(min_row=2)}
+    assert inputs["tire_radius_m"][2].value == 315 and inputs["tire_radius_m"][3].value == 0.315
+    assert inputs["soc_initial"][1].value == "preset compact"
+
+    code, out, err = run(capsys, "--map", m, book, "--report", tmp_path / "audit.html")
+    assert code == 1, err
+    text = (tmp_path / "audit.html").read_text()
+    imgs = re.findall(r"src='data:image/png;base64,([A-Za-z0-9+/=]+)'", text)
+    assert len(imgs) == len(rep.columns)
+    assert base64.b64decode(imgs[0])[:8] == b"\x89PNG\r\n\x1a\n"
+    section = text.split("<h2 id='F_T_N'>")[1].split("<h2")[0]
+    assert section.count("<tr class=bad>") == n_diff
+    code, _, err = run(capsys, "--map", m, book, "--report", tmp_path / "audit.pdf")
+    assert code == 2 and ".xlsx or .html" in err
+    assert not (tmp_path / "audit.pdf").exists()
+
+
+# ---------------------------------------------------------------------------------------------
+# Bad mappings: one line naming the key (and range or cell), exit 2, nothing written
+# ---------------------------------------------------------------------------------------------
+@pytest.mark.parametrize("change, words", [
+    (lambda m: m["per_second"].update({"F_X_N": "Calc!D4:D10"}), ["per_second", "F_X_N"]),
+    (lambda m: m["per_second"].update({"F_T_N": "Calc!D4:E1373"}),
+     ["per_second.F_T_N", "Calc!D4:E1373", "one column or one row"]),
+    (lambda m: m["per_second"].update({"F_T_N": "Calc!D4:D1374"}),
+     ["per_second.F_T_N", "1371 cells", "1370 seconds"]),
+    (lambda m: m["per_second"].update({"F_T_N": "Calc!D3:D1372"}),
+     ["Calc!D3", "per_second.F_T_N", "a header?"]),
+    (lambda m: m["per_second"].update({"F_T_N": "calc!D4:D1373"}),
+     ["per_second.F_T_N", "no sheet 'calc'", "the sheet is called 'Calc'"]),
+    (lambda m: m["per_second"].update({"F_T_N": "D4:D1373"}),
+     ["per_second.F_T_N", "'Sheet!A1:A100'"]),
+    (lambda m: m["inputs"].update({"tire_radius_m": "Vehicle!D10"}),
+     ["Vehicle!D10 (tire_radius_m)", "out of range"]),
+    (lambda m: m["inputs"].update({"mass_kg": {"cell": "Vehicle!D6", "unit": "stone"}}),
+     ["inputs.mass_kg", "unknown unit 'stone'"]),
+    (lambda m: m["inputs"].update({"mass_kg": {"cell": "Vehicle!D6", "unit": "m/s"}}),
+     ["inputs.mass_kg", "is a speed"]),
+    (lambda m: m["inputs"].update({"mass_kg": "Vehicle!B6"}),
+     ["Vehicle!B6 (mass_kg)", "'Vehicle mass (kg)'"]),
+    (lambda m: m.update({"cycle": {"speed": "Drive!B4:B1373", "unit": "furlongs"}}),
+     ["furlongs", "m/s, km/h or mph"]),
+    (lambda m: m.update({"motor_map": {"speed_rpm": "Calc!A1:A3"}}),
+     ["motor_map", "missing torque_Nm"]),
+    (lambda m: m.update({"extra": 1}), ["unknown key(s) 'extra'"]),
+    (lambda m: m["tolerances"].update({"SOC": {"rel": -1}}), ["tolerances.SOC.rel", ">= 0"]),
+])
+def test_bad_mappings(map_a, book_a, tmp_path, capsys, change, words):
+    _, mp = map_a
+    mp = copy.deepcopy(mp)
+    mp.setdefault("tolerances", {})
+    change(mp)
+    m = _save_map(tmp_path / "map.json", mp)
+    code, out, err = run(capsys, "--map", m, book_a[1], "--report", tmp_path / "r.xlsx")
+    assert code == 2, out + err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("xlsim: error: "), err
+    for w in words:
+        assert w in lines[0], (w, lines[0])
+    assert "Traceback" not in err and not (tmp_path / "r.xlsx").exists()
+
+
+def test_bad_tables_are_checked_as_xlsims_own(map_b, tmp_path, capsys):
+    """The original's map goes through xlsim's map validators, which name the foreign cell."""
+    import openpyxl
+
+    folder, book, g, mp = map_b
+    wb = openpyxl.load_workbook(book)
+    ws = wb["Motor map"]
+    ws["C7"] = ws["C6"].value  # speed axis not increasing
+    ws["E9"] = "n/a"  # text in the table
+    bad = tmp_path / "bad.xlsx"
+    wb.save(bad)
+    m = _save_map(tmp_path / "map.json", mp)
+    code, _, err = run(capsys, "--map", m, bad)
+    assert code == 2 and "'Motor map'!E9" in err and "'n/a'" in err, err
+    ws["E9"] = 90.0
+    wb.save(bad)
+    code, _, err = run(capsys, "--map", m, bad)
+    assert code == 2 and "'Motor map'!C7" in err and "not strictly increasing" in err, err
+    ws["C7"] = 500.0
+    ws["F10"] = 120.0  # 120 % efficiency
+    wb.save(bad)
+    code, _, err = run(capsys, "--map", m, bad)
+    assert code == 2 and "'Motor map'!F10" in err and "motor efficiency 1.2" in err, err
+    shape = copy.deepcopy(mp)
+    shape["motor_map"]["efficiency"] = "'Motor map'!D5:Q30"
+    code, _, err = run(capsys, "--map", _save_map(tmp_path / "m2.json", shape), book)
+    assert code == 2 and "motor_map.efficiency" in err and "26 x 14 cells" in err, err

@@ -26,7 +26,7 @@ import numpy as np
 
 from ..errors import DataError, WorkbookError
 from .audit import AuditReport
-from .foreign import Entry, Mapping, Setup, load_mapping, prepare
+from .foreign import Entry, Mapping, Setup, TableWhere, load_mapping, prepare
 from .recalc import Difference, compare_values
 
 UNIT_FACTORS = (
@@ -130,19 +130,13 @@ def classify(original, engine, seconds, engine_full, rel_tol: float, abs_tol: fl
 
 # -- map points ---------------------------------------------------------------------------------
 def _corners(axis, x) -> list[set[int]]:
-    """For each x, the points of ``axis`` a clamped linear interpolation at x weighs (non-zero)."""
-    a = np.asarray(axis, dtype=float)
-    out = []
-    for v in np.asarray(x, dtype=float):
-        if v <= a[0]:
-            out.append({0})
-        elif v >= a[-1]:
-            out.append({a.size - 1})
-        else:
-            i = int(np.searchsorted(a, v, side="right") - 1)
-            f = (v - a[i]) / (a[i + 1] - a[i])
-            out.append({i} if f == 0 else {i, i + 1})
-    return out
+    """For each x, the points of ``axis`` a clamped linear interpolation at x weighs (non-zero),
+    from the engine's own lookup (:func:`xlsim.physics.maps.axis_cell`)."""
+    from ..physics.maps import axis_cell
+
+    i, f = axis_cell(np.asarray(axis, dtype=float), np.asarray(x, dtype=float))
+    return [{int(k)} if w == 0 else {int(k) + 1} if w == 1 else {int(k), int(k) + 1}
+            for k, w in zip(np.atleast_1d(i), np.atleast_1d(f))]
 
 
 def common_point(row_axis, col_axis, rows, cols) -> tuple[int, int] | None:
@@ -198,14 +192,12 @@ def map_hint(key: str, seconds, setup: Setup, result) -> str | None:
             vk = "max_torque_Nm"
             cell = parts[vk][0].line_cells()[i]
         else:
-            from .foreign import _TableWhere  # noqa: PLC0415 - the locations of the mapped table
-
             rk, ck, vk = (("power_W", "soc", "voltage_drop_V") if table == "battery_table"
                           else ("torque_Nm", "speed_rpm", "efficiency"))
             trans = parts.get("transposed")
             if trans is None:
                 trans = parts[vk][0].shape != (len(axes[0]), len(axes[1]))
-            cell = _TableWhere(parts[rk][0], parts[ck][0], parts[vk][0], trans).cell(i, j)
+            cell = TableWhere(parts[rk][0], parts[ck][0], parts[vk][0], trans).cell(i, j)
         src = f"the original's {table} cell {cell}"
     else:
         src = f"{table} point ({i}, {j}) of {setup.tables_from.get(table, 'xlsim')}"
@@ -343,12 +335,7 @@ def audit_foreign(mapping: str | Mapping, workbook, rel_tol: float | None = None
     mapping's default relative tolerance."""
     from ..simulate import simulate
 
-    m = mapping if isinstance(mapping, Mapping) else load_mapping(mapping)
-    if rel_tol is not None:
-        for e in m.per_second:
-            if e.rel_tol == m.rel_tol and "tolerances" not in m.raw:
-                e.rel_tol = rel_tol
-        m.rel_tol = rel_tol
+    m = mapping if isinstance(mapping, Mapping) else load_mapping(mapping, rel_tol)
     setup = prepare(m, workbook)
     result = simulate(setup.params, setup.cycle, setup.data, setup.mode)
     report = ForeignAudit(evaluator="engine on the mapped inputs", setup=setup, result=result,
@@ -361,7 +348,7 @@ def audit_foreign(mapping: str | Mapping, workbook, rel_tol: float | None = None
         val = f * raw if isinstance(raw, (int, float)) and not isinstance(raw, bool) else raw
         cell_key = (ref.sheet, ref.text.rsplit("!", 1)[1].replace("$", "").upper())
         xl = result.summary[key]
-        rel = float(tol.get(key, {}).get("rel", m.rel_tol))
+        rel = tol.get(key, {}).get("rel", m.rel_tol)
         d = compare_values({cell_key: xl}, {cell_key: val}, rel, abs_floor)
         out_diffs.extend(d)
         report.outputs.append((key, ref.text, raw, val, xl, bool(d)))

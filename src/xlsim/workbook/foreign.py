@@ -288,7 +288,7 @@ ABS_TOL_BY_UNIT = {"s": 1e-9, "m/s": 1e-9, "rad": 1e-12, "m/s2": 1e-9, "N": 1e-6
 worth telling apart, so that exact zeros (standstill) compare equal and round-off does not."""
 
 
-def _tol(value, where: str) -> float:
+def check_tolerance(value, where: str) -> float:
     import math
 
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not (
@@ -318,9 +318,10 @@ def _with_unit(spec, key: str, xlsim_unit: str, ref_key: str = "cell", cell: boo
     return ref, f, str(unit)
 
 
-def load_mapping(path: str | Path) -> Mapping:
+def load_mapping(path: str | Path, rel_tol: float | None = None) -> Mapping:
     """Read and validate a mapping file: JSON, known keys, parameter and quantity names, references
-    and units. Errors name the file and the key."""
+    and units. Errors name the file and the key. ``rel_tol`` (the command line's ``--rel-tol``)
+    replaces the file's default relative tolerance, not the tolerances it gives per quantity."""
     from ..params import SPECS, check_names
     from ..result import PER_SECOND, SUMMARY, SUMMARY_KEYS
 
@@ -348,7 +349,9 @@ def load_mapping(path: str | Path) -> Mapping:
     m.mode = raw.get("mode", "cd")
     m.cycle = raw.get("cycle", "udds")
     if "rel_tol" in raw:
-        m.rel_tol = _tol(raw["rel_tol"], f"{name}: rel_tol")
+        m.rel_tol = check_tolerance(raw["rel_tol"], f"{name}: rel_tol")
+    if rel_tol is not None:
+        m.rel_tol = check_tolerance(rel_tol, "--rel-tol")
     for part in ("inputs", "outputs", "per_second", "tolerances"):
         if part in raw and not isinstance(raw[part], dict):
             raise WorkbookError(f"expected an object {{name: reference}}, got "
@@ -366,10 +369,15 @@ def load_mapping(path: str | Path) -> Mapping:
         m.outputs[key] = _with_unit(spec, f"{name}: outputs.{key}", summary_unit[key])
     ps_unit = {q.key: q.unit for q in PER_SECOND}
     tolerances = raw.get("tolerances", {})
-    for key in tolerances:
+    for key, tol in tolerances.items():
         if key not in ps_unit and key not in SUMMARY_KEYS:
             raise WorkbookError(f"unknown quantity {key!r}: expected a per-second column "
                                 f"({', '.join(ps_unit)}) or an output", where=f"{name}: tolerances")
+        if not isinstance(tol, dict) or set(tol) - {"rel", "abs"}:
+            raise WorkbookError(f"expected {{'rel': ..., 'abs': ...}}, got {tol!r}",
+                                where=f"{name}: tolerances.{key}")
+        for part, v in tol.items():
+            check_tolerance(v, f"{name}: tolerances.{key}.{part}")
     for key, spec in raw.get("per_second", {}).items():
         where = f"{name}: per_second.{key}"
         if key not in ps_unit:
@@ -382,14 +390,12 @@ def load_mapping(path: str | Path) -> Mapping:
                                 f"columns: a per-second range is one column or one row", where=where)
         rel, abs_ = m.rel_tol, ABS_TOL_BY_UNIT.get(ps_unit[key], 1e-9)
         tol = tolerances.get(key, {})
-        if not isinstance(tol, dict):
-            raise WorkbookError("expected {'rel': ..., 'abs': ...}", where=f"{name}: tolerances.{key}")
-        rel = _tol(tol.get("rel", rel), f"{name}: tolerances.{key}.rel")
-        abs_ = _tol(tol.get("abs", abs_), f"{name}: tolerances.{key}.abs")
+        rel = check_tolerance(tol.get("rel", rel), f"{name}: tolerances.{key}.rel")
+        abs_ = check_tolerance(tol.get("abs", abs_), f"{name}: tolerances.{key}.abs")
         first = 0
         if isinstance(spec, dict):
-            rel = _tol(spec.get("rel_tol", rel), f"{where}.rel_tol")
-            abs_ = _tol(spec.get("abs_tol", abs_), f"{where}.abs_tol")
+            rel = check_tolerance(spec.get("rel_tol", rel), f"{where}.rel_tol")
+            abs_ = check_tolerance(spec.get("abs_tol", abs_), f"{where}.abs_tol")
             first = spec.get("first_second", 0)
             if isinstance(first, bool) or not isinstance(first, int) or first < 0:
                 raise WorkbookError(f"expected a whole number of seconds >= 0, got {first!r}",
@@ -437,7 +443,7 @@ def load_mapping(path: str | Path) -> Mapping:
 
 
 # -- building the engine's inputs ----------------------------------------------------------------
-class _TableWhere:
+class TableWhere:
     """Locations of a foreign table's values, in the interface of xlsim.tables' validators:
     ``row(i)`` the row-axis point i, ``header_point(k)`` the column-axis point k, ``cell(i, j)``
     the table value (i, j), ``header()`` the column axis."""
@@ -509,7 +515,7 @@ def _table(book: ForeignBook, parts: dict, table: str, row_key: str, col_key: st
             v = vals[j][i] if transposed else vals[i][j]
             where = tr.cell(j, i) if transposed else tr.cell(i, j)
             m[i, j] = ft * number(v, where, f"a {val_key} value")
-    return rows, cols, m, _TableWhere(ra, ca, tr, transposed)
+    return rows, cols, m, TableWhere(ra, ca, tr, transposed)
 
 
 def machine_map_of(book: ForeignBook, parts: dict, table: str, name: str):
