@@ -639,3 +639,29 @@ def test_bad_tables_are_checked_as_xlsims_own(map_b, tmp_path, capsys):
     shape["motor_map"]["efficiency"] = "'Motor map'!D5:Q30"
     code, _, err = run(capsys, "--map", _save_map(tmp_path / "m2.json", shape), book)
     assert code == 2 and "motor_map.efficiency" in err and "26 x 14 cells" in err, err
+
+
+def test_docs_example_mapping_is_valid(tmp_path):
+    """The mapping shown in docs/audit.md is one the audit accepts (keys, references, units)."""
+    import re
+
+    from xlsim.workbook.foreign import load_mapping
+
+    text = (Path(__file__).resolve().parents[1] / "docs" / "audit.md").read_text()
+    block = re.search(r"## The mapping file\n\n```json\n(.*?)```", text, re.S).group(1)
+    m = load_mapping(_save_map(tmp_path / "doc.json", json.loads(block)))
+    assert [e.key for e in m.per_second] == ["F_T_N", "SOC", "P_W", "eta_m"]
+    p_w = m.per_second[2]
+    assert p_w.ref.sheet == "Time series" and p_w.factor == 1000.0 and p_w.rel_tol == 1e-4
+    assert m.per_second[3].first_second == 1
+    assert m.inputs["tire_radius_m"][1] == pytest.approx(1e-3)
+    assert m.tables["motor_map"]["efficiency"][1] == pytest.approx(0.01)
+
+
+def test_guess_without_output_prints_json(book_a, capsys):
+    code, out, err = run(capsys, "--guess-map", book_a[1])
+    assert code == 0
+    mp = json.loads(out)
+    assert mp["inputs"]["mass_kg"] == "Vehicle!D6" and "matched" in err
+    code, _, err = run(capsys, "--guess-map", book_a[1], book_a[1])
+    assert code == 2 and "exactly one workbook" in err

@@ -68,7 +68,7 @@ def diagnose(original, engine, seconds, engine_full, rel_tol: float, abs_tol: fl
     return classify(original, engine, seconds, engine_full, rel_tol, abs_tol)[1]
 
 
-LOCAL_KINDS = ("diverges", "scattered")
+LOCAL_KINDS = ("diverges", "widespread", "scattered")
 """Diagnoses that leave the cause open (a map point may explain them: :func:`map_hint`)."""
 MIN_MAP_HINT_CELLS = 3
 """Fewest differing seconds for which a common map point is worth naming (one or two seconds
@@ -78,7 +78,8 @@ share a point by chance)."""
 def classify(original, engine, seconds, engine_full, rel_tol: float, abs_tol: float
              ) -> tuple[str | None, str | None]:
     """(kind, text) of :func:`diagnose`; kind is one of "nan", "single", "offset", "sign",
-    "factor", "ratio", "constant", "diverges", "scattered", or None when they agree."""
+    "factor", "ratio", "constant", "diverges", "widespread", "scattered", or None when they
+    agree."""
     o = np.asarray(original, dtype=float)
     e = np.asarray(engine, dtype=float)
     s = np.asarray(seconds, dtype=int)
@@ -124,6 +125,12 @@ def classify(original, engine, seconds, engine_full, rel_tol: float, abs_tol: fl
         return "diverges", (f"differs from second {s[first]} on, in every later second (a quantity carried "
                 f"from second to second, such as the charge, or an input that matters from "
                 f"there)")
+    moving = ~(close(o, 0.0, 0.0, abs_tol) & close(e, 0.0, 0.0, abs_tol))
+    if bad.size * 2 > moving.sum():
+        return "widespread", (f"{bad.size} of the {int(moving.sum())} non-zero cells differ, from "
+                              f"second {s[first]}, by no one factor or offset: an input or a "
+                              f"table that enters this column (compare the columns it is "
+                              f"computed from)")
     shown = ", ".join(str(x) for x in s[bad[:6]]) + (" ..." if bad.size > 6 else "")
     return "scattered", f"{bad.size} scattered cells differ (seconds {shown})"
 
