@@ -665,3 +665,35 @@ def test_guess_without_output_prints_json(book_a, capsys):
     assert mp["inputs"]["mass_kg"] == "Vehicle!D6" and "matched" in err
     code, _, err = run(capsys, "--guess-map", book_a[1], book_a[1])
     assert code == 2 and "exactly one workbook" in err
+
+
+def test_guess_reads_xlsims_own_workbook(tmp_path, capsys):
+    """xlsim's own model workbook, read as if it were foreign: the guess finds every parameter by
+    name, the per-second columns by their symbols (two header rows, helper columns left out), the
+    maps by their corner labels and the curves beside them. (Its cached values are the engine's,
+    so this checks the guess, not the engine: that the ranges it proposes hold what it says.)"""
+    from workbook_helpers import edit_cells, short_cycle, small_model, write_small
+    from xlsim.params import PARAMETERS
+    from xlsim.workbook import layout as L
+
+    book = tmp_path / "own.xlsx"
+    write_small(book, small_model("compact", "short90", "cd",
+                                  extra_cycles=[short_cycle(90, "short90")]))
+    g = guess_mapping(book)
+    mp = g.mapping
+    optional = {s.name for s in PARAMETERS if s.optional}
+    assert set(mp["inputs"]) >= {s.name for s in PARAMETERS} - optional
+    assert len(mp["per_second"]) >= 30
+    assert mp["motor_map"]["efficiency"].startswith("MotorMap!B4")
+    assert mp["motor_map"]["max_torque_Nm"].startswith("MotorMap!")
+    m = _save_map(tmp_path / "map.json", mp)
+    code, out, err = run(capsys, "--map", m, book)
+    assert code == 0, out + err
+    col = L.col_letter(L.CALC_COL_OF["eta_m"])
+    row = L.CALC_FIRST_ROW + 41  # second 40
+    typed = tmp_path / "typed.xlsx"
+    edit_cells(book, typed, {(L.CALC, f"{col}{row}"): 0.5})
+    code, out, _ = run(capsys, "--map", m, typed)
+    assert code == 1
+    assert f"eta_m (Calc!{col}{L.CALC_FIRST_ROW + 1}:" in out
+    assert "diagnosis: one cell differs (second 40)" in out

@@ -240,8 +240,9 @@ def _guess_map(args) -> int:
     from ..errors import WorkbookError
     from .guess import guess_mapping, write_guess
 
-    if len(args.workbooks) != 1 or args.map:
-        raise WorkbookError("--guess-map takes exactly one workbook (and no --map)", where="audit")
+    if len(args.workbooks) != 1 or args.map or args.report:
+        raise WorkbookError("--guess-map takes exactly one workbook (and no --map or --report)",
+                            where="audit")
     if args.output:
         from ..files import check_output_file
 

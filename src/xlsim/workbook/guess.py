@@ -52,7 +52,8 @@ def split_label(text: str) -> tuple[str, str | None]:
     """(label, unit) of ``"Mass (kg)"``, ``"Speed [km/h]"``, ``"Speed km/h"``; unit None if none."""
     s = str(text).strip()
     m = _UNIT_IN.match(s)
-    if m and m["base"]:
+    if m and m["base"] and (U.known(m["unit"]) or (" " not in m["unit"].strip()
+                                                    and 0 < len(m["unit"].strip()) <= 10)):
         return m["base"].strip(), m["unit"].strip()
     parts = s.rsplit(" ", 1)
     if len(parts) == 2 and len(parts[1]) >= 2 and U.known(parts[1]) and parts[1] not in ("in",):
@@ -183,9 +184,14 @@ class Match:
     reason: str
     unit: str | None = None
     value: object = None
+    spec: dict | None = None
+    """the ranges of a table's part (maps, battery table)"""
 
     def line(self) -> str:
-        val = "" if self.value is None else f" = {self.value!r}"
+        if self.part in ("per_second", "cycle", "motor_map", "generator_map", "battery_table"):
+            val = "" if self.value is None else f" ({self.value} cells)"
+        else:
+            val = "" if self.value is None else f" = {self.value!r}"
         unit = f" [{self.unit}]" if self.unit else ""
         return (f"{self.confidence:6s} {self.part}.{self.target}{unit} <- {self.ref}{val}  "
                 f"(label {self.label!r} at {self.label_cell}: {self.reason})")
@@ -302,7 +308,7 @@ def _phrases_params():
 
     table = {}
     for s in PARAMETERS:
-        table[s.name.lower()] = (s.name, "high", "xlsim's parameter name")
+        table[_words(s.name)] = (s.name, "high", "xlsim's parameter name")
         bare = _words(_UNIT_SUFFIX.sub("", s.name))
         table.setdefault(bare, (s.name, "high", "xlsim's parameter name without its unit"))
         table.setdefault(_words(s.description), (s.name, "high", "the parameter's description"))
@@ -324,7 +330,7 @@ def _phrases_series():
 
     table = {}
     for q in PER_SECOND:
-        table[q.key.lower()] = (q.key, "high", "xlsim's column name")
+        table[_words(q.key)] = (q.key, "high", "xlsim's column name")
         table.setdefault(_words(q.description), (q.key, "high", "the column's description"))
     for key, phrases in COMMON_SERIES.items():
         for ph in phrases:
@@ -347,7 +353,7 @@ def _phrases_outputs():
     for q in SUMMARY:
         if q.key == "cycle":
             continue
-        table[q.key.lower()] = (q.key, "high", "xlsim's output name")
+        table[_words(q.key)] = (q.key, "high", "xlsim's output name")
         table.setdefault(_words(q.description), (q.key, "high", "the output's description"))
     for key, phrases in COMMON_OUTPUTS.items():
         for ph in phrases:
@@ -367,7 +373,8 @@ def _match(label: str, table: dict, symbols: dict):
     if base.strip() in symbols:  # symbols are case-sensitive: M, r, A_F, c_D
         return symbols[base.strip()] + (unit,)
     padded = f" {w} "
-    inside = [ph for ph in table if " " in ph and f" {ph} " in padded]
+    inside = [ph for ph in table if " " in ph and min(map(len, ph.split())) >= 2
+              and f" {ph} " in padded]
     tokens = base.replace(",", " ").split()
     syms = [t for t in tokens if t in symbols and len(t) >= 2]
     if inside:
@@ -375,8 +382,8 @@ def _match(label: str, table: dict, symbols: dict):
         target, conf, reason = table[ph]
         if not syms or symbols[syms[0]][0] == target:
             return target, _lower(conf), f"the label contains {ph!r} ({reason})", unit
-        return symbols[syms[0]][0], "low", (f"the label contains {ph!r} and the symbol "
-                                            f"{syms[0]}, which disagree: check"), unit
+        return target, "low", (f"the label contains {ph!r}, but also the symbol {syms[0]} of "
+                               f"{symbols[syms[0]][0]}: check"), unit
     if syms:
         target, conf, reason = symbols[syms[0]]
         return target, _lower(conf), f"the label contains the symbol {syms[0]}", unit
@@ -392,6 +399,27 @@ def _unit_check(unit: str | None, xlsim_unit: str, conf: str, reason: str):
     except Exception:  # noqa: BLE001 - unknown unit or another dimension
         return unit, "low", reason + f"; the unit {unit!r} does not convert to {xlsim_unit!r}"
     return (None if f == 1 else unit), conf, reason + (f"; unit {unit}" if f != 1 else "")
+
+
+def _series_match(hit, unit_cell, ref, sheet, rc, label, n, transposed, ps_unit) -> tuple:
+    """(Match,) of a per-second header's hit: the cycle for a speed, else a per-second column,
+    its unit checked against the quantity's."""
+    key, conf, reason, unit = hit
+    unit = unit if unit is not None else unit_cell
+    if transposed:
+        reason += "; a row of numbers (transposed)"
+    label_cell = _a1(sheet, *rc)
+    if key == "v_mps":
+        u = unit or "m/s"
+        try:
+            U.factor(u, "m/s")
+            reason += f"; unit {u}" if unit else "; no unit in the label: m/s assumed"
+            conf = conf if unit else _lower(conf)
+        except Exception:  # noqa: BLE001 - an unknown unit or another dimension
+            u, conf, reason = "m/s", "low", reason + f"; unit {unit!r} unknown"
+        return (Match("cycle", "speed", ref, label, label_cell, conf, reason, u, n),)
+    munit, conf, reason = _unit_check(unit, ps_unit[key], conf, reason)
+    return (Match("per_second", key, ref, label, label_cell, conf, reason, munit, n),)
 
 
 def _lower(conf: str) -> str:
@@ -431,6 +459,14 @@ def _blocks(sheet: str, cells: dict, used: set) -> list[_Block]:
         out.append(_Block(sheet, r, c, nr, nc, vals))
         taken |= {(r + i, c + j) for i in range(nr + 1) for j in range(nc + 1)}
     return out
+
+
+def _block_label(cells: dict, b: _Block) -> str:
+    """The text that names a block: its corner cell, else the text above it, else its size."""
+    for key in ((b.r, b.c), (b.r - 1, b.c), (b.r - 2, b.c), (b.r - 1, b.c + 1)):
+        if isinstance(cells.get(key), str):
+            return cells[key]
+    return f"a {b.n_rows} x {b.n_cols} block"
 
 
 def _near_text(cells: dict, b: _Block) -> str:
@@ -507,73 +543,54 @@ def guess_mapping(path: str | Path) -> Guess:
     out_unit = {q.key: q.unit for q in SUMMARY}
     guess = Guess(mapping={"preset": "compact", "mode": "cd"})
     used: set = set()
-    best: dict[tuple[str, str], Match] = {}
+    offers: dict[tuple[str, str], list[Match]] = {}
 
     def offer(m: Match) -> None:
-        key = (m.part, m.target)
-        old = best.get(key)
-        order = {c: i for i, c in enumerate(CONFIDENCE)}
-        if old is None or order[m.confidence] < order[old.confidence]:
-            if old is not None:
-                guess.notes.append(f"{m.part}.{m.target}: also matched {old.label!r} at "
-                                   f"{old.label_cell} ({old.ref}), less confidently: check")
-            best[key] = m
-        else:
-            guess.notes.append(f"{m.part}.{m.target}: also matched {m.label!r} at "
-                               f"{m.label_cell} ({m.ref}), not used: check")
+        offers.setdefault((m.part, m.target), []).append(m)
 
-    # 1. per-second series: a header with a run of numbers below (or right: transposed)
+    # 1. per-second series: a run of numbers below (or right of: transposed) one or two text
+    #    cells (a header, and a unit or a second header line between it and the numbers)
     series_cells: set = set()
     for sheet, cells in sheets.items():
+        runs: dict = {}
         for (r, c), v in sorted(cells.items()):
-            if not isinstance(v, str):
-                continue
-            if _curve_header(cells, r, c):
-                continue  # a maximum-torque curve (step 4)
+            if not isinstance(v, str) or _curve_header(cells, r, c):
+                continue  # text, not a maximum-torque curve (step 4)
             for dr, dc in ((1, 0), (0, 1)):
                 if _num(cells.get((r + dc, c + dr))) and _num(cells.get((r + 1, c + 1))):
                     continue  # the corner of a 2-D block: its axes are no series (step 3)
-                if isinstance(cells.get((r - dr, c - dc)), str) and U.known(v.strip("()[] ")):
-                    continue  # the unit cell under (beside) a header
-                skip, unit_cell = 0, None
-                nxt = cells.get((r + dr, c + dc))
-                if isinstance(nxt, str) and (U.known(nxt.strip("()[] ")) or nxt.strip().startswith(
-                        ("(", "["))):
-                    skip, unit_cell = 1, nxt.strip("()[] ")
-                n = _run(cells, r + dr * (1 + skip), c + dc * (1 + skip), dr, dc)
-                if n < MIN_SERIES:
-                    continue
+                mid = cells.get((r + dr, c + dc))
+                skip = 1 if isinstance(mid, str) else 0
                 r0, c0 = r + dr * (1 + skip), c + dc * (1 + skip)
-                r1, c1 = r0 + dr * (n - 1), c0 + dc * (n - 1)
-                beside = [cells.get((r0 + dr * k - dc, c0 + dc * k - dr)) for k in range(n)]
-                if sum(isinstance(x, str) for x in beside) * 2 >= n:
-                    continue  # the value column of a label/value table, not a series
-                ref = _range(sheet, r0, c0, r1, c1)
-                hit = _match(v, stable, ssyms)
-                label_cell = _a1(sheet, r, c)
-                used.add((sheet, r, c))
-                series_cells |= {(sheet, r0 + dr * k, c0 + dc * k) for k in range(n)}
-                if hit is None:
-                    guess.unplaced.append((label_cell, v, f"a {'row' if dc else 'column'} of {n} "
-                                                          f"numbers at {ref}"))
+                n = _run(cells, r0, c0, dr, dc)
+                if n >= MIN_SERIES:
+                    runs.setdefault((r0, c0, dr, dc, n), []).append((r, c))
+        for (r0, c0, dr, dc, n), heads in runs.items():
+            beside = [cells.get((r0 + dr * k - dc, c0 + dc * k - dr)) for k in range(n)]
+            if sum(isinstance(x, str) for x in beside) * 2 >= n:
+                continue  # the value column of a label/value table, not a series
+            r1, c1 = r0 + dr * (n - 1), c0 + dc * (n - 1)
+            ref = _range(sheet, r0, c0, r1, c1)
+            heads.sort(key=lambda rc: -(rc[0] + rc[1]))  # the nearest first
+            for rc in heads:
+                used.add((sheet,) + rc)
+            series_cells |= {(sheet, r0 + dr * k, c0 + dc * k) for k in range(n)}
+            near = cells[heads[0]]
+            unit_cell = near.strip("()[] ") if U.known(near.strip("()[] ")) else None
+            found = []
+            for order, rc in enumerate(heads):
+                if rc == heads[0] and unit_cell is not None:
                     continue
-                key, conf, reason, unit = hit
-                unit = unit if unit is not None else unit_cell
-                if dc:
-                    reason += "; a row of numbers (transposed)"
-                if key == "v_mps":
-                    u = unit or "m/s"
-                    try:
-                        U.factor(u, "m/s")
-                        ureason = reason + (f"; unit {u}" if unit else
-                                            "; no unit in the label: m/s assumed")
-                        uconf = conf if unit else _lower(conf)
-                    except Exception:  # noqa: BLE001
-                        u, uconf, ureason = "m/s", "low", reason + f"; unit {unit!r} unknown"
-                    offer(Match("cycle", "speed", ref, v, label_cell, uconf, ureason, u, None))
-                    continue
-                munit, conf, reason = _unit_check(unit, ps_unit[key], conf, reason)
-                offer(Match("per_second", key, ref, v, label_cell, conf, reason, munit, n))
+                hit = _match(cells[rc], stable, ssyms)
+                if hit:
+                    found.append(_series_match(hit, unit_cell, ref, sheet, rc, cells[rc], n,
+                                               dc == 1, ps_unit) + (order,))
+            if not found:
+                guess.unplaced.append((_a1(sheet, *heads[-1]), cells[heads[-1]],
+                                       f"a {'row' if dc else 'column'} of {n} numbers at {ref}"))
+                continue
+            rank = {c: k for k, c in enumerate(CONFIDENCE)}
+            offer(min(found, key=lambda f: (rank[f[0].confidence], f[1]))[0])
     used |= series_cells
 
     # 2. labels with a value: inputs and outputs
@@ -627,6 +644,7 @@ def guess_mapping(path: str | Path) -> Guess:
             offer(Match(part, key, ref, v, label_cell, conf, reason, munit, value))
 
     # 3. maps and the battery table
+    map_sheets: dict[str, set] = {}
     n_eff = 0
     for sheet, cells in sheets.items():
         for b in _blocks(sheet, cells, used):
@@ -662,8 +680,9 @@ def guess_mapping(path: str | Path) -> Guess:
                 if pct:
                     spec["efficiency_unit"] = "%"
                     why += "; efficiencies in percent"
-                guess.mapping.setdefault("_tables", {})[table] = spec
-                offer(Match(table, "efficiency", tref, near.strip()[:40], label_cell, conf, why))
+                map_sheets.setdefault(table, set()).add(sheet)
+                offer(Match(table, "efficiency", tref, _block_label(cells, b), label_cell, conf,
+                            why, None, b.n_rows * b.n_cols, spec))
             elif any(is_soc) and any(from_zero) and min(flat) >= 0:
                 soc_rows = is_soc[0] and not is_soc[1]
                 spec = {"soc": axes_ref[0] if soc_rows else axes_ref[1],
@@ -674,9 +693,8 @@ def guess_mapping(path: str | Path) -> Guess:
                 if pmax < 1000:
                     spec["power_W_unit"] = "kW"
                     conf, why = "low", why + f"; power axis up to {pmax:g}: kW assumed"
-                guess.mapping.setdefault("_tables", {})["battery_table"] = spec
-                offer(Match("battery_table", "voltage_drop_V", tref, near.strip()[:40],
-                            label_cell, conf, why))
+                offer(Match("battery_table", "voltage_drop_V", tref, _block_label(cells, b),
+                            label_cell, conf, why, None, b.n_rows * b.n_cols, spec))
             else:
                 guess.unplaced.append((label_cell, f"a {b.n_rows} x {b.n_cols} numeric block "
                                        f"({tref})", None))
@@ -694,16 +712,38 @@ def guess_mapping(path: str | Path) -> Guess:
             near = " ".join(str(cells.get(k, "")).lower() for k in ((r - 1, c), (r - 2, c))) + \
                 " " + sheet.lower() + " " + lw + " " + rw
             table = "generator_map" if "gen" in near else "motor_map"
-            conf = "medium" if ("gen" in near or "mot" in near) else "low"
-            spec = guess.mapping.setdefault("_tables", {}).setdefault(table, {})
-            spec["max_torque_speed_rpm"] = _range(sheet, r + 1, c, r + n, c)
-            spec["max_torque_Nm"] = _range(sheet, r + 1, c + 1, r + n, c + 1)
+            if sheet in map_sheets.get(table, ()):
+                conf, why = "medium", f"a speed and a maximum-torque header beside the {table}"
+            else:
+                conf, why = "low", "a speed and a maximum-torque header, not beside a map"
+            spec = {"max_torque_speed_rpm": _range(sheet, r + 1, c, r + n, c),
+                    "max_torque_Nm": _range(sheet, r + 1, c + 1, r + n, c + 1)}
             offer(Match(table, "max_torque", spec["max_torque_Nm"], f"{v} / {right}",
-                        _a1(sheet, r, c), conf, "a speed and a maximum-torque header"))
+                        _a1(sheet, r, c), conf, why, None, n, spec))
+
+    # the best offer of each key: the most confident; among equals, a series as long as most
+    # per-second columns (the cycle the original ran), then the first found
+    rank = {c: k for k, c in enumerate(CONFIDENCE)}
+    lengths = [ms[0].value for (part, _), ms in offers.items() if part == "per_second"]
+    modal = max(set(lengths), key=lengths.count) if lengths else None
+    best: dict[tuple[str, str], Match] = {}
+    for key, ms in offers.items():
+        top = min(rank[m.confidence] for m in ms)
+        pick = sorted((m for m in ms if rank[m.confidence] == top),
+                      key=lambda m: 0 if key[0] in ("per_second", "cycle") and m.value == modal
+                      else 1)[0]
+        best[key] = pick
+        for m in ms:
+            if m is not pick:
+                guess.notes.append(f"{m.part}.{m.target}: also matched {m.label!r} at "
+                                   f"{m.label_cell} ({m.ref}), not used: check")
 
     # assemble
     mp = guess.mapping
+    tables: dict[str, dict] = {}
     for m in best.values():
+        if m.spec is not None:
+            tables.setdefault(m.part, {}).update(m.spec)
         if m.part in ("inputs", "outputs"):
             mp.setdefault(m.part, {})[m.target] = (m.ref if not m.unit else
                                                    {"cell": m.ref, "unit": m.unit})
@@ -714,7 +754,7 @@ def guess_mapping(path: str | Path) -> Guess:
             mp["cycle"] = {"speed": m.ref, "unit": m.unit}
     from .foreign import BATTERY_KEYS, MAP_KEYS
 
-    for table, spec in mp.pop("_tables", {}).items():
+    for table, spec in tables.items():
         keys = BATTERY_KEYS if table == "battery_table" else MAP_KEYS
         for k in keys:
             if k not in spec:
