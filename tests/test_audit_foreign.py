@@ -39,9 +39,10 @@ def run(capsys, *argv) -> tuple[int, str, str]:
     return code, out, err
 
 
-def _data_copy(changed_cell=None, factor=1.0):
+def _data_copy(changed_cell=None, factor=1.0, battery_cell=None):
     """The arrays of xlsim's default tables as plain lists (the reference model's data), with one
-    motor-efficiency value scaled when ``changed_cell`` = (i, j) is given."""
+    motor-efficiency value scaled when ``changed_cell`` = (i, j) is given, or one voltage drop
+    when ``battery_cell`` is."""
     d = default_data("compact")
     eff = [list(map(float, row)) for row in d.motor.efficiency]
     if changed_cell is not None:
@@ -53,7 +54,11 @@ def _data_copy(changed_cell=None, factor=1.0):
                                                                 d.motor.max_torque_speed_rpm)),
                                   max_torque_Nm=list(map(float, d.motor.max_torque_Nm)))
     gen = d.generator
-    battery = d.battery
+    dv = [list(map(float, row)) for row in d.battery.voltage_drop_V]
+    if battery_cell is not None:
+        dv[battery_cell[0]][battery_cell[1]] *= factor
+    battery = types.SimpleNamespace(power_W=list(map(float, d.battery.power_W)),
+                                    soc=list(map(float, d.battery.soc)), voltage_drop_V=dv)
     return types.SimpleNamespace(motor=motor, generator=gen, battery=battery)
 
 
@@ -260,7 +265,7 @@ B_INPUTS = [("M (kg)", "mass_kg", 1710.0), ("c_D", "drag_coefficient", 0.27),
             ("Q_0 (Ah)", "battery_capacity_Ah", 72.0), ("V_nominal (V)", "battery_voltage_V", 355.0)]
 B_ROWS = [("t", "s", "t_s", 1.0), ("v", "m/s", "v", 1.0), ("F_T", "N", "F_T_N", 1.0),
           ("T_B", "N m", "T_B_Nm", 1.0), ("eta_m", "-", "eta_m", 1.0),
-          ("E_regen", "W", "E_regen_W", 1.0), ("SOC", "-", "SOC", 1.0)]
+          ("E_regen", "W", "E_regen_W", 1.0), ("SOC", "-", "SOC", 1.0), ("dV", "V", "dV_V", 1.0)]
 B_CYCLE = "hwfet"
 
 
@@ -290,6 +295,14 @@ def layout_b(path: Path, *, data=None, shown=None, regen_sign=1.0) -> Path:
     for k, (n, t) in enumerate(zip(m.max_torque_speed_rpm, m.max_torque_Nm)):
         mot[(4 + k, c0)] = n
         mot[(4 + k, c0 + 1)] = t
+    bat = {(0, 0): "Battery voltage drop (V)", (2, 1): "P (kW) \\ SOC"}
+    bt = shown.battery
+    for j, x in enumerate(bt.soc):
+        bat[(2, 2 + j)] = float(x)
+    for i, pw in enumerate(bt.power_W):
+        bat[(3 + i, 1)] = float(pw) / 1000.0
+        for j in range(len(bt.soc)):
+            bat[(3 + i, 2 + j)] = float(bt.voltage_drop_V[i][j])
     ts = {}
     for r, (label, unit, key, f) in enumerate(B_ROWS):
         ts[(2 + r, 0)] = label
@@ -297,7 +310,7 @@ def layout_b(path: Path, *, data=None, shown=None, regen_sign=1.0) -> Path:
         sign = regen_sign if key == "E_regen_W" else 1.0
         for i, x in enumerate(cols[key] if key != "T_B_Nm" else cols["T_B_Nm"]):
             ts[(2 + r, 2 + i)] = sign * f * x
-    return _write(path, {"Params": params, "Motor map": mot, "Time series": ts})
+    return _write(path, {"Params": params, "Motor map": mot, "Battery": bat, "Time series": ts})
 
 
 @pytest.fixture(scope="module")
@@ -335,19 +348,25 @@ def test_guess_b_symbols_transposed_and_maps(map_b):
                for t in ("mass_kg", "tire_radius_m"))
 
 
-def _busiest_point(cycle, values) -> tuple[int, int]:
-    """The motor-map point (i torque, j speed) the most seconds of the reference run interpolate
-    (the map changes in parallel work, so the point is found, not fixed)."""
+def _busiest_point(cycle, values, table="motor") -> tuple[int, int]:
+    """The point (row i, column j) of the motor map (torque, speed; while driving) or of the
+    voltage-drop table (|P|, SOC) that the most seconds of the reference run interpolate (the
+    tables change in parallel work, so the point is found, not fixed)."""
     cols, _, _ = _reference(values, cycle)
-    m = _data_copy().motor
+    d = _data_copy()
+    if table == "motor":
+        axes = (d.motor.torque_Nm, d.motor.speed_rpm)
+        pairs = [(t, n) for t, n in zip(cols["T_B_Nm"], cols["n_B_rpm"]) if t > 0]
+    else:
+        axes = (d.battery.power_W, d.battery.soc)
+        pairs = [(abs(p), q) for p, q in zip(cols["P_W"], cols["SOC"])]
     count: dict = {}
-    for t, n in zip(cols["T_B_Nm"], cols["n_B_rpm"]):
-        if t <= 0:
-            continue
+    for x, y in pairs:
         pts = []
-        for axis, x in ((m.torque_Nm, t), (m.speed_rpm, n)):
-            k = max(i for i in range(len(axis) - 1) if axis[i] <= x or i == 0)
-            f = (min(max(x, axis[0]), axis[-1]) - axis[k]) / (axis[k + 1] - axis[k])
+        for axis, v in zip(axes, (x, y)):
+            v = min(max(v, axis[0]), axis[-1])
+            k = max(i for i in range(len(axis) - 1) if axis[i] <= v or i == 0)
+            f = (v - axis[k]) / (axis[k + 1] - axis[k])
             pts.append([k] if f == 0 else [k + 1] if f == 1 else [k, k + 1])
         for i in pts[0]:
             for j in pts[1]:
@@ -401,6 +420,27 @@ def test_map_cell_changed_b(map_b, tmp_path, capsys):
     assert col.n_diff > 0
     where = f"'Motor map'!{_col_letter(4 + cell[0])}{5 + cell[1]}"
     assert f"the original's motor_map cell {where}" in col.diagnosis, col.diagnosis
+
+
+def test_battery_table_of_the_original_b(map_b, tmp_path, capsys):
+    """The battery table is read from the original (power in kW, guessed with low confidence);
+    one voltage drop changed on its sheet, not in its computation, is named by its cell."""
+    folder, book, g, mp = map_b
+    found = _matches(g)
+    assert mp["battery_table"] == {"soc": "Battery!C3:M3", "power_W": "Battery!B4:B24",
+                                   "voltage_drop_V": "Battery!C4:M24", "power_W_unit": "kW"}
+    assert found[("battery_table", "voltage_drop_V")].confidence == "low"
+    i, j = _busiest_point(B_CYCLE, {p: v for _, p, v in B_INPUTS}, "battery")
+    theirs = layout_b(tmp_path / "t.xlsx", shown=_data_copy(battery_cell=(i, j), factor=1.5))
+    m = _save_map(tmp_path / "map.json", mp)
+    code, out, _ = run(capsys, "--map", m, theirs)
+    assert code == 1
+    rep = audit_foreign(m, theirs)
+    col = {c.key: c for c in rep.columns}
+    assert col["dV_V"].n_diff > 0 and col["eta_m"].n_diff == 0
+    assert f"the original's battery_table cell Battery!{_col_letter(3 + j)}{4 + i}" in \
+        col["dV_V"].diagnosis, col["dV_V"].diagnosis
+    assert rep.first_parting()[1].key == "dV_V"
 
 
 def test_sign_convention_b(map_b, tmp_path, capsys):
@@ -562,6 +602,9 @@ def test_report_xlsx_and_html(map_a, tmp_path, capsys):
     assert base64.b64decode(imgs[0])[:8] == b"\x89PNG\r\n\x1a\n"
     section = text.split("<h2 id='F_T_N'>")[1].split("<h2")[0]
     assert section.count("<tr class=bad>") == n_diff
+    before = book.read_bytes()
+    code, _, err = run(capsys, "--map", m, book, "--report", book)
+    assert code == 2 and "is the audited workbook" in err and book.read_bytes() == before
     code, _, err = run(capsys, "--map", m, book, "--report", tmp_path / "audit.pdf")
     assert code == 2 and ".xlsx or .html" in err
     assert not (tmp_path / "audit.pdf").exists()

@@ -298,8 +298,8 @@ class ForeignAudit(AuditReport):
         return None if best is None else (best[0], best[2])
 
     def lines(self, limit: int = 50) -> list[str]:
-        out = [line for line in AuditReport.lines(self, limit)
-               if "[per_second]" not in line]
+        cells = {k: v for k, v in self.differences.items() if k != "per_second"}
+        out = AuditReport(differences=cells).lines(limit)  # the outputs, cell by cell
         for c in self.columns:
             out.append(c.line())
         fp = self.first_parting()
