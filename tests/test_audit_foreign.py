@@ -336,12 +336,14 @@ def test_guess_b_symbols_transposed_and_maps(map_b):
     assert found[("cycle", "speed")].confidence == "low"  # "v", unit from column B
     assert mp["per_second"]["F_T_N"] == f"'Time series'!C5:{last}5"
     assert mp["per_second"]["SOC"] == f"'Time series'!C9:{last}9"
-    nt, ns = 14, 33
+    motor = default_data().motor
+    nt, ns = motor.torque_Nm.size, motor.speed_rpm.size
+    nc = motor.max_torque_speed_rpm.size
     assert mp["motor_map"] == {
         "speed_rpm": f"'Motor map'!C5:C{4 + ns}", "torque_Nm": f"'Motor map'!D4:{_col_letter(3 + nt)}4",
         "efficiency": f"'Motor map'!D5:{_col_letter(3 + nt)}{4 + ns}", "efficiency_unit": "%",
-        "max_torque_speed_rpm": f"'Motor map'!{_col_letter(5 + nt + 2)}5:{_col_letter(5 + nt + 2)}{4 + ns}",
-        "max_torque_Nm": f"'Motor map'!{_col_letter(5 + nt + 3)}5:{_col_letter(5 + nt + 3)}{4 + ns}"}
+        "max_torque_speed_rpm": f"'Motor map'!{_col_letter(5 + nt + 2)}5:{_col_letter(5 + nt + 2)}{4 + nc}",
+        "max_torque_Nm": f"'Motor map'!{_col_letter(5 + nt + 3)}5:{_col_letter(5 + nt + 3)}{4 + nc}"}
     low = {m.target for m in g.matches if m.confidence == "low"}
     assert {"mass_kg", "tire_radius_m", "speed"} <= low
     assert all(any(t in line for line in mp["_review"]["low_confidence"])
@@ -427,8 +429,12 @@ def test_battery_table_of_the_original_b(map_b, tmp_path, capsys):
     one voltage drop changed on its sheet, not in its computation, is named by its cell."""
     folder, book, g, mp = map_b
     found = _matches(g)
-    assert mp["battery_table"] == {"soc": "Battery!C3:M3", "power_W": "Battery!B4:B24",
-                                   "voltage_drop_V": "Battery!C4:M24", "power_W_unit": "kW"}
+    bt = default_data().battery
+    last_col, last_row = _col_letter(2 + bt.soc.size), 3 + bt.power_W.size
+    assert mp["battery_table"] == {"soc": f"Battery!C3:{last_col}3",
+                                   "power_W": f"Battery!B4:B{last_row}",
+                                   "voltage_drop_V": f"Battery!C4:{last_col}{last_row}",
+                                   "power_W_unit": "kW"}
     assert found[("battery_table", "voltage_drop_V")].confidence == "low"
     i, j = _busiest_point(B_CYCLE, {p: v for _, p, v in B_INPUTS}, "battery")
     theirs = layout_b(tmp_path / "t.xlsx", shown=_data_copy(battery_cell=(i, j), factor=1.5))
@@ -662,6 +668,7 @@ def test_bad_tables_are_checked_as_xlsims_own(map_b, tmp_path, capsys):
     folder, book, g, mp = map_b
     wb = openpyxl.load_workbook(book)
     ws = wb["Motor map"]
+    c7 = ws["C7"].value
     ws["C7"] = ws["C6"].value  # speed axis not increasing
     ws["E9"] = "n/a"  # text in the table
     bad = tmp_path / "bad.xlsx"
@@ -673,15 +680,16 @@ def test_bad_tables_are_checked_as_xlsims_own(map_b, tmp_path, capsys):
     wb.save(bad)
     code, _, err = run(capsys, "--map", m, bad)
     assert code == 2 and "'Motor map'!C7" in err and "not strictly increasing" in err, err
-    ws["C7"] = 500.0
+    ws["C7"] = c7
     ws["F10"] = 120.0  # 120 % efficiency
     wb.save(bad)
     code, _, err = run(capsys, "--map", m, bad)
     assert code == 2 and "'Motor map'!F10" in err and "motor efficiency 1.2" in err, err
     shape = copy.deepcopy(mp)
-    shape["motor_map"]["efficiency"] = "'Motor map'!D5:Q30"
+    nt = default_data().motor.torque_Nm.size
+    shape["motor_map"]["efficiency"] = f"'Motor map'!D5:{_col_letter(3 + nt)}30"
     code, _, err = run(capsys, "--map", _save_map(tmp_path / "m2.json", shape), book)
-    assert code == 2 and "motor_map.efficiency" in err and "26 x 14 cells" in err, err
+    assert code == 2 and "motor_map.efficiency" in err and f"26 x {nt} cells" in err, err
 
 
 def test_docs_example_mapping_is_valid(tmp_path):

@@ -92,7 +92,8 @@ def register(sub) -> None:
                    help="with --map: also write a report, .xlsx (one sheet per mapped block, "
                         "charts) or .html (tables and plots)")
     p.add_argument("--rel-tol", type=float, default=None,
-                   help="relative tolerance (default 1e-9; for --map, the file's or 1e-6)")
+                   help="relative tolerance (default 1e-9; for --map it replaces the mapping's "
+                        "default, 1e-6, not the tolerances it gives per quantity)")
     p.add_argument("--evaluator", choices=["auto", "libreoffice", "formulas"], default="auto",
                    help="independent evaluator for a single workbook (default: auto)")
     p.add_argument("--limit", type=int, default=50, help="differences to print per comparison")
