@@ -644,6 +644,8 @@ def test_report_xlsx_and_html(map_a, tmp_path, capsys):
     (lambda m: m.update({"motor_map": {"speed_rpm": "Calc!A1:A3"}}),
      ["motor_map", "missing torque_Nm"]),
     (lambda m: m.update({"extra": 1}), ["unknown key(s) 'extra'"]),
+    (lambda m: m.update({"preset": "compact-icv"}), ["map.json: preset", "compact-icv"]),
+    (lambda m: m.update({"mode": "xx"}), ["map.json: mode", "cd (charge depleting)"]),
     (lambda m: m["tolerances"].update({"SOC": {"rel": -1}}), ["tolerances.SOC.rel", ">= 0"]),
 ])
 def test_bad_mappings(map_a, book_a, tmp_path, capsys, change, words):
@@ -748,3 +750,37 @@ def test_guess_reads_xlsims_own_workbook(tmp_path, capsys):
     assert code == 1
     assert f"eta_m (Calc!{col}{L.CALC_FIRST_ROW + 1}:" in out
     assert "diagnosis: one cell differs (second 40)" in out
+
+
+# ---------------------------------------------------------------------------------------------
+# The diagnoses on their own (synthetic columns)
+# ---------------------------------------------------------------------------------------------
+_T = np.arange(200)
+_E = np.where((_T > 10) & (_T < 190), 20 + 8 * np.sin(_T / 7.0), 0.0)
+
+
+@pytest.mark.parametrize("original, words", [
+    (_E.copy(), None),
+    (np.r_[_E[1:], _E[-1]], "one second early"),
+    (np.r_[_E[0], _E[:-1]], "one second late"),
+    (-_E, "a sign convention"),
+    (3.6 * _E, "a unit factor: the original is 3.6 x xlsim's (km/h vs m/s"),
+    (_E / 3.6, "a unit factor: the original is 1/3.6 of xlsim's"),
+    (_E * 30 / math.pi, "(rpm vs rad/s)"),
+    (_E * 0.44704, "1/2.23694 of xlsim's (mph vs m/s)"),
+    (100 * _E, "(percent vs fraction)"),
+    (1.0234 * _E, "a constant ratio: the original is 1.0234 x xlsim's"),
+    (_E + 2.5, "a constant offset: the original is xlsim's + 2.5"),
+    (np.where(_T == 50, np.nan, _E), "1 cell(s) are not numbers"),
+    (np.where(_T == 77, _E + 1, _E), "one cell differs (second 77)"),
+    (np.where(_T >= 120, _E * (1 + 1e-3 * (_T - 119)), _E), "differs from second 120 on"),
+    (np.where(np.isin(_T, (30, 90, 150)), _E + 1, _E), "3 scattered cells differ (seconds 30, 90, 150)"),
+])
+def test_diagnoses(original, words):
+    from xlsim.workbook.diagnose import diagnose
+
+    text = diagnose(original, _E, _T, _E, 1e-6, 1e-9)
+    if words is None:
+        assert text is None
+    else:
+        assert text is not None and words in text, text

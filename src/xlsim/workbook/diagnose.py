@@ -121,11 +121,12 @@ def classify(original, engine, seconds, engine_full, rel_tol: float, abs_tol: fl
             return "constant", (f"a constant offset: the original is xlsim's "
                                 f"{'+' if off > 0 else '-'} {_fmt(abs(off))}")
     first = bad[0]
-    if np.all(~ok[first:]):
-        return "diverges", (f"differs from second {s[first]} on, in every later second (a quantity carried "
-                f"from second to second, such as the charge, or an input that matters from "
-                f"there)")
     moving = ~(close(o, 0.0, 0.0, abs_tol) & close(e, 0.0, 0.0, abs_tol))
+    later = moving[first:]
+    if moving[:first].any() and later.sum() >= 2 and np.all(~ok[first:][later]):
+        return "diverges", (f"differs from second {s[first]} on, in every later second (where "
+                            f"either is not 0): a quantity carried from second to second, such as "
+                            f"the charge, or an input that matters from there")
     if bad.size * 2 > moving.sum():
         return "widespread", (f"{bad.size} of the {int(moving.sum())} non-zero cells differ, from "
                               f"second {s[first]}, by no one factor or offset: an input or a "

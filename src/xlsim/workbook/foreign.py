@@ -654,7 +654,11 @@ def prepare(mapping: str | Path | Mapping, workbook: str | Path) -> Setup:
     book = ForeignBook(Path(workbook), m.name)
     _request_all(m, book)
     book.load()
-    preset = get_preset(m.preset)
+    try:
+        preset = get_preset(m.preset)
+    except ParameterError as exc:
+        raise ParameterError(exc.message + " (a foreign workbook is audited as a BEV)",
+                             where=f"{m.name}: preset") from None
     overrides, read = {}, {}
     for p, (ref, f, unit) in m.inputs.items():
         raw = book.value(ref)
