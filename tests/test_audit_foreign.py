@@ -108,10 +108,15 @@ A_COLUMNS = [  # (header, key, factor from xlsim's unit to the sheet's)
 ]
 
 
-def _reference(values: dict, cycle="udds", data=None):
+A_GRADE_PERCENT = [2.0 * math.sin(i / 50.0) for i in range(1370)]
+"""The road grade of layout A's cycle (UDDS, 1370 s), percent."""
+
+
+def _reference(values: dict, cycle="udds", data=None, grade_percent=None):
     p = get_preset("compact").parameters(**values)
     cyc = load_cycle(cycle)
-    cols, s = ref.run(p, cyc.speed_mps, data or _data_copy(), "cd")
+    theta = None if grade_percent is None else [math.atan(g / 100) for g in grade_percent]
+    cols, s = ref.run(p, cyc.speed_mps, data or _data_copy(), "cd", grade=theta)
     cols["t_s"] = [float(i) for i in range(cyc.duration_s)]
     cols["v"] = [float(v) for v in cyc.speed_mps]
     return cols, s, cyc
@@ -120,13 +125,14 @@ def _reference(values: dict, cycle="udds", data=None):
 def layout_a(path: Path, *, computed_with=None, shift=None, kw_slip=False, typed_over=None,
              data=None) -> Path:
     values = {p: v for _, _, p, v in A_INPUTS if p}
-    cols, s, cyc = _reference({**values, **(computed_with or {})}, data=data)
+    cols, s, cyc = _reference({**values, **(computed_with or {})}, data=data,
+                              grade_percent=A_GRADE_PERCENT)
     veh = {(0, 1): "Our BEV model, vehicle data", (1, 1): "(edit the blue cells)"}
     for k, (label, shown, _, _) in enumerate(A_INPUTS):
         veh[(3 + 2 * k, 1)] = label  # every other row, column B; values in column D
         veh[(3 + 2 * k, 3)] = shown
     drive = {(0, 0): "Drive cycle UDDS, second by second", (2, 0): "Time (s)",
-             (2, 1): "Speed (km/h)"}
+             (2, 1): "Speed (km/h)", (2, 2): "Grade (%)"}
     calc = {(0, 0): "Calculation"}
     for c, (header, key, f) in enumerate(A_COLUMNS):
         calc[(2, c)] = header
@@ -142,6 +148,7 @@ def layout_a(path: Path, *, computed_with=None, shift=None, kw_slip=False, typed
     for i, v in enumerate(cyc.speed_mps):
         drive[(3 + i, 0)] = float(i)
         drive[(3 + i, 1)] = 3.6 * float(v)
+        drive[(3 + i, 2)] = A_GRADE_PERCENT[i]
     summary = {(1, 0): "Range (km)", (1, 1): s["range_km"],
                (2, 0): "Energy consumption (kWh/100 km)", (2, 1): s["ED_el_kWh_per_100km"],
                (3, 0): "0-60 mph time (s)", (3, 1): s["t_0_60_s"]}
@@ -164,8 +171,9 @@ def map_a(book_a):
     folder, book = book_a
     g = guess_mapping(book)
     mp = copy.deepcopy(g.mapping)
-    # the guess's SOC and speed columns duplicate the cycle; t_s compares the time column
-    mp["per_second"].pop("v_mps", None)
+    # the grade in percent is part of the cycle, not the per-second column grade_rad (rad)
+    grade = mp["per_second"].pop("grade_rad")
+    mp["cycle"].update(grade=grade["range"], grade_unit="percent")
     return g, mp
 
 
@@ -178,7 +186,10 @@ def test_guess_a_finds_inputs_with_units(map_a, book_a, tmp_path, capsys):
     assert mp["inputs"]["tire_radius_m"] == {"cell": "Vehicle!D10", "unit": "mm"}
     assert mp["inputs"]["mass_kg"] == "Vehicle!D6"
     assert found[("inputs", "mass_kg")].confidence == "high"
-    assert mp["cycle"] == {"speed": "Drive!B4:B1373", "unit": "km/h"}
+    assert g.mapping["cycle"] == {"speed": "Drive!B4:B1373", "unit": "km/h"}
+    grade = found[("per_second", "grade_rad")]  # percent is no angle: flagged, corrected above
+    assert grade.confidence == "low" and "does not convert to 'rad'" in grade.reason
+    assert g.mapping["per_second"]["grade_rad"] == {"range": "Drive!C4:C1373", "unit": "%"}
     assert mp["per_second"]["P_W"] == {"range": "Calc!G4:G1373", "unit": "kW"}
     assert mp["per_second"]["SOC"] == {"range": "Calc!H4:H1373", "unit": "%"}
     assert mp["per_second"]["F_T_N"] == "Calc!D4:D1373"
@@ -204,6 +215,8 @@ def test_identical_a_passes(map_a, book_a, tmp_path, capsys):
     assert code == 0, out + err
     assert "no differences" in out
     rep = audit_foreign(m, book_a[1])
+    np.testing.assert_allclose(np.tan(rep.setup.cycle.grade_rad) * 100, A_GRADE_PERCENT,
+                               rtol=1e-12, atol=1e-12)  # the cycle's grade came from the sheet
     assert rep.checked["per_second"] == 1370 * len(mp["per_second"])
     assert {c.key for c in rep.columns} >= {"F_R_N", "F_T_N", "eta_m", "P_W", "SOC", "t_s"}
 
@@ -295,6 +308,18 @@ def layout_b(path: Path, *, data=None, shown=None, regen_sign=1.0) -> Path:
     for k, (n, t) in enumerate(zip(m.max_torque_speed_rpm, m.max_torque_Nm)):
         mot[(4 + k, c0)] = n
         mot[(4 + k, c0 + 1)] = t
+    gen = {(0, 0): "Generator (regenerative braking)", (9, 4): "T (N m) \\ n (rpm)"}
+    gm = shown.generator
+    for j, n in enumerate(gm.speed_rpm):
+        gen[(9, 5 + j)] = float(n)
+    for i, t in enumerate(gm.torque_Nm):
+        gen[(10 + i, 4)] = float(t)
+        for j in range(len(gm.speed_rpm)):
+            gen[(10 + i, 5 + j)] = float(gm.efficiency[i][j])
+    gc = 5 + len(gm.speed_rpm) + 1
+    gen[(9, gc)], gen[(9, gc + 1)] = "n (rpm)", "T_max (N m)"
+    for k, (n, t) in enumerate(zip(gm.max_torque_speed_rpm, gm.max_torque_Nm)):
+        gen[(10 + k, gc)], gen[(10 + k, gc + 1)] = float(n), float(t)
     bat = {(0, 0): "Battery voltage drop (V)", (2, 1): "P (kW) \\ SOC"}
     bt = shown.battery
     for j, x in enumerate(bt.soc):
@@ -310,7 +335,8 @@ def layout_b(path: Path, *, data=None, shown=None, regen_sign=1.0) -> Path:
         sign = regen_sign if key == "E_regen_W" else 1.0
         for i, x in enumerate(cols[key] if key != "T_B_Nm" else cols["T_B_Nm"]):
             ts[(2 + r, 2 + i)] = sign * f * x
-    return _write(path, {"Params": params, "Motor map": mot, "Battery": bat, "Time series": ts})
+    return _write(path, {"Params": params, "Motor map": mot, "Generator": gen, "Battery": bat,
+                         "Time series": ts})
 
 
 @pytest.fixture(scope="module")
@@ -344,6 +370,16 @@ def test_guess_b_symbols_transposed_and_maps(map_b):
         "efficiency": f"'Motor map'!D5:{_col_letter(3 + nt)}{4 + ns}", "efficiency_unit": "%",
         "max_torque_speed_rpm": f"'Motor map'!{_col_letter(5 + nt + 2)}5:{_col_letter(5 + nt + 2)}{4 + nc}",
         "max_torque_Nm": f"'Motor map'!{_col_letter(5 + nt + 3)}5:{_col_letter(5 + nt + 3)}{4 + nc}"}
+    gm = default_data().generator
+    gt, gs, gcv = gm.torque_Nm.size, gm.speed_rpm.size, gm.max_torque_speed_rpm.size
+    last = _col_letter(5 + gs)
+    curve = 5 + gs + 2
+    assert mp["generator_map"] == {
+        "speed_rpm": f"Generator!F10:{last}10", "torque_Nm": f"Generator!E11:E{10 + gt}",
+        "efficiency": f"Generator!F11:{last}{10 + gt}",
+        "max_torque_speed_rpm": f"Generator!{_col_letter(curve)}11:{_col_letter(curve)}{10 + gcv}",
+        "max_torque_Nm": f"Generator!{_col_letter(curve + 1)}11:{_col_letter(curve + 1)}{10 + gcv}"}
+    assert found[("generator_map", "efficiency")].confidence == "medium"
     low = {m.target for m in g.matches if m.confidence == "low"}
     assert {"mass_kg", "tire_radius_m", "speed"} <= low
     assert all(any(t in line for line in mp["_review"]["low_confidence"])
@@ -391,6 +427,10 @@ def test_identical_b_passes_on_the_originals_map(map_b, tmp_path, capsys):
     assert code == 0, out + err
     rep = audit_foreign(m, book)
     assert rep.setup.tables_from["motor_map"].startswith("speed_rpm 'Motor map'!C5")
+    assert rep.setup.tables_from["generator_map"].startswith("speed_rpm Generator!F10")
+    assert rep.setup.tables_from["battery_table"].startswith("soc Battery!C3")
+    np.testing.assert_array_equal(rep.setup.data.generator.efficiency,
+                                  default_data().generator.efficiency)
     np.testing.assert_allclose(rep.setup.data.motor.efficiency, default_data().motor.efficiency,
                                rtol=1e-15)  # read in percent, transposed
 
