@@ -217,6 +217,9 @@ class ForeignBook:
         return [row[0] for row in v] if ref.shape[1] == 1 else list(v[0])
 
 
+_NUMBER_TEXT = re.compile(r"[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")
+
+
 def number(v, where: str, what: str) -> float:
     """A cell's value as a finite float; DataError naming the cell otherwise (an empty cell, text,
     a formula never calculated, an error value such as #N/A)."""
@@ -227,10 +230,9 @@ def number(v, where: str, what: str) -> float:
                         f"open and save the workbook in Excel or LibreOffice)", where=where)
     if isinstance(v, bool) or not isinstance(v, (int, float)):
         if isinstance(v, str):
-            try:
-                v = float(v.strip())
-            except ValueError:
-                raise DataError(f"holds {v[:40]!r}, expected {what}", where=where) from None
+            if not _NUMBER_TEXT.fullmatch(v.strip()):
+                raise DataError(f"holds {v[:40]!r}, expected {what}", where=where)
+            v = float(v.strip())  # a number typed as text: plain ASCII digits only
         else:
             raise DataError(f"holds {str(v)[:40]!r}, expected {what}", where=where)
     x = float(v)
