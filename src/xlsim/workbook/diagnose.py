@@ -37,7 +37,8 @@ UNIT_FACTORS = (
     (30 / math.pi, "rpm vs rad/s"),
     (100.0, "percent vs fraction"),
 )
-"""Factors a unit slip produces (the original over xlsim, or the inverse), with what they suggest."""
+"""Factors a unit slip produces (the original over xlsim, or the inverse), with what they
+suggest."""
 
 
 def close(a, b, rel_tol: float, abs_tol: float) -> np.ndarray:
@@ -89,12 +90,12 @@ def classify(original, engine, seconds, engine_full, rel_tol: float, abs_tol: fl
         return None, None
     nan = np.isnan(o)
     if nan[bad].all():
-        return "nan", (f"{bad.size} cell(s) are not numbers (empty, text, or an error value such as "
-                f"#N/A), from second {s[bad[0]]}")
+        return "nan", (f"{bad.size} cell(s) are not numbers (empty, text, or an error value "
+                       f"such as #N/A), from second {s[bad[0]]}")
     if bad.size == 1:
         k = bad[0]
-        return "single", (f"one cell differs (second {s[k]}): a value typed over a formula, or a formula "
-                f"of its own there")
+        return "single", (f"one cell differs (second {s[k]}): a value typed over a formula, or "
+                          f"a formula of its own there")
     full = np.asarray(engine_full, dtype=float)
     for lag, text in ((1, "one second late: its row for second t holds xlsim's value of second "
                           "t-1"),
@@ -148,7 +149,8 @@ def _corners(axis, x) -> list[set[int]]:
 
 
 def common_point(row_axis, col_axis, rows, cols) -> tuple[int, int] | None:
-    """The table point (i, j) every lookup (rows[k], cols[k]) weighs, or None (1-D: col_axis None)."""
+    """The table point (i, j) every lookup (rows[k], cols[k]) weighs, or None (a 1-D curve:
+    ``col_axis`` None)."""
     ri = _corners(row_axis, rows)
     cj = _corners(col_axis, cols) if col_axis is not None else [{0}] * len(ri)
     common = None

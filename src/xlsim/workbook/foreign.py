@@ -389,7 +389,8 @@ def load_mapping(path: str | Path, rel_tol: float | None = None) -> Mapping:
         ref, f, unit = _with_unit(spec, where, ps_unit[key], ref_key="range", cell=False)
         if not ref.is_line:
             raise WorkbookError(f"{ref.text!r} spans {ref.shape[0]} rows and {ref.shape[1]} "
-                                f"columns: a per-second range is one column or one row", where=where)
+                                f"columns: a per-second range is one column or one row",
+                                where=where)
         rel, abs_ = m.rel_tol, ABS_TOL_BY_UNIT.get(ps_unit[key], 1e-9)
         tol = tolerances.get(key, {})
         rel = check_tolerance(tol.get("rel", rel), f"{name}: tolerances.{key}.rel")
@@ -589,7 +590,8 @@ def _setting(m: Mapping, book: ForeignBook, key: str) -> str:
     spec = getattr(m, key)
     if isinstance(spec, dict):
         if set(spec) != {"cell"}:
-            raise WorkbookError(f"expected a name or {{'cell': 'Sheet!A1'}}", where=f"{m.name}: {key}")
+            raise WorkbookError("expected a name or {'cell': 'Sheet!A1'}",
+                                where=f"{m.name}: {key}")
         ref = parse_ref(spec["cell"], f"{m.name}: {key}.cell", cell=True)
         v = book.value(ref)
         if v is None or str(v).strip() == "":
@@ -614,7 +616,8 @@ def _cycle(m: Mapping, book: ForeignBook):
                                 f"{', '.join(sorted(allowed))}", where=where)
         ref = parse_ref(spec["speed"], f"{where}.speed")
         if not ref.is_line:
-            raise WorkbookError(f"{ref.text!r} is not one row or one column", where=f"{where}.speed")
+            raise WorkbookError(f"{ref.text!r} is not one row or one column",
+                                where=f"{where}.speed")
         cells = ref.line_cells()
         speeds = [number(v, cells[k], "a speed") for k, v in enumerate(book.line(ref))]
         grade = None

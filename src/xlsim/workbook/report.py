@@ -191,9 +191,9 @@ def write_xlsx(rep, path: Path) -> None:
             name = ws.get_name()
             q = "'" + name.replace("'", "''") + "'"
             chart = wb.add_chart({"type": "scatter", "subtype": "straight"})
-            for col, title in ((3, "original"), (4, "xlsim")):
+            for letter, title in (("D", "original"), ("E", "xlsim")):
                 chart.add_series({"name": title, "categories": f"={q}!$A$2:$A${n + 1}",
-                                  "values": f"={q}!${'ABCDEFGH'[col]}$2:${'ABCDEFGH'[col]}${n + 1}"})
+                                  "values": f"={q}!${letter}$2:${letter}${n + 1}"})
             chart.set_title({"name": f"{c.key}: original and xlsim"})
             chart.set_x_axis({"name": "second"})
             chart.set_y_axis({"name": c.key})
@@ -256,7 +256,8 @@ def render_html(rep) -> str:
            "body{font-family:sans-serif;margin:1.5em} table{border-collapse:collapse;"
            "font-size:12px} td,th{border:1px solid #ccc;padding:2px 6px;text-align:right}"
            " th{background:#eee} tr.bad td{background:#FFC7CE;color:#9C0006}"
-           " td.l,th.l{text-align:left} .ok{color:#006100} .bad{color:#9C0006}</style></head><body>",
+           " td.l,th.l{text-align:left} .ok{color:#006100} .bad{color:#9C0006}"
+           "</style></head><body>",
            f"<h1>xlsim audit of {e(str(rep.workbook))}</h1>",
            f"<p>mapping: {e(str(rep.setup.mapping.path))}</p>"]
     cls = "bad" if rep.total else "ok"

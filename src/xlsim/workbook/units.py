@@ -75,8 +75,8 @@ def factor(from_unit: str, to_unit: str, where: str = "unit") -> float:
     for an unknown unit or units of different dimensions."""
     a, b = lookup(from_unit), lookup(to_unit)
     if a is None:
-        raise XlsimError(f"unknown unit {from_unit!r} (known: {', '.join(sorted(set(_TABLE) - {''}))})",
-                         where=where)
+        names = ", ".join(sorted(set(_TABLE) - {""}))
+        raise XlsimError(f"unknown unit {from_unit!r} (known: {names})", where=where)
     if b is None:
         raise XlsimError(f"xlsim has no conversion to {to_unit!r}", where=where)
     if a[0] != b[0]:
