@@ -703,6 +703,19 @@ def test_bad_mappings(map_a, book_a, tmp_path, capsys, change, words):
     assert "Traceback" not in err and not (tmp_path / "r.xlsx").exists()
 
 
+def test_duplicate_and_misplaced_keys(map_a, book_a, tmp_path, capsys):
+    _, mp = map_a
+    text = json.dumps({k: v for k, v in mp.items() if not k.startswith("_")}, indent=1)
+    dup = text.replace('"inputs": {', '"inputs": {\n  "mass_kg": "Vehicle!D4",', 1)
+    (tmp_path / "dup.json").write_text(dup)
+    code, _, err = run(capsys, "--map", tmp_path / "dup.json", book_a[1])
+    assert code == 2 and "'mass_kg' appears twice" in err, err
+    bad = copy.deepcopy(mp)
+    bad["inputs"]["mass_kg"] = {"cell": "Vehicle!D6", "first_second": 1}
+    code, _, err = run(capsys, "--map", _save_map(tmp_path / "m.json", bad), book_a[1])
+    assert code == 2 and "inputs.mass_kg: unknown key(s) first_second" in err, err
+
+
 def test_bad_tables_are_checked_as_xlsims_own(map_b, tmp_path, capsys):
     """The original's map goes through xlsim's map validators, which name the foreign cell."""
     import openpyxl

@@ -359,7 +359,8 @@ def audit_foreign(mapping: str | Mapping, workbook, rel_tol: float | None = None
         cell_key = (ref.sheet, ref.text.rsplit("!", 1)[1].replace("$", "").upper())
         xl = result.summary[key]
         rel = tol.get(key, {}).get("rel", m.rel_tol)
-        d = compare_values({cell_key: xl}, {cell_key: val}, rel, abs_floor)
+        d = compare_values({cell_key: xl}, {cell_key: val}, rel,
+                           tol.get(key, {}).get("abs", abs_floor))
         out_diffs.extend(d)
         report.outputs.append((key, ref.text, raw, val, xl, bool(d)))
         expected[cell_key] = xl

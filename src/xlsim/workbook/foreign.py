@@ -299,13 +299,15 @@ def check_tolerance(value, where: str) -> float:
     return float(value)
 
 
-def _with_unit(spec, key: str, xlsim_unit: str, ref_key: str = "cell", cell: bool = True):
-    """(Ref, factor, unit) of ``"Sheet!A1"`` or ``{"cell": "Sheet!A1", "unit": "mm"}``."""
+def _with_unit(spec, key: str, xlsim_unit: str, ref_key: str = "cell", cell: bool = True,
+               extra: tuple = ()):
+    """(Ref, factor, unit) of ``"Sheet!A1"`` or ``{"cell": "Sheet!A1", "unit": "mm"}`` (and the
+    ``extra`` keys allowed beside them)."""
     if isinstance(spec, dict):
-        unknown = set(spec) - {ref_key, "unit", "rel_tol", "abs_tol", "first_second"}
+        unknown = set(spec) - {ref_key, "unit", *extra}
         if unknown:
             raise WorkbookError(f"unknown key(s) {', '.join(sorted(unknown))}: expected "
-                                f"{ref_key!r}, 'unit'", where=key)
+                                f"{', '.join(map(repr, (ref_key, 'unit', *extra)))}", where=key)
         if ref_key not in spec:
             raise WorkbookError(f"expected {{{ref_key!r}: 'Sheet!A1', 'unit': ...}}", where=key)
         ref = parse_ref(spec[ref_key], key, cell=cell)
@@ -328,8 +330,18 @@ def load_mapping(path: str | Path, rel_tol: float | None = None) -> Mapping:
     from ..result import PER_SECOND, SUMMARY, SUMMARY_KEYS
 
     path = Path(path)
+
+    def no_duplicates(pairs):
+        seen = {}
+        for k, v in pairs:
+            if k in seen:
+                raise WorkbookError(f"the key {k!r} appears twice in one object (JSON keeps the "
+                                    f"last silently): keep one", where=str(path))
+            seen[k] = v
+        return seen
+
     try:
-        raw = json.loads(path.read_text(encoding="utf-8"))
+        raw = json.loads(path.read_text(encoding="utf-8"), object_pairs_hook=no_duplicates)
     except FileNotFoundError:
         raise WorkbookError("no such mapping file", where=str(path)) from None
     except IsADirectoryError:
@@ -386,7 +398,8 @@ def load_mapping(path: str | Path, rel_tol: float | None = None) -> Mapping:
             raise WorkbookError(f"unknown per-second quantity {key!r}: expected one of "
                                 f"{', '.join(ps_unit)} (the columns of Result.to_frame())",
                                 where=f"{name}: per_second")
-        ref, f, unit = _with_unit(spec, where, ps_unit[key], ref_key="range", cell=False)
+        ref, f, unit = _with_unit(spec, where, ps_unit[key], ref_key="range", cell=False,
+                                  extra=("rel_tol", "abs_tol", "first_second"))
         if not ref.is_line:
             raise WorkbookError(f"{ref.text!r} spans {ref.shape[0]} rows and {ref.shape[1]} "
                                 f"columns: a per-second range is one column or one row",
