@@ -176,11 +176,14 @@ def _float_column(name: str, raw) -> tuple[np.ndarray, np.ndarray]:
             x[r] = np.nan
             continue
         if isinstance(value, str):
+            from .plaintext import parse_decimal
+
             try:
-                x[r] = float(value.strip())
+                x[r] = parse_decimal(value)
                 continue
-            except ValueError:
-                pass
+            except ValueError as exc:
+                raise BatchParameterError(f"expected a number in {spec.unit}, got {value!r}: "
+                                          f"{exc}", r, name) from None
         try:
             if isinstance(value, bool):
                 raise TypeError

@@ -31,16 +31,23 @@ from typing import Sequence
 import numpy as np
 
 from .errors import CycleError
+from .plaintext import exact, parse_decimal
 
 M_PER_S_PER_MPH = 0.44704
 """One mile per hour in m/s (exact)."""
 M_PER_S_PER_KMH = 1.0 / 3.6
 """One km/h in m/s."""
 
-MAX_POINTS = 10_000_000
-"""Most points a cycle may have after resampling to 1 Hz (about 116 days; protects memory)."""
-MAX_CSV_BYTES = 512 * 1024 * 1024
-"""Largest cycle CSV file xlsim reads (10 million rows of ``time,speed`` fit in about 250 MB)."""
+MAX_POINTS = 1_000_000
+"""Most points a cycle may have after resampling to 1 Hz (1,000,000 s, 11.6 days). Checked before
+the resampled arrays are allocated, so a two-line CSV that spans 10^7 s is refused at once, with
+its length; the engine runs a cycle of this length in a few seconds and a few hundred MB."""
+MAX_CSV_BYTES = 128 * 1024 * 1024
+"""Largest cycle CSV file xlsim reads (1,000,000 rows of ``time,speed,grade`` at full precision
+fit in about 60 MB)."""
+MAX_CSV_LINES = 2 * MAX_POINTS + 10_000
+"""Most lines (blank and ``#`` comment lines included) in a cycle CSV, counted before the lines are
+parsed one by one: a file of blank lines is bloat, not a cycle."""
 MAX_LINE_CHARS = 10_000
 """Longest line of a cycle CSV (a row is a few numbers; protects the csv module and memory)."""
 MAX_SPEED_MPS = 200.0
@@ -303,9 +310,11 @@ def cycle_from_arrays(time_s, speed, speed_unit: str = "m/s", grade=None,
         t = t - t[0]
 
     n_out = math.floor(t[-1]) + 1
-    if n_out > MAX_POINTS:
-        raise CycleError(f"the cycle lasts {t[-1]:g} s: {n_out} points at 1 Hz, more than the "
-                         f"limit of {MAX_POINTS}", where=where)
+    if n_out > MAX_POINTS:  # before allocating the resampled arrays
+        raise CycleError(f"the cycle lasts {exact(t[-1])} s ({t[-1] / 86400:.1f} days): resampled to "
+                         f"1 Hz it would be {n_out} points, more than the limit of {MAX_POINTS} "
+                         f"({MAX_POINTS} s)", where=where,
+                         hint="check the time column's unit (seconds) and its last rows")
     if not (t.size == n_out and np.array_equal(t, np.arange(n_out, dtype=float))):
         if n_out < 2:
             raise CycleError(f"the cycle lasts {t[-1]:g} s, shorter than one 1 s step",
@@ -409,8 +418,13 @@ class _FileLines:
 
 def cycle_from_csv_text(text: str, source: str, name: str, speed_unit: str | None = None) -> Cycle:
     """Parse cycle CSV text (format: module docstring); ``source`` names the file in messages."""
+    n_lines = text.count("\n") + 1
+    if n_lines > MAX_CSV_LINES:
+        raise CycleError(f"{n_lines} lines, more than a cycle CSV has ({MAX_CSV_LINES}: "
+                         f"{MAX_POINTS} points at most, plus blank and comment lines)",
+                         where=source)
     header = None
-    # compact arrays, not lists of floats: a 10-million-row file stays within ~300 MB
+    # compact arrays, not lists of floats: a million-row file stays within ~100 MB
     times, speeds, grades, lines = array("d"), array("d"), array("d"), array("q")
     for lineno, line in enumerate(io.StringIO(text), start=1):
         stripped = line.strip()
@@ -429,10 +443,11 @@ def cycle_from_csv_text(text: str, source: str, name: str, speed_unit: str | Non
         for k in (i_time, i_speed) + ((i_grade,) if i_grade is not None else ()):
             cell = cells[k]
             try:
-                values.append(float(cell))
-            except ValueError:
+                values.append(parse_decimal(cell))  # plain ASCII decimals only (xlsim.plaintext)
+            except ValueError as exc:
                 what = "empty cell" if cell == "" else f"text {cell!r}"
-                raise CycleError(f"{what} in column {header[k]!r}, expected a number",
+                why = "" if cell == "" else f": {exc}"
+                raise CycleError(f"{what} in column {header[k]!r}, expected a number{why}",
                                  where=where) from None
         times.append(values[0])
         speeds.append(values[1])
@@ -531,5 +546,5 @@ def cycle_table() -> list[tuple[str, int, float, float, str]]:
 __all__ = [
     "Cycle", "bundled_cycles", "load_cycle", "cycle_from_arrays", "cycle_from_csv_text",
     "cycle_table", "describe", "speed_to_mps", "grade_rad_from_percent", "normalize_speed_unit",
-    "M_PER_S_PER_MPH", "M_PER_S_PER_KMH", "MAX_POINTS", "MAX_CSV_BYTES",
+    "M_PER_S_PER_MPH", "M_PER_S_PER_KMH", "MAX_POINTS", "MAX_CSV_BYTES", "MAX_CSV_LINES",
 ]

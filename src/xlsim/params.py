@@ -48,9 +48,12 @@ class ParamSpec:
     group: str = "vehicle"
 
     def range_text(self) -> str:
+        """The valid range with its bounds exact (``(0, 100000]``, ``[0, 1e+12]`` as ``repr``)."""
+        from .plaintext import exact
+
         lo = "(" if self.low_open else "["
         hi = ")" if self.high_open else "]"
-        return f"{lo}{self.low:g}, {self.high:g}{hi}"
+        return f"{lo}{exact(self.low)}, {exact(self.high)}{hi}"
 
     def check(self, value: Any) -> float | None:
         """Return ``value`` as a float, or raise :class:`ParameterError` saying what was expected."""
@@ -62,10 +65,12 @@ class ParamSpec:
         if isinstance(value, bool):
             raise ParameterError(f"expected a number in {self.unit}, got {value!r}", where=self.name)
         if isinstance(value, str):
+            from .plaintext import parse_decimal
+
             try:
-                value = float(value.strip())
-            except ValueError:
-                raise ParameterError(f"expected a number in {self.unit}, got {value!r}",
+                value = parse_decimal(value)
+            except ValueError as exc:
+                raise ParameterError(f"expected a number in {self.unit}, got {value!r}: {exc}",
                                      where=self.name) from None
         try:
             x = float(value)
@@ -77,10 +82,16 @@ class ParamSpec:
         too_low = x <= self.low if self.low_open else x < self.low
         too_high = x >= self.high if self.high_open else x > self.high
         if too_low or too_high:
+            from .plaintext import exact
+
+            unit = "" if self.unit == "-" else " " + self.unit
+            bound = exact(self.low if too_low else self.high)
+            side = (("at or below the lower bound" if self.low_open else "below the lower bound")
+                    if too_low else
+                    ("at or above the upper bound" if self.high_open else "above the upper bound"))
             raise ParameterError(
-                f"{x:g}{'' if self.unit == '-' else ' ' + self.unit} is out of range: expected a "
-                f"value in {self.range_text()} "
-                f"({self.description})", where=self.name)
+                f"{exact(x)}{unit} is out of range ({side} {bound}{unit}): expected a value in "
+                f"{self.range_text()} ({self.description})", where=self.name)
         return x
 
 

@@ -123,18 +123,19 @@ def _number(cell: str, where: str, what: str) -> float:
     """Parse one numeric cell; DataError naming ``where`` and ``what`` if it is text or empty."""
     if cell == "":
         raise DataError(f"empty cell in {what}, expected a number", where=where)
+    from .plaintext import parse_decimal
+
     try:
-        return float(cell)
-    except ValueError:
-        raise DataError(f"text {cell!r} in {what}, expected a number", where=where) from None
+        return parse_decimal(cell)  # plain ASCII decimals only (xlsim.plaintext)
+    except ValueError as exc:
+        raise DataError(f"text {cell!r} in {what}, expected a finite number: {exc}",
+                        where=where) from None
 
 
 def _is_number(cell: str) -> bool:
-    try:
-        float(cell)
-    except ValueError:
-        return False
-    return True
+    from .plaintext import is_decimal
+
+    return is_decimal(cell)
 
 
 def _parse_matrix(text: str, source: str, row_name: str, col_name: str):

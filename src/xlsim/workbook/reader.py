@@ -53,6 +53,32 @@ MAX_INPUT_SHEET_ROWS = {"Inputs": 10_000, "MotorMap": 100_000, "GeneratorMap": 1
 MAX_TEXT_CHARS = 32_767
 """Longest text in a cell (Excel's own limit); a longer text cannot come from a spreadsheet."""
 
+# -- bounds measured before any part is parsed (check_workbook_file; docs/reliability.md) ----------
+MAX_PARTS = 10_000
+"""Most parts (zip members) in a workbook package, counted in the zip's central directory before
+anything is unpacked. xlsim's workbooks have about 20; one with charts and images a few hundred."""
+MAX_TEXT_BYTES = 10 * MAX_TEXT_CHARS
+"""Longest run of bytes between two ``<`` of an XML part (a cell's text, inline or shared, with
+its tag): the longest text a cell holds (:data:`MAX_TEXT_CHARS`) at 10 bytes per character (the
+longest character reference, ``&#1114111;``). A longer run is no spreadsheet's text: refused as
+soon as the streaming scan meets it, before openpyxl would read it whole into memory."""
+MAX_WHITESPACE_BYTES = 32 * 1024 * 1024
+"""Most whitespace bytes (spaces, tabs, line ends, counted in text too) in one XML part.
+Spreadsheet programs write no indentation; whitespace beyond this is bloat."""
+MAX_SHARED_STRINGS = 200_000
+"""Most strings in the shared-strings table (openpyxl reads the whole table on opening the workbook,
+about 14 us per string); counted by the streaming scan."""
+MAX_SHARED_STRINGS_BYTES = 32 * 1024 * 1024
+"""Largest uncompressed shared-strings part (its total length, from the zip directory)."""
+MAX_SHEET_ROWS = L.CYCLES_FIRST_DATA_ROW + MAX_WORKBOOK_CYCLE_S + 1_000
+"""Most rows (``<row>`` records, and the highest row number) of any worksheet: the longest sheet xlsim
+writes is Calc for a cycle of :data:`MAX_WORKBOOK_CYCLE_S` seconds. The input sheets have their own,
+smaller limits (:data:`MAX_INPUT_SHEET_ROWS`, the Cycles sheet the cycle limit)."""
+MAX_INPUT_SHEET_CELLS = 3_000_000
+"""Most ``<c>`` records on an input sheet (openpyxl reads about 300,000 cells a second: 10 s)."""
+SCAN_CHUNK_BYTES = 1024 * 1024
+"""Bytes unpacked at a time by the streaming scan (its memory stays a few MiB)."""
+
 
 def check_workbook_file(path: str | Path) -> Path:
     """Refuse what is not a readable .xlsx/.xlsm package, before openpyxl sees it."""
@@ -65,6 +91,12 @@ def check_workbook_file(path: str | Path) -> Path:
     if size > MAX_WORKBOOK_BYTES:
         raise WorkbookError(f"the file is {size / 2**20:.0f} MiB, more than xlsim reads "
                             f"({MAX_WORKBOOK_BYTES / 2**20:.0f} MiB)", where=str(path))
+    parts = _central_directory_entries(path)
+    if parts is not None and parts > MAX_PARTS:
+        raise WorkbookError(f"the package has {parts} parts (zip members), more than xlsim reads "
+                            f"({MAX_PARTS}; a workbook has tens)", where=str(path),
+                            hint="if this is your workbook, open it in Excel or LibreOffice and "
+                                 "save it again")
     try:
         with zipfile.ZipFile(path) as z:
             infos = z.infolist()
@@ -84,8 +116,15 @@ def check_workbook_file(path: str | Path) -> Path:
         raise WorkbookError(f"the workbook unpacks to {total / 2**20:.0f} MiB, more than xlsim "
                             f"reads ({MAX_UNCOMPRESSED_BYTES / 2**20:.0f} MiB): refusing a "
                             f"possible zip bomb", where=str(path))
+    if len(infos) > MAX_PARTS:
+        raise WorkbookError(f"the package has {len(infos)} parts (zip members), more than xlsim "
+                            f"reads ({MAX_PARTS}; a workbook has tens)", where=str(path))
     for info in infos:
         name = info.filename
+        if _is_shared_strings(name) and info.file_size > MAX_SHARED_STRINGS_BYTES:
+            raise WorkbookError(f"the shared strings ({name}) unpack to "
+                                f"{info.file_size / 2**20:.1f} MiB, more than xlsim reads "
+                                f"({MAX_SHARED_STRINGS_BYTES / 2**20:.0f} MiB)", where=str(path))
         if _is_xml_part(name) and not _is_worksheet(name) and info.file_size > MAX_PART_BYTES:
             raise WorkbookError(f"the part {name} unpacks to {info.file_size / 2**20:.0f} MiB, "
                                 f"more than xlsim parses ({MAX_PART_BYTES / 2**20:.0f} MiB): "
@@ -112,6 +151,10 @@ def check_workbook_file(path: str | Path) -> Path:
                             where=str(path),
                             hint="if this is your workbook, open it in Excel or LibreOffice and "
                                  "save it again")
+            sheet_of = _sheet_names_by_part(z)
+            for info in infos:
+                if _is_xml_part(info.filename):
+                    _scan_part(z, info, path, sheet_of.get(info.filename))
     except XlsimError:
         raise
     except (zipfile.BadZipFile, zlib.error, EOFError, OSError, RuntimeError, ValueError,
@@ -121,6 +164,162 @@ def check_workbook_file(path: str | Path) -> Path:
                             hint="restore the backup (<name>.backup.xlsx) or an earlier copy") \
             from None
     return path
+
+
+def _central_directory_entries(path: Path) -> int | None:
+    """The number of entries the zip's end-of-central-directory record declares (read from the
+    file's last 64 KiB, before Python's zipfile builds one object per entry), or None."""
+    import struct
+
+    try:
+        with open(path, "rb") as fh:
+            fh.seek(0, os.SEEK_END)
+            size = fh.tell()
+            fh.seek(max(0, size - 65_557))
+            tail = fh.read()
+    except OSError:
+        return None
+    pos = tail.rfind(b"PK\x05\x06")
+    if pos < 0 or pos + 22 > len(tail):
+        return None
+    entries = struct.unpack_from("<H", tail, pos + 10)[0]
+    if entries == 0xFFFF:  # zip64: the count is in the zip64 end record the locator points to
+        loc = tail.rfind(b"PK\x06\x07", 0, pos)
+        if loc >= 0 and loc + 20 <= len(tail):
+            offset = struct.unpack_from("<Q", tail, loc + 8)[0]
+            try:
+                with open(path, "rb") as fh:
+                    fh.seek(offset)
+                    rec = fh.read(56)
+            except (OSError, ValueError, OverflowError):
+                return None
+            if rec[:4] == b"PK\x06\x06" and len(rec) == 56:
+                return struct.unpack_from("<Q", rec, 32)[0]
+        return None
+    return entries
+
+
+_NS = rb"(?:[A-Za-z_][\w.-]*:)?"
+_ROW_TAG = re.compile(rb"<" + _NS + rb"row[\s/>]")
+_ROW_NUMBER = re.compile(rb"<" + _NS + rb"row\s[^>]*?\br\s*=\s*[\"'](\d{1,15})")
+_CELL_TAG = re.compile(rb"<" + _NS + rb"c[\s/>]")
+_STRING_TAG = re.compile(rb"<" + _NS + rb"si[\s/>]")
+_WHITESPACE = b" \t\r\n"
+
+
+def _is_shared_strings(name: str) -> bool:
+    return name.lower().endswith("sharedstrings.xml")
+
+
+def _sheet_names_by_part(z: zipfile.ZipFile) -> dict[str, str]:
+    """{part name: sheet name} from workbook.xml and its relationships ({} if they cannot be
+    read: openpyxl then says what is wrong)."""
+    from .recalc import sheet_parts
+
+    try:
+        return {part: name for name, part in sheet_parts(z).items()}
+    except Exception:  # noqa: BLE001 - a damaged workbook.xml: reported when openpyxl opens it
+        return {}
+
+
+def _sheet_limits(sheet: str | None):
+    """(most rows, most cells, error for a row beyond) of a worksheet named ``sheet``."""
+    if sheet == L.CYCLES:
+        return (L.CYCLES_FIRST_DATA_ROW + MAX_WORKBOOK_CYCLE_S, MAX_INPUT_SHEET_CELLS,
+                lambda r: _cycles_too_long(r - 1, records=True))
+    if sheet in MAX_INPUT_SHEET_ROWS:
+        limit = MAX_INPUT_SHEET_ROWS[sheet]
+        return (limit, MAX_INPUT_SHEET_CELLS, lambda r: WorkbookError(
+            f"the sheet has rows down to row {r} or beyond, more than xlsim reads on {sheet} "
+            f"({limit} rows)", where=f"{sheet}!A{r}"))
+    return (MAX_SHEET_ROWS, MAX_SHEET_CELLS, lambda r: WorkbookError(
+        f"the sheet has rows down to row {r} or beyond, more than any sheet xlsim writes "
+        f"({MAX_SHEET_ROWS} rows)", where=f"{sheet}!A{r}" if sheet else None))
+
+
+def _scan_part(z: zipfile.ZipFile, info: zipfile.ZipInfo, path: Path,
+               sheet: str | None) -> None:
+    """Measure an XML part in a bounded streaming pass, before any parser reads it.
+
+    Unpacks :data:`SCAN_CHUNK_BYTES` at a time and refuses, as soon as it is seen: a run of more
+    than :data:`MAX_TEXT_BYTES` between two ``<`` (an inline or shared string longer than a cell
+    holds, or a gap of bloat), more than :data:`MAX_WHITESPACE_BYTES` of whitespace; in a worksheet
+    more rows (``<row>`` records or row numbers) or ``<c>`` records than its sheet may have
+    (:func:`_sheet_limits`); in the shared strings more than :data:`MAX_SHARED_STRINGS` strings.
+    Memory stays a few MiB whatever the part holds.
+    """
+    name = info.filename
+    worksheet, strings_part = _is_worksheet(name), _is_shared_strings(name)
+    what = f"sheet {sheet!r} ({name})" if sheet else f"the part {name}"
+    where = str(path)
+    rows_limit, cells_limit, too_long = _sheet_limits(sheet)
+    carry = b""
+    whitespace = rows = cells = strings = max_row = 0
+    with z.open(info) as fh:
+        if worksheet or strings_part:
+            head = fh.peek(4)[:4] if hasattr(fh, "peek") else b""
+            if head.startswith((b"\xff\xfe", b"\xfe\xff")) or head[:2] in (b"<\x00", b"\x00<"):
+                raise WorkbookError(f"{what} is UTF-16 text: xlsim reads sheets and shared "
+                                    f"strings in UTF-8 (what Excel and LibreOffice write)",
+                                    where=where, hint="open it in Excel or LibreOffice and save "
+                                                      "it again")
+        while True:
+            chunk = fh.read(SCAN_CHUNK_BYTES)
+            data = carry + chunk
+            if chunk:
+                cut = data.rfind(b"<")
+                if cut <= 0:
+                    carry, data = data, b""
+                else:
+                    carry, data = data[cut:], data[:cut]
+                if len(carry) > MAX_TEXT_BYTES + 1:
+                    _too_long_text(what, where)
+            else:
+                carry = b""
+            if data:
+                if max(map(len, data.split(b"<"))) > MAX_TEXT_BYTES + 1:
+                    _too_long_text(what, where)
+                whitespace += len(data) - len(data.translate(None, _WHITESPACE))
+                if whitespace > MAX_WHITESPACE_BYTES:
+                    raise WorkbookError(
+                        f"{what} holds more than {MAX_WHITESPACE_BYTES // 2**20} MiB of "
+                        f"whitespace (spaces, tabs, line ends): refused as bloat, spreadsheet "
+                        f"programs write none", where=where,
+                        hint="if this is your workbook, open it in Excel or LibreOffice and "
+                             "save it again")
+                if worksheet:
+                    rows += len(_ROW_TAG.findall(data))
+                    numbers = _ROW_NUMBER.findall(data)
+                    if numbers:
+                        max_row = max(max_row, max(map(int, numbers)))
+                    if max(rows, max_row) > rows_limit:
+                        first = next((n for n in map(int, numbers) if n > rows_limit),
+                                     rows_limit + 1)
+                        raise too_long(first)
+                    cells += len(_CELL_TAG.findall(data))
+                    if cells > cells_limit:
+                        raise WorkbookError(
+                            f"{what} has more than {cells_limit} cells, more than xlsim reads "
+                            f"on this sheet", where=where,
+                            hint="keep the input sheets to the model's tables; a cycle holds "
+                                 f"at most {MAX_WORKBOOK_CYCLE_S} s in a workbook")
+                elif strings_part:
+                    strings += len(_STRING_TAG.findall(data))
+                    if strings > MAX_SHARED_STRINGS:
+                        raise WorkbookError(
+                            f"the workbook's shared-strings table holds more than "
+                            f"{MAX_SHARED_STRINGS} strings, more than xlsim reads (a model "
+                            f"workbook has a few hundred)", where=where)
+            if not chunk:
+                break
+
+
+def _too_long_text(what: str, where: str):
+    raise WorkbookError(f"{what} holds a text (or a gap between XML tags) of more than "
+                        f"{MAX_TEXT_BYTES} bytes: no cell holds that much (at most "
+                        f"{MAX_TEXT_CHARS} characters); refused before reading it", where=where,
+                        hint="if this is your workbook, open it in Excel or LibreOffice and save "
+                             "it again")
 
 
 def _is_xml_part(name: str) -> bool:
@@ -268,8 +467,12 @@ def _sheet_cells(ws, max_rows: int | None = None, sheet: str = "sheet",
     return out
 
 
-def _cycles_too_long(r0: int) -> CycleError:
-    return CycleError(f"the Cycles sheet has values in row {r0 + 1}: a cycle in a workbook lasts "
+def _cycles_too_long(r0: int, records: bool = False) -> CycleError:
+    """The error for a Cycles row beyond the longest cycle: ``records`` for the up-front scan
+    (it sees row records, empty or not, rather than values)."""
+    found = (f"has rows down to row {r0 + 1} or beyond" if records else
+             f"has values in row {r0 + 1}")
+    return CycleError(f"the Cycles sheet {found}: a cycle in a workbook lasts "
                       f"at most {MAX_WORKBOOK_CYCLE_S} s (rows 4 to "
                       f"{L.CYCLES_FIRST_DATA_ROW + MAX_WORKBOOK_CYCLE_S})",
                       where=f"{L.CYCLES}!A{r0 + 1}",

@@ -387,6 +387,10 @@ def _sheet_parts(zf: zipfile.ZipFile) -> dict[str, str]:
     return parts
 
 
+sheet_parts = _sheet_parts
+"""Public name of :func:`_sheet_parts` (the reader's up-front scan names sheets with it)."""
+
+
 def _poison_cell(match: re.Match, value: float, mode: str) -> str:
     """Return the cell element with its cached value poisoned (or removed) if it is a formula."""
     body = match["body"]
