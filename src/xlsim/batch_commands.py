@@ -90,11 +90,15 @@ class _Progress:
 
 
 def _fmt(v) -> str:
+    from .plaintext import csv_safe_text
+
     if v is None:
         return ""
     if isinstance(v, float):
         return "" if math.isnan(v) else repr(v)
-    return str(v)
+    if isinstance(v, (int, bool)):
+        return str(v)
+    return csv_safe_text(str(v))  # text (cycle names, labels) never reads as a formula
 
 
 def write_csv_atomic(path: str, columns: dict) -> None:
@@ -105,7 +109,7 @@ def write_csv_atomic(path: str, columns: dict) -> None:
     n = len(next(iter(columns.values()))) if columns else 0
     with atomic_path(path) as tmp, open(tmp, "w", newline="", encoding="utf-8") as fh:
         w = csv.writer(fh, lineterminator="\n")
-        w.writerow(names)
+        w.writerow([_fmt(name) for name in names])
         cols = [columns[k].tolist() if hasattr(columns[k], "tolist") else list(columns[k])
                 for k in names]
         for i in range(n):

@@ -13,7 +13,8 @@ writes passes its text cells through :func:`csv_safe_text` (or :func:`csv_safe_c
 :func:`csv_safe_frame`), which puts a single quote before such text: ``=cmd|' /C calc'!A0``
 becomes ``'=cmd|' /C calc'!A0``, shown as text. Numbers stay numbers: a float or an integer
 (``-3.5``) is never quoted, and neither is text that is a plain decimal number (``-3.5`` read from
-a label column).
+a label column). A carriage return inside text becomes a line feed, which the CSV writers quote
+(they end rows with ``\n``, and a bare CR would split the row for some readers).
 """
 
 from __future__ import annotations
@@ -96,7 +97,9 @@ def csv_safe_text(text: str) -> str:
     """``text`` with a single quote before it if a spreadsheet would read it as a formula
     (:data:`FORMULA_PREFIXES`); a plain decimal number (``-3.5``) is left as it is."""
     if text.startswith(FORMULA_PREFIXES) and not is_decimal(text):
-        return "'" + text
+        text = "'" + text
+    if "\r" in text:  # writers end lines with \n and quote only fields holding \n: a bare CR
+        text = text.replace("\r\n", "\n").replace("\r", "\n")  # would split the row elsewhere
     return text
 
 
@@ -109,16 +112,23 @@ def csv_safe_frame(frame):
     """A copy of a pandas DataFrame whose text cells, column names and index labels are
     :func:`csv_safe_text`; numeric columns are untouched (numbers stay numbers)."""
     out = frame.copy()
-    for col in out.columns:
-        if out[col].dtype == object or str(out[col].dtype) in ("string", "category"):
-            out[col] = out[col].map(csv_safe_cell)
+    for k in range(out.shape[1]):
+        col = out.iloc[:, k]
+        if _texty(col.dtype):
+            out.isetitem(k, col.map(csv_safe_cell))
     out.columns = [csv_safe_cell(c) for c in out.columns]
-    if out.index.dtype == object:
+    if _texty(out.index.dtype):
         if getattr(out.index, "nlevels", 1) > 1:
             out.index = out.index.map(lambda t: tuple(csv_safe_cell(v) for v in t))
         else:
             out.index = out.index.map(csv_safe_cell)
     return out
+
+
+def _texty(dtype) -> bool:
+    """True for dtypes that can hold text (object, pandas' string types, categories)."""
+    return dtype == object or str(dtype) in ("str", "string", "category") or \
+        str(dtype).startswith("string")
 
 
 __all__ = ["FORMULA_PREFIXES", "csv_safe_cell", "csv_safe_frame", "csv_safe_text",

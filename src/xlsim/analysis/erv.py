@@ -570,10 +570,11 @@ def erv_gears(preset="compact", gears="2", *, gear_efficiency=None,
     for w in ag.warnings:
         warnings.append(f"{len(ratios)} gears: {w}")
     use = {}
+    _, loaded = resolve_cycles(cycles, ag.cycles)  # by name: a CSV path's cycle is its file stem
     for cname in ag.cycles:
         if cname == US_COMBINED:
             continue
-        r = simulate(pg, load_cycle(cname), d, ag.modes[0])
+        r = simulate(pg, loaded[cname] if cname in loaded else load_cycle(cname), d, ag.modes[0])
         moving = r.per_second["v_mps"] > 0
         gear = r.per_second["gear"][moving]
         use[cname] = [int(np.sum(gear == g)) for g in range(1, len(ratios) + 1)]

@@ -161,9 +161,13 @@ def write_text(text: str, target: str | None, where: str = "output", out=None) -
 
 
 def csv_text(frame, index: bool = False) -> str:
-    """A DataFrame as CSV text (full precision, empty cells for missing values)."""
+    """A DataFrame as CSV text (full precision, empty cells for missing values); text cells,
+    column names and index labels that a spreadsheet would read as a formula are neutralised
+    (:func:`xlsim.plaintext.csv_safe_frame`), numbers stay numbers."""
+    from ..plaintext import csv_safe_frame
+
     buf = io.StringIO()
-    frame.to_csv(buf, index=index, float_format="%.10g", lineterminator="\n")
+    csv_safe_frame(frame).to_csv(buf, index=index, float_format="%.10g", lineterminator="\n")
     return buf.getvalue()
 
 
