@@ -836,6 +836,20 @@ def _dask_chunk(cols: dict, cycles: list, preset: str, mode: str, data, chunk_el
                       chunk_elements=chunk_elements) for c in cycles]
 
 
+DASK_CONNECT_TIMEOUT_S = 10.0
+"""How long ``--dask ADDRESS`` waits for the scheduler before it says it cannot reach it, s."""
+DASK_NO_WORKER_TIMEOUT_S = 30.0
+"""How long a distributed run waits with no worker connected (all killed) before it gives up, s."""
+DASK_POLL_S = 0.5
+"""How often a distributed run looks at its futures and at the workers, s."""
+
+
+def _dask_fault(exc: BaseException) -> str:
+    """One line about an exception of dask's machinery: its type and the first line of its text."""
+    lines = str(exc).strip().splitlines()
+    return f"{type(exc).__name__}: {lines[0][:160]}" if lines else type(exc).__name__
+
+
 def run_batch_dask(table, cycles, *, preset: str = "compact", mode: str = "cd", data=None,
                    address: str | None = None, client=None, workers: int | None = None,
                    chunk_size: int | None = None, chunk_elements: int | None = None,
@@ -848,59 +862,65 @@ def run_batch_dask(table, cycles, *, preset: str = "compact", mode: str = "cd", 
     runs all cycles on one worker, and the results are put back in input order: the same table as
     :func:`run_batch`. Workers need xlsim importable (installed, or the same source tree for a
     LocalCluster).
+
+    Failures are one line each: a scheduler that cannot be reached within
+    :data:`DASK_CONNECT_TIMEOUT_S` is an :class:`~xlsim.errors.XlsimError` (exit status 2) naming
+    the address; a chunk whose worker died (dask's ``KilledWorker``: killed, out of memory) is
+    submitted once more, and a second death, no worker left for :data:`DASK_NO_WORKER_TIMEOUT_S`,
+    or a lost scheduler connection is a :class:`~xlsim.errors.ClusterError` (exit status 3)
+    naming the cause. Nothing is returned (or written) for a failed run.
     """
     try:
-        from dask.distributed import Client, LocalCluster, as_completed
+        from dask.distributed import Client, LocalCluster, wait
+        from distributed.scheduler import KilledWorker
     except ImportError as exc:  # pragma: no cover - depends on the environment
         raise XlsimError("distributed runs need dask: pip install 'xlsim[dask]'",
                          where="--dask") from exc
+    import logging
+
+    from .errors import ClusterError
+
     pt = parameter_table(table, preset)
     cyc_objs = _cycles(cycles)
     data = _data_for(preset, data)
+    where = "--dask" if address else "--workers"
     own_cluster = own_client = None
     try:
         if client is None:
             if address:
-                own_client = client = Client(address)
+                try:
+                    own_client = client = Client(address, timeout=DASK_CONNECT_TIMEOUT_S)
+                except (OSError, TimeoutError, ValueError) as exc:
+                    raise XlsimError(
+                        f"scheduler unreachable: cannot connect to the dask scheduler at "
+                        f"{address} within {DASK_CONNECT_TIMEOUT_S:g} s ({_dask_fault(exc)})",
+                        where="--dask", hint="start it (dask scheduler) or check the address, "
+                                             "e.g. tcp://127.0.0.1:8786") from None
             else:
-                own_cluster = LocalCluster(n_workers=int(workers or 1), threads_per_worker=1,
-                                           processes=True, host="127.0.0.1",
-                                           dashboard_address=None)
-                own_client = client = Client(own_cluster)
-        import os
-
-        import xlsim
-
-        src = os.path.dirname(os.path.dirname(os.path.abspath(xlsim.__file__)))
-
-        def add_path(path=src):  # nested: pickled by value, runs before xlsim is importable
-            import sys
-
-            if path not in sys.path and os.path.isdir(os.path.join(path, "xlsim")):
-                sys.path.insert(0, path)
-
-        client.run(add_path)
-        nworkers = max(1, len(client.scheduler_info().get("workers", {})))
-        if chunk_size is None:
-            chunk_size = max(1, math.ceil(pt.n / (4 * nworkers)))
-        cyc_future = client.scatter(cyc_objs, broadcast=True, hash=False)
-        data_future = client.scatter(data, broadcast=True, hash=False)
-        futures = {}
-        for s in range(0, pt.n, chunk_size):
-            cols = {k: v[s:s + chunk_size] for k, v in pt.columns.items()}
-            f = client.submit(_dask_chunk, cols, cyc_future, preset, mode, data_future,
-                              chunk_elements, pure=False)
-            futures[f] = s
-        parts = {}
-        for f in as_completed(list(futures)):
-            parts[futures[f]] = f.result()
-            if progress is not None:
-                progress(min(chunk_size, pt.n - futures[f]) * len(cyc_objs))
+                try:
+                    own_cluster = LocalCluster(n_workers=int(workers or 1), threads_per_worker=1,
+                                               processes=True, host="127.0.0.1",
+                                               dashboard_address=None,
+                                               silence_logs=logging.CRITICAL)
+                    own_client = client = Client(own_cluster)
+                except (OSError, TimeoutError, RuntimeError) as exc:
+                    raise ClusterError(f"could not start a local dask cluster of {workers or 1} "
+                                       f"worker(s) ({_dask_fault(exc)})", where=where) from None
+        try:
+            parts = _run_dask_chunks(client, pt, cyc_objs, preset, mode, data, chunk_size,
+                                     chunk_elements, progress, where, wait, KilledWorker)
+        except XlsimError:
+            raise
+        except (OSError, TimeoutError) as exc:  # CommClosedError is an OSError
+            raise ClusterError(f"lost the connection to the dask scheduler "
+                               f"({_dask_fault(exc)})", where=where) from None
     finally:
-        if own_client is not None:
-            own_client.close()
-        if own_cluster is not None:
-            own_cluster.close()
+        for closing in (own_client, own_cluster):
+            if closing is not None:
+                try:
+                    closing.close()
+                except Exception:  # noqa: BLE001 - closing a broken cluster must not hide why
+                    pass
     per_cycle = []
     starts = sorted(parts)
     for ci in range(len(cyc_objs)):
@@ -908,6 +928,83 @@ def run_batch_dask(table, cycles, *, preset: str = "compact", mode: str = "cd", 
                           np.empty(0, dtype=np.int64 if k in INT_KEYS else float)
                           for k in RESULT_KEYS})
     return _frame(pt, [getattr(c, "name", "cycle") for c in cyc_objs], per_cycle, as_frame)
+
+
+def _run_dask_chunks(client, pt, cyc_objs, preset, mode, data, chunk_size, chunk_elements,
+                     progress, where, wait, KilledWorker) -> dict:
+    """Submit the chunks, collect them in any order ({first row: result}); a chunk whose worker
+    died is submitted once more (see :func:`run_batch_dask`)."""
+    import os
+    import time
+    from concurrent.futures import CancelledError
+
+    import xlsim
+
+    from .errors import ClusterError
+
+    src = os.path.dirname(os.path.dirname(os.path.abspath(xlsim.__file__)))
+
+    def add_path(path=src):  # nested: pickled by value, runs before xlsim is importable
+        import sys
+
+        if path not in sys.path and os.path.isdir(os.path.join(path, "xlsim")):
+            sys.path.insert(0, path)
+
+    client.run(add_path)
+    nworkers = max(1, len(client.scheduler_info().get("workers", {})))
+    if chunk_size is None:
+        chunk_size = max(1, math.ceil(pt.n / (4 * nworkers)))
+
+    def submit(s):
+        # the cycles and tables travel with each task (not scattered: data scattered to a worker
+        # that dies is lost with it, and every task that needs it is cancelled)
+        cols = {k: v[s:s + chunk_size] for k, v in pt.columns.items()}
+        return client.submit(_dask_chunk, cols, cyc_objs, preset, mode, data, chunk_elements,
+                             pure=False)
+
+    pending = {submit(s): s for s in range(0, pt.n, chunk_size)}
+    retried: set[int] = set()
+    parts: dict[int, object] = {}
+    no_workers_since = None
+    while pending:
+        try:
+            done, _ = wait(list(pending), timeout=DASK_POLL_S, return_when="FIRST_COMPLETED")
+        except TimeoutError:  # nothing finished within the poll
+            done = set()
+        except CancelledError:  # a future cancelled by the scheduler (lost with a worker)
+            done = {f for f in pending if f.status in ("cancelled", "lost", "error")}
+        for f in done:
+            s = pending.pop(f)
+            try:
+                if f.status in ("cancelled", "lost"):
+                    raise CancelledError(f"the task {f.key} was cancelled")
+                parts[s] = f.result()
+            except (KilledWorker, CancelledError) as exc:
+                last = min(s + chunk_size, pt.n)
+                rows = f"variant {s + 1}" if last == s + 1 else f"variants {s + 1} to {last}"
+                if s in retried:
+                    raise ClusterError(f"worker lost: the dask worker running {rows} died twice "
+                                       f"(killed, or out of memory; dask: "
+                                       f"{type(exc).__name__})",
+                                       where=where,
+                                       hint="give the workers more memory or use a smaller "
+                                            "--chunk-size") from None
+                retried.add(s)
+                pending[submit(s)] = s
+                continue
+            if progress is not None:
+                progress(min(chunk_size, pt.n - s) * len(cyc_objs))
+        if pending and not done:
+            if client.scheduler_info().get("workers"):
+                no_workers_since = None
+            elif no_workers_since is None:
+                no_workers_since = time.monotonic()
+            elif time.monotonic() - no_workers_since > DASK_NO_WORKER_TIMEOUT_S:
+                raise ClusterError(f"worker lost: no dask worker has been connected for "
+                                   f"{DASK_NO_WORKER_TIMEOUT_S:g} s ({len(pending)} chunk(s) "
+                                   f"not done): every worker was killed or stopped",
+                                   where=where, hint="restart the workers and run again")
+    return parts
 
 
 # ------------------------------------------------------------------------------------------------

@@ -156,6 +156,7 @@ def cmd_batch(args) -> int:
     chunk_elements = args.chunk_size * max(c.duration_s for c in cycles) if args.chunk_size \
         else None
     bar = _Progress(pt.n * len(cycles), "xlsim batch")
+    finished = False
     try:
         if args.dask or args.workers:
             out = run_batch_dask(pt, cycles, preset=args.preset, mode=args.mode,
@@ -164,9 +165,11 @@ def cmd_batch(args) -> int:
         else:
             out = run_batch(pt, cycles, preset=args.preset, mode=args.mode,
                             chunk_elements=chunk_elements, progress=bar, as_frame=False)
-    finally:
-        bar.close(f", {pt.n} variants x {len(cycles)} cycles -> {args.output}")
+        finished = True
+    finally:  # the output is named only once it is written: never for a failed run
+        bar.close(f", {pt.n} variants x {len(cycles)} cycles" if finished else " (failed)")
     write_csv_atomic(args.output, out)
+    print(f"xlsim: wrote {args.output}", file=sys.stderr)
     _warn_flagged(out)
     return 0
 

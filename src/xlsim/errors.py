@@ -54,3 +54,11 @@ class PerformanceError(XlsimError):
 
 class WorkbookError(XlsimError):
     """A workbook is missing a sheet or name, holds text where a number belongs, is locked, ..."""
+
+
+class ClusterError(XlsimError):
+    """A distributed run failed outside xlsim's model: a dask worker died (killed, out of memory)
+    twice on the same chunk, every worker is gone, or the scheduler connection was lost. Exit
+    status 3 with one line naming the cause (not an "internal error": nothing in xlsim is wrong)."""
+
+    exit_code = 3
