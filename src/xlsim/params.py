@@ -15,6 +15,7 @@ from dataclasses import dataclass
 from typing import Any, Iterable, Mapping
 
 from .errors import ParameterError
+from .plaintext import exact, parse_decimal
 
 GRAVITY_MPS2 = 9.81
 """Acceleration of gravity g, m/s2 (MODEL.md 1)."""
@@ -49,8 +50,6 @@ class ParamSpec:
 
     def range_text(self) -> str:
         """The valid range with its bounds exact (``(0, 100000]``, ``[0, 1e+12]`` as ``repr``)."""
-        from .plaintext import exact
-
         lo = "(" if self.low_open else "["
         hi = ")" if self.high_open else "]"
         return f"{lo}{exact(self.low)}, {exact(self.high)}{hi}"
@@ -65,8 +64,6 @@ class ParamSpec:
         if isinstance(value, bool):
             raise ParameterError(f"expected a number in {self.unit}, got {value!r}", where=self.name)
         if isinstance(value, str):
-            from .plaintext import parse_decimal
-
             try:
                 value = parse_decimal(value)
             except ValueError as exc:
@@ -82,8 +79,6 @@ class ParamSpec:
         too_low = x <= self.low if self.low_open else x < self.low
         too_high = x >= self.high if self.high_open else x > self.high
         if too_low or too_high:
-            from .plaintext import exact
-
             unit = "" if self.unit == "-" else " " + self.unit
             bound = exact(self.low if too_low else self.high)
             side = (("at or below the lower bound" if self.low_open else "below the lower bound")
@@ -228,7 +223,7 @@ def check_bev_gears(params) -> None:
         if not ratios[g - 1] < ratios[g - 2]:
             raise ParameterError(
                 f"transmission ratios must fall from gear 1 up: gear {g - 1} is "
-                f"{ratios[g - 2]:g}, gear {g} is {ratios[g - 1]:g}",
+                f"{exact(ratios[g - 2])}, gear {g} is {exact(ratios[g - 1])}",
                 where=GEAR_RATIO_NAMES[g - 1])
     for g in range(n + 1, len(ratios) + 1):
         if getattr(params, GEAR_EFFICIENCY_NAMES[g - 1]) is not None:
@@ -289,8 +284,8 @@ class _ParametersMethods(RoadLoadMixin):
         check_road_load(self)
         if 1.0 - self.depth_of_discharge >= self.soc_initial:
             raise ParameterError(
-                f"SOC_min = 1 - depth_of_discharge = {1 - self.depth_of_discharge:g} must be below "
-                f"soc_initial = {self.soc_initial:g}", where="depth_of_discharge")
+                f"SOC_min = 1 - depth_of_discharge = {exact(1 - self.depth_of_discharge)} must be "
+                f"below soc_initial = {exact(self.soc_initial)}", where="depth_of_discharge")
         check_bev_gears(self)
 
     # -- gears (paper 2.2 extended, docs/gears.md) ----------------------------------------------

@@ -17,6 +17,7 @@ from typing import Any, Iterable, Mapping
 
 from .. import params as _bev
 from ..errors import ParameterError
+from ..plaintext import exact
 from ..params import SPECS as BEV_SPECS
 from ..params import ParamSpec, RoadLoadMixin, _p, check_road_load
 
@@ -122,22 +123,22 @@ class _ICVParametersMethods(RoadLoadMixin):
         for g in range(1, n):
             if not ratios[g] < ratios[g - 1]:
                 raise ParameterError(
-                    f"gear ratios must fall from gear 1 up: gear {g} is {ratios[g - 1]:g}, gear "
-                    f"{g + 1} is {ratios[g]:g}", where=f"gear_ratio_{g + 1}")
+                    f"gear ratios must fall from gear 1 up: gear {g} is {exact(ratios[g - 1])}, gear "
+                    f"{g + 1} is {exact(ratios[g])}", where=f"gear_ratio_{g + 1}")
         for flag in ("fuel_cutoff", "stop_start"):
             if getattr(self, flag) not in (0.0, 1.0):
-                raise ParameterError(f"expected 1 (on) or 0 (off), got {getattr(self, flag):g}",
+                raise ParameterError(f"expected 1 (on) or 0 (off), got {exact(getattr(self, flag))}",
                                      where=flag)
         n_max = self.max_engine_speed_rpm
         if n_max is not None and n_max <= self.min_engine_speed_rpm:
             raise ParameterError(
-                f"max_engine_speed_rpm {n_max:g} must be above min_engine_speed_rpm "
-                f"{self.min_engine_speed_rpm:g} (and idle_speed_rpm {self.idle_speed_rpm:g}): no "
+                f"max_engine_speed_rpm {exact(n_max)} must be above min_engine_speed_rpm "
+                f"{exact(self.min_engine_speed_rpm)} (and idle_speed_rpm {exact(self.idle_speed_rpm)}): no "
                 f"gear could drive", where="max_engine_speed_rpm")
         if self.min_engine_speed_rpm < self.idle_speed_rpm:
             raise ParameterError(
-                f"min_engine_speed_rpm {self.min_engine_speed_rpm:g} must not be below "
-                f"idle_speed_rpm {self.idle_speed_rpm:g}", where="min_engine_speed_rpm")
+                f"min_engine_speed_rpm {exact(self.min_engine_speed_rpm)} must not be below "
+                f"idle_speed_rpm {exact(self.idle_speed_rpm)}", where="min_engine_speed_rpm")
 
     # -- gearbox ---------------------------------------------------------------------------------
     @property

@@ -537,7 +537,13 @@ def _number_or_none(value, where: str, what: str, optional: bool):
         raise WorkbookError(f"holds the formula {value[:60]!r}, expected {what} (xlsim reads the "
                             f"values of input cells: type the number)", where=where)
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise WorkbookError(f"holds {str(value)[:60]!r}, expected {what}", where=where)
+        why = ""
+        if isinstance(value, str) and any(ch.isdigit() for ch in value):
+            from ..plaintext import decimal_problem
+
+            problem = decimal_problem(value)  # numeric text: plain ASCII decimals only
+            why = f" ({problem})" if problem and problem != "not a decimal number" else ""
+        raise WorkbookError(f"holds {str(value)[:60]!r}, expected {what}{why}", where=where)
     num = _finite(value)
     if num is None:
         raise WorkbookError(f"holds {str(value)[:40]}, expected a finite number{_size_hint(what)}",
