@@ -255,3 +255,22 @@ def test_longest_cycle_csv_is_processed_within_the_bounds(tmp_path):
         for s in range(0, 1_000_000, 10_000):
             fh.write("".join(f"{t},{(t % 600) / 30:.2f}\n" for t in range(s, s + 10_000)))
     bounded("cycle CSV 1,000,000 s (runs)", "run", "--cycle", str(p), expect_rc=0)
+
+
+def test_map_csv_of_blank_lines_and_huge_parameter_table_refused(tmp_path, capsys,
+                                                                   monkeypatch):
+    from xlsim import batch_commands
+    from xlsim.cli import main
+    from xlsim.errors import DataError
+    from xlsim.tables import MAX_TABLE_LINES, load_voltage_drop_table
+
+    b = tmp_path / "b.csv"
+    b.write_text("power_W\\soc,0,1\n0,0,0\n10,1,1\n" + "\n" * MAX_TABLE_LINES)
+    with pytest.raises(DataError, match="lines, more than a map or battery table has"):
+        load_voltage_drop_table(b)
+    monkeypatch.setattr(batch_commands, "MAX_PARAMETER_CSV_BYTES", 1000)
+    v = tmp_path / "v.csv"
+    v.write_text("mass_kg\n" + "1500\n" * 300)
+    assert main(["batch", str(v), "-o", str(tmp_path / "o.csv")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "more than xlsim reads as a parameter table" in err and "\n" not in err, err

@@ -40,7 +40,8 @@ from workbook_helpers import edit_cells, short_cycle, small_model, write_small  
 
 SCALE = float(os.environ.get("XLSIM_FUZZ_SCALE", "1"))
 CASE_SECONDS = 20.0
-"""Longest a single case may take (bounded time, generous for slow CI machines)."""
+"""Most CPU time a single case may take, s (bounded time; CPU time, so a loaded machine does not
+make it fail)."""
 
 STATS: dict[str, Counter] = {}
 """Outcome counts per target: "ok" or the error's class name (and "BUG ..." for anything else)."""
@@ -68,7 +69,7 @@ def fuzz_settings(count: int):
 
 def outcome(target: str, fn):
     """Run ``fn``; record and return its outcome; fail on anything but success or XlsimError."""
-    t0 = time.perf_counter()
+    t0 = time.process_time()
     counter = STATS.setdefault(target, Counter())
     try:
         value = fn()
@@ -83,7 +84,7 @@ def outcome(target: str, fn):
         raise
     else:
         counter["ok"] += 1
-    assert time.perf_counter() - t0 < CASE_SECONDS, "a case took too long"
+    assert time.process_time() - t0 < CASE_SECONDS, "a case took too long"
     return value
 
 

@@ -249,13 +249,13 @@ def test_icv_parity_after_engine_resizing(icv_cases):
 
 
 # ---------------------------------------------------------------------------------------------
-# The formulas package: a second evaluator where LibreOffice is absent (60 s, 3 gears)
+# The formulas package: a second evaluator where LibreOffice is absent (30 s, 3 gears)
 # ---------------------------------------------------------------------------------------------
 @pytest.mark.skipif(importlib.util.find_spec("formulas") is None,
                     reason="the 'formulas' package is not installed: pip install formulas")
 def test_icv_formulas_package_parity(tmp_path):
-    cyc = short_cycle(60, "short60")
-    m = small_icv("compact-icv", "short60", keep=(), extra_cycles=[cyc], **NO_GEARS_ABOVE(3))
+    cyc = short_cycle(30, "short30")
+    m = small_icv("compact-icv", "short30", keep=(), extra_cycles=[cyc], **NO_GEARS_ABOVE(3))
     path = tmp_path / "short.xlsx"
     m, r = write_icv(path, m)
     blank = tmp_path / "blank.xlsx"
@@ -340,21 +340,29 @@ def test_compute_reads_an_edited_engine_map(icv_book, tmp_path):
     assert report.result.summary["ED_T_MJ_per_100km"] == r.summary["ED_T_MJ_per_100km"]
 
 
+@pytest.fixture(scope="module")
+def audited_book(tmp_path_factory):
+    """A 300 s, 6-gear ICV workbook and its LibreOffice audit, done once for the audit tests (the
+    audit's mechanics do not depend on the cycle's length; the parity cases cover whole cycles)."""
+    if find_soffice() is None:
+        pytest.skip(SOFFICE_REASON)
+    path = tmp_path_factory.mktemp("icv-audit") / "icv300.xlsx"
+    m, r = write_icv(path, small_icv("compact-icv", "short300", keep=(),
+                                     extra_cycles=[short_cycle(300, "short300")]))
+    return path, m, audit_model(path, evaluator="libreoffice")
+
+
 @needs_soffice
-def test_audit_icv_workbook_clean_then_mutation_found(icv_book, tmp_path, capsys):
-    path, m, r = icv_book
-    assert main(["audit", str(path)]) == 0
-    assert "no differences" in capsys.readouterr().out
+def test_audit_icv_workbook_clean_then_mutation_found(audited_book, tmp_path, capsys):
+    path, m, clean = audited_book
+    assert clean.total == 0, "\n".join(clean.lines(10))
     ref = icv_calc(m, "Pf3", 200)
     old = read_formulas(path, [IL.CALC])[(IL.CALC, ref)]
     bad = tmp_path / "bad.xlsx"
     assert old.startswith("=IF(")
     edit_cells(path, bad, {}, replace_formula={(IL.CALC, ref): "=1.01*" + old[1:]})
-    report = audit_model(bad, evaluator="libreoffice")
-    engine = {(d.sheet, d.cell) for d in report.differences["engine"]}
-    assert (IL.CALC, ref) in engine
-    assert main(["audit", str(bad)]) == 1
-    assert f"Calc!{ref}: [engine]" in capsys.readouterr().out
+    assert main(["audit", str(bad), "--evaluator", "libreoffice"]) == 1
+    assert f"Calc!{ref}: [engine]" in capsys.readouterr().out  # found, against the engine
 
 
 def test_new_icv_from_the_command_line(tmp_path, capsys):
@@ -480,15 +488,15 @@ def test_icv_layout_declares_each_gear_block(icv_book):
 
 
 @needs_soffice
-def test_audit_says_when_the_gear_blocks_are_stale(icv_book, tmp_path):
+def test_audit_says_when_the_gear_blocks_are_stale(audited_book, tmp_path):
     """gear 6 emptied but not computed: the audit finds differences and says why."""
-    path, m, r = icv_book
+    path, m, clean = audited_book
     edited = tmp_path / "stale.xlsx"
     edit_cells(path, edited, {(IL.INPUTS, icv_input("gear_ratio_6")): None})
     report = audit_model(edited, evaluator="libreoffice")
     assert report.total > 0
     assert any("gear blocks do not match" in n for n in report.notes)
-    assert not any("gear blocks" in n for n in audit_model(path, "libreoffice").notes)
+    assert not any("gear blocks" in n for n in clean.notes)
 
 
 def test_an_xlsm_without_macros_is_refused(icv_book, tmp_path, capsys):

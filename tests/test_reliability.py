@@ -127,14 +127,14 @@ def test_zip_bomb_lying_directory_reads_are_bounded(base, tmp_path):
     assert len(blob) < 2 << 20
     (tmp_path / "liar.xlsx").write_bytes(blob)
     tracemalloc.start()
-    t0 = time.perf_counter()
+    t0 = time.process_time()
     try:
         with pytest.raises(WorkbookError) as e:
             read_workbook(tmp_path / "liar.xlsx")
         peak = tracemalloc.get_traced_memory()[1]
     finally:
         tracemalloc.stop()
-    assert time.perf_counter() - t0 < 10
+    assert time.process_time() - t0 < 10
     assert peak < 32 << 20, f"peak {peak / 2**20:.0f} MiB"
     assert "liar.xlsx" in str(e.value)
 
@@ -164,10 +164,10 @@ def _with_dtd(dtd: str, part: str, entity: str):
                                   "[Content_Types].xml"])
 def test_entity_expansion_and_external_entities_refused(base, tmp_path, dtd, entity, part):
     bad = rewrite_parts(base, tmp_path / "dtd.xlsx", _with_dtd(dtd, part, entity))
-    t0 = time.perf_counter()
+    t0 = time.process_time()
     with pytest.raises(WorkbookError, match="DTD") as e:
         read_workbook(bad)
-    assert time.perf_counter() - t0 < 5
+    assert time.process_time() - t0 < 5
     assert "passwd" not in str(e.value) and "lollol" not in str(e.value)
 
 
@@ -205,9 +205,9 @@ def test_hostile_dimension_is_bounded(base, tmp_path):
             return data
         return re.sub(rb'<dimension ref="[^"]*"/>', b'<dimension ref="A1:XFD1048576"/>', data)
     bad = rewrite_parts(base, tmp_path / "dim.xlsx", fn)
-    t0 = time.perf_counter()
+    t0 = time.process_time()
     model = read_workbook(bad)
-    assert time.perf_counter() - t0 < 5
+    assert time.process_time() - t0 < 5
     assert model.cycle_name == "short"
 
 
@@ -245,13 +245,16 @@ try:
     outcome = "ok"
 except Exception as exc:
     outcome = f"{{type(exc).__name__}}: {{exc}}"
-print(json.dumps({{"seconds": time.perf_counter() - t0, "outcome": outcome,
+use = resource.getrusage(resource.RUSAGE_SELF)  # CPU time: a loaded machine does not change it
+print(json.dumps({{"seconds": use.ru_utime + use.ru_stime, "wall_s": time.perf_counter() - t0,
+                  "outcome": outcome,
                   "peak_rss_mib": peak_mib(), "rss_before_mib": base}}))
 """
 
 
 def measured(imports: str, call: str) -> dict:
-    """Run ``call`` in a fresh interpreter: its time, outcome and peak resident memory (Linux)."""
+    """Run ``call`` in a fresh interpreter: its CPU time (``seconds``, imports included), outcome
+    and peak resident memory (Linux)."""
     code = imports + "\n" + MEASURE.format(call=call)
     env = dict(os.environ, PYTHONPATH=str(ROOT / "src"))
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
@@ -275,10 +278,10 @@ def test_huge_sheet_without_dimension_refused_up_front(base, tmp_path):
     rows); xlsim refuses such a sheet above 8 MiB before openpyxl sees it."""
     big = rewrite_parts(base, tmp_path / "nodim.xlsx", lambda name, data, parts: (
         _cycles_sheet_xml(400_000, dimension=False) if name == parts["Cycles"] else data))
-    t0 = time.perf_counter()
+    t0 = time.process_time()
     with pytest.raises(WorkbookError, match="no <dimension> record"):
         read_workbook(big)
-    assert time.perf_counter() - t0 < 5
+    assert time.process_time() - t0 < 5
 
 
 def test_million_row_cycle_csv_runs_with_the_engine(tmp_path):

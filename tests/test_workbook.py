@@ -208,8 +208,10 @@ def test_libreoffice_parity_all_cases_prepared(lo_cases):
 
 
 # ---------------------------------------------------------------------------------------------
-# The formulas package (no LibreOffice needed): a 100 s cycle, CD
+# The formulas package (no LibreOffice needed): a 40 s cycle, CD
 # ---------------------------------------------------------------------------------------------
+FORMULAS_CYCLE_S = 40
+"""Length of the formulas-package case (its evaluation costs about 0.5 s per Calc row)."""
 # The rows check of Results avoids INDEX(range, 0, column) (a whole column), which `formulas`
 # 1.3.4 evaluates as the column's first cell; every cell is compared below.
 @pytest.fixture(scope="module")
@@ -217,9 +219,9 @@ def formulas_case(tmp_path_factory):
     if importlib.util.find_spec("formulas") is None:
         pytest.skip("the 'formulas' package is not installed")
     folder = tmp_path_factory.mktemp("formulas")
-    cyc = short_cycle(100, "short100")
-    m = small_model("compact", "short100", "cd", extra_cycles=[cyc])
-    assert list(m.cycles) == ["short100"]
+    cyc = short_cycle(FORMULAS_CYCLE_S, "short")
+    m = small_model("compact", "short", "cd", extra_cycles=[cyc])
+    assert list(m.cycles) == ["short"]
     path = folder / "short.xlsx"
     m, r, _ = write_small(path, m)
     blank = folder / "blank.xlsx"
@@ -232,7 +234,7 @@ def formulas_case(tmp_path_factory):
 def test_formulas_package_parity_short_cycle(formulas_case):
     m, r, exp, formulas, changed, values = formulas_case
     assert set(exp) == set(formulas) and changed == len(exp) > 0
-    assert sum(1 for s, c in exp if s == L.CALC) == 100 * len(L.CALC_COLUMNS)
+    assert sum(1 for s, c in exp if s == L.CALC) == FORMULAS_CYCLE_S * len(L.CALC_COLUMNS)
     missing = [k for k in exp if k not in values]
     assert not missing, missing[:5]
     diffs = drop_equivalent_lookups(compare_values(exp, values, 1e-9, 1e-9), exp, values)

@@ -11,12 +11,27 @@ import time
 from .errors import ParameterError, XlsimError
 
 
+MAX_PARAMETER_CSV_BYTES = 64 * 1024 * 1024
+"""Largest batch parameter table xlsim reads (about a million variants of a few columns; its cells
+are held as text while they are validated)."""
+
+
 def read_parameter_csv(path: str):
     """A parameter CSV as (dict of column -> list of str, line number of each data row).
 
     The header names parameters; ``#`` lines and blank lines are skipped. Errors are one-line
     :class:`ParameterError` naming ``file:line``.
     """
+    import os
+
+    try:
+        size = os.stat(path).st_size
+    except OSError:
+        size = 0  # reported below, when the file is opened
+    if size > MAX_PARAMETER_CSV_BYTES:
+        raise ParameterError(f"the file is {size / 2**20:.0f} MiB, more than xlsim reads as a "
+                             f"parameter table ({MAX_PARAMETER_CSV_BYTES // 2**20} MiB)",
+                             where=path)
     try:
         with open(path, newline="", encoding="utf-8-sig") as fh:
             lines = list(csv.reader(fh))

@@ -40,6 +40,9 @@ MACHINE_KINDS = ("motor", "generator")
 
 MAX_TABLE_BYTES = 64 * 1024 * 1024
 """Largest map or voltage-drop CSV xlsim reads (a 1000 x 1000 map is about 10 MB)."""
+MAX_TABLE_LINES = 100_000
+"""Most lines (blank and comment lines included) of a map or battery CSV, counted before its lines
+are parsed one by one (a map has tens of rows: more lines is bloat)."""
 
 
 # --- locations ---------------------------------------------------------------------------------
@@ -102,6 +105,10 @@ def _bundled_text(file_name: str) -> tuple[str, str]:
 
 def _rows(text: str, source: str) -> list[tuple[int, list[str]]]:
     """``(line number, cells)`` of every line that is neither blank nor a ``#`` comment."""
+    n_lines = text.count("\n") + 1
+    if n_lines > MAX_TABLE_LINES:
+        raise DataError(f"{n_lines} lines, more than a map or battery table has "
+                        f"({MAX_TABLE_LINES})", where=source)
     out = []
     for lineno, line in enumerate(io.StringIO(text), start=1):
         stripped = line.strip()
