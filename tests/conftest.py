@@ -20,3 +20,27 @@ in their usual order."""
 def pytest_collection_modifyitems(session, config, items):
     rank = {name: k for k, name in enumerate(LONGEST_FIRST)}
     items.sort(key=lambda item: rank.get(Path(str(item.fspath)).name, len(rank)))
+
+
+SLOW_ENV = "XLSIM_SLOW"
+"""``XLSIM_SLOW=1`` runs the tests marked ``slow`` too (they are skipped by default)."""
+
+
+def pytest_runtest_setup(item):
+    import os
+
+    import pytest
+
+    if item.get_closest_marker("slow") and os.environ.get(SLOW_ENV, "") in ("", "0"):
+        pytest.skip(f"slow (about a minute): run with {SLOW_ENV}=1")
+
+
+def slow_beside_libreoffice(test):
+    """Mark a formulas-package parity test ``slow`` when LibreOffice is installed: the
+    ``formulas`` package is the second evaluator for machines without LibreOffice, whose
+    parity cases check the same formulas cell by cell in seconds."""
+    import pytest
+
+    from xlsim.workbook.recalc import find_soffice
+
+    return pytest.mark.slow(test) if find_soffice() is not None else test

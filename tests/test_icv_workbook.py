@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from conftest import slow_beside_libreoffice
 from workbook_helpers import (CHECKED_SHEETS, SOFFICE_REASON, ParityCase, assert_parity,
                               edit_cells, fast_cells, run_parity, short_cycle)
 from xlsim.cli import main
@@ -253,6 +254,7 @@ def test_icv_parity_after_engine_resizing(icv_cases):
 # ---------------------------------------------------------------------------------------------
 @pytest.mark.skipif(importlib.util.find_spec("formulas") is None,
                     reason="the 'formulas' package is not installed: pip install formulas")
+@slow_beside_libreoffice
 def test_icv_formulas_package_parity(tmp_path):
     cyc = short_cycle(30, "short30")
     m = small_icv("compact-icv", "short30", keep=(), extra_cycles=[cyc], **NO_GEARS_ABOVE(3))

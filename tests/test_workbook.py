@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from conftest import slow_beside_libreoffice
 from workbook_helpers import (CHECKED_SHEETS, SOFFICE_REASON, ParityCase, assert_parity,
                               calc_cell, edit_cells, engine_cells, input_cell, openpyxl_edit,
                               result_cell, run_parity, short_cycle, small_model, write_small)
@@ -231,6 +232,7 @@ def formulas_case(tmp_path_factory):
 
 
 @needs_formulas
+@slow_beside_libreoffice
 def test_formulas_package_parity_short_cycle(formulas_case):
     m, r, exp, formulas, changed, values = formulas_case
     assert set(exp) == set(formulas) and changed == len(exp) > 0
@@ -244,6 +246,7 @@ def test_formulas_package_parity_short_cycle(formulas_case):
 
 
 @needs_formulas
+@slow_beside_libreoffice
 def test_formulas_package_rows_check(formulas_case):
     """Results' Calc-rows check is TRUE under the formulas package too."""
     m, r, exp, formulas, changed, values = formulas_case
