@@ -12,12 +12,27 @@ import time
 from .errors import ParameterError, XlsimError
 
 
+MAX_PARAMETER_CSV_BYTES = 64 * 1024 * 1024
+"""Largest batch parameter table xlsim reads (about a million variants of a few columns; its cells
+are held as text while they are validated)."""
+
+
 def read_parameter_csv(path: str):
     """A parameter CSV as (dict of column -> list of str, line number of each data row).
 
     The header names parameters; ``#`` lines and blank lines are skipped. Errors are one-line
     :class:`ParameterError` naming ``file:line``.
     """
+    import os
+
+    try:
+        size = os.stat(path).st_size
+    except OSError:
+        size = 0  # reported below, when the file is opened
+    if size > MAX_PARAMETER_CSV_BYTES:
+        raise ParameterError(f"the file is {size / 2**20:.0f} MiB, more than xlsim reads as a "
+                             f"parameter table ({MAX_PARAMETER_CSV_BYTES // 2**20} MiB)",
+                             where=path)
     try:
         with open(path, newline="", encoding="utf-8-sig") as fh:
             lines = list(csv.reader(fh))
@@ -142,11 +157,15 @@ class _Progress:
 
 
 def _fmt(v) -> str:
+    from .plaintext import csv_safe_text
+
     if v is None:
         return ""
     if isinstance(v, float):
         return "" if math.isnan(v) else repr(v)
-    return str(v)
+    if isinstance(v, (int, bool)):
+        return str(v)
+    return csv_safe_text(str(v))  # text (cycle names, labels) never reads as a formula
 
 
 def write_csv_atomic(path: str, columns: dict) -> None:
@@ -157,7 +176,7 @@ def write_csv_atomic(path: str, columns: dict) -> None:
     n = len(next(iter(columns.values()))) if columns else 0
     with atomic_path(path) as tmp, open(tmp, "w", newline="", encoding="utf-8") as fh:
         w = csv.writer(fh, lineterminator="\n")
-        w.writerow(names)
+        w.writerow([_fmt(name) for name in names])
         cols = [columns[k].tolist() if hasattr(columns[k], "tolist") else list(columns[k])
                 for k in names]
         for i in range(n):
@@ -203,6 +222,7 @@ def cmd_batch(args) -> int:
         else None
     bar = _Progress(pt.n * len(cycles), "xlsim batch",
                     False if getattr(args, "no_progress", False) else None)
+    finished = False
     try:
         if args.dask or args.workers:
             out = run_batch_dask(pt, cycles, preset=args.preset, mode=args.mode,
@@ -211,12 +231,14 @@ def cmd_batch(args) -> int:
         else:
             out = run_batch(pt, cycles, preset=args.preset, mode=args.mode,
                             chunk_elements=chunk_elements, progress=bar, as_frame=False)
-    finally:
-        bar.close(f", {pt.n} variants x {len(cycles)} cycles -> {args.output}")
+        finished = True
+    finally:  # the output is named only once it is written: never for a failed run
+        bar.close(f", {pt.n} variants x {len(cycles)} cycles" if finished else " (failed)")
     if placeholder:
         out.pop("mass_kg", None)
     out = with_labels(out, cols, list(cols), label_names, len(cycles))
     write_csv_atomic(args.output, out)
+    print(f"xlsim: wrote {args.output}", file=sys.stderr)
     _warn_flagged(out)
     return 0
 

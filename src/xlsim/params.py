@@ -15,6 +15,7 @@ from dataclasses import dataclass
 from typing import Any, Iterable, Mapping
 
 from .errors import ParameterError
+from .plaintext import exact, parse_decimal
 
 GRAVITY_MPS2 = 9.81
 """Acceleration of gravity g, m/s2 (MODEL.md 1)."""
@@ -48,9 +49,10 @@ class ParamSpec:
     group: str = "vehicle"
 
     def range_text(self) -> str:
+        """The valid range with its bounds exact (``(0, 100000]``, ``[0, 1e+12]`` as ``repr``)."""
         lo = "(" if self.low_open else "["
         hi = ")" if self.high_open else "]"
-        return f"{lo}{self.low:g}, {self.high:g}{hi}"
+        return f"{lo}{exact(self.low)}, {exact(self.high)}{hi}"
 
     def check(self, value: Any) -> float | None:
         """Return ``value`` as a float, or raise :class:`ParameterError` saying what was expected."""
@@ -63,9 +65,9 @@ class ParamSpec:
             raise ParameterError(f"expected a number in {self.unit}, got {value!r}", where=self.name)
         if isinstance(value, str):
             try:
-                value = float(value.strip())
-            except ValueError:
-                raise ParameterError(f"expected a number in {self.unit}, got {value!r}",
+                value = parse_decimal(value)
+            except ValueError as exc:
+                raise ParameterError(f"expected a number in {self.unit}, got {value!r}: {exc}",
                                      where=self.name) from None
         try:
             x = float(value)
@@ -77,10 +79,14 @@ class ParamSpec:
         too_low = x <= self.low if self.low_open else x < self.low
         too_high = x >= self.high if self.high_open else x > self.high
         if too_low or too_high:
+            unit = "" if self.unit == "-" else " " + self.unit
+            bound = exact(self.low if too_low else self.high)
+            side = (("at or below the lower bound" if self.low_open else "below the lower bound")
+                    if too_low else
+                    ("at or above the upper bound" if self.high_open else "above the upper bound"))
             raise ParameterError(
-                f"{x:g}{'' if self.unit == '-' else ' ' + self.unit} is out of range: expected a "
-                f"value in {self.range_text()} "
-                f"({self.description})", where=self.name)
+                f"{exact(x)}{unit} is out of range ({side} {bound}{unit}): expected a value in "
+                f"{self.range_text()} ({self.description})", where=self.name)
         return x
 
 
@@ -217,7 +223,7 @@ def check_bev_gears(params) -> None:
         if not ratios[g - 1] < ratios[g - 2]:
             raise ParameterError(
                 f"transmission ratios must fall from gear 1 up: gear {g - 1} is "
-                f"{ratios[g - 2]:g}, gear {g} is {ratios[g - 1]:g}",
+                f"{exact(ratios[g - 2])}, gear {g} is {exact(ratios[g - 1])}",
                 where=GEAR_RATIO_NAMES[g - 1])
     for g in range(n + 1, len(ratios) + 1):
         if getattr(params, GEAR_EFFICIENCY_NAMES[g - 1]) is not None:
@@ -278,8 +284,8 @@ class _ParametersMethods(RoadLoadMixin):
         check_road_load(self)
         if 1.0 - self.depth_of_discharge >= self.soc_initial:
             raise ParameterError(
-                f"SOC_min = 1 - depth_of_discharge = {1 - self.depth_of_discharge:g} must be below "
-                f"soc_initial = {self.soc_initial:g}", where="depth_of_discharge")
+                f"SOC_min = 1 - depth_of_discharge = {exact(1 - self.depth_of_discharge)} must be "
+                f"below soc_initial = {exact(self.soc_initial)}", where="depth_of_discharge")
         check_bev_gears(self)
 
     # -- gears (paper 2.2 extended, docs/gears.md) ----------------------------------------------

@@ -40,6 +40,9 @@ MACHINE_KINDS = ("motor", "generator")
 
 MAX_TABLE_BYTES = 64 * 1024 * 1024
 """Largest map or voltage-drop CSV xlsim reads (a 1000 x 1000 map is about 10 MB)."""
+MAX_TABLE_LINES = 100_000
+"""Most lines (blank and comment lines included) of a map or battery CSV, counted before its lines
+are parsed one by one (a map has tens of rows: more lines is bloat)."""
 
 
 # --- locations ---------------------------------------------------------------------------------
@@ -102,6 +105,10 @@ def _bundled_text(file_name: str) -> tuple[str, str]:
 
 def _rows(text: str, source: str) -> list[tuple[int, list[str]]]:
     """``(line number, cells)`` of every line that is neither blank nor a ``#`` comment."""
+    n_lines = text.count("\n") + 1
+    if n_lines > MAX_TABLE_LINES:
+        raise DataError(f"{n_lines} lines, more than a map or battery table has "
+                        f"({MAX_TABLE_LINES})", where=source)
     out = []
     for lineno, line in enumerate(io.StringIO(text), start=1):
         stripped = line.strip()
@@ -123,18 +130,19 @@ def _number(cell: str, where: str, what: str) -> float:
     """Parse one numeric cell; DataError naming ``where`` and ``what`` if it is text or empty."""
     if cell == "":
         raise DataError(f"empty cell in {what}, expected a number", where=where)
+    from .plaintext import parse_decimal
+
     try:
-        return float(cell)
-    except ValueError:
-        raise DataError(f"text {cell!r} in {what}, expected a number", where=where) from None
+        return parse_decimal(cell)  # plain ASCII decimals only (xlsim.plaintext)
+    except ValueError as exc:
+        raise DataError(f"text {cell!r} in {what}, expected a finite number: {exc}",
+                        where=where) from None
 
 
 def _is_number(cell: str) -> bool:
-    try:
-        float(cell)
-    except ValueError:
-        return False
-    return True
+    from .plaintext import is_decimal
+
+    return is_decimal(cell)
 
 
 def _parse_matrix(text: str, source: str, row_name: str, col_name: str):
