@@ -14,12 +14,21 @@ from __future__ import annotations
 from .errors import XlsimError
 from .params import PARAMETERS, Parameters
 from .presets import PRESETS, get_preset
-from .result import Result
 
 __version__ = "0.1.0"
 
 
-def run(cycle="udds", preset: str = "compact", mode: str = "cd", **overrides) -> Result:
+def __getattr__(name):
+    # Result (and with it numpy) is imported when first used, so that `xlsim params` and
+    # `xlsim cycles` start without numpy (issue 16)
+    if name == "Result":
+        from .result import Result
+
+        return Result
+    raise AttributeError(f"module 'xlsim' has no attribute {name!r}")
+
+
+def run(cycle="udds", preset: str = "compact", mode: str = "cd", **overrides) -> "Result":
     """Run one vehicle (a preset with parameter overrides) on one cycle (bundled name, path or Cycle)."""
     from .cycles import Cycle, load_cycle
     from .simulate import default_data, simulate

@@ -2,6 +2,14 @@
 
 Every command turns xlsim's own errors into one line on stderr and exit status 2; nothing a user
 types produces a traceback (set XLSIM_DEBUG=1 to see one for an internal error).
+
+The import rule (issue 16; tests/test_lazy_imports.py checks it): registering commands costs
+nothing. At module level, this file and every command module (EXTRA_COMMAND_MODULES, each with
+``register(subparsers)``) import only the standard library and xlsim modules that import nothing
+heavy (errors, params, presets). numpy, pandas, matplotlib, dask, openpyxl, XlsxWriter, scipy,
+numba, lxml and the engine modules (simulate, cycles, tables, analysis.erv, ...) are imported
+inside the ``cmd_*`` function that needs them, when the command runs. A new command: add its
+parser in ``register`` and put its imports in its function.
 """
 
 from __future__ import annotations
@@ -113,9 +121,13 @@ def cmd_run(args) -> int:
 
 
 def cmd_cycles(args) -> int:
-    from .cycles import cycle_table
+    from .data.bundle import read_cycle_index
 
-    rows = cycle_table()
+    rows = read_cycle_index()  # the bundled index: no numpy while the cycle CSVs are unchanged
+    if rows is None:
+        from .cycles import cycle_table
+
+        rows = cycle_table()
     if args.json:
         print(json.dumps([dict(zip(("name", "duration_s", "distance_km", "max_speed_kmh",
                                     "description"), r)) for r in rows]))

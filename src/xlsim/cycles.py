@@ -459,6 +459,38 @@ def bundled_cycles() -> list[str]:
     return list(BUNDLED_CYCLES)
 
 
+_BUNDLED: dict[str, Cycle] = {}
+"""Bundled cycles already loaded in this process (read-only arrays; issue 16)."""
+
+
+def bundled_cycle(name: str) -> Cycle:
+    """A bundled cycle, loaded once per process from its .npz (or its CSV when the .npz is
+    missing or stale: :mod:`xlsim.data.bundle`). Its arrays are read-only; callers share it."""
+    key = _normalize_name(name)
+    if key not in _BUNDLED:
+        if key not in BUNDLED_CYCLES:
+            raise CycleError(f"unknown bundled cycle {name!r}", where=str(name),
+                             hint=f"bundled cycles are {', '.join(BUNDLED_CYCLES)}")
+        from .data import bundle
+
+        source = f"xlsim/data/cycles/{key}.csv"
+        arrays = bundle.read_npz(f"cycles/{key}.npz", bundle.cycle_csvs(key))
+        if arrays is not None:
+            cycle = Cycle(name=key, speed_mps=arrays["speed_mps"], grade_rad=arrays["grade_rad"],
+                          source=source, notes=tuple(str(n) for n in arrays["notes"]))
+        else:
+            try:
+                cycle = bundle.parse_cycle_csv(key)
+            except OSError:
+                raise CycleError("bundled cycle is missing from the installation",
+                                 where=source) from None
+            cycle = Cycle(name=key, speed_mps=bundle.frozen(cycle.speed_mps),
+                          grade_rad=bundle.frozen(cycle.grade_rad), source=source,
+                          notes=cycle.notes)
+        _BUNDLED[key] = cycle
+    return _BUNDLED[key]
+
+
 def _normalize_name(spec: str) -> str:
     return spec.strip().lower().replace("-", "_")
 
@@ -471,6 +503,8 @@ def load_cycle(spec: str | os.PathLike, speed_unit: str | None = None) -> Cycle:
     """
     if isinstance(spec, str) and _normalize_name(spec) in BUNDLED_CYCLES:
         key = _normalize_name(spec)
+        if speed_unit is None:
+            return bundled_cycle(key)
         file_name = f"{key}.csv"
         try:
             text = resources.files("xlsim.data").joinpath("cycles").joinpath(file_name).read_text(
@@ -521,11 +555,13 @@ def describe(cycle: Cycle) -> str:
 
 def cycle_table() -> list[tuple[str, int, float, float, str]]:
     """Rows ``(name, duration_s, distance_km, max_speed_kmh, description)`` of the bundled cycles."""
-    rows = []
-    for name, description in BUNDLED_CYCLES.items():
-        c = load_cycle(name)
-        rows.append((name, c.duration_s, c.distance_km, c.max_speed_kmh, description))
-    return rows
+    from .data import bundle
+
+    rows = bundle.read_cycle_index()  # no numpy, no parsing while the CSVs are unchanged
+    if rows is not None:
+        return rows
+    return [tuple(bundle.cycle_index_row(load_cycle(name), description))
+            for name, description in BUNDLED_CYCLES.items()]
 
 
 __all__ = [

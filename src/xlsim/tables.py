@@ -375,11 +375,31 @@ def _voltage_drop_table_from_text(text, source, name):
 
 # --- bundled defaults --------------------------------------------------------------------------
 
+_BUNDLED: dict = {}
+"""Bundled maps and tables already loaded in this process (read-only arrays; issue 16)."""
+
+
+def bundled_machine_map(kind: str) -> MachineMap:
+    """The bundled map of ``kind`` ("motor", "generator", "engine"), loaded once per process from
+    its .npz (or its CSVs when the .npz is missing or stale: :mod:`xlsim.data.bundle`). Its
+    arrays are read-only; callers share it."""
+    key = ("map", kind)
+    if key not in _BUNDLED:
+        from .data import bundle
+
+        arrays = bundle.read_npz(f"{kind}_map.npz", bundle.machine_csvs(kind))
+        if arrays is None:
+            for file_name in bundle.machine_csvs(kind):
+                _bundled_text(file_name)  # DataError naming a missing file
+            mm = bundle.parse_machine_csv(kind)
+            arrays = {f: bundle.frozen(getattr(mm, f)) for f in bundle.MACHINE_FIELDS}
+        _BUNDLED[key] = MachineMap(**{f: arrays[f] for f in bundle.MACHINE_FIELDS},
+                                   name=f"default {kind}")
+    return _BUNDLED[key]
+
+
 def _default_machine_map(kind: str) -> MachineMap:
-    map_text, map_source = _bundled_text(f"{kind}_map.csv")
-    curve_text, curve_source = _bundled_text(f"{kind}_max_torque.csv")
-    return _machine_map_from_texts(map_text, map_source, curve_text, curve_source,
-                                   f"default {kind}", kind)
+    return bundled_machine_map(kind)
 
 
 def default_motor_map() -> MachineMap:
@@ -393,13 +413,24 @@ def default_generator_map() -> MachineMap:
 
 
 def default_voltage_drop_table(name: str = "compact") -> VoltageDropTable:
-    """A bundled voltage-drop table: "compact" (110 s x 3 p, 60 Ah) or "midsize" (110 s x 5 p)."""
+    """A bundled voltage-drop table: "compact" (110 s x 3 p, 60 Ah) or "midsize" (110 s x 5 p);
+    loaded once per process (read-only arrays, shared)."""
     key = str(name).strip().lower()
     if key not in BUNDLED_BATTERY_TABLES:
         raise DataError(f"unknown bundled battery table {name!r}, expected one of "
                         f"{', '.join(BUNDLED_BATTERY_TABLES)}", where="battery table")
-    text, source = _bundled_text(f"battery_{key}.csv")
-    return _voltage_drop_table_from_text(text, source, f"default {key}")
+    cache_key = ("battery", key)
+    if cache_key not in _BUNDLED:
+        from .data import bundle
+
+        arrays = bundle.read_npz(f"battery_{key}.npz", bundle.battery_csvs(key))
+        if arrays is None:
+            _bundled_text(f"battery_{key}.csv")  # DataError naming a missing file
+            t = bundle.parse_battery_csv(key)
+            arrays = {f: bundle.frozen(getattr(t, f)) for f in bundle.BATTERY_FIELDS}
+        _BUNDLED[cache_key] = VoltageDropTable(**{f: arrays[f] for f in bundle.BATTERY_FIELDS},
+                                               name=f"default {key}")
+    return _BUNDLED[cache_key]
 
 
 # --- resolving a user's choice -----------------------------------------------------------------

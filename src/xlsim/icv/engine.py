@@ -32,14 +32,9 @@ from ..physics.maps import RAD_PER_S_PER_RPM, MachineMap
 
 def default_engine_map() -> MachineMap:
     """The bundled default engine map and full-load curve (2.0 L turbo gasoline, 300 N m, 152 kW)."""
-    from importlib import resources
+    from ..tables import bundled_machine_map
 
-    from ..tables import load_machine_map
-
-    data = resources.files("xlsim.data")
-    with resources.as_file(data.joinpath("engine_map.csv")) as map_csv, \
-            resources.as_file(data.joinpath("engine_max_torque.csv")) as curve_csv:
-        return load_machine_map(map_csv, curve_csv, name="default engine", kind="motor")
+    return bundled_machine_map("engine")
 
 
 _DEFAULT: list[MachineMap] = []

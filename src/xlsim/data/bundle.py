@@ -1,0 +1,219 @@
+"""The bundled data in a form that loads fast: a small ``.npz`` beside each CSV (issue 16).
+
+The CSV files in ``xlsim/data`` stay the source of truth. Each ``.npz`` holds the arrays xlsim
+builds from its CSV(s) after parsing and validation, and a stamp (length and CRC-32) of every CSV
+it was made from. :func:`read_npz` returns the arrays only while those stamps match the CSVs on
+disk; a missing, unreadable or stale ``.npz`` returns None and the caller parses the CSV as before,
+so a CSV changed without regenerating its ``.npz`` is still read correctly (only slower).
+``tests/test_bundle.py`` checks every ``.npz`` equals what its CSV parses to.
+
+Files (``xlsim/data``):
+
+* ``cycles/<name>.npz`` (one per bundled cycle): ``speed_mps``, ``grade_rad``, ``notes``;
+  ``cycles/index.json``: the rows of ``xlsim cycles`` (duration, distance, top speed), so that
+  listing the cycles needs neither numpy nor parsing (also stamped, also checked by the tests);
+* ``motor_map.npz``, ``generator_map.npz``, ``engine_map.npz`` (each from ``<kind>_map.csv`` and
+  ``<kind>_max_torque.csv``): ``torque_Nm``, ``speed_rpm``, ``efficiency``,
+  ``max_torque_speed_rpm``, ``max_torque_Nm``;
+* ``battery_<name>.npz``: ``power_W``, ``soc``, ``voltage_drop_V``.
+
+Regenerate them all with one command (after changing any bundled CSV; ``make_default_data`` and
+``make_icv_data`` call it too)::
+
+    PYTHONPATH=src python -m xlsim.data.bundle
+
+Arrays handed out from here are read-only views of read-only arrays
+(:func:`frozen`): a caller cannot change the cached data, not even by setting
+``flags.writeable = True`` again.
+"""
+
+from __future__ import annotations
+
+import json
+import zlib
+from pathlib import Path
+
+DATA_DIR = Path(__file__).resolve().parent
+"""The folder of the bundled data (this package)."""
+
+MACHINE_MAPS = ("motor", "generator", "engine")
+BATTERY_TABLES = ("compact", "midsize")
+MACHINE_FIELDS = ("torque_Nm", "speed_rpm", "efficiency", "max_torque_speed_rpm", "max_torque_Nm")
+BATTERY_FIELDS = ("power_W", "soc", "voltage_drop_V")
+CYCLE_INDEX = "cycles/index.json"
+
+
+def stamp(raw: bytes) -> str:
+    """``"<length>:<crc32>"`` of a file's bytes: tells whether a CSV changed since its .npz."""
+    return f"{len(raw)}:{zlib.crc32(raw):08x}"
+
+
+def _stamp_of(rel: str, data_dir: Path) -> str | None:
+    try:
+        return stamp((data_dir / rel).read_bytes())
+    except OSError:
+        return None
+
+
+def frozen(a):
+    """A read-only view of a read-only copy of ``a`` (its writeable flag cannot be set again)."""
+    import numpy as np
+
+    base = np.array(a, copy=True)
+    base.flags.writeable = False
+    view = base.view()
+    view.flags.writeable = False
+    return view
+
+
+def read_npz(npz_rel: str, csv_rels: tuple[str, ...], data_dir: Path | None = None):
+    """The arrays of ``npz_rel`` (relative to the data folder) as ``{name: read-only array}``, or
+    None when the file is missing, unreadable or made from CSVs other than ``csv_rels`` now hold."""
+    import numpy as np
+
+    data_dir = DATA_DIR if data_dir is None else Path(data_dir)
+    try:
+        with np.load(data_dir / npz_rel, allow_pickle=False) as z:
+            arrays = {k: z[k] for k in z.files}
+    except (OSError, ValueError, KeyError):
+        return None
+    for rel in csv_rels:
+        key = f"stamp:{rel}"
+        if key not in arrays or str(arrays[key]) != _stamp_of(rel, data_dir):
+            return None
+    return {k: frozen(v) for k, v in arrays.items() if not k.startswith("stamp:")}
+
+
+def write_npz(npz_rel: str, csv_rels: tuple[str, ...], arrays: dict, data_dir: Path) -> Path:
+    """Write ``arrays`` and the stamps of ``csv_rels`` to ``data_dir/npz_rel`` (uncompressed)."""
+    import numpy as np
+
+    import zipfile
+
+    from numpy.lib import format as npy_format
+
+    out = data_dir / npz_rel
+    members = {k: np.asarray(v) for k, v in arrays.items()}
+    members.update({f"stamp:{rel}": np.array(_stamp_of(rel, data_dir)) for rel in csv_rels})
+    tmp = out.with_name(out.name + ".tmp")
+    # as np.savez writes it (stored, one .npy per array), but with a fixed date in every member,
+    # so that regenerating unchanged CSVs gives the same bytes
+    with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_STORED) as zf:
+        for k, v in members.items():
+            info = zipfile.ZipInfo(f"{k}.npy", date_time=(1980, 1, 1, 0, 0, 0))
+            with zf.open(info, "w") as fh:
+                npy_format.write_array(fh, v, allow_pickle=False)
+    tmp.replace(out)
+    return out
+
+
+# --- what each .npz holds, parsed from its CSV(s) by xlsim's own readers -------------------------
+
+def machine_csvs(kind: str) -> tuple[str, str]:
+    return (f"{kind}_map.csv", f"{kind}_max_torque.csv")
+
+
+def battery_csvs(name: str) -> tuple[str]:
+    return (f"battery_{name}.csv",)
+
+
+def cycle_csvs(name: str) -> tuple[str]:
+    return (f"cycles/{name}.csv",)
+
+
+def parse_machine_csv(kind: str, data_dir: Path | None = None):
+    """The machine map of ``kind`` parsed and validated from its two CSVs (the slow path)."""
+    from ..tables import _machine_map_from_texts
+
+    data_dir = DATA_DIR if data_dir is None else Path(data_dir)
+    m, c = machine_csvs(kind)
+    return _machine_map_from_texts(
+        (data_dir / m).read_text(encoding="utf-8-sig"), f"xlsim/data/{m}",
+        (data_dir / c).read_text(encoding="utf-8-sig"), f"xlsim/data/{c}",
+        f"default {kind}", "generator" if kind == "generator" else "motor")
+
+
+def parse_battery_csv(name: str, data_dir: Path | None = None):
+    """The voltage-drop table ``name`` parsed and validated from its CSV (the slow path)."""
+    from ..tables import _voltage_drop_table_from_text
+
+    data_dir = DATA_DIR if data_dir is None else Path(data_dir)
+    (rel,) = battery_csvs(name)
+    return _voltage_drop_table_from_text((data_dir / rel).read_text(encoding="utf-8-sig"),
+                                         f"xlsim/data/{rel}", f"default {name}")
+
+
+def parse_cycle_csv(name: str, data_dir: Path | None = None):
+    """The bundled cycle ``name`` parsed and validated from its CSV (the slow path)."""
+    from ..cycles import cycle_from_csv_text
+
+    data_dir = DATA_DIR if data_dir is None else Path(data_dir)
+    (rel,) = cycle_csvs(name)
+    return cycle_from_csv_text((data_dir / rel).read_text(encoding="utf-8-sig"),
+                               f"xlsim/data/{rel}", name)
+
+
+def cycle_index_row(cycle, description: str) -> list:
+    """One row of ``xlsim cycles``: name, duration_s, distance_km, max_speed_kmh, description."""
+    return [cycle.name, cycle.duration_s, cycle.distance_km, cycle.max_speed_kmh, description]
+
+
+def read_cycle_index(data_dir: Path | None = None):
+    """The rows of ``cycles/index.json`` when every cycle CSV still has its stamp, else None."""
+    data_dir = DATA_DIR if data_dir is None else Path(data_dir)
+    try:
+        index = json.loads((data_dir / CYCLE_INDEX).read_text(encoding="utf-8"))
+        for rel, st in index["stamps"].items():
+            if _stamp_of(rel, data_dir) != st:
+                return None
+        return [tuple(r) for r in index["rows"]]
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+
+
+def main(data_dir=None) -> list[Path]:
+    """Write every .npz (and the cycle index) from the CSVs in ``data_dir`` (default: here).
+
+    Items whose CSVs are not in ``data_dir`` are skipped (``make_default_data.main(out_dir)``
+    writes only its own tables there)."""
+    import numpy as np
+
+    from ..cycles import BUNDLED_CYCLES
+
+    data_dir = DATA_DIR if data_dir is None else Path(data_dir)
+    written = []
+
+    def have(rels):
+        return all((data_dir / r).is_file() for r in rels)
+
+    for kind in MACHINE_MAPS:
+        if have(machine_csvs(kind)):
+            mm = parse_machine_csv(kind, data_dir)
+            written.append(write_npz(f"{kind}_map.npz", machine_csvs(kind),
+                                     {f: getattr(mm, f) for f in MACHINE_FIELDS}, data_dir))
+    for name in BATTERY_TABLES:
+        if have(battery_csvs(name)):
+            t = parse_battery_csv(name, data_dir)
+            written.append(write_npz(f"battery_{name}.npz", battery_csvs(name),
+                                     {f: getattr(t, f) for f in BATTERY_FIELDS}, data_dir))
+    rows, stamps = [], {}
+    for name, description in BUNDLED_CYCLES.items():
+        if have(cycle_csvs(name)):
+            c = parse_cycle_csv(name, data_dir)
+            written.append(write_npz(f"cycles/{name}.npz", cycle_csvs(name),
+                                     {"speed_mps": c.speed_mps, "grade_rad": c.grade_rad,
+                                      "notes": np.array(list(c.notes), dtype=str)}, data_dir))
+            rows.append(cycle_index_row(c, description))
+            stamps[cycle_csvs(name)[0]] = _stamp_of(cycle_csvs(name)[0], data_dir)
+    if rows:
+        out = data_dir / CYCLE_INDEX
+        out.write_text(json.dumps({"stamps": stamps, "rows": rows}, indent=1) + "\n",
+                       encoding="utf-8")
+        written.append(out)
+    for p in written:
+        print(f"wrote {p}")
+    return written
+
+
+if __name__ == "__main__":
+    main()

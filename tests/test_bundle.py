@@ -1,0 +1,152 @@
+"""The bundled data loads once per process, read-only, and its .npz equal its CSVs (issue 16)."""
+
+from __future__ import annotations
+
+import shutil
+
+import numpy as np
+import pytest
+
+import xlsim
+from xlsim import cycles, tables
+from xlsim.cycles import BUNDLED_CYCLES, cycle_table, load_cycle
+from xlsim.data import bundle
+from xlsim.icv.engine import engine_map_from
+from xlsim.simulate import VehicleData, default_data
+
+STALE = "stale .npz: regenerate with PYTHONPATH=src python -m xlsim.data.bundle"
+
+
+def _copy_csvs(dst):
+    """The bundled CSVs (not the .npz) copied into ``dst``, same layout."""
+    (dst / "cycles").mkdir(parents=True)
+    for p in bundle.DATA_DIR.glob("*.csv"):
+        shutil.copy(p, dst / p.name)
+    for p in (bundle.DATA_DIR / "cycles").glob("*.csv"):
+        shutil.copy(p, dst / "cycles" / p.name)
+
+
+# -- the .npz equal their CSVs ---------------------------------------------------------------------
+@pytest.mark.parametrize("kind", bundle.MACHINE_MAPS)
+def test_machine_map_npz_equals_csv(kind):
+    arrays = bundle.read_npz(f"{kind}_map.npz", bundle.machine_csvs(kind))
+    assert arrays is not None, STALE
+    parsed = bundle.parse_machine_csv(kind)
+    for f in bundle.MACHINE_FIELDS:
+        assert np.array_equal(arrays[f], getattr(parsed, f)), (kind, f, STALE)
+        assert arrays[f].dtype == np.float64
+
+
+@pytest.mark.parametrize("name", bundle.BATTERY_TABLES)
+def test_battery_npz_equals_csv(name):
+    arrays = bundle.read_npz(f"battery_{name}.npz", bundle.battery_csvs(name))
+    assert arrays is not None, STALE
+    parsed = bundle.parse_battery_csv(name)
+    for f in bundle.BATTERY_FIELDS:
+        assert np.array_equal(arrays[f], getattr(parsed, f)), (name, f, STALE)
+
+
+@pytest.mark.parametrize("name", list(BUNDLED_CYCLES))
+def test_cycle_npz_equals_csv(name):
+    arrays = bundle.read_npz(f"cycles/{name}.npz", bundle.cycle_csvs(name))
+    assert arrays is not None, STALE
+    parsed = bundle.parse_cycle_csv(name)
+    assert np.array_equal(arrays["speed_mps"], parsed.speed_mps), STALE
+    assert np.array_equal(arrays["grade_rad"], parsed.grade_rad), STALE
+    assert tuple(str(n) for n in arrays["notes"]) == parsed.notes
+    loaded = load_cycle(name)
+    assert np.array_equal(loaded.speed_mps, parsed.speed_mps)
+    assert loaded.source == parsed.source and loaded.name == parsed.name
+
+
+def test_cycle_index_equals_the_cycles():
+    rows = bundle.read_cycle_index()
+    assert rows is not None, STALE
+    expected = [tuple(bundle.cycle_index_row(bundle.parse_cycle_csv(n), d))
+                for n, d in BUNDLED_CYCLES.items()]
+    assert rows == expected
+    assert cycle_table() == expected
+
+
+def test_regenerating_gives_the_committed_files(tmp_path):
+    """The generator run on the committed CSVs writes byte for byte the committed .npz files:
+    a CSV changed (or a reader changed) without regenerating fails here."""
+    _copy_csvs(tmp_path)
+    written = bundle.main(tmp_path)
+    assert len(written) == len(bundle.MACHINE_MAPS) + len(bundle.BATTERY_TABLES) + len(BUNDLED_CYCLES) + 1
+    for p in written:
+        rel = p.relative_to(tmp_path)
+        assert p.read_bytes() == (bundle.DATA_DIR / rel).read_bytes(), f"{rel}: {STALE}"
+
+
+# -- a stale .npz is never used --------------------------------------------------------------------
+def test_stale_npz_falls_back_to_the_csv(tmp_path, monkeypatch):
+    _copy_csvs(tmp_path)
+    bundle.main(tmp_path)
+    csv = tmp_path / "cycles" / "udds.csv"
+    lines = csv.read_text().splitlines(keepends=True)
+    k = next(i for i, line in enumerate(lines) if line.startswith("100,"))
+    lines[k] = "100,7.5\n"  # the CSV changes, its .npz does not
+    csv.write_text("".join(lines))
+    mm = tmp_path / "motor_map.csv"
+    mm.write_text(mm.read_text().replace("torque_Nm\\speed_rpm", "# changed\ntorque_Nm\\speed_rpm"))
+    assert bundle.read_npz("cycles/udds.npz", bundle.cycle_csvs("udds"), tmp_path) is None
+    assert bundle.read_npz("motor_map.npz", bundle.machine_csvs("motor"), tmp_path) is None
+    assert bundle.read_cycle_index(tmp_path) is None
+    assert bundle.read_npz("cycles/hwfet.npz", bundle.cycle_csvs("hwfet"), tmp_path) is not None
+    monkeypatch.setattr(bundle, "DATA_DIR", tmp_path)
+    monkeypatch.setattr(cycles, "_BUNDLED", {})
+    monkeypatch.setattr(tables, "_BUNDLED", {})
+    c = load_cycle("udds")
+    assert c.speed_mps[100] == 7.5  # read from the changed CSV
+    assert c.speed_mps[99] == bundle.parse_cycle_csv("udds", bundle.DATA_DIR).speed_mps[99]
+    assert dict((r[0], r[2]) for r in cycle_table())["udds"] == pytest.approx(c.distance_km)
+    assert tables.default_motor_map().efficiency.shape == (
+        bundle.parse_machine_csv("motor", tmp_path).efficiency.shape)
+    (tmp_path / "battery_compact.npz").write_bytes(b"not a zip")  # unreadable: the CSV
+    assert np.array_equal(tables.default_voltage_drop_table("compact").voltage_drop_V,
+                          bundle.parse_battery_csv("compact", tmp_path).voltage_drop_V)
+
+
+# -- parsed once, immutable ------------------------------------------------------------------------
+def _cached_arrays():
+    c = load_cycle("udds")
+    d = default_data("compact")
+    e = engine_map_from(None)
+    out = [c.speed_mps, c.grade_rad, d.battery.power_W, d.battery.soc, d.battery.voltage_drop_V]
+    for m in (d.motor, d.generator, e):
+        out += [getattr(m, f) for f in bundle.MACHINE_FIELDS]
+    return out
+
+
+def test_bundled_data_is_loaded_once():
+    assert load_cycle("udds") is load_cycle("UDDS") is load_cycle("udds")
+    assert tables.default_motor_map() is tables.default_motor_map()
+    assert VehicleData.load().motor is VehicleData.load(None, "default").motor is \
+        default_data().motor
+    assert tables.default_voltage_drop_table("midsize") is \
+        tables.voltage_drop_table_from("Midsize")
+    assert engine_map_from(None) is engine_map_from("default")
+
+
+def test_cached_arrays_cannot_be_changed():
+    before = [a.copy() for a in _cached_arrays()]
+    r1 = xlsim.run("udds").summary
+    for a in _cached_arrays():
+        assert not a.flags.writeable
+        with pytest.raises(ValueError):
+            a[...] = 0.0
+        with pytest.raises(ValueError):
+            a.flags.writeable = True
+        with pytest.raises(ValueError):
+            np.multiply(a, 2.0, out=a)
+    for a, b in zip(_cached_arrays(), before):
+        assert np.array_equal(a, b)
+    assert xlsim.run("udds").summary == r1
+
+
+def test_explicit_speed_unit_still_checks_the_header():
+    with pytest.raises(xlsim.XlsimError, match="km/h"):
+        load_cycle("udds", speed_unit="km/h")
+    assert np.array_equal(load_cycle("udds", speed_unit="m/s").speed_mps,
+                          load_cycle("udds").speed_mps)
