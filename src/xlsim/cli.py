@@ -109,7 +109,13 @@ def cmd_run(args) -> int:
     cycle = load_cycle(args.cycle, speed_unit=args.speed_unit)
     result = simulate(params, cycle, data, args.mode)
     warn(result.warnings)
+    from .physics import jit
+
+    compiled = jit.in_use() and ("compiled battery path in use (numba, XLSIM_JIT=1; "
+                                 "docs/performance.md)")
     if args.json:
+        if compiled:
+            print(f"xlsim: note: {compiled}", file=sys.stderr)
         print(result.to_json())
         return 0
     print(f"xlsim: {args.preset} vehicle on {cycle.name}, "
@@ -117,6 +123,8 @@ def cmd_run(args) -> int:
     rows = [(q.symbol or q.key, fmt(result.summary[q.key]), q.unit, q.description)
             for q in SUMMARY if q.key != "cycle"]
     print_table(rows, ("quantity", "value", "unit", "meaning"))
+    if compiled:
+        print(compiled)
     return 0
 
 

@@ -379,3 +379,9 @@ def bilinear_cells(flat_table, ncol, i, fr, j, fc, offset=None):
     out = np.empty(shape2)
     k[2](_ro(flat_table), int(ncol), *args, out)
     return out.reshape(shape)
+
+
+def in_use() -> bool:
+    """Single runs of this process use the compiled battery: enabled and its kernels loaded (the
+    CLI's note "compiled battery path in use"). Does not import numba."""
+    return _kernels is not None and enabled()

@@ -16,7 +16,8 @@ from ..errors import WorkbookError
 from ..simulate import acceleration_for
 from . import layout as L
 from .recalc import (Difference, compare_values, find_soffice, poison_cached_values,
-                     read_formulas, read_values, recalc_formulas, recalc_libreoffice)
+                     read_values, recalc_formulas)
+from .sheetxml import read_cells
 
 DEFAULT_REL_TOL = 1e-9
 DEFAULT_ABS_FLOOR = 1e-9
@@ -125,15 +126,23 @@ def recalculate(path: Path, evaluator: str = "auto", workdir: Path | None = None
                 sheets=L.SHEETS) -> tuple[dict, str]:
     """Values of every cell of ``sheets`` (default: the BEV workbook's) after an independent
     recalculation with cached values removed."""
-    if evaluator == "auto":
-        evaluator = "libreoffice" if find_soffice() else "formulas"
-    with tempfile.TemporaryDirectory(prefix="xlsim-audit-") as tmp:
-        tmp = Path(workdir) if workdir else Path(tmp)
-        blank = tmp / "blank.xlsx"
-        poison_cached_values(path, blank, sheets, mode="remove")
-        if evaluator == "libreoffice":
-            out = recalc_libreoffice(blank, tmp / "lo")
-            return read_values(out, sheets), "LibreOffice (recalculation forced)"
+    with _Recalculation(path, evaluator, workdir, sheets) as job:
+        return job.result()
+
+
+class _Recalculation:
+    """An independent recalculation of ``path`` with its cached values removed, started at once:
+    LibreOffice runs in the background while the caller reads the workbook and runs the engine;
+    :meth:`result` gives ``(values, evaluator name)``."""
+
+    def __init__(self, path: Path, evaluator: str, workdir: Path | None, sheets):
+        from .recalc import start_libreoffice
+
+        if evaluator == "auto":
+            evaluator = "libreoffice" if find_soffice() else "formulas"
+        if evaluator not in ("libreoffice", "formulas"):
+            raise WorkbookError(f"unknown evaluator {evaluator!r}: expected libreoffice or "
+                                "formulas")
         if evaluator == "formulas":
             import importlib.util
 
@@ -141,12 +150,43 @@ def recalculate(path: Path, evaluator: str = "auto", workdir: Path | None = None
                 raise WorkbookError("no independent evaluator: install LibreOffice "
                                     "(apt-get install libreoffice-calc) or the formulas package "
                                     "(pip install formulas)")
-            values = recalc_formulas(blank)
-            # constants are not formulas: take them from the workbook itself
-            for key, v in read_values(path, sheets).items():
-                values.setdefault(key, v)
-            return values, "formulas package"
-    raise WorkbookError(f"unknown evaluator {evaluator!r}: expected libreoffice or formulas")
+        self.path, self.evaluator, self.sheets = Path(path), evaluator, sheets
+        self._tmp = tempfile.TemporaryDirectory(prefix="xlsim-audit-")
+        self.tmp = Path(workdir) if workdir else Path(self._tmp.name)
+        self.blank = self.tmp / "blank.xlsx"
+        self.run = None
+        try:
+            poison_cached_values(self.path, self.blank, sheets, mode="remove")
+            if evaluator == "libreoffice":
+                self.run = start_libreoffice(self.blank, self.tmp / "lo")
+        except BaseException:
+            self.close()
+            raise
+
+    def result(self, constants: dict | None = None) -> tuple[dict, str]:
+        """The recalculated values. ``constants``: the workbook's own values of ``sheets``, when
+        the caller has read them (the formulas package reports formula cells only)."""
+        if self.run is not None:
+            values, _ = read_cells(self.run.wait(), self.sheets, formulas=False)
+            return values, "LibreOffice (recalculation forced)"
+        values = recalc_formulas(self.blank)
+        if constants is None:
+            constants, _ = read_cells(self.path, self.sheets, formulas=False)
+        # constants are not formulas: take them from the workbook itself
+        for key, v in constants.items():
+            values.setdefault(key, v)
+        return values, "formulas package"
+
+    def close(self) -> None:
+        if self.run is not None:
+            self.run.close()
+        self._tmp.cleanup()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
 
 
 @dataclass
@@ -196,13 +236,19 @@ def audit_model(path: str | Path, evaluator: str = "auto", rel_tol: float = DEFA
     from .reader import workbook_powertrain
 
     path = Path(path)
-    pt = (_icv if workbook_powertrain(path) == "icv" else _bev)(path)
+    icv = workbook_powertrain(path) == "icv"
+    if icv:
+        from .icv_layout import SHEETS as sheets
+    else:
+        sheets = L.SHEETS
+    # LibreOffice recalculates in the background while this process reads the workbook (each
+    # sheet once: values and formulas in one pass) and runs the engine on its inputs
+    with _Recalculation(path, evaluator, None, sheets) as job:
+        pt = (_icv if icv else _bev)(path)
+        values, formulas = read_cells(path, pt.sheets)
+        recalculated, name = job.result(constants=values)
     engine = pt.expected
-    formulas = read_formulas(path, pt.sheets)
-    cached = {k: v for k, v in read_values(path, pt.sheets).items() if k in formulas}
-    for k in formulas:
-        cached.setdefault(k, None)
-    recalculated, name = recalculate(path, evaluator, sheets=pt.sheets)
+    cached = {k: values.get(k) for k in formulas}
     report = AuditReport(evaluator=name)
     if pt.n_rows != sum(1 for (s, c) in formulas if s == L.CALC and
                         c.startswith("A") and c[1:].isdigit()):
@@ -236,7 +282,7 @@ def compare_workbooks(a: str | Path, b: str | Path, rel_tol: float = DEFAULT_REL
 
     a, b = check_workbook_file(a), check_workbook_file(b)
     report = AuditReport()
-    va, vb = read_values(a), read_values(b)
+    (va, fa), (vb, fb) = read_cells(a), read_cells(b)
     report.differences["values"] = compare_values(va, {k: vb.get(k) for k in set(va) | set(vb)},
                                                   rel_tol, abs_floor)
     extra = [k for k in vb if k not in va]
@@ -244,7 +290,6 @@ def compare_workbooks(a: str | Path, b: str | Path, rel_tol: float = DEFAULT_REL
         if not any(d.sheet == s and d.cell == c for d in report.differences["values"]):
             report.differences["values"].append(Difference(s, c, None, vb[(s, c)], "missing"))
     report.checked["values"] = len(set(va) | set(vb))
-    fa, fb = read_formulas(a), read_formulas(b)
     fdiff = []
     for key in sorted(set(fa) | set(fb)):
         x, y = fa.get(key), fb.get(key)

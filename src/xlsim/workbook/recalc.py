@@ -42,6 +42,8 @@ __all__ = [
     "read_values",
     "recalc_formulas",
     "recalc_libreoffice",
+    "start_libreoffice",
+    "profile_cache_dir",
 ]
 
 CellMap = dict[tuple[str, str], object]
@@ -121,14 +123,191 @@ def _output_tail(output: bytes | None, limit: int = 800) -> str:
     return " | ".join(kept)[-limit:]
 
 
+PROFILE_SLOTS = 8
+"""Warm LibreOffice profiles kept under the cache folder: as many audits may run at once, each on
+its own profile (a further one runs on a fresh temporary profile)."""
+
+_RECALC_ITEM = re.compile(
+    r'<item oor:path="/org\.openoffice\.Office\.Calc/Formula/Load">\s*'
+    r'<prop oor:name="OOXMLRecalcMode" oor:op="fuse">\s*<value>0</value>')
+
+
+def profile_cache_dir() -> Path:
+    """Where the warm LibreOffice profiles live: ``$XLSIM_LO_PROFILE_DIR``, else
+    ``$XDG_CACHE_HOME/xlsim/lo-profile``, else ``~/.cache/xlsim/lo-profile``."""
+    env = os.environ.get("XLSIM_LO_PROFILE_DIR")
+    if env:
+        return Path(env)
+    cache = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(cache) / "xlsim" / "lo-profile"
+
+
+def _fresh_profile(profile: Path) -> None:
+    """An empty LibreOffice profile whose only setting is "always recalculate OOXML on load"."""
+    shutil.rmtree(profile, ignore_errors=True)
+    (profile / "user").mkdir(parents=True)
+    (profile / "user" / "registrymodifications.xcu").write_text(_RECALC_XCU, encoding="utf-8")
+
+
+def _recalc_setting_kept(profile: Path) -> bool:
+    try:
+        text = (profile / "user" / "registrymodifications.xcu").read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError):
+        return False
+    return _RECALC_ITEM.search(text) is not None
+
+
+class _ProfileSlot:
+    """A warm profile under :func:`profile_cache_dir` held under an exclusive lock (``flock`` on
+    ``<n>.lock``) for one LibreOffice run, or a fresh temporary profile when every slot is busy or
+    the cache cannot be written. The profile is made anew whenever its registry no longer holds
+    the recalculation setting, and after a failed run."""
+
+    def __init__(self, tmp: Path):
+        self.lock = None
+        self.profile = None
+        try:
+            import fcntl
+
+            base = profile_cache_dir()
+            base.mkdir(parents=True, exist_ok=True)
+            for n in range(PROFILE_SLOTS):
+                fh = open(base / f"{n}.lock", "a+b")
+                try:
+                    fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                except OSError:
+                    fh.close()
+                    continue
+                self.lock, self.profile = fh, base / str(n)
+                if not _recalc_setting_kept(self.profile):
+                    _fresh_profile(self.profile)
+                break
+        except (ImportError, OSError):
+            self.release()
+        if self.profile is None:
+            self.profile = tmp / "profile"
+            _fresh_profile(self.profile)
+
+    def discard(self) -> None:
+        """After a failed or killed run: the next one starts from a fresh profile."""
+        if self.lock is not None:
+            shutil.rmtree(self.profile, ignore_errors=True)
+
+    def release(self) -> None:
+        if self.lock is not None:
+            self.lock.close()  # closing the file drops the lock
+            self.lock = None
+
+
+class LibreOfficeRun:
+    """LibreOffice recalculating a workbook in the background (:func:`start_libreoffice`);
+    :meth:`wait` returns the recalculated file. Use as a context manager so that an abandoned
+    run is killed and its temporary files removed."""
+
+    def __init__(self, src: Path, out_dir: Path, timeout_s: float):
+        import time
+
+        self.src, self.out_dir, self.timeout_s = Path(src), Path(out_dir), timeout_s
+        _check_is_xlsx(self.src)
+        soffice = find_soffice()
+        if soffice is None:
+            raise WorkbookError(
+                "LibreOffice (soffice) is not installed, cannot recalculate the workbook",
+                where=str(self.src), hint="apt-get install libreoffice-calc",
+            )
+        self.out_dir.mkdir(parents=True, exist_ok=True)
+        self._tmp = tempfile.TemporaryDirectory(prefix="xlsim-lo-")
+        tmp = Path(self._tmp.name)
+        self.slot = _ProfileSlot(tmp)
+        in_dir, self.conv_dir = tmp / "in", tmp / "out"
+        in_dir.mkdir()
+        self.conv_dir.mkdir()
+        work_copy = in_dir / "workbook.xlsx"
+        shutil.copyfile(self.src, work_copy)
+        cmd = [
+            soffice,
+            f"-env:UserInstallation={self.slot.profile.as_uri()}",
+            "--headless", "--norestore", "--nologo", "--nodefault", "--nolockcheck",
+            "--convert-to", "xlsx:Calc MS Excel 2007 XML",
+            "--outdir", str(self.conv_dir),
+            str(work_copy),
+        ]
+        # keep LibreOffice away from the user's ~/.config: its HOME is the profile's folder
+        env = dict(os.environ, HOME=str(self.slot.profile))
+        self._started = time.monotonic()
+        self.proc = subprocess.Popen(
+            cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+            env=env, cwd=tmp, start_new_session=True,
+        )
+        self._result: Path | None = None
+
+    def wait(self) -> Path:
+        """The recalculated workbook, ``out_dir / "<src stem>.recalc.xlsx"``."""
+        import time
+
+        if self._result is not None:
+            return self._result
+        try:
+            left = max(0.1, self.timeout_s - (time.monotonic() - self._started))
+            try:
+                output, _ = self.proc.communicate(timeout=left)
+            except subprocess.TimeoutExpired:
+                _kill_group(self.proc)
+                self.slot.discard()
+                raise WorkbookError(
+                    f"LibreOffice did not finish recalculating within {self.timeout_s:g} s "
+                    f"(killed)", where=str(self.src),
+                    hint="raise timeout_s for very large workbooks",
+                ) from None
+            finally:
+                if self.proc.poll() is None:
+                    _kill_group(self.proc)
+            result = self.conv_dir / "workbook.xlsx"
+            if not result.is_file() or result.stat().st_size == 0:
+                self.slot.discard()
+                tail = _output_tail(output)
+                raise WorkbookError(
+                    f"LibreOffice produced no recalculated file (exit status "
+                    f"{self.proc.returncode}); its output ends: {tail or '(nothing)'}",
+                    where=str(self.src),
+                )
+            target = self.out_dir / f"{self.src.stem}.recalc.xlsx"
+            shutil.move(str(result), target)
+            self._result = target
+            return target
+        finally:
+            self.close()
+
+    def close(self) -> None:
+        if self.proc.poll() is None:
+            _kill_group(self.proc)
+            self.slot.discard()
+        self.slot.release()
+        self._tmp.cleanup()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+def start_libreoffice(src: Path, out_dir: Path, timeout_s: float = 300) -> LibreOfficeRun:
+    """Start recalculating *src* with LibreOffice headless in the background (see
+    :func:`recalc_libreoffice`); the caller works on meanwhile and calls ``.wait()``."""
+    return LibreOfficeRun(src, out_dir, timeout_s)
+
+
 def recalc_libreoffice(src: Path, out_dir: Path, timeout_s: float = 300) -> Path:
     """Recalculate every formula of *src* with LibreOffice headless and save the result as .xlsx.
 
-    Recalculation is forced: each call gets a fresh private LibreOffice profile whose
+    Recalculation is forced: LibreOffice runs on a private profile whose
     ``registrymodifications.xcu`` sets ``OOXMLRecalcMode`` to 0 ("always recalculate"), so cached
-    values in *src* are never echoed back. The input is first copied to a private temporary
-    directory under a safe name, so the user's file is never touched and concurrent calls do not
-    collide (each also has its own profile).
+    values in *src* are never echoed back. The profile is a warm one kept under
+    :func:`profile_cache_dir` (made once; its first run takes a second or so longer), locked for
+    the run so that concurrent calls each get their own, and checked for that setting before each
+    run. The input is first copied to a private temporary directory under a safe name, so the
+    user's file is never touched.
 
     Parameters
     ----------
@@ -150,61 +329,7 @@ def recalc_libreoffice(src: Path, out_dir: Path, timeout_s: float = 300) -> Path
         If *src* is not a workbook, LibreOffice is not installed, it times out, or it produces no
         file (the message carries the tail of its output).
     """
-    src = Path(src)
-    out_dir = Path(out_dir)
-    _check_is_xlsx(src)
-    soffice = find_soffice()
-    if soffice is None:
-        raise WorkbookError(
-            "LibreOffice (soffice) is not installed, cannot recalculate the workbook",
-            where=str(src), hint="apt-get install libreoffice-calc",
-        )
-    out_dir.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(prefix="xlsim-lo-") as tmp_name:
-        tmp = Path(tmp_name)
-        profile = tmp / "profile"
-        (profile / "user").mkdir(parents=True)
-        (profile / "user" / "registrymodifications.xcu").write_text(_RECALC_XCU, encoding="utf-8")
-        in_dir, conv_dir = tmp / "in", tmp / "out"
-        in_dir.mkdir()
-        conv_dir.mkdir()
-        work_copy = in_dir / "workbook.xlsx"
-        shutil.copyfile(src, work_copy)
-        cmd = [
-            soffice,
-            f"-env:UserInstallation={profile.as_uri()}",
-            "--headless", "--norestore", "--nologo", "--nodefault", "--nolockcheck",
-            "--convert-to", "xlsx:Calc MS Excel 2007 XML",
-            "--outdir", str(conv_dir),
-            str(work_copy),
-        ]
-        env = dict(os.environ, HOME=str(tmp))  # keep LibreOffice away from the user's ~/.config
-        proc = subprocess.Popen(
-            cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-            env=env, cwd=tmp, start_new_session=True,
-        )
-        try:
-            output, _ = proc.communicate(timeout=timeout_s)
-        except subprocess.TimeoutExpired:
-            _kill_group(proc)
-            raise WorkbookError(
-                f"LibreOffice did not finish recalculating within {timeout_s:g} s (killed)",
-                where=str(src), hint="raise timeout_s for very large workbooks",
-            ) from None
-        finally:
-            if proc.poll() is None:
-                _kill_group(proc)
-        result = conv_dir / "workbook.xlsx"
-        if not result.is_file() or result.stat().st_size == 0:
-            tail = _output_tail(output)
-            raise WorkbookError(
-                f"LibreOffice produced no recalculated file (exit status {proc.returncode}); "
-                f"its output ends: {tail or '(nothing)'}",
-                where=str(src),
-            )
-        target = out_dir / f"{src.stem}.recalc.xlsx"
-        shutil.move(str(result), target)
-    return target
+    return start_libreoffice(src, out_dir, timeout_s).wait()
 
 
 # --------------------------------------------------------------------------------------------
@@ -546,19 +671,40 @@ def compare_values(expected: CellMap, actual: CellMap, rel_tol: float = 1e-9,
 
     Numbers match when ``|a - b| <= max(rel_tol * max(|a|, |b|), abs_floor)``; text and error
     strings must be equal; booleans equal booleans or exactly 1/0; an expected None or ``""``
-    matches an absent, None or ``""`` actual. Cells only in *actual* are ignored.
+    matches an absent, None or ``""`` actual. Cells only in *actual* are ignored. Pairs of numbers
+    are compared in arrays (numpy), the rest cell by cell.
     """
     differences: list[Difference] = []
-    for (sheet, cell), exp in expected.items():
-        if (sheet, cell) not in actual:
+    num_keys, num_exp, num_act = [], [], []
+    for key, exp in expected.items():
+        if key not in actual:
             if exp is None or exp == "":
                 continue
-            differences.append(Difference(sheet, cell, exp, None, "missing"))
+            differences.append(Difference(key[0], key[1], exp, None, "missing"))
             continue
-        act = actual[(sheet, cell)]
+        act = actual[key]
+        if (type(exp) is float or type(exp) is int) and (type(act) is float or type(act) is int):
+            num_keys.append(key)
+            num_exp.append(exp)
+            num_act.append(act)
+            continue
         kind = _compare_one(exp, act, rel_tol, abs_floor)
         if kind is not None:
-            differences.append(Difference(sheet, cell, exp, act, kind))
+            differences.append(Difference(key[0], key[1], exp, act, kind))
+    if num_keys:
+        import numpy as np
+
+        a = np.array(num_exp, dtype=float)
+        b = np.array(num_act, dtype=float)
+        with np.errstate(invalid="ignore", over="ignore"):
+            close = np.abs(a - b) <= np.maximum(rel_tol * np.maximum(np.abs(a), np.abs(b)),
+                                                abs_floor)
+            nan_a, nan_b = np.isnan(a), np.isnan(b)
+            inf = np.isinf(a) | np.isinf(b)
+            close = np.where(nan_a | nan_b, nan_a & nan_b, np.where(inf, a == b, close))
+        for k in np.flatnonzero(~close):
+            key = num_keys[k]
+            differences.append(Difference(key[0], key[1], num_exp[k], num_act[k], "value"))
     differences.sort(key=lambda d: (d.sheet, _cell_order(d.cell)))
     return differences
 

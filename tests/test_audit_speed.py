@@ -1,0 +1,195 @@
+"""The audit's one-pass reader, array comparison and warm LibreOffice profiles (issue 16) give the
+results of the slower paths they replace."""
+
+from __future__ import annotations
+
+import math
+import random
+import threading
+import zipfile
+from pathlib import Path
+
+import pytest
+
+from xlsim.workbook import recalc
+from xlsim.workbook.recalc import (_compare_one, compare_values, find_soffice, read_formulas,
+                                   read_values, recalc_libreoffice)
+from xlsim.workbook.sheetxml import read_cells
+
+ROOT = Path(__file__).resolve().parents[1]
+needs_soffice = pytest.mark.skipif(find_soffice() is None, reason="LibreOffice not installed")
+
+NS = 'xmlns="http://schemas.openxmlformats.org/spreadsheetml/2006/main"'
+RNS = 'xmlns:r="http://schemas.openxmlformats.org/officeDocument/2006/relationships"'
+
+
+def _package(path: Path, sheet_xml: str, shared: str) -> Path:
+    """A minimal .xlsx written by hand, with what XlsxWriter never writes (shared formulas,
+    inline and rich strings, a cell without its reference)."""
+    files = {
+        "[Content_Types].xml":
+            '<?xml version="1.0"?><Types xmlns="http://schemas.openxmlformats.org/package/2006/'
+            'content-types"><Default Extension="rels" ContentType="application/vnd.openxmlformats-'
+            'package.relationships+xml"/><Default Extension="xml" ContentType="application/xml"/>'
+            '<Override PartName="/xl/workbook.xml" ContentType="application/vnd.openxmlformats-'
+            'officedocument.spreadsheetml.sheet.main+xml"/><Override PartName="/xl/worksheets/'
+            'sheet1.xml" ContentType="application/vnd.openxmlformats-officedocument.spreadsheetml.'
+            'worksheet+xml"/><Override PartName="/xl/sharedStrings.xml" ContentType="application/'
+            'vnd.openxmlformats-officedocument.spreadsheetml.sharedStrings+xml"/></Types>',
+        "_rels/.rels":
+            '<?xml version="1.0"?><Relationships xmlns="http://schemas.openxmlformats.org/package/'
+            '2006/relationships"><Relationship Id="rId1" Type="http://schemas.openxmlformats.org/'
+            'officeDocument/2006/relationships/officeDocument" Target="xl/workbook.xml"/>'
+            '</Relationships>',
+        "xl/workbook.xml":
+            f'<?xml version="1.0"?><workbook {NS} {RNS}><sheets><sheet name="Data" sheetId="1" '
+            'r:id="rId1"/></sheets></workbook>',
+        "xl/_rels/workbook.xml.rels":
+            '<?xml version="1.0"?><Relationships xmlns="http://schemas.openxmlformats.org/package/'
+            '2006/relationships"><Relationship Id="rId1" Type="http://schemas.openxmlformats.org/'
+            'officeDocument/2006/relationships/worksheet" Target="worksheets/sheet1.xml"/>'
+            '<Relationship Id="rId2" Type="http://schemas.openxmlformats.org/officeDocument/2006/'
+            'relationships/sharedStrings" Target="sharedStrings.xml"/></Relationships>',
+        "xl/sharedStrings.xml": f'<?xml version="1.0"?><sst {NS}>{shared}</sst>',
+        "xl/worksheets/sheet1.xml":
+            f'<?xml version="1.0"?><worksheet {NS}><sheetData>{sheet_xml}</sheetData></worksheet>',
+    }
+    with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as zf:
+        for name, text in files.items():
+            zf.writestr(name, text)
+    return path
+
+
+def test_one_pass_reader_reads_what_openpyxl_reads(tmp_path):
+    shared = ('<si><t>plain</t></si><si><r><t>ri</t></r><r><rPr><b/></rPr><t>ch</t></r>'
+              '<rPh sb="0" eb="1"><t>x</t></rPh></si><si><t>a &amp; b &lt;c&gt;</t></si>')
+    sheet = (
+        '<row r="1"><c r="A1"><v>1</v></c><c r="B1"><v>2.5</v></c><c r="C1"><v>1E-3</v></c>'
+        '<c r="D1" t="s"><v>0</v></c><c r="E1" t="s"><v>1</v></c><c r="F1" t="s"><v>2</v></c>'
+        '<c r="G1" t="b"><v>1</v></c><c r="H1" t="b"><v>0</v></c><c r="I1" t="e"><v>#N/A</v></c>'
+        '</row>'
+        '<row r="2"><c r="A2"><f t="shared" ref="A2:C2" si="0">A1*2+$B$1</f><v>4.5</v></c>'
+        '<c r="B2"><f t="shared" si="0"/><v>7.5</v></c><c r="C2"><f t="shared" si="0"/></c>'
+        '<c r="D2" t="str"><f>"x"&amp;"y"</f><v>xy</v></c><c r="E2" t="str"><f>""</f><v></v></c>'
+        '<c r="F2" t="inlineStr"><is><t>inline</t></is></c><c r="G2" s="1"/>'
+        '<c r="H2"><f>SUM(A1:B1)</f><v>3.5</v></c></row>'
+        '<row r="3"><c><v>10</v></c><c><f>A3+1</f><v>11</v></c><c r="E3"><v>-0</v></c></row>'
+        '<row><c r="A4"><v>-1.5e+300</v></c></row>'
+    )
+    path = _package(tmp_path / "hand.xlsx", sheet, shared)
+    values, formulas = read_cells(path)
+    ov, of = read_values(path), read_formulas(path)
+    assert values == ov and formulas == of
+    assert all(type(values[k]) is type(ov[k]) for k in ov)
+    assert formulas[("Data", "B2")] == "=B1*2+$B$1" and formulas[("Data", "C2")] == "=C1*2+$B$1"
+    assert values[("Data", "E1")] == "rich" and values[("Data", "F1")] == "a & b <c>"
+    assert ("Data", "E2") not in values and ("Data", "B3") in formulas
+    assert values[("Data", "A1")] == 1 and type(values[("Data", "A1")]) is int
+    only_values, none = read_cells(path, ["data"], formulas=False)
+    assert none == {} and only_values == ov
+
+
+@pytest.mark.parametrize("book", ["workbook/model.xlsx", "templates/compact-icv.xlsx"])
+def test_one_pass_reader_equals_openpyxl_on_the_shipped_workbooks(book):
+    path = ROOT / book
+    values, formulas = read_cells(path)
+    assert values == read_values(path)
+    assert formulas == read_formulas(path)
+    assert len(formulas) > 10_000
+
+
+def _reference_compare(expected, actual, rel_tol, abs_floor):
+    """compare_values as its docstring defines it, one cell at a time."""
+    out = []
+    for (s, c), e in expected.items():
+        if (s, c) not in actual:
+            if not (e is None or e == ""):
+                out.append((s, c, e, None, "missing"))
+            continue
+        kind = _compare_one(e, actual[(s, c)], rel_tol, abs_floor)
+        if kind is not None:
+            out.append((s, c, e, actual[(s, c)], kind))
+    return sorted(out, key=lambda d: (d[0], recalc._cell_order(d[1])))
+
+
+def test_array_comparison_equals_the_cell_by_cell_definition():
+    rng = random.Random(16)
+    pool = [0, 1, -1, 2, 0.0, 1.0, 1e-10, -1e-10, 1e300, -1e300, math.inf, -math.inf, math.nan,
+            True, False, "#N/A", "x", "", None, 3.5, 3.5 + 1e-12, 3.5 * (1 + 1e-8), 2 ** 60,
+            2 ** 60 + 1]
+    expected, actual = {}, {}
+    for k in range(4000):
+        key = ("S" if k % 3 else "T", f"{'ABC'[k % 3]}{k + 1}")
+        e = rng.choice(pool)
+        expected[key] = e
+        roll = rng.random()
+        if roll < 0.1:
+            continue  # absent
+        a = e if roll < 0.5 else rng.choice(pool)
+        if isinstance(a, float) and roll > 0.9:
+            a = a * (1 + rng.choice([1e-12, 1e-9, 1e-6]))
+        actual[key] = a
+    for tol in ((1e-9, 1e-9), (1e-6, 0.0), (0.0, 0.0)):
+        got = [(d.sheet, d.cell, d.expected, d.actual, d.kind)
+               for d in compare_values(expected, actual, *tol)]
+        want = _reference_compare(expected, actual, *tol)
+        assert len(got) == len(want)
+        for g, w in zip(got, want):
+            assert g[:2] == w[:2] and g[4] == w[4]
+            assert g[2] is w[2] or g[2] == w[2] or (g[2] != g[2] and w[2] != w[2])
+
+
+# -- warm LibreOffice profiles ---------------------------------------------------------------------
+def _tiny_book(path: Path, a1: float) -> Path:
+    import xlsxwriter
+
+    wb = xlsxwriter.Workbook(str(path))
+    ws = wb.add_worksheet("S")
+    ws.write_number("A1", a1)
+    ws.write_formula("B1", "=A1*3", None, -1.0)  # a wrong cached value
+    wb.close()
+    return path
+
+
+@needs_soffice
+def test_profiles_are_reused_locked_and_remade(tmp_path, monkeypatch):
+    base = tmp_path / "cache"
+    monkeypatch.setenv("XLSIM_LO_PROFILE_DIR", str(base))
+    assert recalc.profile_cache_dir() == base
+    out = recalc_libreoffice(_tiny_book(tmp_path / "a.xlsx", 2.0), tmp_path / "o1")
+    assert read_values(out)[("S", "B1")] == 6  # recalculated, not the cached -1
+    xcu = base / "0" / "user" / "registrymodifications.xcu"
+    assert recalc._recalc_setting_kept(base / "0")
+    # two at once: each on its own profile, both recalculated
+    results = {}
+
+    def one(k):
+        results[k] = read_values(recalc_libreoffice(
+            _tiny_book(tmp_path / f"c{k}.xlsx", float(k)), tmp_path / f"oc{k}"))[("S", "B1")]
+
+    threads = [threading.Thread(target=one, args=(k,)) for k in (4, 5)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert results == {4: 12, 5: 15}
+    assert (base / "1" / "user").is_dir()
+    # a profile that lost the setting is made anew before it is used
+    xcu.write_text('<?xml version="1.0"?><oor:items xmlns:oor="http://openoffice.org/2001/'
+                   'registry"></oor:items>\n')
+    assert not recalc._recalc_setting_kept(base / "0")
+    out = recalc_libreoffice(_tiny_book(tmp_path / "b.xlsx", 7.0), tmp_path / "o2")
+    assert read_values(out)[("S", "B1")] == 21
+    assert recalc._recalc_setting_kept(base / "0")
+
+
+def test_unwritable_cache_falls_back_to_a_temporary_profile(tmp_path, monkeypatch):
+    blocker = tmp_path / "file"
+    blocker.write_text("not a folder")
+    monkeypatch.setenv("XLSIM_LO_PROFILE_DIR", str(blocker / "lo"))
+    slot = recalc._ProfileSlot(tmp_path)
+    try:
+        assert slot.lock is None and slot.profile == tmp_path / "profile"
+        assert recalc._recalc_setting_kept(slot.profile)
+    finally:
+        slot.release()
