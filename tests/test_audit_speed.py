@@ -193,3 +193,27 @@ def test_unwritable_cache_falls_back_to_a_temporary_profile(tmp_path, monkeypatc
         assert recalc._recalc_setting_kept(slot.profile)
     finally:
         slot.release()
+
+
+@pytest.mark.parametrize("book", ["workbook/model.xlsx", "templates/compact-icv.xlsx"])
+def test_fast_removal_of_cached_values_equals_the_cell_by_cell_one(book, tmp_path):
+    from xlsim.workbook import icv_layout as IL
+    from xlsim.workbook import layout as L
+
+    src = ROOT / book
+    sheets = IL.SHEETS if "icv" in book else L.SHEETS
+    dst = tmp_path / "blank.xlsx"
+    n = recalc.poison_cached_values(src, dst, sheets, mode="remove",
+                                    compress_type=zipfile.ZIP_STORED)
+    _, formulas = read_cells(src, sheets)
+    assert n == len(formulas)
+    with zipfile.ZipFile(src) as zs, zipfile.ZipFile(dst) as zd:
+        parts = recalc._sheet_parts(zs)
+        for name in sheets:
+            text = zs.read(parts[name]).decode("utf-8")
+            one_by_one = recalc._CELL.sub(lambda m: recalc._poison_cell(m, 0.0, "remove"), text)
+            assert zd.read(parts[name]).decode("utf-8") == one_by_one
+            assert zd.getinfo(parts[name]).compress_type == zipfile.ZIP_STORED
+    blank_values, blank_formulas = read_cells(dst, sheets)
+    assert blank_formulas == formulas
+    assert not set(blank_values) & set(formulas)  # no formula cell keeps a cached value

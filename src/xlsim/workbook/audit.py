@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import tempfile
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -156,7 +157,8 @@ class _Recalculation:
         self.blank = self.tmp / "blank.xlsx"
         self.run = None
         try:
-            poison_cached_values(self.path, self.blank, sheets, mode="remove")
+            poison_cached_values(self.path, self.blank, sheets, mode="remove",
+                                 compress_type=zipfile.ZIP_STORED)
             if evaluator == "libreoffice":
                 self.run = start_libreoffice(self.blank, self.tmp / "lo")
         except BaseException:

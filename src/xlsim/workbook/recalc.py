@@ -545,8 +545,14 @@ def _poison_cell(match: re.Match, value: float, mode: str) -> str:
     return f"<c{match['attrs']}>{new_body}</c>"
 
 
+#: In mode "remove": a formula element and the cached value that follows it (the schema orders a
+#: cell's children f, v, is), removed in one substitution over the whole part.
+_FORMULA_THEN_VALUE = re.compile(
+    r"(<f\b[^>]*?/>|<f\b[^>]*?>[^<]*</f>)\s*<v\b[^>]*?(?:/>|>[^<]*</v>)")
+
+
 def poison_cached_values(src: Path, dst: Path, sheets: Iterable[str], value: float = -999999.0,
-                         mode: str = "poison") -> int:
+                         mode: str = "poison", compress_type: int | None = None) -> int:
     """Copy the .xlsx *src* to *dst* with the cached values of formula cells made wrong or absent.
 
     Works on the zip's worksheet XML text (openpyxl cannot be used: saving with it drops every
@@ -561,6 +567,9 @@ def poison_cached_values(src: Path, dst: Path, sheets: Iterable[str], value: flo
         errors become another error.
     mode : {"poison", "remove"}
         ``"remove"`` deletes each formula cell's ``<v>`` element instead (a never-calculated file).
+    compress_type : int, optional
+        The zip compression of the poisoned sheet parts (e.g. ``zipfile.ZIP_STORED`` for a copy
+        only LibreOffice reads: no time spent deflating); default: as in *src*.
 
     Returns
     -------
@@ -589,19 +598,26 @@ def poison_cached_values(src: Path, dst: Path, sheets: Iterable[str], value: flo
             zout.comment = zin.comment
             for info in zin.infolist():
                 data = zin.read(info.filename)
+                kind = info.compress_type
                 if info.filename in targets:
                     text = data.decode("utf-8")
-                    counter = [0]
+                    if mode == "remove" and "<![CDATA[" not in text:
+                        text, n = _FORMULA_THEN_VALUE.subn(r"\1", text)
+                        data = text.encode("utf-8")
+                        changed += n
+                    else:
+                        counter = [0]
 
-                    def repl(m: re.Match) -> str:
-                        new = _poison_cell(m, value, mode)
-                        if new != m.group(0):
-                            counter[0] += 1
-                        return new
+                        def repl(m: re.Match) -> str:
+                            new = _poison_cell(m, value, mode)
+                            if new != m.group(0):
+                                counter[0] += 1
+                            return new
 
-                    data = _CELL.sub(repl, text).encode("utf-8")
-                    changed += counter[0]
-                zout.writestr(info, data, compress_type=info.compress_type)
+                        data = _CELL.sub(repl, text).encode("utf-8")
+                        changed += counter[0]
+                    kind = info.compress_type if compress_type is None else compress_type
+                zout.writestr(info, data, compress_type=kind)
     return changed
 
 
