@@ -16,3 +16,5 @@ echo "== batch"
 python benchmarks/bench_batch.py "$@"
 echo "== workbook"
 python benchmarks/bench_workbook.py --repeat 5
+echo "== start-up, API, audit (issue 16)"
+python benchmarks/bench_startup.py

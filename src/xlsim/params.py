@@ -347,11 +347,11 @@ def check_names(names: Iterable[str], where: str | None = None,
                 hint: str = "`xlsim params` lists them") -> None:
     """Raise :class:`ParameterError` for any name not in ``specs`` (default: the BEV table),
     suggesting the nearest name."""
-    import difflib
-
     specs = SPECS if specs is None else specs
     for name in names:
         if name not in specs:
+            import difflib  # only for the message (its import costs a few ms on every run)
+
             near = difflib.get_close_matches(name, list(specs), n=1)
             raise ParameterError(f"unknown {what} {name!r}", where=where or name,
                                  hint=f"did you mean {near[0]}?" if near else hint)

@@ -12,14 +12,25 @@ midsize-icv and their BEV pairs), :mod:`.compare` (ICV ERV/FRV and the paper's T
 
 from __future__ import annotations
 
-from .params import ICV_PARAMETERS, ICVParameters
-from .presets import ICV_PRESETS, PAIRS, get_icv_preset
+_EXPORTS = {"ICV_PARAMETERS": "params", "ICVParameters": "params", "ICV_PRESETS": "presets",
+            "PAIRS": "presets", "get_icv_preset": "presets"}
+
+
+def __getattr__(name):
+    # imported when first used, so that registering the ICV commands (xlsim.icv.commands) costs
+    # nothing (issue 16)
+    if name in _EXPORTS:
+        import importlib
+
+        return getattr(importlib.import_module(f".{_EXPORTS[name]}", __name__), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def run_icv(cycle="udds", preset: str = "compact-icv", **overrides):
     """Run an ICV preset (with parameter overrides) on a cycle (bundled name, path or Cycle)."""
     from ..cycles import Cycle, load_cycle
     from .engine import engine_map_from
+    from .presets import get_icv_preset
     from .simulate import simulate
 
     pre = get_icv_preset(preset)
