@@ -39,20 +39,31 @@ def env_with(**extra) -> dict:
     return env
 
 
-def wall(cmd, env) -> float:
+def wall(cmd, env, cpu: list | None = None) -> float:
+    """Wall time of one process (s); its CPU time (user + system, its children included) is
+    appended to ``cpu``."""
+    import resource
+
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t = time.perf_counter()
     subprocess.run(cmd, check=True, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                    cwd=ROOT)
-    return time.perf_counter() - t
+    elapsed = time.perf_counter() - t
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    if cpu is not None:
+        cpu.append(after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime)
+    return elapsed
 
 
-def processes(cases: dict, repeat: int) -> dict:
-    """Median wall time of each case, its runs alternating with the other cases'."""
+def processes(cases: dict, repeat: int) -> tuple[dict, dict]:
+    """Median wall and CPU time of each case, its runs alternating with the other cases'."""
     times = {k: [] for k in cases}
+    cpus = {k: [] for k in cases}
     for _ in range(repeat):
         for k, (cmd, env) in cases.items():
-            times[k].append(wall(cmd, env))
-    return {k: statistics.median(v) for k, v in times.items()}
+            times[k].append(wall(cmd, env, cpus[k]))
+    return ({k: statistics.median(v) for k, v in times.items()},
+            {k: statistics.median(v) for k, v in cpus.items()})
 
 
 def in_process(fns: dict, rounds: int = 15, number: int = 40) -> dict:
@@ -117,14 +128,14 @@ def main() -> int:
             x + ["run", "--cycle", "udds", "--json"], env_with(XLSIM_JIT="1")),
     }
     wall(*cases["XLSIM_JIT=1 xlsim run --cycle udds --json"])  # numba's cache filled
-    med = processes(cases, args.repeat)
+    med, cpu = processes(cases, args.repeat)
     goals = {"xlsim run --cycle udds --json": 0.12, "xlsim cycles": 0.1, "xlsim params": 0.1,
              "xlsim erv --decompose": 0.3}
     bare = med["python -c pass"]
-    print(f"whole processes, median of {args.repeat} alternating rounds (wall clock):")
+    print(f"whole processes, median of {args.repeat} alternating rounds: wall clock (CPU time):")
     for k, v in med.items():
         goal = (f"; goal <= {goals[k]:g} s: {verdict(v <= goals[k])}" if k in goals else "")
-        print(f"  {k:44s} {v:.3f} s  (x{v / bare:.1f} bare Python){goal}")
+        print(f"  {k:44s} {v:.3f} s ({cpu[k]:.3f} s)  x{v / bare:.1f} bare Python{goal}")
 
     # -- the compiled path's break-even ---------------------------------------------------------
     probe = ("import time; t = time.perf_counter(); import xlsim; from xlsim.physics import jit; "

@@ -93,3 +93,24 @@ def test_run_says_when_the_compiled_path_is_in_use():
     assert table["out"].rstrip().splitlines()[-1].startswith("compiled battery path in use")
     off = _loaded("run", "--cycle", "udds")
     assert "compiled" not in off["out"] + off["err"]
+
+
+def test_a_command_alone_parses_as_in_the_full_parser():
+    """main() builds only the subparser of the command it runs: each is the full parser's."""
+    import argparse
+
+    from xlsim.cli import build_parser
+
+    def commands(parser):
+        return next(a for a in parser._actions
+                    if isinstance(a, argparse._SubParsersAction)).choices
+
+    full = commands(build_parser())
+    assert {"run", "cycles", "params", "resize", "new", "compute", "audit", "erv", "sweep",
+            "batch"} <= set(full)
+    for name, sub in full.items():
+        alone = commands(build_parser(name))
+        assert list(alone) == [name]
+        assert alone[name].format_help() == sub.format_help()
+        assert alone[name].get_default("func") is sub.get_default("func")
+    assert set(commands(build_parser("no-such-command"))) == set(full)

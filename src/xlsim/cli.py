@@ -9,7 +9,9 @@ nothing. At module level, this file and every command module (EXTRA_COMMAND_MODU
 heavy (errors, params, presets). numpy, pandas, matplotlib, dask, openpyxl, XlsxWriter, scipy,
 numba, lxml and the engine modules (simulate, cycles, tables, analysis.erv, ...) are imported
 inside the ``cmd_*`` function that needs them, when the command runs. A new command: add its
-parser in ``register`` and put its imports in its function.
+parser in ``register`` and put its imports in its function. ``main`` builds only the subparser of
+the command it runs (``build_parser(command)``; the parsers of the other commands are absorbed by a
+stand-in), so ``register`` must only add parsers and arguments, never read another command's.
 """
 
 from __future__ import annotations
@@ -207,7 +209,52 @@ def cmd_resize(args) -> int:
 
 
 # -- parser ---------------------------------------------------------------------------------------
-def build_parser() -> argparse.ArgumentParser:
+class _Ignored:
+    """Stands in for the parser of a command that is not being run: absorbs every call."""
+
+    def __call__(self, *args, **kwargs):
+        return self
+
+    def __getattr__(self, name):
+        return self
+
+
+class _OnlyCommand:
+    """The subparsers action, building only the parser of ``command`` (the others cost their
+    share of the start-up otherwise); notes whether ``command`` was among those registered."""
+
+    def __init__(self, sub, command: str):
+        object.__setattr__(self, "_sub", sub)
+        object.__setattr__(self, "_command", command)
+        object.__setattr__(self, "found", False)
+
+    def add_parser(self, name, **kwargs):
+        if name == self._command or self._command in kwargs.get("aliases", ()):
+            object.__setattr__(self, "found", True)
+            return self._sub.add_parser(name, **kwargs)
+        return _Ignored()
+
+    def __getattr__(self, name):
+        return getattr(self._sub, name)
+
+    def __setattr__(self, name, value):
+        setattr(self._sub, name, value)
+
+
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The ``xlsim`` parser; with ``command``, only that command's subparser is built (the full
+    parser when ``command`` is not a registered command, so that argparse lists them all)."""
+    if command is not None:
+        try:
+            parser, sub = _build_parser(command)
+            if sub.found:
+                return parser
+        except Exception:  # noqa: BLE001 - a register() that needs every parser: build them all
+            pass
+    return _build_parser(None)[0]
+
+
+def _build_parser(command: str | None):
     from . import __version__
 
     parser = argparse.ArgumentParser(
@@ -218,6 +265,8 @@ def build_parser() -> argparse.ArgumentParser:
         epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--version", action="version", version=f"xlsim {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    if command is not None:
+        sub = _OnlyCommand(sub, command)
 
     p = sub.add_parser("run", help="drive a vehicle through a cycle and print the summary",
                        description="Drive a vehicle through a driving cycle second by second "
@@ -263,7 +312,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     for register in _extra_commands():
         register(sub)
-    return parser
+    return parser, sub
 
 
 EXTRA_COMMAND_MODULES = ("xlsim.workbook.commands", "xlsim.analysis.commands",
@@ -288,7 +337,8 @@ def _extra_commands() -> list[Callable]:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``xlsim`` console script; returns the exit status."""
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    parser = build_parser(argv[0] if argv and not argv[0].startswith("-") else None)
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
         parser.print_help()
