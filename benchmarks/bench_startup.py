@@ -6,7 +6,7 @@ Run: PYTHONPATH=src python benchmarks/bench_startup.py [--repeat 9] [--audit-rep
 * ``xlsim.run("udds")`` against ``simulate`` on the same vehicle, in-process (alternating rounds,
   median of round medians). Goal: within 1.3x.
 * whole processes (wall clock, median of alternating rounds): bare Python (``python -c pass``)
-  and ``import numpy`` as anchors; ``xlsim run --cycle udds --json`` (goal <= 0.12 s),
+  and ``import numpy`` as anchors (every process from bytecode, as installed); ``xlsim run --cycle udds --json`` (goal <= 0.12 s),
   ``xlsim cycles`` and ``xlsim params`` (<= 0.1 s), ``xlsim --help``, ``xlsim erv --decompose``
   without ``--plot`` (<= 0.3 s), and ``XLSIM_JIT=1 xlsim run`` (numba's cache warm).
 * ``xlsim audit workbook/model.xlsx`` against LibreOffice's own forced recalculation of that
@@ -35,6 +35,9 @@ def env_with(**extra) -> dict:
     env = dict(os.environ)
     env["PYTHONPATH"] = str(ROOT / "src") + os.pathsep + env.get("PYTHONPATH", "")
     env.pop("XLSIM_JIT", None)
+    # as an installed package runs: from bytecode (pip compiles it at install), not recompiling
+    # every module in every process as PYTHONDONTWRITEBYTECODE=1 makes it
+    env.pop("PYTHONDONTWRITEBYTECODE", None)
     env.update(extra)
     return env
 
@@ -127,7 +130,8 @@ def main() -> int:
         "XLSIM_JIT=1 xlsim run --cycle udds --json": (
             x + ["run", "--cycle", "udds", "--json"], env_with(XLSIM_JIT="1")),
     }
-    wall(*cases["XLSIM_JIT=1 xlsim run --cycle udds --json"])  # numba's cache filled
+    for cmd, e in cases.values():  # bytecode written, numba's cache filled
+        wall(cmd, e)
     med, cpu = processes(cases, args.repeat)
     goals = {"xlsim run --cycle udds --json": 0.12, "xlsim cycles": 0.1, "xlsim params": 0.1,
              "xlsim erv --decompose": 0.3}

@@ -24,7 +24,6 @@ from array import array
 import math
 import os
 from dataclasses import dataclass, field
-from importlib import resources
 from pathlib import Path
 from typing import Sequence
 
@@ -507,6 +506,8 @@ def load_cycle(spec: str | os.PathLike, speed_unit: str | None = None) -> Cycle:
             return bundled_cycle(key)
         file_name = f"{key}.csv"
         try:
+            from importlib import resources  # imported here: it costs start-up time
+
             text = resources.files("xlsim.data").joinpath("cycles").joinpath(file_name).read_text(
                 encoding="utf-8-sig")
         except (FileNotFoundError, ModuleNotFoundError, OSError):

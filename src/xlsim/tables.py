@@ -24,7 +24,6 @@ import csv
 import io
 import math
 import os
-from importlib import resources
 from pathlib import Path
 
 import numpy as np
@@ -92,6 +91,8 @@ def _open_text(path) -> tuple[str, str]:
 def _bundled_text(file_name: str) -> tuple[str, str]:
     """Read a table bundled in ``xlsim/data`` (via importlib.resources)."""
     try:
+        from importlib import resources  # imported here: it costs start-up time
+
         ref = resources.files("xlsim.data").joinpath(file_name)
         return ref.read_text(encoding="utf-8-sig"), f"xlsim/data/{file_name}"
     except (FileNotFoundError, ModuleNotFoundError, OSError):
