@@ -27,23 +27,20 @@ def _copy_csvs(dst):
 
 
 # -- the .npz equal their CSVs ---------------------------------------------------------------------
-@pytest.mark.parametrize("kind", bundle.MACHINE_MAPS)
-def test_machine_map_npz_equals_csv(kind):
-    arrays = bundle.read_npz(f"{kind}_map.npz", bundle.machine_csvs(kind))
-    assert arrays is not None, STALE
-    parsed = bundle.parse_machine_csv(kind)
-    for f in bundle.MACHINE_FIELDS:
-        assert np.array_equal(arrays[f], getattr(parsed, f)), (kind, f, STALE)
-        assert arrays[f].dtype == np.float64
+TABLES = ([(f"{k}_map.npz", bundle.machine_csvs(k), bundle.parse_machine_csv, k,
+            bundle.MACHINE_FIELDS) for k in bundle.MACHINE_MAPS]
+          + [(f"battery_{n}.npz", bundle.battery_csvs(n), bundle.parse_battery_csv, n,
+              bundle.BATTERY_FIELDS) for n in bundle.BATTERY_TABLES])
 
 
-@pytest.mark.parametrize("name", bundle.BATTERY_TABLES)
-def test_battery_npz_equals_csv(name):
-    arrays = bundle.read_npz(f"battery_{name}.npz", bundle.battery_csvs(name))
+@pytest.mark.parametrize("npz, csvs, parse, name, fields", TABLES, ids=[t[0] for t in TABLES])
+def test_map_and_battery_npz_equal_their_csvs(npz, csvs, parse, name, fields):
+    arrays = bundle.read_npz(npz, csvs)
     assert arrays is not None, STALE
-    parsed = bundle.parse_battery_csv(name)
-    for f in bundle.BATTERY_FIELDS:
+    parsed = parse(name)
+    for f in fields:
         assert np.array_equal(arrays[f], getattr(parsed, f)), (name, f, STALE)
+        assert arrays[f].dtype == np.float64
 
 
 @pytest.mark.parametrize("name", list(BUNDLED_CYCLES))

@@ -7,6 +7,7 @@ LibreOffice (or the ``formulas`` package) with its cached values *removed*, reca
 
 from __future__ import annotations
 
+import contextlib
 import json
 import tempfile
 import zipfile
@@ -127,14 +128,15 @@ def recalculate(path: Path, evaluator: str = "auto", workdir: Path | None = None
                 sheets=L.SHEETS) -> tuple[dict, str]:
     """Values of every cell of ``sheets`` (default: the BEV workbook's) after an independent
     recalculation with cached values removed."""
-    with _Recalculation(path, evaluator, workdir, sheets) as job:
+    with contextlib.closing(_Recalculation(path, evaluator, workdir, sheets)) as job:
         return job.result()
 
 
 class _Recalculation:
     """An independent recalculation of ``path`` with its cached values removed, started at once:
     LibreOffice runs in the background while the caller reads the workbook and runs the engine;
-    :meth:`result` gives ``(values, evaluator name)``."""
+    :meth:`result` gives ``(values, evaluator name)``, :meth:`close` (``contextlib.closing``)
+    kills an unfinished run and removes the temporary files."""
 
     def __init__(self, path: Path, evaluator: str, workdir: Path | None, sheets):
         from .recalc import start_libreoffice
@@ -183,12 +185,6 @@ class _Recalculation:
         if self.run is not None:
             self.run.close()
         self._tmp.cleanup()
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        self.close()
 
 
 @dataclass
@@ -245,7 +241,7 @@ def audit_model(path: str | Path, evaluator: str = "auto", rel_tol: float = DEFA
         sheets = L.SHEETS
     # LibreOffice recalculates in the background while this process reads the workbook (each
     # sheet once: values and formulas in one pass) and runs the engine on its inputs
-    with _Recalculation(path, evaluator, None, sheets) as job:
+    with contextlib.closing(_Recalculation(path, evaluator, None, sheets)) as job:
         pt = (_icv if icv else _bev)(path)
         values, formulas = read_cells(path, pt.sheets)
         recalculated, name = job.result(constants=values)
