@@ -217,3 +217,18 @@ def test_fast_removal_of_cached_values_equals_the_cell_by_cell_one(book, tmp_pat
     blank_values, blank_formulas = read_cells(dst, sheets)
     assert blank_formulas == formulas
     assert not set(blank_values) & set(formulas)  # no formula cell keeps a cached value
+
+
+def test_relative_cache_folder_is_made_absolute(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv("XLSIM_LO_PROFILE_DIR", "rel/lo")
+    slot = recalc._ProfileSlot(tmp_path / "t")
+    try:
+        assert slot.lock is not None and slot.profile == tmp_path / "rel" / "lo" / "0"
+        assert slot.profile.as_uri().startswith("file:///")
+        assert recalc._recalc_setting_kept(slot.profile)
+        second = recalc._ProfileSlot(tmp_path / "t")  # the first slot is locked: the next one
+        assert second.profile == tmp_path / "rel" / "lo" / "1"
+        second.release()
+    finally:
+        slot.release()

@@ -169,7 +169,7 @@ class _ProfileSlot:
         try:
             import fcntl
 
-            base = profile_cache_dir()
+            base = profile_cache_dir().expanduser().absolute()  # LibreOffice wants a file URI
             base.mkdir(parents=True, exist_ok=True)
             for n in range(PROFILE_SLOTS):
                 fh = open(base / f"{n}.lock", "a+b")
@@ -182,8 +182,9 @@ class _ProfileSlot:
                 if not _recalc_setting_kept(self.profile):
                     _fresh_profile(self.profile)
                 break
-        except (ImportError, OSError):
+        except (ImportError, OSError, ValueError, RuntimeError):  # no fcntl, no usable cache
             self.release()
+            self.profile = None
         if self.profile is None:
             self.profile = tmp / "profile"
             _fresh_profile(self.profile)
