@@ -156,10 +156,10 @@ def main() -> int:
     from xlsim.physics import jit
 
     if jit.available():
-        jit.enable(True)
-        tj = in_process({"jit": lambda: simulate(params, cycle, data, "cd")})["jit"]
-        jit.enable(False)
-        tn = in_process({"numpy": lambda: simulate(params, cycle, data, "cd")})["numpy"]
+        # alternating rounds, the path switched before each call (enable costs nanoseconds)
+        t = in_process({"jit": lambda: (jit.enable(True), simulate(params, cycle, data, "cd")),
+                        "numpy": lambda: (jit.enable(False), simulate(params, cycle, data, "cd"))})
+        tj, tn = t["jit"], t["numpy"]
         jit._state = None
         saved = tn - tj
         even = one_time / saved if saved > 0 else float("inf")
