@@ -7,12 +7,14 @@ final recharge's charge (SOC_0 - SOC_end) Q_0, its own 0-60 mph sum and its own 
 
 It only borrows *data* from xlsim: the arrays of the motor / generator maps and of the voltage-drop
 table (``default_data()`` objects), and parameter values (any object with the attributes named in
-xlsim.params.PARAMETERS). No xlsim function is called.
+xlsim.params.PARAMETERS). No xlsim function is called. It can also build the default machine maps
+itself from the loss model of MODEL.md 8 (:func:`loss_model_maps`), to check the shipped tables.
 """
 
 from __future__ import annotations
 
 import math
+from types import SimpleNamespace
 
 G = 9.81
 MPH = 0.44704
@@ -54,6 +56,36 @@ def interp2(row_axis, col_axis, table, r, c):
 
 def sign(x):
     return 1.0 if x > 0 else (-1.0 if x < 0 else 0.0)
+
+
+# --- the default machine (MODEL.md 8) ------------------------------------------------------
+MAP_TORQUES_NM = [0.0, 5.0, 10.0, 20.0, 30.0, 40.0] + [50.0 * j for j in range(1, 14)]
+MAP_SPEEDS_RPM = [250.0 * j for j in range(33)]
+
+
+def loss_model_maps(k_c=0.0246, k_i=0.12, k_m=0.5, p0_W=100.0, t_peak_Nm=650.0,
+                    p_peak_W=152000.0):
+    """(motor, generator) maps of MODEL.md 8 from the loss model, unrounded, as plain lists.
+
+    P_loss = k_c T^2 + k_i w^1.5 + k_m w + P_0; motor eta = P / (P + P_loss), generator
+    max(0, 1 - P_loss / P), P = T w; at T = 0 or n = 0 the 5 N m row / 250 rpm column is used.
+    T_max(n) = min(T_peak, P_peak / w) for both.
+    """
+    def eta(kind, t, n):
+        t = t if t > 0 else MAP_TORQUES_NM[1]
+        n = n if n > 0 else MAP_SPEEDS_RPM[1]
+        w = n / RPM_PER_RAD_S
+        p = t * w
+        loss = k_c * t * t + k_i * w ** 1.5 + k_m * w + p0_W
+        return p / (p + loss) if kind == "motor" else max(0.0, 1.0 - loss / p)
+
+    curve = [t_peak_Nm if n == 0 else min(t_peak_Nm, p_peak_W / (n / RPM_PER_RAD_S))
+             for n in MAP_SPEEDS_RPM]
+    return tuple(SimpleNamespace(
+        torque_Nm=list(MAP_TORQUES_NM), speed_rpm=list(MAP_SPEEDS_RPM),
+        efficiency=[[eta(kind, t, n) for n in MAP_SPEEDS_RPM] for t in MAP_TORQUES_NM],
+        max_torque_speed_rpm=list(MAP_SPEEDS_RPM), max_torque_Nm=curve)
+        for kind in ("motor", "generator"))
 
 
 # --- vehicle quantities --------------------------------------------------------------------

@@ -55,7 +55,7 @@ def test_run_json_has_exactly_the_summary_keys(capsys):
     assert list(obj) == list(SUMMARY_KEYS)
     assert len(obj) == 16
     assert obj["cycle"] == "udds"
-    assert obj["range_km"] == pytest.approx(186.2620740018849, rel=1e-9)
+    assert obj["range_km"] == pytest.approx(178.85445914471066, rel=1e-9)
     assert err == ""
 
 

@@ -167,15 +167,18 @@ def test_compact_preset_is_model_md_8():
 
 
 # --- regression (compact preset) -----------------------------------------------------------------
-# Values computed by tests/reference_model.py (the independent implementation of MODEL.md 0-6), and
-# checked against MODEL.md 8 ("t_0-60 of about 5.3 s and a UDDS range of about 186 km").
+# Values computed by tests/reference_model.py (the independent implementation of MODEL.md 0-6) with
+# the corrected default map (MODEL.md 8: torque rows 0, 5, 10, 20, 30, 40, then by 50). MODEL.md 8's
+# "t_0-60 of about 5.3 s and a UDDS range of about 186 km" was written for the earlier map, whose
+# zero row copied the 50 N m row: the corrected map's low-torque losses cost about 4 % on UDDS
+# (ED_el 9.985 -> 10.399 kWh/100 km), so the range is now about 179 km.
 REGRESSION = {
     #           ED_el kWh/100 km     ED_T MJ/100 km       range km             t_0-60 s
-    "udds":    (9.985191681415298, 46.118892487428106, 186.2620740018849, 5.315114053295223),
-    "hwfet":   (12.711933085216401, 44.25678145671628, 146.308454108283, 5.315114053295223),
-    "us06":    (18.56506197218097, 73.07087887118035, 100.18084138546746, 5.315114053295223),
-    "nedc":    (11.264983292457517, 45.77388950190167, 165.10122567372568, 5.315114053295223),
-    "wltc_3b": (13.583985909863594, 54.32656601392918, 136.9159386898843, 5.315114053295223),
+    "udds":    (10.39874858566384, 46.118892487428106, 178.85445914471066, 5.315114053295223),
+    "hwfet":   (13.162081634890747, 44.25678145671628, 141.3046502239581, 5.315114053295223),
+    "us06":    (18.83411216354726, 73.07087887118035, 98.74973357349828, 5.315114053295223),
+    "nedc":    (11.688612475838148, 45.77388950190167, 159.11748227712238, 5.315114053295223),
+    "wltc_3b": (13.9278479864603, 54.32656601392918, 133.53565115489977, 5.315114053295223),
 }
 
 
@@ -192,7 +195,31 @@ def test_regression_compact(name):
 def test_regression_matches_model_md_8():
     s = xlsim.run("udds").summary
     assert s["t_0_60_s"] == pytest.approx(5.3, abs=0.05)
-    assert s["range_km"] == pytest.approx(186, abs=1)
+    # 186 km with the uncorrected map (ED_el 9.985191681415298 kWh/100 km, the value before the
+    # correction): the corrected low-torque rows raise UDDS ED_el by about 4 % (issue 12)
+    assert s["ED_el_kWh_per_100km"] / 9.985191681415298 == pytest.approx(1.04, abs=0.005)
+    assert s["range_km"] == pytest.approx(186 / 1.04, abs=1.5)
+
+
+def test_bundled_maps_are_the_loss_model():
+    """The shipped maps (rounded to 6 decimals) are the reference model's own loss-model maps, and
+    a run on the reference's unrounded maps agrees with the engine to the rounding (MODEL.md 8)."""
+    data = default_data()
+    ref_motor, ref_gen = ref.loss_model_maps()
+    for mine, theirs in ((data.motor, ref_motor), (data.generator, ref_gen)):
+        np.testing.assert_array_equal(mine.torque_Nm, theirs.torque_Nm)
+        np.testing.assert_array_equal(mine.speed_rpm, theirs.speed_rpm)
+        np.testing.assert_allclose(mine.efficiency, theirs.efficiency, rtol=0, atol=5.0001e-7)
+        np.testing.assert_allclose(mine.max_torque_Nm, theirs.max_torque_Nm, rtol=0,
+                                   atol=5.0001e-5)
+    # the low-torque band: 10 N m at 3000 rpm is the loss model's 0.772, not the 50 N m row's 0.941
+    assert data.motor.efficiency_at(10.0, 3000.0) == pytest.approx(0.772, abs=5e-4)
+    own = type("Data", (), {"motor": ref_motor, "generator": ref_gen, "battery": data.battery})
+    p = get_preset("compact").parameters()
+    for name in ("udds", "hwfet"):
+        _, s = ref.run(p, cycle(name).speed_mps, own)
+        assert xlsim.run(name).summary["ED_el_kWh_per_100km"] == pytest.approx(
+            s["ED_el_kWh_per_100km"], rel=2e-6)
 
 
 def test_udds_lowest_of_standard_cycles():

@@ -24,7 +24,7 @@ def cell(m, t, n):
 
 def test_motor_map_axes_and_point():
     m = default_motor_map()
-    np.testing.assert_array_equal(m.torque_Nm, np.arange(0, 651, 50))
+    np.testing.assert_array_equal(m.torque_Nm, [0, 5, 10, 20, 30, 40] + list(range(50, 651, 50)))
     np.testing.assert_array_equal(m.speed_rpm, np.arange(0, 8001, 250))
     p = 100 * 1000 * 2 * math.pi / 60
     assert cell(m, 100, 1000) == pytest.approx(p / (p + loss_W(100, 1000)), abs=5e-7)
@@ -33,7 +33,15 @@ def test_motor_map_axes_and_point():
 
 def test_motor_map_range_like_paper():
     m = default_motor_map()
-    assert 0.6 < m.efficiency.min() < 0.65 and 0.96 < m.efficiency.max() < 0.99
+    # the 5 N m row (and the zero row copying it) is the least efficient: 0.50 at 250 rpm, where the
+    # loss model's constant P_0 = 100 W and the iron loss meet 131 W of output; from 50 N m up the
+    # grid spans 0.62 .. 0.97 as the paper's map does (MODEL.md 8)
+    p = 5 * 250 * 2 * math.pi / 60
+    assert m.efficiency.min() == pytest.approx(p / (p + loss_W(5, 250)), abs=5e-7)
+    assert 0.50 < m.efficiency.min() < 0.51 and 0.96 < m.efficiency.max() < 0.99
+    band = m.efficiency[list(m.torque_Nm).index(50):]
+    assert 0.6 < band.min() < 0.65
+    assert cell(m, 10, 3000) == pytest.approx(0.772, abs=5e-4)
 
 
 def test_generator_point():
@@ -45,6 +53,7 @@ def test_generator_point():
 
 def test_zero_row_and_column_copy_neighbours():
     for m in (default_motor_map(), default_generator_map()):
+        assert m.torque_Nm[1] == 5 and m.speed_rpm[1] == 250
         np.testing.assert_array_equal(m.efficiency[0, 1:], m.efficiency[1, 1:])
         np.testing.assert_array_equal(m.efficiency[1:, 0], m.efficiency[1:, 1])
         assert m.efficiency[0, 0] == m.efficiency[1, 1]
@@ -80,6 +89,24 @@ def test_battery_tables(name, ns, npar):
 def test_battery_generator_raises_when_impossible():
     with pytest.raises(ValueError):
         mdd.pack_voltage_drop_V([1e6], [0.0], 110, 1)
+
+
+def test_loss_model_maps_are_the_bundled_maps():
+    """physics.loss_model.default_machine_maps() with the default coefficients is the shipped
+    maps bit for bit; other coefficients change the maps (for a calibration) without files."""
+    from xlsim.physics import loss_model
+    motor, gen = loss_model.default_machine_maps()
+    for mine, shipped in ((motor, default_motor_map()), (gen, default_generator_map())):
+        for attr in ("torque_Nm", "speed_rpm", "efficiency", "max_torque_speed_rpm",
+                     "max_torque_Nm"):
+            np.testing.assert_array_equal(getattr(mine, attr), getattr(shipped, attr), attr)
+        assert mine.name == shipped.name
+    lossy, _ = loss_model.default_machine_maps(k_c=0.05, P_0_W=300.0, decimals=None)
+    p = 100 * 1000 * 2 * math.pi / 60
+    w = 1000 * 2 * math.pi / 60
+    want = p / (p + 0.05 * 100**2 + 0.12 * w**1.5 + 0.5 * w + 300.0)
+    assert lossy.efficiency_at(100, 1000) == pytest.approx(want, rel=1e-12)
+    assert loss_model.machine_loss_W(-10, 100, k_c=1, k_i=0, k_m=0, P_0_W=0) == 100
 
 
 def test_generated_files_are_current(tmp_path):

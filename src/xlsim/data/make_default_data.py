@@ -3,8 +3,9 @@
 Run it with ``python -m xlsim.data.make_default_data`` (or ``python src/xlsim/data/make_default_data.py``).
 It writes
 
-* ``motor_map.csv``, ``generator_map.csv``: efficiency on torque 0 .. 650 N m by 50 (rows) by speed
-  0 .. 8000 rpm by 250 (columns), from the loss model of MODEL.md 8 (paper 2.3, 2.4);
+* ``motor_map.csv``, ``generator_map.csv``: efficiency on torque 0, 5, 10, 20, 30, 40, then
+  50 .. 650 N m by 50 (rows) by speed 0 .. 8000 rpm by 250 (columns), from the loss model of
+  MODEL.md 8 (paper 2.3, 2.4; :mod:`xlsim.physics.loss_model`);
 * ``motor_max_torque.csv``, ``generator_max_torque.csv``: T_max(n) = min(650 N m, 152 kW / w);
 * ``battery_compact.csv`` (110 s x 3 p) and ``battery_midsize.csv`` (110 s x 5 p): voltage drop of the
   pack against battery power |P| = 0 .. 200 kW by 10 kW and SOC = 0 .. 1 by 0.1 (paper 2.5, step 2).
@@ -15,33 +16,17 @@ these tables with a measured one in the same format (see :mod:`xlsim.tables`).
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import numpy as np
 
-RAD_PER_S_PER_RPM = 2.0 * math.pi / 60.0
-"""One rpm in rad/s."""
-
-# Loss model of the default machine (MODEL.md 8).
-K_COPPER = 0.0246
-"""k_c, W/(N m)^2: copper loss coefficient (P_loss term k_c T^2)."""
-K_IRON = 0.12
-"""k_i, W/(rad/s)^1.5: iron loss coefficient (P_loss term k_i w^1.5)."""
-K_MECH = 0.5
-"""k_m, W/(rad/s): mechanical (friction, windage) loss coefficient (P_loss term k_m w)."""
-P_CONST_W = 100.0
-"""P_0, W: constant loss (inverter, auxiliaries of the drive)."""
-
-PEAK_TORQUE_NM = 650.0
-"""T_peak of the default machine, N m."""
-PEAK_POWER_W = 152_000.0
-"""P_peak of the default machine, W."""
-
-TORQUE_AXIS_NM = np.arange(0.0, 650.0 + 1e-9, 50.0)
-"""Default map torque axis, N m: 0 .. 650 by 50 (14 rows)."""
-SPEED_AXIS_RPM = np.arange(0.0, 8000.0 + 1e-9, 250.0)
-"""Default map speed axis, rpm: 0 .. 8000 by 250 (33 columns)."""
+# The machine: the loss model of MODEL.md 8 lives in xlsim.physics.loss_model (pure functions a
+# calibration can call); this script only writes its tables.
+from xlsim.physics.loss_model import (  # noqa: F401  (re-exported: the tables' constants)
+    K_COPPER, K_IRON, K_MECH, MAP_DECIMALS, MAX_TORQUE_DECIMALS, P_CONST_W, PEAK_POWER_W,
+    PEAK_TORQUE_NM, RAD_PER_S_PER_RPM, SPEED_AXIS_RPM, TORQUE_AXIS_NM, decimal_text,
+    fill_zero_edges, generator_efficiency_map, machine_loss_W, max_torque_curve_Nm,
+    motor_efficiency_map)
 
 # Battery (MODEL.md 8): LFP, A123-class 3.3 V, 20 Ah cells.
 CELL_VOLTAGE_V = 3.3
@@ -58,82 +43,7 @@ SOC_AXIS = np.round(np.arange(11) * 0.1, 10)
 BATTERY_PACKS = {"compact": (110, 3), "midsize": (110, 5)}
 """Bundled packs: name -> (cells in series n_s, strings in parallel n_p)."""
 
-MAP_DECIMALS = 6
-MAX_TORQUE_DECIMALS = 4
 VOLTAGE_DROP_DECIMALS = 6
-
-
-# --- machine -----------------------------------------------------------------------------------
-
-def machine_loss_W(torque_Nm, omega_rad_per_s):
-    """Loss of the default machine, W (MODEL.md 8).
-
-    P_loss = k_c T^2 + k_i w^1.5 + k_m w + P_0, with T in N m (magnitude) and w in rad/s,
-    k_c = 0.0246 W/(N m)^2, k_i = 0.12, k_m = 0.5, P_0 = 100 W.
-    """
-    t = np.abs(np.asarray(torque_Nm, dtype=float))
-    w = np.abs(np.asarray(omega_rad_per_s, dtype=float))
-    return K_COPPER * t**2 + K_IRON * w**1.5 + K_MECH * w + P_CONST_W
-
-
-def _fill_zero_edges(eta):
-    """Copy the nearest neighbours into the zero-torque row and the zero-speed column (MODEL.md 8).
-
-    The mechanical power T w is 0 there, so efficiency is undefined. Row 0 copies row 1, column 0
-    copies column 1; so the corner (0, 0) gets the value of cell (1, 1).
-    """
-    eta = eta.copy()
-    eta[0, :] = eta[1, :]
-    eta[:, 0] = eta[:, 1]
-    return eta
-
-
-def _machine_efficiency(torque_Nm, speed_rpm, kind):
-    torque_Nm = np.asarray(torque_Nm, dtype=float)
-    speed_rpm = np.asarray(speed_rpm, dtype=float)
-    t = torque_Nm[:, None]
-    w = speed_rpm[None, :] * RAD_PER_S_PER_RPM
-    p_mech = t * w
-    p_loss = machine_loss_W(t, w)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        if kind == "motor":
-            eta = p_mech / (p_mech + p_loss)
-        else:
-            eta = np.maximum(0.0, 1.0 - p_loss / p_mech)
-    return _fill_zero_edges(eta)
-
-
-def motor_efficiency_map(torque_Nm=TORQUE_AXIS_NM, speed_rpm=SPEED_AXIS_RPM):
-    """Motoring efficiency eta[torque, speed] of the default machine (MODEL.md 8, paper 2.3).
-
-    eta = P / (P + P_loss) with mechanical output P = T w (W), T in N m, w in rad/s, and P_loss
-    from :func:`machine_loss_W`. The axes must start at 0 (torque, N m; speed, rpm); the zero row
-    and zero column copy their neighbours (:func:`_fill_zero_edges`).
-    """
-    return _machine_efficiency(torque_Nm, speed_rpm, "motor")
-
-
-def generator_efficiency_map(torque_Nm=TORQUE_AXIS_NM, speed_rpm=SPEED_AXIS_RPM):
-    """Generating efficiency eta_gen[torque, speed] of the same machine (MODEL.md 8, paper 2.4).
-
-    eta_gen = max(0, 1 - P_loss / P) with mechanical input P = T w (W): the electrical output is
-    P - P_loss, and nothing is recovered where the losses exceed the input. Zero row and column as
-    for the motor.
-    """
-    return _machine_efficiency(torque_Nm, speed_rpm, "generator")
-
-
-def max_torque_curve_Nm(speed_rpm=SPEED_AXIS_RPM, peak_torque_Nm=PEAK_TORQUE_NM,
-                        peak_power_W=PEAK_POWER_W):
-    """Maximum torque T_max(n) = min(T_peak, P_peak / w), N m, at speeds ``n`` in rpm (MODEL.md 8).
-
-    w = n 2 pi / 60 rad/s; at 0 rpm T_max = T_peak. Defaults: T_peak = 650 N m, P_peak = 152 kW (the
-    corner speed is 152000 / 650 = 233.8 rad/s = 2233 rpm). Motor and generator share this curve.
-    """
-    w = np.asarray(speed_rpm, dtype=float) * RAD_PER_S_PER_RPM
-    with np.errstate(divide="ignore"):
-        t = np.where(w > 0, peak_power_W / np.where(w > 0, w, 1.0), np.inf)
-    return np.minimum(peak_torque_Nm, t)
 
 
 # --- battery -----------------------------------------------------------------------------------
@@ -170,14 +80,6 @@ def pack_voltage_drop_V(power_W, soc, n_series, n_parallel, cell_voltage_V=CELL_
 
 # --- writing -----------------------------------------------------------------------------------
 
-def _fmt(x, decimals):
-    """``x`` rounded to ``decimals``, written without trailing zeros (``650``, ``0.912345``)."""
-    s = f"{round(float(x), decimals):.{decimals}f}"
-    if "." in s:
-        s = s.rstrip("0").rstrip(".")
-    return "0" if s in ("-0", "") else s
-
-
 def _comment(lines):
     return "".join(f"# {line}\n" for line in lines)
 
@@ -185,9 +87,9 @@ def _comment(lines):
 def matrix_csv_text(corner, row_axis, col_axis, table, decimals, comment_lines):
     """CSV text of a matrix: comments, header ``corner,col...``, rows ``row_value,values...``."""
     out = [_comment(comment_lines)]
-    out.append(",".join([corner] + [_fmt(c, 10) for c in col_axis]) + "\n")
+    out.append(",".join([corner] + [decimal_text(c, 10) for c in col_axis]) + "\n")
     for r, row in zip(row_axis, np.asarray(table)):
-        out.append(",".join([_fmt(r, 10)] + [_fmt(v, decimals) for v in row]) + "\n")
+        out.append(",".join([decimal_text(r, 10)] + [decimal_text(v, decimals) for v in row]) + "\n")
     return "".join(out)
 
 
@@ -195,7 +97,7 @@ def curve_csv_text(header, x, y, decimals, comment_lines):
     """CSV text of a curve: comments, header ``x_name,y_name``, one ``x,y`` row per point."""
     out = [_comment(comment_lines), ",".join(header) + "\n"]
     for a, b in zip(x, y):
-        out.append(f"{_fmt(a, 10)},{_fmt(b, decimals)}\n")
+        out.append(f"{decimal_text(a, 10)},{decimal_text(b, decimals)}\n")
     return "".join(out)
 
 
@@ -209,12 +111,12 @@ def default_tables():
             "torque_Nm\\speed_rpm", TORQUE_AXIS_NM, SPEED_AXIS_RPM, motor_efficiency_map(),
             MAP_DECIMALS,
             [f"Default motor efficiency map (fraction); rows torque N m, columns speed rpm; {src}.",
-             f"eta = P / (P + P_loss), P = T w, {loss}; zero row/column copy their neighbours."]),
+             f"eta = P / (P + P_loss), P = T w, {loss}; zero row/column copy the 5 N m row / 250 rpm column."]),
         "generator_map.csv": matrix_csv_text(
             "torque_Nm\\speed_rpm", TORQUE_AXIS_NM, SPEED_AXIS_RPM, generator_efficiency_map(),
             MAP_DECIMALS,
             [f"Default generator efficiency map (fraction); rows torque N m, columns speed rpm; {src}.",
-             f"eta = max(0, 1 - P_loss / P), P = T w, {loss}; zero row/column copy their neighbours."]),
+             f"eta = max(0, 1 - P_loss / P), P = T w, {loss}; zero row/column copy the 5 N m row / 250 rpm column."]),
     }
     for kind in ("motor", "generator"):
         files[f"{kind}_max_torque.csv"] = curve_csv_text(

@@ -33,7 +33,8 @@ import math
 
 import numpy as np
 
-from .make_default_data import _fill_zero_edges, curve_csv_text, matrix_csv_text
+from ..physics.loss_model import fill_zero_edges
+from .make_default_data import curve_csv_text, matrix_csv_text
 
 RAD_PER_S_PER_RPM = 2.0 * math.pi / 60.0
 
@@ -128,7 +129,7 @@ def engine_efficiency_map(torque_Nm=TORQUE_AXIS_NM, speed_rpm=SPEED_AXIS_RPM):
     n = np.asarray(speed_rpm, dtype=float)[None, :]
     with np.errstate(divide="ignore", invalid="ignore"):
         eta = t * n * RAD_PER_S_PER_RPM / fuel_power_W(t, n)
-    return _fill_zero_edges(eta)
+    return fill_zero_edges(eta)
 
 
 def default_tables():
