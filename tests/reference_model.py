@@ -123,8 +123,14 @@ def run(p, speeds, data, mode="cd", grade=None):
     """Drive parameters ``p`` through speeds (m/s, 1 s steps). Returns (columns, summary).
 
     ``data`` has .motor, .generator (MachineMap-like) and .battery (VoltageDropTable-like).
+    ``p.step_rule`` (MODEL.md 0): "paper" evaluates second i at v_i; "midpoint" at
+    (v_{i-1} + v_i)/2 (second 0 at v_0), L_DC being the sum of those speeds; a_i is
+    v_i - v_{i-1} either way.
     """
-    v_list = [float(x) for x in speeds]
+    cycle_v = [float(x) for x in speeds]
+    midpoint = getattr(p, "step_rule", "paper") == "midpoint"
+    v_list = [cycle_v[i] if (i == 0 or not midpoint) else 0.5 * (cycle_v[i - 1] + cycle_v[i])
+              for i in range(len(cycle_v))]
     n = len(v_list)
     mot, gen, bt = data.motor, data.generator, data.battery
     k = p.motor_torque_scale
@@ -136,7 +142,7 @@ def run(p, speeds, data, mode="cd", grade=None):
     M = p.mass_kg
     map_max_rpm = min(float(mot.speed_rpm[-1]), float(mot.max_torque_speed_rpm[-1]))
 
-    cols = {key: [] for key in ("a_mps2", "F_R_N", "F_D_N", "F_S_N", "F_A_N", "F_T_N", "P_T_W",
+    cols = {key: [] for key in ("v_s_mps", "a_mps2", "F_R_N", "F_D_N", "F_S_N", "F_A_N", "F_T_N", "P_T_W",
                                 "T_B_Nm", "n_B_rpm", "T_max_Nm", "over_capability", "eta_m",
                                 "ED_m_W", "SF", "T_reg_Nm", "E_regen_W", "P_W", "SOC", "dV_V",
                                 "V_V", "dQ_Ah", "recharge", "SOC_next")}
@@ -151,7 +157,7 @@ def run(p, speeds, data, mode="cd", grade=None):
     over_count = 0
     for i in range(n):
         v = v_list[i]
-        a = 0.0 if i == 0 else v - v_list[i - 1]
+        a = 0.0 if i == 0 else cycle_v[i] - cycle_v[i - 1]
         theta = 0.0 if grade is None else float(grade[i])
         if v > 0:
             if use_abc:  # A = M g f_R (MODEL.md 1), so M g (f_R cos + sin) = A cos + M g sin
@@ -205,7 +211,7 @@ def run(p, speeds, data, mode="cd", grade=None):
         sum_edm += ed_m
         sum_reg += e_reg
         over_count += int(over)
-        for key, val in (("a_mps2", a), ("F_R_N", f_r), ("F_D_N", f_d), ("F_S_N", f_s),
+        for key, val in (("v_s_mps", v), ("a_mps2", a), ("F_R_N", f_r), ("F_D_N", f_d), ("F_S_N", f_s),
                          ("F_A_N", f_a), ("F_T_N", f_t), ("P_T_W", p_t), ("T_B_Nm", t_b),
                          ("n_B_rpm", rpm), ("T_max_Nm", t_max), ("over_capability", float(over)),
                          ("eta_m", eta_m), ("ED_m_W", ed_m), ("SF", sf), ("T_reg_Nm", t_reg),

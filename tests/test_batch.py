@@ -282,3 +282,29 @@ def test_monte_carlo_uniform_mass_mean_and_range_checks():
     assert (clipped["mass_kg"] > 0).all()
     with pytest.raises(ParameterError):
         draw({"mass_kg": ("lognormal", 1, 2)}, 10)
+
+
+@pytest.mark.parametrize("jit", [False, True])
+def test_step_rule_column_mixed_rows_equal_single_runs(jit):
+    """step_rule (MODEL.md 0) as a column of words: each row runs on its own rule, in input order,
+    the output column keeps the words; the grouped rows equal single runs (graded cycle, recharges)."""
+    t = np.arange(300.0)
+    v = np.concatenate([np.linspace(0, 25, 80), np.full(140, 25.0), np.linspace(25, 0, 80)])
+    hill = cycle_from_arrays(t, v, grade=3 * np.sin(t / 40), name="hill")
+    table = random_table(12, seed=9)
+    table["step_rule"] = ["paper", "midpoint", "MIDPOINT", None, "", "midpoint"] * 2
+    df = run_batch(table, ["udds", hill], as_frame=False, jit=jit)
+    rules = ["paper", "midpoint", "midpoint", "paper", "paper", "midpoint"] * 2
+    assert list(df["step_rule"][::2]) == rules
+    for i, row in enumerate(rows_of({k: v for k, v in table.items() if k != "step_rule"}, 12)):
+        for j, cyc in enumerate([load_cycle("udds"), hill]):
+            want = single({**row, "step_rule": rules[i]}, cyc, "cd")
+            for key in RESULT_KEYS:
+                assert close(want[key], df[key][2 * i + j]), (i, j, key)
+
+
+def test_step_rule_bad_word_names_row_and_column():
+    with pytest.raises(BatchParameterError) as exc:
+        run_batch({"step_rule": ["paper", "trapezoid"]}, "udds")
+    assert exc.value.row == 1 and exc.value.column == "step_rule"
+    assert "paper, midpoint" in str(exc.value)

@@ -14,10 +14,11 @@ def test_readme_parameter_table_matches_code():
     rows = {m.group(1): m.group(0) for m in re.finditer(r"^\| `(\w+)` \|.*$", text, re.M)}
     assert set(rows) == {s.name for s in PARAMETERS}
     for s in PARAMETERS:
-        cells = [c.strip() for c in rows[s.name].strip("|").split("|")]
+        cells = [c.strip() for c in re.split(r"(?<!\\)\|", rows[s.name].strip("|"))]
         assert cells[1] == s.unit
-        assert cells[2] == ("(empty)" if s.default is None else f"{s.default:g}")
-        assert cells[3] == s.range_text()
+        assert cells[2] == ("(empty)" if s.default is None else s.default if s.choices
+                            else f"{s.default:g}")
+        assert cells[3].replace("\\|", "|") == s.range_text()
 
 
 def test_ci_runs_the_readme_test_command():

@@ -413,3 +413,133 @@ def test_resize_changed_vehicle_that_cannot_reach_60_at_scale_1():
     assert res.t_0_60_before_s is None
     assert res.torque_scale > 1
     assert abs(res.t_0_60_after_s - res.target_t_0_60_s) <= 1e-9
+
+
+# --- step_rule (MODEL.md 0) -----------------------------------------------------------------------
+@pytest.mark.parametrize("mode", ["cd", "cs"])
+@pytest.mark.parametrize("cyc", ["udds", "us06", "wltc_3b"])
+def test_midpoint_agrees_with_reference(cyc, mode):
+    p = get_preset("compact").parameters(step_rule="midpoint")
+    r, s = compare(p, cycle(cyc), default_data(), mode)
+    v = cycle(cyc).speed_mps
+    np.testing.assert_allclose(r.per_second["v_s_mps"][1:], (v[:-1] + v[1:]) / 2, rtol=1e-15)
+    assert r.per_second["v_s_mps"][0] == v[0]
+    assert s["distance_km"] == pytest.approx(float(np.sum(r.per_second["v_s_mps"])) / 1000,
+                                             rel=1e-12)
+
+
+def test_midpoint_agrees_with_reference_graded_abc_small_battery():
+    t = np.arange(300.0)
+    v = np.concatenate([np.linspace(0, 25, 80), np.full(140, 25.0), np.linspace(25, 0, 80)])
+    cyc = cycle_from_arrays(t, v, grade=4.0 * np.sin(t / 30.0), name="hill")
+    p = get_preset("compact").parameters(step_rule="midpoint", battery_capacity_Ah=0.6,
+                                         road_load_A_N=140.0, road_load_B_N_per_mps=1.5,
+                                         road_load_C_N_per_mps2=0.42)
+    r, _ = compare(p, cyc, default_data())
+    assert r.summary["recharges"] >= 1
+
+
+def test_paper_step_rule_is_the_default_bit_for_bit():
+    p = get_preset("compact").parameters()
+    assert p.step_rule == "paper"
+    a = simulate(p, cycle("udds"), default_data())
+    b = simulate(p.replace(step_rule="paper"), cycle("udds"), default_data())
+    assert a.summary == b.summary
+    assert a.per_second["v_s_mps"] is a.per_second["v_mps"]  # evaluated at v_i itself
+
+
+def _lossless(rule):
+    """No road load, no secondary load, no grade: only the inertial force F_A = M (1 + k_rot) a."""
+    return get_preset("compact").parameters(rolling_resistance=0.0, drag_coefficient=0.0,
+                                            spin_loss_N_per_mps=0.0, step_rule=rule)
+
+
+@pytest.mark.parametrize("name", ["udds", "us06", "artemis_urban"])
+def test_midpoint_energy_balance_on_a_lossless_vehicle(name):
+    """MODEL.md 0: with step_rule midpoint, traction minus braking work at the tire patch equals the
+    change in kinetic energy M (1 + k_rot) (v_end^2 - v_0^2) / 2 (to 1e-9 of the traction work);
+    with paper the traction minus braking work exceeds it by M (1 + k_rot) / 2 sum (dv^2)."""
+    v = cycle(name).speed_mps
+    for rule in ("midpoint", "paper"):
+        p = _lossless(rule)
+        ps = simulate(p, cycle(name), default_data()).per_second
+        f_t, v_s = ps["F_T_N"], ps["v_s_mps"]
+        traction = float(np.sum(ps["P_T_W"]))
+        braking = float(np.sum(np.where(f_t < 0, -f_t * v_s, 0.0)))
+        m_eff = p.mass_kg * (1 + p.rotational_inertia_factor)
+        kinetic = m_eff * (v[-1] ** 2 - v[0] ** 2) / 2
+        extra = m_eff / 2 * float(np.sum(np.diff(v) ** 2))
+        assert traction > 1e6
+        want = kinetic if rule == "midpoint" else kinetic + extra
+        assert abs((traction - braking) - want) <= 1e-9 * traction, (rule, traction - braking,
+                                                                     want)
+    # the paper's extra work, per 100 km of UDDS (issue 12: about 3.5 MJ/100 km)
+    if name == "udds":
+        p = _lossless("paper")
+        per_100km = extra / (0.01 * float(np.sum(v)) / 1000) / 1e6
+        assert 3.0 < per_100km < 4.0
+
+
+def test_midpoint_changes_the_compact_results_as_expected():
+    """Midpoint books less traction work (no M(1+k_rot)/2 sum dv^2) and recovers more in
+    decelerations (the mean speed is above the end speed there): less plug electricity."""
+    for name in ("udds", "hwfet"):
+        paper = xlsim.run(name).summary
+        mid = xlsim.run(name, step_rule="midpoint").summary
+        assert mid["ED_T_MJ_per_100km"] < paper["ED_T_MJ_per_100km"]
+        assert mid["ED_el_kWh_per_100km"] < paper["ED_el_kWh_per_100km"]
+        assert mid["t_0_60_s"] == paper["t_0_60_s"]  # 0-60 uses mean speeds under either rule
+        assert mid["distance_km"] == pytest.approx(paper["distance_km"], rel=1e-3)
+
+
+# --- coast-down B may be negative (MODEL.md 1) -----------------------------------------------------
+KONA = dict(road_load_A_N=133.4, road_load_B_N_per_mps=-1.99, road_load_C_N_per_mps2=0.4224)
+"""Target coefficients of the kind EPA publishes (a Kona Electric's B is about -1.99 N s/m)."""
+
+
+@pytest.mark.parametrize("rule", ["paper", "midpoint"])
+@pytest.mark.parametrize("name", ["udds", "us06"])
+def test_negative_coast_down_b_is_accepted_and_agrees(name, rule):
+    p = get_preset("compact").parameters(step_rule=rule, **KONA)
+    r, _ = compare(p, cycle(name), default_data())
+    assert np.all(r.per_second["F_S_N"] <= 0)
+    assert r.summary["ED_el_kWh_per_100km"] < xlsim.run(name, step_rule=rule).summary[
+        "ED_el_kWh_per_100km"]
+
+
+def test_negative_road_load_below_top_speed_is_refused_naming_b_and_speed():
+    from xlsim.errors import ParameterError
+    # 50 - 15 v + 0.4 v^2 < 0 between 3.70 and 33.8 m/s: refused on US06 (36 m/s top) ...
+    p = get_preset("compact").parameters(road_load_A_N=50.0, road_load_B_N_per_mps=-15.0,
+                                         road_load_C_N_per_mps2=0.4)
+    v1 = (15 - math.sqrt(15**2 - 4 * 50 * 0.4)) / (2 * 0.4)
+    with pytest.raises(ParameterError) as exc:
+        simulate(p, cycle("us06"), default_data())
+    assert exc.value.where == "road_load_B_N_per_mps"
+    assert f"{v1:.3g} m/s" in exc.value.message and "top speed" in exc.value.message
+    # ... and on a cycle that stays below 3.7 m/s it is accepted (the load stays positive)
+    slow = cycle_from_arrays(np.arange(20.0), np.minimum(np.arange(20.0) * 0.3, 3.5), name="slow")
+    assert simulate(p, slow, default_data()).summary["distance_km"] > 0
+    # a linear road load (C = 0) goes negative at -A/B
+    lin = p.replace(road_load_C_N_per_mps2=0.0, road_load_A_N=100.0, road_load_B_N_per_mps=-10.0)
+    with pytest.raises(ParameterError, match="from 10 m/s"):
+        simulate(lin, cycle("udds"), default_data())
+
+
+def test_negative_road_load_refused_in_icv_and_batch_and_cli(capsys):
+    from xlsim.batch import BatchParameterError, run_batch
+    from xlsim.cli import main
+    from xlsim.errors import ParameterError
+    from xlsim.icv import run_icv
+
+    bad = dict(road_load_A_N=50.0, road_load_B_N_per_mps=-15.0, road_load_C_N_per_mps2=0.4)
+    with pytest.raises(ParameterError) as exc:
+        run_icv("us06", **bad)
+    assert exc.value.where == "road_load_B_N_per_mps"
+    assert run_icv("udds", **KONA).summary["ED_f_MJ_per_100km"] > 0
+    with pytest.raises(BatchParameterError) as exc:
+        run_batch([KONA, bad], "us06")
+    assert exc.value.row == 1 and exc.value.column == "road_load_B_N_per_mps"
+    assert main(["run", "--cycle", "us06"] + [f"--set={k}={v}" for k, v in bad.items()]) == 2
+    err = capsys.readouterr().err
+    assert "road_load_B_N_per_mps" in err and "negative from 3.7 m/s" in err

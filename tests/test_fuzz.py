@@ -340,6 +340,9 @@ def test_fuzz_compute_cells(tmp_path_factory, edits):
             a, b = getattr(back.params, f.name), getattr(rep.model.params, f.name)
             # XlsxWriter writes numbers with 16 significant digits ("%.16g"), not 17: a value may
             # come back 1 ulp off (a resized motor_torque_scale of 1.0000000000000002 reads as 1)
+            if isinstance(a, str) or isinstance(b, str):  # a word parameter (step_rule)
+                assert a == b, (f.name, a, b)
+                continue
             assert (a is None and b is None) or math.isclose(a, b, rel_tol=1e-15), (f.name, a, b)
         return rep
 

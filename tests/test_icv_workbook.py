@@ -99,8 +99,12 @@ CASES = {
                                                      "mass_kg": 2400.0}, "remove"),
     "road-load": ("compact-icv", "hwfet", {"road_load_A_N": 140.0, "road_load_B_N_per_mps": 1.5,
                                            "road_load_C_N_per_mps2": 0.40}, "poison"),
+    # step_rule midpoint (MODEL.md 0): every speed-dependent column follows Calc's v_s
+    "midpoint-us06": ("compact-icv", "us06", {"step_rule": "midpoint"}, "remove"),
+    "midpoint-stop-start": ("midsize-icv", "udds", {"step_rule": "midpoint", "stop_start": 1.0},
+                            "poison"),
 }
-SPECIAL = ["graded", "edited-mass", "resized", "flat-map"]
+SPECIAL = ["graded", "edited-mass", "resized", "flat-map", "edited-step-rule"]
 
 
 def flat_engine(eta: float = 0.3):
@@ -128,6 +132,12 @@ def _special(name: str, folder: Path) -> ParityCase:
         write_icv(orig, small_icv())
         edit_cells(orig, path, {(IL.INPUTS, icv_input("mass_kg")): 1250.0})
         m = small_icv(mass_kg=1250.0)
+        return _case(name, path, m, IB.simulate(m.params, m.cycle, m.engine), "stale")
+    if name == "edited-step-rule":  # midpoint chosen over paper: the paper values are stale
+        orig = folder / "step-paper.xlsx"
+        write_icv(orig, small_icv(cycle="hwfet", keep=("udds",)))
+        edit_cells(orig, path, {(IL.INPUTS, icv_input("step_rule")): "midpoint"})
+        m = small_icv(cycle="hwfet", keep=("udds",), step_rule="midpoint")
         return _case(name, path, m, IB.simulate(m.params, m.cycle, m.engine), "stale")
     if name == "resized":  # baseline 1099 kg, this vehicle 1000 kg: compute resizes the engine
         src = folder / "resize-input.xlsx"
@@ -233,6 +243,22 @@ def test_icv_libreoffice_follows_a_typed_over_mass(icv_cases):
     diffs = drop_equivalent_lookups(compare_values(exp, case.after, 1e-9, 1e-9), exp, case.after,
                                     case.pairs, case.result_pairs)
     assert not diffs, "; ".join(map(str, diffs[:8]))
+
+
+@needs_soffice
+def test_icv_libreoffice_follows_step_rule_chosen_in_the_spreadsheet(icv_cases):
+    case = icv_cases["edited-step-rule"]
+    if case.error is not None:
+        raise case.error
+    exp = case.expected
+    key = (IL.RESULTS, icv_result(case.model, "ED_f_MJ_per_100km"))
+    assert case.before[key] != pytest.approx(exp[key], rel=1e-5)  # stale paper value
+    from xlsim.workbook.audit import drop_equivalent_lookups
+
+    diffs = drop_equivalent_lookups(compare_values(exp, case.after, 1e-9, 1e-9), exp, case.after,
+                                    case.pairs, case.result_pairs)
+    assert not diffs, "; ".join(map(str, diffs[:8]))
+    assert case.after[key] == pytest.approx(exp[key], rel=1e-9)
 
 
 @needs_soffice

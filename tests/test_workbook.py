@@ -46,7 +46,8 @@ PRESETS = ("compact", "midsize")
 CYCLES = ("udds", "hwfet", "us06", "wltc_3b")
 MODES = ("cd", "cs")
 MATRIX = [f"{p}-{c}-{m}" for p in PRESETS for c in CYCLES for m in MODES]
-SPECIAL = ["small-battery", "graded", "road-load", "edited-mass", "resized"]
+SPECIAL = ["small-battery", "graded", "road-load", "edited-mass", "resized", "midpoint-graded",
+           "edited-step-rule"]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -87,6 +88,23 @@ def _special_case(name: str, folder: Path) -> ParityCase:
         write_small(orig, small_model("compact", "udds", "cd", keep=["hwfet"]))
         edit_cells(orig, path, {(L.INPUTS, input_cell("mass_kg")): 1600.0})
         m = small_model("compact", "udds", "cd", keep=["hwfet"], mass_kg=1600.0)
+        r = simulate(m.params, m.cycle, m.data, m.mode)
+        return ParityCase(name, path, engine_cells(m, r), "stale", m, r)
+    if name == "midpoint-graded":  # step_rule midpoint (MODEL.md 0) on a hill, small battery, CD
+        n = 300
+        grade = 3.0 * np.sin(2 * np.pi * np.arange(n) / (n - 1))
+        cyc = short_cycle(n, "hill", grade_percent=grade)
+        m, r, _ = write_small(path, small_model("compact", "hill", "cd", keep=["udds"],
+                                                extra_cycles=[cyc], step_rule="midpoint",
+                                                battery_capacity_Ah=2.0))
+        return ParityCase(name, path, engine_cells(m, r), "remove", m, r)
+    if name == "edited-step-rule":
+        # the user picks midpoint in the step_rule list over a workbook written with paper: the
+        # stale paper values are the poison, and LibreOffice must give the engine's midpoint values
+        orig = folder / "step-paper.xlsx"
+        write_small(orig, small_model("compact", "us06", "cs", keep=["udds"]))
+        edit_cells(orig, path, {(L.INPUTS, input_cell("step_rule")): "midpoint"})
+        m = small_model("compact", "us06", "cs", keep=["udds"], step_rule="midpoint")
         r = simulate(m.params, m.cycle, m.data, m.mode)
         return ParityCase(name, path, engine_cells(m, r), "stale", m, r)
     if name == "resized":
@@ -178,6 +196,36 @@ def test_libreoffice_follows_an_input_edited_in_the_spreadsheet(lo_cases):
     assert case.before[key] != pytest.approx(exp[key], rel=1e-6)  # stale before
     stale = compare_values(exp, case.before, 1e-9, 1e-9)
     assert len(stale) > 0.3 * len(exp)
+    diffs = drop_equivalent_lookups(compare_values(exp, case.after, 1e-9, 1e-9), exp, case.after)
+    assert not diffs, "; ".join(map(str, diffs[:8]))
+    assert case.after[key] == pytest.approx(exp[key], rel=1e-9)
+
+
+@needs_soffice
+def test_libreoffice_parity_midpoint_step_rule(lo_cases):
+    """step_rule midpoint: the Calc column v_s holds (v_prev + v)/2 and every speed-dependent
+    formula follows it, as the engine (MODEL.md 0); LibreOffice recalculates the same values."""
+    case = lo_cases["midpoint-graded"]
+    assert_parity(case)
+    v = [case.after[(L.CALC, calc_cell("v", i))] for i in range(300)]
+    v_s = [case.after[(L.CALC, calc_cell("v_s", i))] for i in range(300)]
+    assert v_s[0] == v[0]
+    assert all(v_s[i] == pytest.approx((v[i - 1] + v[i]) / 2, rel=1e-12, abs=1e-12)
+               for i in range(1, 300))
+    assert case.after[(L.RESULTS, result_cell("distance_km"))] == pytest.approx(
+        sum(v_s) / 1000, rel=1e-12)
+
+
+@needs_soffice
+def test_libreoffice_follows_step_rule_chosen_in_the_spreadsheet(lo_cases):
+    """step_rule typed over (paper -> midpoint) without recalculating: LibreOffice gives the
+    engine's midpoint values (the formulas follow the Inputs cell), not the stale paper ones."""
+    case = lo_cases["edited-step-rule"]
+    if case.error is not None:
+        raise case.error
+    exp = case.expected
+    key = (L.RESULTS, result_cell("ED_f_MJ_per_100km"))
+    assert case.before[key] != pytest.approx(exp[key], rel=1e-4)  # stale (paper) before
     diffs = drop_equivalent_lookups(compare_values(exp, case.after, 1e-9, 1e-9), exp, case.after)
     assert not diffs, "; ".join(map(str, diffs[:8]))
     assert case.after[key] == pytest.approx(exp[key], rel=1e-9)

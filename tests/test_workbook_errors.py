@@ -327,3 +327,20 @@ def test_api_raises_workbook_error(base, tmp_path):
     with pytest.raises(XlsimError) as exc:
         compute_workbook(bad)
     assert exc.value.where == f"Inputs!{input_cell('mass_kg')} (mass_kg)"
+
+
+def test_negative_coast_down_b_accepted_unless_the_load_goes_negative(base, tmp_path, capsys):
+    """MODEL.md 1: a published negative B is accepted; a road load that is negative below the
+    cycle's top speed is refused naming the Inputs cell of B and the speed."""
+    ok = cell_edit(base, tmp_path, {(L.INPUTS, input_cell("road_load_A_N")): 133.4,
+                                    (L.INPUTS, input_cell("road_load_B_N_per_mps")): -1.99,
+                                    (L.INPUTS, input_cell("road_load_C_N_per_mps2")): 0.42},
+                   "kona.xlsx")
+    assert read_workbook(ok).params.road_load_B_N_per_mps == -1.99
+    bad = cell_edit(base, tmp_path, {(L.INPUTS, input_cell("road_load_A_N")): 10.0,
+                                     (L.INPUTS, input_cell("road_load_B_N_per_mps")): -15.0,
+                                     (L.INPUTS, input_cell("road_load_C_N_per_mps2")): 0.4})
+    msg = refused(bad, capsys)
+    assert f"{L.INPUTS}!{input_cell('road_load_B_N_per_mps')} (road_load_B_N_per_mps)" in msg
+    v1 = (15 - (15**2 - 4 * 10 * 0.4) ** 0.5) / (2 * 0.4)  # the smaller root, 0.679 m/s
+    assert f"negative from {v1:.3g} m/s" in msg

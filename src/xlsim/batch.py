@@ -106,8 +106,34 @@ class ParameterTable:
 
     def parameters(self, row: int) -> Parameters:
         """Row ``row`` as a validated :class:`Parameters`."""
-        vals = {k: (None if math.isnan(v[row]) else float(v[row])) for k, v in self.columns.items()}
+        vals = {k: (None if math.isnan(v[row]) else
+                    SPECS[k].choices[int(v[row])] if SPECS[k].choices else float(v[row]))
+                for k, v in self.columns.items()}
         return Parameters(**vals)
+
+
+def words_of(name: str, codes: np.ndarray) -> np.ndarray:
+    """The words of a word parameter (``step_rule``) from its codes in a :class:`ParameterTable`."""
+    return np.array(SPECS[name].choices, dtype=object)[np.asarray(codes).astype(int)]
+
+
+def _choice_column(name: str, raw) -> tuple[np.ndarray, np.ndarray]:
+    """A word parameter's column (``step_rule``) as codes (positions in its ``choices``) with a
+    mask of missing cells; BatchParameterError naming the row of a word that is not a choice."""
+    spec = SPECS[name]
+    values = np.asarray(raw, dtype=object).tolist()
+    x = np.full(len(values), np.nan)
+    missing = np.zeros(len(values), dtype=bool)
+    for r, value in enumerate(values):
+        if value is None or (isinstance(value, str) and value.strip() == "") or (
+                isinstance(value, float) and math.isnan(value)):
+            missing[r] = True
+            continue
+        try:
+            x[r] = spec.code_of(value)
+        except ParameterError as exc:
+            raise BatchParameterError(exc.message, r, name, exc.hint) from None
+    return x, missing
 
 
 def _raw_columns(table) -> tuple[dict[str, Any], int, Callable[[str], int | None]]:
@@ -234,6 +260,12 @@ def parameter_table(table, preset: str = "compact", base: Parameters | None = No
     cols: dict[str, np.ndarray] = {}
     for name in NAMES:
         default = getattr(base, name)
+        if SPECS[name].choices:  # a word (step_rule): stored as its code
+            default = float(SPECS[name].code_of(default))
+            x, missing = (_choice_column(name, raw[name]) if name in raw
+                          else (np.full(n, default), np.zeros(n, dtype=bool)))
+            cols[name] = np.where(missing, default, x)
+            continue
         default = np.nan if default is None else float(default)
         if name not in raw:
             cols[name] = np.full(n, default)
@@ -380,21 +412,35 @@ class _PreparedCycle:
     v_mph1: np.ndarray     # v_mph + 1
     distance_km: float
     N: int
+    step_rule: str = "paper"
+    source: Any = None     # the cycle, to prepare it for another step rule
+    top_speed_mps: float = 0.0
 
 
-def prepare_cycle(cycle) -> _PreparedCycle:
-    """Per-cycle work done once for all variants (acceleration, standstill mask, distance, grade)."""
+def prepare_cycle(cycle, step_rule: str = "paper") -> _PreparedCycle:
+    """Per-cycle work done once for all variants (acceleration, standstill mask, distance, grade).
+
+    ``v`` holds the speeds at which the forces of each second are evaluated (MODEL.md 0: v_i for
+    ``step_rule`` paper, (v_{i-1} + v_i)/2 for midpoint); ``a`` is the backward difference of the
+    cycle's speeds either way.
+    """
     from .physics import road_load
 
+    if isinstance(cycle, _PreparedCycle):
+        if cycle.step_rule == step_rule:
+            return cycle
+        cycle = cycle.source
     v, grade = cycle_arrays(cycle)
     a = road_load.acceleration_mps2(v)
+    top = float(np.max(v)) if v.size else 0.0
+    v = road_load.evaluation_speed_mps(v, step_rule)
     cos_g = sin_g = None
     if grade is not None:
         g = np.asarray(grade, dtype=float)
         cos_g, sin_g = np.cos(g)[None, :], np.sin(g)[None, :]
     return _PreparedCycle(getattr(cycle, "name", "cycle"), v[None, :], a[None, :],
                           (v > 0)[None, :], cos_g, sin_g, (v / MPH_MPS + 1.0)[None, :],
-                          float(road_load.cycle_distance_km(v)), v.size)
+                          float(road_load.cycle_distance_km(v)), v.size, step_rule, cycle, top)
 
 
 def _resolved(cols: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
@@ -412,6 +458,25 @@ def _resolved(cols: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
     out["eff"] = cols["differential_efficiency"] * cols["transmission_efficiency"]
     out["soc_min"] = 1.0 - cols["depth_of_discharge"]
     return out
+
+
+def _check_road_load_positive(r: Mapping[str, np.ndarray], top_speed_mps: float) -> None:
+    """Refuse the first row whose road load A + B v + C v^2 goes negative below the cycle's top
+    speed (MODEL.md 1; :meth:`xlsim.params.RoadLoadMixin.check_road_load_positive` per row)."""
+    from .params import NEGATIVE_ROAD_LOAD_HINT, negative_road_load_text
+    from .physics.road_load import negative_road_load_speed_mps
+
+    a = r["mass_kg"] * GRAVITY_MPS2 * r["f_R"]
+    c = 0.5 * r["air_density_kg_per_m3"] * r["cda"]
+    v = negative_road_load_speed_mps(a, r["c_spin"], c, top_speed_mps)
+    bad = np.flatnonzero(~np.isnan(v))
+    if bad.size:
+        i = int(bad[0])
+        name = ("road_load_B_N_per_mps" if not np.isnan(r["road_load_A_N"][i])
+                else "spin_loss_N_per_mps")
+        raise BatchParameterError(negative_road_load_text(a[i], r["c_spin"][i], c[i], v[i],
+                                                          top_speed_mps), i, name,
+                                  NEGATIVE_ROAD_LOAD_HINT)
 
 
 def acceleration_batch(r: Mapping[str, np.ndarray], motor_map: MachineMap, torque_scale=None):
@@ -742,17 +807,24 @@ def summaries(table, cycle, *, preset: str = "compact", mode: str = "cd", data=N
     cyc = cycle if isinstance(cycle, _PreparedCycle) else prepare_cycle(_cycles(cycle)[0])
     machines = _machines_for(data)
     r_all = _resolved(pt.columns)
+    _check_road_load_positive(r_all, cyc.top_speed_mps)
     t_all = acceleration_batch(r_all, data.motor)[0] if pt.n else np.empty(0)
     out = {k: np.empty(pt.n, dtype=np.int64 if k in INT_KEYS else float) for k in RESULT_KEYS}
     step = chunk_rows(cyc.N, chunk_elements)
-    for s in range(0, pt.n, step):
-        sl = slice(s, min(s + step, pt.n))
-        r = {k: v[sl] for k, v in r_all.items()}
-        res = _chunk_on_cycle(r, cyc, machines, data.battery, mode, t_all[sl], use_jit)
-        for k in RESULT_KEYS:
-            out[k][sl] = res[k]
-        if progress is not None:
-            progress(sl.stop - sl.start)
+    rules = pt.columns["step_rule"]
+    for code in np.unique(rules):  # the variants of each step rule (MODEL.md 0) on its own speeds
+        rule = SPECS["step_rule"].choices[int(code)]
+        rows = np.flatnonzero(rules == code)
+        whole = rows.size == pt.n
+        cyc_rule = prepare_cycle(cyc, rule)
+        for s in range(0, rows.size, step):
+            sl = slice(s, min(s + step, pt.n)) if whole else rows[s:s + step]
+            r = {k: v[sl] for k, v in r_all.items()}
+            res = _chunk_on_cycle(r, cyc_rule, machines, data.battery, mode, t_all[sl], use_jit)
+            for k in RESULT_KEYS:
+                out[k][sl] = res[k]
+            if progress is not None:
+                progress(min(step, rows.size - s))
     return out
 
 
@@ -773,7 +845,8 @@ def _frame(pt: ParameterTable, cycle_names: list[str], per_cycle: list[dict], as
     n, m = pt.n, len(cycle_names)
     out: dict[str, np.ndarray] = {}
     for name in pt.given:
-        out[name] = np.repeat(pt.columns[name], m)
+        col = pt.columns[name]
+        out[name] = np.repeat(words_of(name, col) if SPECS[name].choices else col, m)
     out["cycle"] = np.tile(np.array(cycle_names, dtype=object), n)
     for key in RESULT_KEYS:
         stacked = np.stack([pc[key] for pc in per_cycle], axis=1) if m else np.empty((n, 0))

@@ -91,6 +91,9 @@ def draw(distributions: Mapping[str, tuple], n: int, seed=None,
 
 def _in_range(name: str, x: np.ndarray, out_of_range: str) -> np.ndarray:
     s = SPECS[name]
+    if s.choices:
+        raise ParameterError(f"{name} is a word ({s.range_text()}), not a number to draw",
+                             where=name, hint="give it as a fixed value instead")
     low_ok = x > s.low if s.low_open else x >= s.low
     high_ok = x < s.high if s.high_open else x <= s.high
     bad = ~(low_ok & high_ok)

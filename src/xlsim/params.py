@@ -31,12 +31,14 @@ class ParamSpec:
     """One row of the parameter table.
 
     ``low``/``high`` bound the valid range; ``low_open``/``high_open`` say whether the bound itself
-    is excluded. ``optional`` parameters may be left empty (None).
+    is excluded. ``optional`` parameters may be left empty (None). A parameter with ``choices`` is
+    a word, not a number (``step_rule``: ``paper`` or ``midpoint``); its value is one of them,
+    matched case-insensitively, and ``low``/``high`` are unused.
     """
 
     name: str
     unit: str
-    default: float | None
+    default: float | str | None
     low: float
     high: float
     symbol: str
@@ -46,14 +48,20 @@ class ParamSpec:
     high_open: bool = False
     optional: bool = False
     group: str = "vehicle"
+    choices: tuple[str, ...] = ()
 
     def range_text(self) -> str:
+        if self.choices:
+            return " | ".join(self.choices)
         lo = "(" if self.low_open else "["
         hi = ")" if self.high_open else "]"
         return f"{lo}{self.low:g}, {self.high:g}{hi}"
 
-    def check(self, value: Any) -> float | None:
-        """Return ``value`` as a float, or raise :class:`ParameterError` saying what was expected."""
+    def check(self, value: Any) -> float | str | None:
+        """Return ``value`` as a float (a word of ``choices``), or raise :class:`ParameterError`
+        saying what was expected."""
+        if self.choices:
+            return self.check_choice(value)
         if value is None or (isinstance(value, str) and value.strip() == ""):
             if self.optional:
                 return None
@@ -83,10 +91,27 @@ class ParamSpec:
                 f"({self.description})", where=self.name)
         return x
 
+    def check_choice(self, value: Any) -> str:
+        """The word of ``choices`` that ``value`` names (case and surrounding blanks ignored)."""
+        word = value.strip().lower() if isinstance(value, str) else value
+        if word not in self.choices:
+            raise ParameterError(f"expected one of {', '.join(self.choices)}, got {value!r} "
+                                 f"({self.description})", where=self.name)
+        return word
+
+    def code_of(self, word: str) -> int:
+        """Position of a word in ``choices`` (a batch table stores words as these codes)."""
+        return self.choices.index(self.check_choice(word))
+
 
 def _p(name, unit, default, low, high, symbol, section, description, **kw) -> ParamSpec:
     return ParamSpec(name, unit, default, low, high, symbol, section, description, **kw)
 
+
+STEP_RULES = ("paper", "midpoint")
+"""Values of ``step_rule`` (MODEL.md 0): ``paper`` evaluates every speed-dependent quantity of
+second i at v_i (the paper's reading, the default); ``midpoint`` at the step's mean speed
+(v_{i-1} + v_i)/2, which makes traction minus braking work equal the kinetic energy change."""
 
 MAX_BEV_GEARS = 4
 """Most gears a BEV gearbox may have: gear 1 is ``transmission_ratio``/``transmission_efficiency``,
@@ -170,12 +195,17 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     _p("road_load_A_N", "N", None, 0, 1e5, "A", "2.1",
        "coast-down A (replaces M g f_R at this mass; give A, B and C together)", optional=True,
        group="road load"),
-    _p("road_load_B_N_per_mps", "N s/m", None, 0, 1e4, "B", "2.1",
-       "coast-down B (replaces c_spin)", optional=True, group="road load"),
+    _p("road_load_B_N_per_mps", "N s/m", None, -1e4, 1e4, "B", "2.1",
+       "coast-down B (replaces c_spin); may be negative if A + B v + C v^2 stays >= 0 on the "
+       "cycle", optional=True, group="road load"),
     _p("road_load_C_N_per_mps2", "N s2/m2", None, 0, 100, "C", "2.1",
        "coast-down C (replaces 0.5 rho c_D A_F)", optional=True, group="road load"),
     # 2.2 extended (the paper's outlook): gears 2 .. 4 of a multi-speed BEV gearbox
     *_bev_gear_rows(),
+    # 0, the time step: where the speed-dependent quantities of second i are evaluated
+    _p("step_rule", "-", "paper", 0, 0, "step rule", "2.1",
+       "speed of second i's forces and powers: paper v_i, midpoint (v_{i-1} + v_i)/2",
+       choices=STEP_RULES, group="model"),
 )
 
 SPECS: dict[str, ParamSpec] = {s.name: s for s in PARAMETERS}
@@ -226,6 +256,18 @@ def check_bev_gears(params) -> None:
                 f"({GEAR_RATIO_NAMES[g - 1]} is empty)", where=GEAR_EFFICIENCY_NAMES[g - 1])
 
 
+NEGATIVE_ROAD_LOAD_HINT = "check the sign and units of the coast-down coefficients (B in N s/m)"
+
+
+def negative_road_load_text(a_N, b_N_per_mps, c_N_per_mps2, speed_mps, top_speed_mps) -> str:
+    """The refusal of a road load that goes negative at ``speed_mps`` below the cycle's top speed
+    (MODEL.md 1), for single runs and batch rows alike."""
+    return (f"the road load A + B v + C v^2 = {a_N:g} + ({b_N_per_mps:g}) v + {c_N_per_mps2:g} "
+            f"v^2 N is negative from {speed_mps:.3g} m/s ({speed_mps * 3.6:.3g} km/h) on, below "
+            f"the cycle's top speed {top_speed_mps:.3g} m/s ({top_speed_mps * 3.6:.3g} km/h): "
+            f"the vehicle would accelerate by itself there")
+
+
 class RoadLoadMixin:
     """Road load resolved from f_R, c_spin, c_D A_F or coast-down A, B, C (MODEL.md 1; paper 2.1).
 
@@ -255,6 +297,21 @@ class RoadLoadMixin:
         if self.uses_road_load:
             return self.road_load_C_N_per_mps2 / (0.5 * self.air_density_kg_per_m3)
         return self.drag_coefficient * self.frontal_area_m2
+
+    def check_road_load_positive(self, top_speed_mps: float) -> None:
+        """Refuse a road load A + B v + C v^2 that is negative between 0 and ``top_speed_mps``
+        (the cycle's top speed, m/s; MODEL.md 1): a negative coast-down B is accepted as long as
+        the load stays non-negative on the cycle. ParameterError naming B and the speed."""
+        from .physics.road_load import negative_road_load_speed_mps
+
+        a = self.mass_kg * GRAVITY_MPS2 * self.rolling_resistance_used
+        b = self.spin_loss_used_N_per_mps
+        c = 0.5 * self.air_density_kg_per_m3 * self.drag_area_m2
+        v = float(negative_road_load_speed_mps(a, b, c, top_speed_mps))
+        if not math.isnan(v):
+            name = "road_load_B_N_per_mps" if self.uses_road_load else "spin_loss_N_per_mps"
+            raise ParameterError(negative_road_load_text(a, b, c, v, top_speed_mps), where=name,
+                                 hint=NEGATIVE_ROAD_LOAD_HINT)
 
     def resolve_road_load(self):
         """An equivalent parameter set without A, B, C: ``f_R = A/(M g)``, ``c_spin = B``,
@@ -330,7 +387,8 @@ class _ParametersMethods(RoadLoadMixin):
 
 Parameters = dataclasses.make_dataclass(
     "Parameters",
-    [(s.name, float | None, dataclasses.field(default=s.default)) for s in PARAMETERS],
+    [(s.name, str if s.choices else float | None, dataclasses.field(default=s.default))
+     for s in PARAMETERS],
     bases=(_ParametersMethods,), frozen=True,
 )
 Parameters.__module__ = __name__

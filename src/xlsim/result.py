@@ -33,6 +33,8 @@ def _q(*args) -> Quantity:
 PER_SECOND: tuple[Quantity, ...] = (
     _q("t_s", "t", "s", "time", "2"),
     _q("v_mps", "v", "m/s", "vehicle speed", "2"),
+    _q("v_s_mps", "v_s", "m/s", "speed at which second i's forces, powers and machine speed are "
+       "evaluated: v_i (step_rule paper) or (v_{i-1} + v_i)/2 (midpoint)", "2.1"),
     _q("grade_rad", "theta", "rad", "road grade", "2.1"),
     _q("a_mps2", "a", "m/s2", "acceleration, backward difference", "2.1"),
     _q("F_R_N", "F_R", "N", "rolling resistance (and grade) force", "2.1"),

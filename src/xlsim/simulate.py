@@ -119,7 +119,7 @@ def geared_acceleration_run(params: Parameters, motor_map: MachineMap,
                               f_d, f_s, net, dt, gear=(best + 1).astype(float))
 
 
-TIRE_PATCH_KEYS = ("t_s", "v_mps", "grade_rad", "a_mps2", "F_R_N", "F_D_N", "F_S_N", "F_A_N",
+TIRE_PATCH_KEYS = ("t_s", "v_mps", "v_s_mps", "grade_rad", "a_mps2", "F_R_N", "F_D_N", "F_S_N", "F_A_N",
                    "F_T_N", "P_T_W", "T_T_Nm", "Omega_T_rad_per_s")
 """Per-second columns of paper 2.1, the same for every powertrain."""
 
@@ -128,22 +128,28 @@ def tire_patch(params, speed_mps, grade_rad=None) -> dict[str, np.ndarray]:
     """Paper 2.1 for every second: forces at the tire patch, axle torque and tire speed.
 
     ``params`` is any parameter set with the road-load rows (BEV :class:`Parameters`, or the ICV's);
-    the columns are :data:`TIRE_PATCH_KEYS`.
+    the columns are :data:`TIRE_PATCH_KEYS`. The forces, the traction power and the tire speed
+    of second i are evaluated at ``v_s_mps`` (:func:`xlsim.physics.road_load.evaluation_speed_mps`
+    of the parameter set's ``step_rule``: v_i, or (v_{i-1} + v_i)/2; MODEL.md 0), the
+    acceleration is the backward difference of the cycle's speeds either way.
     """
     p = params
     v = np.asarray(speed_mps, dtype=float)
     a = road_load.acceleration_mps2(v)
-    f_r = road_load.rolling_resistance_force_N(p.mass_kg, p.rolling_resistance_used, v, grade_rad)
-    f_d = road_load.aerodynamic_drag_force_N(p.air_density_kg_per_m3, p.drag_area_m2, v)
-    f_s = road_load.spin_loss_force_N(p.spin_loss_used_N_per_mps, v)
+    v_s = road_load.evaluation_speed_mps(v, getattr(p, "step_rule", "paper"))
+    f_r = road_load.rolling_resistance_force_N(p.mass_kg, p.rolling_resistance_used, v_s,
+                                               grade_rad)
+    f_d = road_load.aerodynamic_drag_force_N(p.air_density_kg_per_m3, p.drag_area_m2, v_s)
+    f_s = road_load.spin_loss_force_N(p.spin_loss_used_N_per_mps, v_s)
     f_a = road_load.inertial_force_N(p.mass_kg, p.rotational_inertia_factor, a)
     f_t = road_load.tractive_force_N(f_r, f_d, f_a, f_s)
     grade = np.zeros(v.size) if grade_rad is None else np.asarray(grade_rad, dtype=float)
-    return {"t_s": np.arange(v.size, dtype=float), "v_mps": v, "grade_rad": grade, "a_mps2": a,
+    return {"t_s": np.arange(v.size, dtype=float), "v_mps": v, "v_s_mps": v_s,
+            "grade_rad": grade, "a_mps2": a,
             "F_R_N": f_r, "F_D_N": f_d, "F_S_N": f_s, "F_A_N": f_a, "F_T_N": f_t,
-            "P_T_W": road_load.traction_power_W(f_t, v),
+            "P_T_W": road_load.traction_power_W(f_t, v_s),
             "T_T_Nm": road_load.wheel_torque_Nm(f_t, p.tire_radius_m),
-            "Omega_T_rad_per_s": road_load.wheel_speed_rad_per_s(v, p.tire_radius_m)}
+            "Omega_T_rad_per_s": road_load.wheel_speed_rad_per_s(v_s, p.tire_radius_m)}
 
 
 def per_second(params: Parameters, speed_mps, grade_rad=None, data: VehicleData | None = None
@@ -185,7 +191,7 @@ def _machine(p: Parameters, cols, data: VehicleData, ratio, eff) -> dict[str, np
     only and stays of shape (N,); ``over`` is boolean.
     """
     k = p.motor_torque_scale
-    v, t_t, w_t = cols["v_mps"], cols["T_T_Nm"], cols["Omega_T_rad_per_s"]
+    v, t_t, w_t = cols["v_s_mps"], cols["T_T_Nm"], cols["Omega_T_rad_per_s"]
     w_b = driveline.machine_speed_rad_per_s(w_t, ratio)
     n_b = rpm_from_rad_per_s(w_b)
     t_b = driveline.machine_torque_Nm(np.broadcast_to(t_t, w_b.shape), ratio, eff)
@@ -275,6 +281,7 @@ def simulate(params: Parameters, cycle, data: VehicleData | None = None, mode: s
     p = params
     data = data or default_data()
     v, grade = cycle_arrays(cycle)
+    p.check_road_load_positive(float(np.max(v)) if v.size else 0.0)  # MODEL.md 1
     cols = per_second(p, v, grade, data)
     gears = {k: cols.pop(k) for k in GEAR_ARRAY_KEYS if k in cols}
     # 2.5 battery
@@ -296,7 +303,7 @@ def simulate(params: Parameters, cycle, data: VehicleData | None = None, mode: s
 def summarise(p: Parameters, cycle, cols, trace, acc: Acceleration, data: VehicleData, mode: str):
     """The summary of one run (keys of :data:`xlsim.result.SUMMARY`) and the user's warnings."""
     warnings = list(getattr(cycle, "notes", ()))
-    distance = float(road_load.cycle_distance_km(cols["v_mps"]))
+    distance = float(road_load.cycle_distance_km(cols["v_s_mps"]))  # MODEL.md 0: L_DC
     dq_total = float(np.sum(trace.dQ_Ah))
     n = trace.recharges
     soc_end = trace.soc_end

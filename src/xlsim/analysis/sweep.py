@@ -60,6 +60,12 @@ def parameter_name(name: str) -> str:
     else:
         check_names([key], where="--vary")
         spec = SPECS[key]
+    if spec.choices:
+        from ..errors import ParameterError
+
+        raise ParameterError(f"{spec.name} is a word ({spec.range_text()}), not a number to vary "
+                             f"by percent", where="--vary",
+                             hint=f"run the sweep once per value with --set {spec.name}=...")
     return spec.name
 
 

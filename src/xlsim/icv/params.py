@@ -36,7 +36,7 @@ SHARED_NAMES = (
     "mass_kg", "frontal_area_m2", "drag_coefficient", "rolling_resistance", "tire_radius_m",
     "rotational_inertia_factor", "spin_loss_N_per_mps", "air_density_kg_per_m3",
     "differential_ratio", "differential_efficiency", "aux_power_W",
-    "road_load_A_N", "road_load_B_N_per_mps", "road_load_C_N_per_mps2",
+    "road_load_A_N", "road_load_B_N_per_mps", "road_load_C_N_per_mps2", "step_rule",
 )
 """Rows taken from the BEV table (:data:`xlsim.params.PARAMETERS`), names verbatim."""
 
@@ -168,7 +168,8 @@ class _ICVParametersMethods(RoadLoadMixin):
 
 ICVParameters = dataclasses.make_dataclass(
     "ICVParameters",
-    [(s.name, float | None, dataclasses.field(default=s.default)) for s in ICV_PARAMETERS],
+    [(s.name, str if s.choices else float | None, dataclasses.field(default=s.default))
+     for s in ICV_PARAMETERS],
     bases=(_ICVParametersMethods,), frozen=True,
 )
 ICVParameters.__module__ = __name__

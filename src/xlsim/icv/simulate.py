@@ -145,7 +145,8 @@ def per_second(params: ICVParameters, speed_mps, grade_rad=None, engine: Machine
     p = params
     engine = engine or eng.engine_map_from(None)
     cols = tire_patch(p, speed_mps, grade_rad)  # paper 2.1, as the BEV
-    sh = gearbox.shift(p, engine, cols["v_mps"], cols["T_T_Nm"])
+    # the gearbox sees the speed at which the second is evaluated (v_s: step_rule, MODEL.md 0)
+    sh = gearbox.shift(p, engine, cols["v_s_mps"], cols["T_T_Nm"])
     cols.update({k: sh[k] for k in ICV_PER_SECOND_KEYS if k in sh})
     return cols, sh
 
@@ -161,6 +162,7 @@ def simulate(params: ICVParameters, cycle, engine: MachineMap | None = None) -> 
     p = params
     engine = engine or eng.engine_map_from(None)
     v, grade = cycle_arrays(cycle)
+    p.check_road_load_positive(float(np.max(v)) if v.size else 0.0)  # MODEL.md 1
     cols, sh = per_second(p, v, grade, engine)
     acc = acceleration_for(p, engine)
     summary, warnings = summarise(p, cycle, cols, acc)
@@ -172,7 +174,7 @@ def simulate(params: ICVParameters, cycle, engine: MachineMap | None = None) -> 
 def summarise(p: ICVParameters, cycle, cols, acc: Acceleration):
     """The summary of one ICV run (keys :data:`ICV_SUMMARY_KEYS`) and the user's warnings."""
     warnings = list(getattr(cycle, "notes", ()))
-    distance = float(road_load.cycle_distance_km(cols["v_mps"]))
+    distance = float(road_load.cycle_distance_km(cols["v_s_mps"]))  # MODEL.md 0: L_DC
     state = cols["state"]
     over = int(np.sum(cols["over_capability"]))
     if over:

@@ -19,8 +19,32 @@ def acceleration_mps2(speed_mps):
     return a
 
 
+def evaluation_speed_mps(speed_mps, step_rule: str = "paper"):
+    """The speed v_s,i at which every speed-dependent quantity of second i is evaluated (MODEL.md 0).
+
+    ``paper`` (the paper's reading, the default): v_s,i = v_i, the end-of-step speed; the array
+    itself is returned. ``midpoint``: the step's mean speed v_s,i = (v_{i-1} + v_i) / 2, with
+    v_s,0 = v_0 (the trace starts at rest or at a steady speed: a_0 = 0). With the same
+    backward-difference a_i, ``midpoint`` is energy-consistent: sum F_A,i v_s,i =
+    M (1 + k_rot) (v_{N-1}^2 - v_0^2) / 2, while ``paper`` books M (1 + k_rot)/2 sum (a_i^2) more.
+    Speeds in m/s along the last axis.
+    """
+    if step_rule == "paper":
+        return speed_mps
+    if step_rule != "midpoint":
+        raise ValueError(f"step_rule must be 'paper' or 'midpoint', got {step_rule!r}")
+    v = np.asarray(speed_mps, dtype=float)
+    v_s = v.copy()
+    v_s[..., 1:] = 0.5 * (v[..., :-1] + v[..., 1:])
+    return v_s
+
+
 def cycle_distance_km(speed_mps):
-    """Cycle length L_DC = sum_i v_i / 1000 (paper 2.3, rectangle rule over 1 s steps), km."""
+    """Cycle length L_DC = sum_i v_i / 1000 (paper 2.3, rectangle rule over 1 s steps), km.
+
+    Given the evaluation speeds of :func:`evaluation_speed_mps`, the midpoint rule's length
+    sum_i v_s,i / 1000 (MODEL.md 0).
+    """
     return np.sum(speed_mps, axis=-1) / 1000.0
 
 
@@ -36,6 +60,25 @@ def rolling_resistance_force_N(mass_kg, rolling_resistance, speed_mps, grade_rad
         return np.where(moving, force, 0.0)
     force = mass_kg * GRAVITY_MPS2 * (rolling_resistance * np.cos(grade_rad) + np.sin(grade_rad))
     return np.where(moving, force, 0.0)
+
+
+def negative_road_load_speed_mps(A_N, B_N_per_mps, C_N_per_mps2, top_speed_mps):
+    """The lowest speed in (0, top speed] at which the road load A + B v + C v^2 is negative, m/s;
+    NaN where it is not negative there (MODEL.md 1).
+
+    Published coast-down B is often slightly negative (a fit of coast-down data); that is accepted
+    as long as the road load stays non-negative up to the cycle's top speed. With A >= 0 and
+    C >= 0 the load can only go negative when B < 0: from the smaller root
+    v_1 = (-B - sqrt(B^2 - 4 A C)) / (2 C) (or -A / B when C = 0) on. Broadcasts.
+    """
+    A, B, C, vmax = (np.asarray(x, dtype=float) for x in (A_N, B_N_per_mps, C_N_per_mps2,
+                                                            top_speed_mps))
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        disc = B * B - 4.0 * A * C
+        quad = (-B - np.sqrt(np.maximum(disc, 0.0))) / (2.0 * C)
+        lin = np.where(B < 0, -A / B, np.inf)
+        root = np.where(C > 0, np.where((B < 0) & (disc > 0), quad, np.inf), lin)
+    return np.where((B < 0) & (root < vmax), root, np.nan)
 
 
 def aerodynamic_drag_force_N(air_density_kg_per_m3, drag_area_m2, speed_mps):

@@ -115,6 +115,7 @@ def read_icv_workbook(path: str | Path) -> ICVWorkbookModel:
                                       ("engine_torque_scale_before_resize", True)))
         sources = rd.texts(("engine_map_source",))
         cycles = rd.cycles(cycle_name, where_cycle)
+        rd.check_road_load_on(params, cycles[cycle_name])
         engine = read_map_sheet(rd.cells_of(IL.ENGINE), IL.ENGINE_SHEET, "motor",
                            sources["engine_map_source"], label="engine")
         try:

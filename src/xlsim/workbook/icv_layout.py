@@ -63,7 +63,8 @@ def _input_rows() -> list[tuple[str | None, InputRow | None]]:
     for s in ICV_PARAMETERS:
         rows.append((None, InputRow(s.name, s.unit, s.symbol, s.section, s.description, "param",
                                     s.default, valid=s.range_text() + (" or empty" if s.optional
-                                                                       else ""))))
+                                                                       else ""),
+                                    choices=s.choices)))
     rows += [
         ("Run", None),
         (None, InputRow("powertrain", "", "", "part 1", "icv: this workbook models a combustion "
@@ -206,7 +207,7 @@ def _eff(g: int) -> str:
 # -- Calc -----------------------------------------------------------------------------------------
 STATE_TEXT = ("state: 0 standstill, 1 in gear driving, 2 clutch slip, 3 fuel cut-off, 4 idle "
               "with the clutch open, 5 in gear at no load (cut-off off), 6 over capability")
-TIRE_PATCH_COLUMNS = ("t", "v", "theta", "a", "F_R", "F_D", "F_S", "F_A", "F_T", "P_T", "T_T",
+TIRE_PATCH_COLUMNS = ("t", "v", "theta", "a", "v_s", "F_R", "F_D", "F_S", "F_A", "F_T", "P_T", "T_T",
                       "Omega_T")
 """The BEV Calc columns of paper 2.1, reused verbatim."""
 
@@ -294,7 +295,7 @@ def _calc_columns(n: int) -> tuple[Column, ...]:
         C("any_ok", "any in range", "1/0", "part 1", "1 where some gear keeps the engine in its "
           "speed range", f"=MAX({rng('ok')})", value=lambda c, d: np.any(c["speed_ok_all"], axis=0)),
         C("state", "state", "-", "part 1", STATE_TEXT,
-          "=IF({v}<=0,0,IF({T_T}>0,IF({any_fe}=1,1,IF({n1}<idle_speed_rpm,2,6)),"
+          "=IF({v_s}<=0,0,IF({T_T}>0,IF({any_fe}=1,1,IF({n1}<idle_speed_rpm,2,6)),"
           "IF({any_ok}=1,IF(fuel_cutoff=1,3,5),4)))", None, "state"),
         C("gear", "g", "-", "2.2", "gear engaged (0: clutch open): the feasible gear of least "
           "fuel (ties: the lower); over capability: the largest margin; braking/coasting: the "
@@ -442,8 +443,8 @@ def _result_rows(n: int):
     idle = ("(SUMIF({calc:state},0,{calc:P_fuel})+SUMIF({calc:state},4,{calc:P_fuel}))")
     main = [
         R("cycle", "cycle", "", "2", "driving cycle", "=cycle_name", "cycle"),
-        R("distance_km", "L_DC", "km", "2.3", "cycle length sum(v)/1000", "=SUM({calc:v})/1000",
-          "distance_km"),
+        R("distance_km", "L_DC", "km", "2.3", "cycle length sum(v_s)/1000 (MODEL.md 0)",
+          "=SUM({calc:v_s})/1000", "distance_km"),
         R("ED_T_MJ_per_100km", "ED_T", "MJ/100 km", "2.1", "energy demand at the tire patch",
           per100("SUM({calc:P_T})"), "ED_T_MJ_per_100km"),
         R("ED_f_MJ_per_100km", "ED_f", "MJ/100 km", "part 1", "fuel energy demand",

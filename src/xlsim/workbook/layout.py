@@ -68,6 +68,7 @@ class InputRow:
     default: object = None
     formula: str | None = None  # for kind == "derived"
     valid: str = ""
+    choices: tuple[str, ...] = ()  # a word parameter's values (step_rule): a drop-down list
 
 
 INPUTS_HEADER_ROW = 3  # 0-based: row 4 in Excel
@@ -79,7 +80,8 @@ def _input_rows() -> list[tuple[str | None, InputRow | None]]:
     for s in PARAMETERS:
         rows.append((None, InputRow(s.name, s.unit, s.symbol, s.section, s.description, "param",
                                     s.default, valid=s.range_text() + (" or empty" if s.optional
-                                                                       else ""))))
+                                                                       else ""),
+                                    choices=s.choices)))
     rows += [
         ("Run", None),
         (None, InputRow("cycle_name", "", "", "2", "driving cycle: a column name of the Cycles sheet",
@@ -292,20 +294,23 @@ def _calc_columns() -> tuple[Column, ...]:
           "grade_rad"),
         C("a", "a", "m/s2", "2.1", "acceleration, backward difference", "={v}-{v:prev}", "=0",
           "a_mps2"),
+        C("v_s", "v_s", "m/s", "2.1", "speed at which the forces, powers and machine speed of the "
+          "second are evaluated: v (step_rule paper) or (v_prev + v)/2 (midpoint)",
+          '=IF(step_rule="midpoint",({v:prev}+{v})/2,{v})', "={v}", "v_s_mps"),
         C("F_R", "F_R", "N", "2.1", "rolling resistance (and grade), 0 at standstill",
-          "=IF({v}>0,mass_kg*g_mps2*(f_R_used*COS({theta})+SIN({theta})),0)", None, "F_R_N"),
-        C("F_D", "F_D", "N", "2.1", "aerodynamic drag 0.5 rho c_D A_F v^2",
-          "=0.5*air_density_kg_per_m3*drag_area_used*{v}*{v}", None, "F_D_N"),
-        C("F_S", "F_S", "N", "2.1", "spin loss c_spin v", "=c_spin_used*{v}", None, "F_S_N"),
+          "=IF({v_s}>0,mass_kg*g_mps2*(f_R_used*COS({theta})+SIN({theta})),0)", None, "F_R_N"),
+        C("F_D", "F_D", "N", "2.1", "aerodynamic drag 0.5 rho c_D A_F v_s^2",
+          "=0.5*air_density_kg_per_m3*drag_area_used*{v_s}*{v_s}", None, "F_D_N"),
+        C("F_S", "F_S", "N", "2.1", "spin loss c_spin v_s", "=c_spin_used*{v_s}", None, "F_S_N"),
         C("F_A", "F_A", "N", "2.1", "acceleration force M (1 + k_rot) a",
           "=mass_kg*(1+rotational_inertia_factor)*{a}", None, "F_A_N"),
         C("F_T", "F_T", "N", "2.1", "net force at the tire patch F_R + F_D + F_A + F_S",
           "={F_R}+{F_D}+{F_A}+{F_S}", None, "F_T_N"),
-        C("P_T", "F_T v", "W", "2.1", "traction power where F_T > 0 (sums to ED_T)",
-          "=IF({F_T}>0,{F_T}*{v},0)", None, "P_T_W"),
+        C("P_T", "F_T v", "W", "2.1", "traction power F_T v_s where F_T > 0 (sums to ED_T)",
+          "=IF({F_T}>0,{F_T}*{v_s},0)", None, "P_T_W"),
         C("T_T", "T_T", "N m", "2.1", "axle torque r F_T", "=tire_radius_m*{F_T}", None,
           "T_T_Nm"),
-        C("Omega_T", "Omega_T", "rad/s", "2.1", "tire speed v / r", "={v}/tire_radius_m", None,
+        C("Omega_T", "Omega_T", "rad/s", "2.1", "tire speed v_s / r", "={v_s}/tire_radius_m", None,
           "Omega_T_rad_per_s"),
         C("Omega_B", "Omega_B", "rad/s", "2.2", "motor speed R_D R_G Omega_T",
           "=drive_ratio*{Omega_T}", None, "Omega_B_rad_per_s"),
@@ -349,7 +354,7 @@ def _calc_columns() -> tuple[Column, ...]:
           "=IF({T_B}>0,{Omega_B}*{T_B}/{eta_m},0)", None, "ED_m_W"),
         # 2.4 regeneration
         C("SF", "SF", "-", "2.4", "speed factor SF_max/(1 + a exp(-b (v_mph + 1)))",
-          "=regen_max_fraction/(1+regen_a*EXP(-regen_b*({v}/mph_mps+1)))", None, "SF"),
+          "=regen_max_fraction/(1+regen_a*EXP(-regen_b*({v_s}/mph_mps+1)))", None, "SF"),
         C("g_cj", "j_c,gen", "-", "2.4", "generator max-torque curve: speed index",
           _idx_col_f("generator_tmax_speed", "{n_B}"),
           value=_cell_value(0, lambda d: d.generator.max_torque_speed_rpm,
@@ -514,8 +519,8 @@ def _result_rows() -> tuple[list[ResultRow], list[tuple[str, list[ResultRow]]]]:
     L = "r_distance_km"
     main = [
         R("cycle", "cycle", "", "2", "driving cycle", "=cycle_name", "cycle"),
-        R("distance_km", "L_DC", "km", "2.3", "cycle length sum(v)/1000", "=SUM({calc:v})/1000",
-          "distance_km"),
+        R("distance_km", "L_DC", "km", "2.3", "cycle length sum(v_s)/1000 (MODEL.md 0)",
+          "=SUM({calc:v_s})/1000", "distance_km"),
         R("ED_T_MJ_per_100km", "ED_T", "MJ/100 km", "2.1", "energy demand at the tire patch",
           f"=IF({L}>0,SUM({{calc:P_T}})/(0.01*{L})/1000000,\"n/a\")", "ED_T_MJ_per_100km"),
         R("ED_m_MJ_per_100km", "ED_m", "MJ/100 km", "2.3", "motor electricity demand",

@@ -389,8 +389,9 @@ class SheetReader:
         values = {}
         for spec in specs:
             raw, where = self.value_of(spec.name)
-            num = _number_or_none(raw, f"{where} ({spec.name})", f"a number in {spec.unit}",
-                                  spec.optional)
+            # a word parameter (step_rule) is text, checked by its spec; the rest are numbers
+            num = raw if spec.choices else _number_or_none(
+                raw, f"{where} ({spec.name})", f"a number in {spec.unit}", spec.optional)
             try:
                 values[spec.name] = spec.check(num)
             except ParameterError as exc:
@@ -402,6 +403,16 @@ class SheetReader:
             where = (f"{self.value_of(exc.where)[1]} ({exc.where})" if exc.where in names
                      else f"{L.INPUTS} ({exc.where})")
             raise ParameterError(exc.message, where=where, hint=exc.hint) from None
+
+    def check_road_load_on(self, params, cycle) -> None:
+        """The road load A + B v + C v^2 stays non-negative up to the chosen cycle's top speed
+        (MODEL.md 1: a negative coast-down B is accepted then); else the error names the cell."""
+        v = np.asarray(cycle.speed_mps, dtype=float)
+        try:
+            params.check_road_load_positive(float(np.max(v)) if v.size else 0.0)
+        except ParameterError as exc:
+            raise ParameterError(exc.message, where=f"{self.value_of(exc.where)[1]} ({exc.where})",
+                                 hint=exc.hint) from None
 
     def cycle_name(self) -> tuple[str, str]:
         """(cycle_name, its cell) as typed on Inputs (text, not a formula, not empty)."""
@@ -476,6 +487,7 @@ def read_workbook(path: str | Path) -> WorkbookModel:
                                       ("motor_torque_scale_before_resize", True)))
         sources = rd.texts(("motor_map_source", "generator_map_source", "battery_table_source"))
         cycles = rd.cycles(cycle_name, where_cycle)
+        rd.check_road_load_on(params, cycles[cycle_name])
         motor = read_map_sheet(rd.cells_of(L.MOTOR), L.MOTOR_SHEET, "motor",
                           sources["motor_map_source"])
         generator = read_map_sheet(rd.cells_of(L.GENERATOR), L.GENERATOR_SHEET, "generator",

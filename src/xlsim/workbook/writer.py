@@ -122,6 +122,8 @@ def write_input_sheet(wb, fm, title: str, note: str, input_layout, values: dict,
                 ws.write_string(r, 1, value, fm.input)
             else:
                 _write_value(ws, r, 1, value, fm.input)
+            if row.choices:  # a word parameter (step_rule): its words as a drop-down list
+                ws.data_validation(r, 1, r, 1, {"validate": "list", "source": list(row.choices)})
         for c, text in ((2, row.unit), (3, row.symbol), (4, row.section), (5, row.description),
                         (6, row.valid)):
             if text:
