@@ -295,6 +295,12 @@ def parameter_table(table, preset: str = "compact", base: Parameters | None = No
         raise BatchParameterError(
             f"road-load coefficients A, B and C go together: {', '.join(have)} given, "
             f"{', '.join(missing)} missing", r, missing[0])
+    bad = np.flatnonzero((count == 3) & ~(0.5 * cols["air_density_kg_per_m3"] > 0))
+    if bad.size:  # as Parameters.drag_area_m2: 0.5 rho must not underflow (MODEL.md 10)
+        r = int(bad[0])
+        raise BatchParameterError(f"{cols['air_density_kg_per_m3'][r]:g} kg/m3 is too small to "
+                                  f"convert road_load_C_N_per_mps2 into a drag area", r,
+                                  "air_density_kg_per_m3")
     geared = np.stack([~np.isnan(cols[k]) for k in EXTRA_GEAR_NAMES])
     bad = np.flatnonzero(geared.any(axis=0))
     if bad.size:
@@ -448,7 +454,7 @@ def _resolved(cols: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
     rl = ~np.isnan(cols["road_load_A_N"])
     mass, rho = cols["mass_kg"], cols["air_density_kg_per_m3"]
     out = dict(cols)
-    with np.errstate(invalid="ignore", divide="ignore"):
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
         out["f_R"] = np.where(rl, cols["road_load_A_N"] / (mass * GRAVITY_MPS2),
                               cols["rolling_resistance"])
         out["c_spin"] = np.where(rl, cols["road_load_B_N_per_mps"], cols["spin_loss_N_per_mps"])
@@ -706,11 +712,64 @@ def _chunk_on_cycle(r: Mapping[str, np.ndarray], cyc: _PreparedCycle, machines: 
     power = np.ascontiguousarray(np.broadcast_to(ed_m - e_regen + c["aux_power_W"], (n, cyc.N)))
     args = (power, table, c["battery_voltage_V"], c["battery_capacity_Ah"], c["soc_initial"],
             c["soc_min"])
-    res = _battery_jit(*args) if use_jit else None
-    dq_total, recharges, soc_end = res if res is not None else _battery_batch(*args)
-    return _summary_columns(r, cyc, table, mode, np.broadcast_to(p_t_sum, (n,)),
+    with np.errstate(all="ignore"):
+        res = _battery_jit(*args) if use_jit else None
+        dq_total, recharges, soc_end = res if res is not None else _battery_batch(*args)
+    suspect = _voltage_may_collapse(power, table, c["battery_voltage_V"])
+    out = _summary_columns(r, cyc, table, mode, np.broadcast_to(p_t_sum, (n,)),
                             np.broadcast_to(ed_m_sum, (n,)), np.broadcast_to(e_regen_sum, (n,)),
                             dq_total, recharges, soc_end, over_sum, t_0_60)
+    out["_suspect"] = suspect
+    return out
+
+
+def _voltage_may_collapse(power, table, nominal_V) -> np.ndarray:
+    """Rows whose terminal voltage V_nom - dV might not stay positive (MODEL.md 10): dV bounded by
+    the largest drop of the table up to the grid row at or above the row's peak discharge power.
+    Those rows are checked by the single-run engine (which refuses them naming the parameter)."""
+    pax = np.asarray(table.power_W, dtype=float)
+    row_max = np.maximum.accumulate(np.max(np.asarray(table.voltage_drop_V, float), axis=1))
+    peak = np.max(np.maximum(power, 0.0), axis=1)
+    idx = np.minimum(np.searchsorted(pax, peak, side="left"), pax.size - 1)
+    return ~(np.broadcast_to(np.asarray(nominal_V, float).reshape(-1), peak.shape)
+             - row_max[idx] > 0)
+
+
+ALWAYS_DEFINED = ("distance_km", "dQ_total_Ah", "SCL_kWh", "seconds_over_capability")
+"""Summary columns that are never undefined (NaN); NaN there means the inputs broke the run."""
+
+
+DEFINED_WITH_DISTANCE = ("ED_T_MJ_per_100km", "ED_m_MJ_per_100km", "E_regen_MJ_per_100km",
+                         "ED_el_MJ_per_100km", "ED_el_kWh_per_100km", "ED_f_MJ_per_100km")
+"""Summary columns that are defined (not NaN) whenever the cycle covers a distance."""
+
+
+def _broken(res: Mapping[str, np.ndarray], has_distance: bool) -> np.ndarray:
+    """Rows with an infinite value anywhere, or NaN where a single run never gives None."""
+    bad = np.zeros(np.asarray(res["dQ_total_Ah"]).shape, dtype=bool)
+    for k in RESULT_KEYS:
+        x = np.asarray(res[k], float)
+        bad |= np.isinf(x)
+        if k in ALWAYS_DEFINED or (has_distance and k in DEFINED_WITH_DISTANCE):
+            bad |= np.isnan(x)
+    return bad
+
+
+def _refuse_like_single_runs(pt: "ParameterTable", rows, cyc: _PreparedCycle, data, mode,
+                             out: dict) -> None:
+    """Run the suspect ``rows`` with :func:`xlsim.simulate.simulate`: a row it refuses
+    (MODEL.md 10: non-finite or meaningless results) is refused naming the row and the
+    parameter; otherwise its values are the single run's (finite or NaN where undefined)."""
+    from .simulate import simulate
+
+    for i in rows:
+        i = int(i)
+        try:
+            s = simulate(pt.parameters(i), cyc.source, data, mode).summary
+        except ParameterError as exc:
+            raise BatchParameterError(exc.message, i, exc.where, exc.hint) from None
+        for k in RESULT_KEYS:
+            out[k][i] = np.nan if s[k] is None else s[k]
 
 
 def _summary_columns(r, cyc, table, mode, p_t_sum, ed_m_sum, e_regen_sum, dq_total, recharges,
@@ -808,7 +867,15 @@ def summaries(table, cycle, *, preset: str = "compact", mode: str = "cd", data=N
     machines = _machines_for(data)
     r_all = _resolved(pt.columns)
     _check_road_load_positive(r_all, cyc.top_speed_mps)
-    t_all = acceleration_batch(r_all, data.motor)[0] if pt.n else np.empty(0)
+    from .simulate import tire_radius_overflows
+
+    bad = np.flatnonzero(tire_radius_overflows(r_all["differential_ratio"], r_all["tire_radius_m"],
+                                               cyc.top_speed_mps))
+    if bad.size:  # refused as the single run refuses it (MODEL.md 10)
+        _refuse_like_single_runs(pt, bad[:1], cyc, data, mode, {k: np.empty(pt.n)
+                                                                for k in RESULT_KEYS})
+    with np.errstate(all="ignore"):  # rows with non-finite values are refused below
+        t_all = acceleration_batch(r_all, data.motor)[0] if pt.n else np.empty(0)
     out = {k: np.empty(pt.n, dtype=np.int64 if k in INT_KEYS else float) for k in RESULT_KEYS}
     step = chunk_rows(cyc.N, chunk_elements)
     rules = pt.columns["step_rule"]
@@ -820,9 +887,15 @@ def summaries(table, cycle, *, preset: str = "compact", mode: str = "cd", data=N
         for s in range(0, rows.size, step):
             sl = slice(s, min(s + step, pt.n)) if whole else rows[s:s + step]
             r = {k: v[sl] for k, v in r_all.items()}
-            res = _chunk_on_cycle(r, cyc_rule, machines, data.battery, mode, t_all[sl], use_jit)
+            with np.errstate(all="ignore"):
+                res = _chunk_on_cycle(r, cyc_rule, machines, data.battery, mode, t_all[sl],
+                                      use_jit)
             for k in RESULT_KEYS:
                 out[k][sl] = res[k]
+            suspect = res["_suspect"] | _broken(res, cyc_rule.distance_km > 0)
+            if suspect.any():
+                index = np.arange(pt.n)[sl]
+                _refuse_like_single_runs(pt, index[suspect], cyc_rule, data, mode, out)
             if progress is not None:
                 progress(min(step, rows.size - s))
     return out

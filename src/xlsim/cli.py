@@ -169,7 +169,9 @@ def cmd_resize(args) -> int:
                          ("resized", changed.replace(motor_torque_scale=res.torque_scale))):
             out[f"{key}_{label}"] = simulate(p, cycle, data, args.mode).summary[key]
     if args.json:
-        print(json.dumps(out))
+        from .analysis.output import json_line
+
+        print(json_line(out))
         return 0
     t_base = "given" if args.target_s else f"baseline {preset.name}"
     print(f"0-60 mph target ({t_base}):   {res.target_t_0_60_s:.4f} s")

@@ -295,7 +295,12 @@ class RoadLoadMixin:
     def drag_area_m2(self) -> float:
         """c_D A_F used by the model, m2: ``C / (0.5 rho)`` when C is given."""
         if self.uses_road_load:
-            return self.road_load_C_N_per_mps2 / (0.5 * self.air_density_kg_per_m3)
+            half_rho = 0.5 * self.air_density_kg_per_m3
+            if not half_rho > 0:  # a subnormal density: 0.5 rho underflows (MODEL.md 10)
+                raise ParameterError(f"{self.air_density_kg_per_m3:g} kg/m3 is too small to "
+                                     f"convert road_load_C_N_per_mps2 into a drag area",
+                                     where="air_density_kg_per_m3")
+            return self.road_load_C_N_per_mps2 / half_rho
         return self.drag_coefficient * self.frontal_area_m2
 
     def check_road_load_positive(self, top_speed_mps: float) -> None:
@@ -304,9 +309,12 @@ class RoadLoadMixin:
         the load stays non-negative on the cycle. ParameterError naming B and the speed."""
         from .physics.road_load import negative_road_load_speed_mps
 
-        a = self.mass_kg * GRAVITY_MPS2 * self.rolling_resistance_used
-        b = self.spin_loss_used_N_per_mps
-        c = 0.5 * self.air_density_kg_per_m3 * self.drag_area_m2
+        if self.uses_road_load:
+            a, b, c = self.road_load_A_N, self.road_load_B_N_per_mps, self.road_load_C_N_per_mps2
+        else:
+            a = self.mass_kg * GRAVITY_MPS2 * self.rolling_resistance
+            b = self.spin_loss_N_per_mps
+            c = 0.5 * self.air_density_kg_per_m3 * self.drag_coefficient * self.frontal_area_m2
         v = float(negative_road_load_speed_mps(a, b, c, top_speed_mps))
         if not math.isnan(v):
             name = "road_load_B_N_per_mps" if self.uses_road_load else "spin_loss_N_per_mps"

@@ -97,6 +97,13 @@ PER_SECOND_KEYS = tuple(q.key for q in PER_SECOND)
 SUMMARY_KEYS = tuple(q.key for q in SUMMARY)
 
 
+def finite_or_none(value):
+    """``value``, or None where it is a non-finite number (NaN, inf): JSON has neither."""
+    if isinstance(value, (float, np.floating)) and not np.isfinite(value):
+        return None
+    return value
+
+
 @dataclass
 class Result:
     """One run of the model: per-second table, summary, 0-60 run and warnings.
@@ -123,12 +130,14 @@ class Result:
     extras: dict[str, Any] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
-        """The summary as a plain dict (JSON-ready: numbers, strings and None)."""
-        return dict(self.summary)
+        """The summary as a plain dict (JSON-ready: numbers, strings and None; a non-finite
+        number, which the engine refuses to produce, would be None: MODEL.md 10)."""
+        return {k: finite_or_none(v) for k, v in self.summary.items()}
 
     def to_json(self, **kw) -> str:
-        """The summary as one JSON object with exactly the keys of :data:`SUMMARY`."""
-        return json.dumps(self.to_dict(), **kw)
+        """The summary as one JSON object with exactly the keys of :data:`SUMMARY`: always valid
+        JSON (null where a value is undefined, never NaN or Infinity)."""
+        return json.dumps(self.to_dict(), allow_nan=False, **kw)
 
     def to_frame(self):
         """The per-second table as a pandas DataFrame (requires pandas)."""

@@ -7,12 +7,13 @@ braking, 2.5 battery, 2.6 performance. Every per-second quantity is kept (see
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from .cycles import cycle_arrays
-from .errors import XlsimError
+from .errors import ParameterError, XlsimError
 from .params import MJ_PER_KWH, Parameters
 from .physics import battery as bat
 from .physics import driveline, motor, regen, road_load
@@ -281,19 +282,25 @@ def simulate(params: Parameters, cycle, data: VehicleData | None = None, mode: s
     p = params
     data = data or default_data()
     v, grade = cycle_arrays(cycle)
-    p.check_road_load_positive(float(np.max(v)) if v.size else 0.0)  # MODEL.md 1
-    cols = per_second(p, v, grade, data)
+    top = float(np.max(v)) if v.size else 0.0
+    p.check_road_load_positive(top)  # MODEL.md 1
+    check_tire_radius(p, top)  # MODEL.md 10
+    with np.errstate(all="ignore"):  # non-finite values are found and named below (MODEL.md 10)
+        cols = per_second(p, v, grade, data)
     gears = {k: cols.pop(k) for k in GEAR_ARRAY_KEYS if k in cols}
     # 2.5 battery
     power = bat.battery_power_W(cols["ED_m_W"], cols["E_regen_W"], p.aux_power_W)
-    trace = bat.simulate_battery(power, data.battery, p.battery_voltage_V, p.battery_capacity_Ah,
-                                 p.soc_initial, p.soc_min)
+    with np.errstate(all="ignore"):
+        trace = bat.simulate_battery(power, data.battery, p.battery_voltage_V,
+                                     p.battery_capacity_Ah, p.soc_initial, p.soc_min)
+    check_terminal_voltage(p, power, trace)
     cols.update({"P_W": power, "SOC": trace.soc, "Q_Ah": trace.charge_Ah,
                  "dV_V": trace.voltage_drop_V, "V_V": trace.voltage_V, "A_A": trace.current_A,
                  "dQ_Ah": trace.dQ_Ah, "SOC_end": trace.soc_end_of_second,
                  "recharge": trace.recharge, "SOC_next": trace.soc_next})
     acc = acceleration_for(p, data.motor)
     summary, warnings = summarise(p, cycle, cols, trace, acc, data, mode)
+    check_finite(cols, summary, p)
     extras = {"battery_iterations": trace.iterations}
     if gears:
         extras["gears"] = gears
@@ -350,6 +357,16 @@ def summarise(p: Parameters, cycle, cols, trace, acc: Acceleration, data: Vehicl
     ed = ed_el if mode == "cd" else ed_f
     efficiency = ed_t / ed if (ed_t is not None and ed) else None
     traction = ed_t / ed_m if (ed_t is not None and ed_m) else None
+    if ed is not None and ed < 0:
+        warnings.append(
+            f"the energy demand is negative ({ed:.4g} MJ/100 km): the cycle recovers more than the "
+            f"vehicle uses (a long downhill?); per-100-km values and the efficiency are not "
+            f"comparable with those of a closed cycle")
+    soc_max = float(np.max(trace.soc_next)) if trace.soc_next.size else 0.0
+    if soc_max > 1.0:
+        warnings.append(
+            f"the state of charge rises above 1 (to {soc_max:.4g}): regeneration puts in more "
+            f"charge than the battery holds (MODEL.md 5 does not cap SOC)")
     range_km = None
     if mode == "cd" and dq_total > 0 and distance > 0:
         range_km = (p.soc_initial - p.soc_min) * p.battery_capacity_Ah / dq_total * distance
@@ -357,6 +374,110 @@ def summarise(p: Parameters, cycle, cols, trace, acc: Acceleration, data: Vehicl
         getattr(cycle, "name", "cycle"), distance, ed_t, ed_m, e_regen, dq_total, n, scl, ed_el,
         ed_el_kwh, ed_f, efficiency, traction, range_km, over, acc.t_0_60_s)))
     return summary, warnings
+
+
+# -- finite results (MODEL.md 10) ----------------------------------------------------------------
+NON_FINITE_CULPRITS = {
+    "F_R_N": "mass_kg", "F_A_N": "mass_kg", "F_T_N": "mass_kg", "P_T_W": "mass_kg",
+    "SOC_end": "battery_capacity_Ah", "SOC_next": "battery_capacity_Ah",
+    "Omega_T_rad_per_s": "tire_radius_m", "T_T_Nm": "tire_radius_m",
+    "Omega_B_rad_per_s": "differential_ratio", "n_B_rpm": "differential_ratio",
+    "T_B_Nm": "differential_efficiency", "eta_m": "motor map", "eta_gen": "generator map",
+    "dV_V": "battery table", "V_V": "battery_voltage_V", "A_A": "battery_voltage_V",
+    "dQ_Ah": "battery_voltage_V", "Q_Ah": "battery_capacity_Ah", "SOC": "battery_capacity_Ah",
+}
+"""The input most likely responsible when a per-second column is not finite (MODEL.md 10)."""
+
+SUMMARY_CULPRITS = {
+    "ED_m_MJ_per_100km": ("differential_efficiency", "transmission_efficiency"),
+    "E_regen_MJ_per_100km": ("differential_ratio", "motor_torque_scale"),
+    "ED_f_MJ_per_100km": ("engine_efficiency", "cs_generator_efficiency", "cs_gear_efficiency"),
+    "ED_el_MJ_per_100km": ("charger_efficiency",), "ED_el_kWh_per_100km": ("charger_efficiency",),
+    "efficiency": ("engine_efficiency", "cs_generator_efficiency", "cs_gear_efficiency",
+                   "charger_efficiency"),
+}
+"""The inputs (the smallest of them is named) when a summary value is not finite (MODEL.md 10)."""
+
+
+def tire_radius_overflows(differential_ratio, tire_radius_m, top_speed_mps):
+    """True where v R / r (machine speed) or T R / r (wheel force) can overflow: v up to the top
+    speed or 60 mph, R up to R_D times the largest gear ratio allowed (100), T up to 1e6 N m.
+    Broadcasts (one row per batch variant)."""
+    ratio = np.maximum(np.asarray(differential_ratio, dtype=float), 1.0) * 100.0
+    with np.errstate(all="ignore"):
+        speed = max(top_speed_mps, 60 * 0.44704) * ratio / np.asarray(tire_radius_m, dtype=float)
+        force = 1e6 * ratio / np.asarray(tire_radius_m, dtype=float)
+    return ~(np.isfinite(speed) & np.isfinite(force))
+
+
+def check_tire_radius(p, top_speed_mps: float) -> None:
+    """Refuse a tire radius so small that the wheel or motor speed, or the 0-60 wheel force,
+    overflows to infinity (a subnormal radius, MODEL.md 10): ParameterError naming it."""
+    if tire_radius_overflows(p.differential_ratio, p.tire_radius_m, top_speed_mps):
+        raise ParameterError(
+            f"{p.tire_radius_m:g} m is too small: the wheel and motor speeds v R / r overflow "
+            f"(results would be infinite or NaN)", where="tire_radius_m",
+            hint="give the tire's rolling radius in m (a car's is about 0.3)")
+
+
+def check_terminal_voltage(p, power_W, trace) -> None:
+    """Refuse a pack whose voltage drop reaches its nominal voltage (MODEL.md 10): the terminal
+    voltage V_i = V_nom - dV_i must stay positive while discharging, else current and charge are
+    meaningless (a 5 V pack on the 363-V voltage-drop table). ParameterError naming
+    battery_voltage_V, the second and the drop."""
+    bad = ~(np.asarray(trace.voltage_V) > 0)
+    if bad.any():
+        i = int(np.argmax(bad))
+        raise ParameterError(
+            f"the voltage drop {trace.voltage_drop_V[i]:.4g} V at {power_W[i] / 1000:.4g} kW "
+            f"(second {i}) reaches the nominal voltage {p.battery_voltage_V:g} V: the terminal "
+            f"voltage would be {trace.voltage_V[i]:.4g} V", where="battery_voltage_V",
+            hint="give the pack's nominal voltage, or a voltage-drop table for this pack")
+
+
+def most_extreme_input(p) -> str:
+    """The numeric input farthest from its default, in orders of magnitude: the one to name when
+    no rule says which input made a value non-finite."""
+    best, far = "parameters", -1.0
+    for spec in getattr(p, "SPECS", None) or _specs_of(p):
+        x = getattr(p, spec.name, None)
+        if spec.choices or not isinstance(x, float) or not spec.default or x == 0:
+            continue
+        d = abs(math.log10(abs(x)) - math.log10(abs(spec.default)))
+        if d > far:
+            best, far = spec.name, d
+    return best
+
+
+def _specs_of(p):
+    from .params import PARAMETERS
+
+    try:
+        from .icv.params import ICV_PARAMETERS, ICVParameters
+        if isinstance(p, ICVParameters):
+            return ICV_PARAMETERS
+    except ImportError:  # pragma: no cover
+        pass
+    return PARAMETERS
+
+
+def check_finite(cols, summary, p) -> None:
+    """Every per-second value and every summary value finite (None where undefined); else a
+    ParameterError naming the input responsible (:data:`NON_FINITE_CULPRITS`), MODEL.md 10."""
+    for key, arr in cols.items():
+        a = np.asarray(arr)
+        if a.dtype.kind == "f" and not np.all(np.isfinite(a)):
+            i = int(np.argmax(~np.isfinite(a.reshape(-1))))
+            where = NON_FINITE_CULPRITS.get(key) or most_extreme_input(p)
+            raise ParameterError(
+                f"these inputs make {key} non-finite ({a.reshape(-1)[i]}) at second {i}: xlsim "
+                f"reports finite results only", where=where)
+    for key, val in summary.items():
+        if isinstance(val, float) and not np.isfinite(val):
+            names = [n for n in SUMMARY_CULPRITS.get(key, ()) if hasattr(p, n)]
+            where = min(names, key=lambda n: getattr(p, n)) if names else most_extreme_input(p)
+            raise ParameterError(f"{getattr(p, where, '')} makes {key} non-finite ({val}): "
+                                 f"xlsim reports finite results only", where=where)
 
 
 @dataclass(frozen=True)

@@ -172,6 +172,11 @@ def json_text(obj) -> str:
     return json.dumps(_json_clean(obj), indent=2)
 
 
+def json_line(obj) -> str:
+    """One line of JSON of plain data, always valid JSON: NaN/inf become null (MODEL.md 10)."""
+    return json.dumps(_json_clean(obj), allow_nan=False)
+
+
 def _json_clean(obj):
     if isinstance(obj, dict):
         return {str(k): _json_clean(v) for k, v in obj.items()}

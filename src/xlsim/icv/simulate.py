@@ -27,7 +27,9 @@ from ..result import SUMMARY_KEYS as BEV_SUMMARY_KEYS
 from ..result import Quantity, Result
 from . import engine as eng
 from . import gearbox
-from ..simulate import TIRE_PATCH_KEYS, Resizing, goal_seek_torque_scale, tire_patch
+from ..errors import ParameterError
+from ..simulate import (TIRE_PATCH_KEYS, Resizing, check_finite, check_tire_radius,
+                        goal_seek_torque_scale, tire_patch)
 from .params import ICVParameters
 
 MODE = "icv"
@@ -162,10 +164,18 @@ def simulate(params: ICVParameters, cycle, engine: MachineMap | None = None) -> 
     p = params
     engine = engine or eng.engine_map_from(None)
     v, grade = cycle_arrays(cycle)
-    p.check_road_load_positive(float(np.max(v)) if v.size else 0.0)  # MODEL.md 1
-    cols, sh = per_second(p, v, grade, engine)
+    top = float(np.max(v)) if v.size else 0.0
+    p.check_road_load_positive(top)  # MODEL.md 1
+    check_tire_radius(p, top)  # MODEL.md 10
+    for name in ("idle_speed_rpm", "launch_speed_rpm", "min_engine_speed_rpm"):
+        if not getattr(p, name) * RAD_PER_S_PER_RPM > 0:  # a subnormal speed: w underflows to 0
+            raise ParameterError(f"{getattr(p, name):g} rpm is too small: the engine speed in "
+                                 f"rad/s underflows to 0 (results would be infinite)", where=name)
+    with np.errstate(all="ignore"):  # non-finite values are found and named below
+        cols, sh = per_second(p, v, grade, engine)
     acc = acceleration_for(p, engine)
     summary, warnings = summarise(p, cycle, cols, acc)
+    check_finite(cols, summary, p)
     extras = {k: sh[k] for k in ("n_all_rpm", "T_all_Nm", "T_max_all_Nm", "speed_ok_all",
                                  "fuel_all_W", "feasible_all")}
     return Result(cols, summary, acc, MODE, p, warnings, extras=extras)

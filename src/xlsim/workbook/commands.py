@@ -146,8 +146,6 @@ def _f(x, digits=4):
 
 
 def cmd_compute(args) -> int:
-    import json
-
     from ..cli import warn
     from .compute import compute_workbook
 
@@ -158,7 +156,9 @@ def cmd_compute(args) -> int:
         out = dict(report.result.summary)
         if report.resizing:
             out["resizing"] = report.resizing.to_dict()
-        print(json.dumps(out))
+        from ..analysis.output import json_line
+
+        print(json_line(out))
         return 0
     s = report.result.summary
     mode = report.model.mode

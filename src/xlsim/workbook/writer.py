@@ -7,6 +7,8 @@ arithmetic the layout declares).
 
 from __future__ import annotations
 
+import math
+
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -29,7 +31,7 @@ def _num(x):
     if isinstance(x, (int, np.integer)):
         return int(x)
     x = float(x)
-    return x
+    return x if math.isfinite(x) else None  # never NaN or inf in a cell (MODEL.md 10)
 
 
 class Formats:
@@ -300,7 +302,9 @@ def write_block(ws, fm, columns, col_of, values, first_row0, n, col_offset=0, he
         col = col_offset + j
         rest = L.compile_template(c.formula, col_of, col_offset)
         first = L.compile_template(c.first, col_of, col_offset) if c.first else rest
-        vals = ["#N/A" if v != v else v for v in values[j].tolist()]  # NaN: shows #N/A
+        # NaN (or inf, which the engine refuses to produce: MODEL.md 10) shows #N/A
+        vals = ["#N/A" if isinstance(v, float) and not math.isfinite(v) else v
+                for v in values[j].tolist()]
         _write_formula_column(ws, col, first_row0, n, first, rest, vals)
 
 
