@@ -34,6 +34,11 @@ empty cells in CSV output. The per-second traces and the user warnings of single
 
 Missing values (None, NaN or an empty string) in a table cell mean "the preset's value".
 
+``step_rule`` (MODEL.md 0) is a column of words (``paper``, ``midpoint``; stored as codes in a
+:class:`ParameterTable` and written back as words): the variants of each rule run together on the
+cycle's speeds for that rule. Rows whose results would not be finite (MODEL.md 10) are run by the
+single-run engine, which refuses them naming the row and the parameter.
+
 One gear only: a variant with gears 2 .. 4 (``transmission_ratio_2`` ..., docs/gears.md) is
 refused with a :class:`BatchParameterError` naming its row and column; run multi-gear BEVs one by
 one with :func:`xlsim.simulate.simulate`.
