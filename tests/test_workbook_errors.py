@@ -344,3 +344,12 @@ def test_negative_coast_down_b_accepted_unless_the_load_goes_negative(base, tmp_
     assert f"{L.INPUTS}!{input_cell('road_load_B_N_per_mps')} (road_load_B_N_per_mps)" in msg
     v1 = (15 - (15**2 - 4 * 10 * 0.4) ** 0.5) / (2 * 0.4)  # the smaller root, 0.679 m/s
     assert f"negative from {v1:.3g} m/s" in msg
+
+
+def test_unknown_step_rule_names_the_cell(base, tmp_path, capsys):
+    bad = cell_edit(base, tmp_path, {(L.INPUTS, input_cell("step_rule")): "trapezoid"})
+    msg = refused(bad, capsys)
+    assert msg.startswith(f"{L.INPUTS}!{input_cell('step_rule')} (step_rule): expected one of "
+                          f"paper, midpoint, got 'trapezoid'")
+    ok = cell_edit(base, tmp_path, {(L.INPUTS, input_cell("step_rule")): " Midpoint"}, "mid.xlsx")
+    assert read_workbook(ok).params.step_rule == "midpoint"
