@@ -7,12 +7,14 @@ final recharge's charge (SOC_0 - SOC_end) Q_0, its own 0-60 mph sum and its own 
 
 It only borrows *data* from xlsim: the arrays of the motor / generator maps and of the voltage-drop
 table (``default_data()`` objects), and parameter values (any object with the attributes named in
-xlsim.params.PARAMETERS). No xlsim function is called.
+xlsim.params.PARAMETERS). No xlsim function is called. It can also build the default machine maps
+itself from the loss model of MODEL.md 8 (:func:`loss_model_maps`), to check the shipped tables.
 """
 
 from __future__ import annotations
 
 import math
+from types import SimpleNamespace
 
 G = 9.81
 MPH = 0.44704
@@ -56,6 +58,36 @@ def sign(x):
     return 1.0 if x > 0 else (-1.0 if x < 0 else 0.0)
 
 
+# --- the default machine (MODEL.md 8) ------------------------------------------------------
+MAP_TORQUES_NM = [0.0, 5.0, 10.0, 20.0, 30.0, 40.0] + [50.0 * j for j in range(1, 14)]
+MAP_SPEEDS_RPM = [250.0 * j for j in range(33)]
+
+
+def loss_model_maps(k_c=0.0246, k_i=0.12, k_m=0.5, p0_W=100.0, t_peak_Nm=650.0,
+                    p_peak_W=152000.0):
+    """(motor, generator) maps of MODEL.md 8 from the loss model, unrounded, as plain lists.
+
+    P_loss = k_c T^2 + k_i w^1.5 + k_m w + P_0; motor eta = P / (P + P_loss), generator
+    max(0, 1 - P_loss / P), P = T w; at T = 0 or n = 0 the 5 N m row / 250 rpm column is used.
+    T_max(n) = min(T_peak, P_peak / w) for both.
+    """
+    def eta(kind, t, n):
+        t = t if t > 0 else MAP_TORQUES_NM[1]
+        n = n if n > 0 else MAP_SPEEDS_RPM[1]
+        w = n / RPM_PER_RAD_S
+        p = t * w
+        loss = k_c * t * t + k_i * w ** 1.5 + k_m * w + p0_W
+        return p / (p + loss) if kind == "motor" else max(0.0, 1.0 - loss / p)
+
+    curve = [t_peak_Nm if n == 0 else min(t_peak_Nm, p_peak_W / (n / RPM_PER_RAD_S))
+             for n in MAP_SPEEDS_RPM]
+    return tuple(SimpleNamespace(
+        torque_Nm=list(MAP_TORQUES_NM), speed_rpm=list(MAP_SPEEDS_RPM),
+        efficiency=[[eta(kind, t, n) for n in MAP_SPEEDS_RPM] for t in MAP_TORQUES_NM],
+        max_torque_speed_rpm=list(MAP_SPEEDS_RPM), max_torque_Nm=curve)
+        for kind in ("motor", "generator"))
+
+
 # --- vehicle quantities --------------------------------------------------------------------
 def road_load_coefficients(p):
     """(A, B, C) of F = A + B v + C v^2 (A only while moving): coast-down values if given."""
@@ -91,8 +123,14 @@ def run(p, speeds, data, mode="cd", grade=None):
     """Drive parameters ``p`` through speeds (m/s, 1 s steps). Returns (columns, summary).
 
     ``data`` has .motor, .generator (MachineMap-like) and .battery (VoltageDropTable-like).
+    ``p.step_rule`` (MODEL.md 0): "paper" evaluates second i at v_i; "midpoint" at
+    (v_{i-1} + v_i)/2 (second 0 at v_0), L_DC being the sum of those speeds; a_i is
+    v_i - v_{i-1} either way.
     """
-    v_list = [float(x) for x in speeds]
+    cycle_v = [float(x) for x in speeds]
+    midpoint = getattr(p, "step_rule", "paper") == "midpoint"
+    v_list = [cycle_v[i] if (i == 0 or not midpoint) else 0.5 * (cycle_v[i - 1] + cycle_v[i])
+              for i in range(len(cycle_v))]
     n = len(v_list)
     mot, gen, bt = data.motor, data.generator, data.battery
     k = p.motor_torque_scale
@@ -104,7 +142,7 @@ def run(p, speeds, data, mode="cd", grade=None):
     M = p.mass_kg
     map_max_rpm = min(float(mot.speed_rpm[-1]), float(mot.max_torque_speed_rpm[-1]))
 
-    cols = {key: [] for key in ("a_mps2", "F_R_N", "F_D_N", "F_S_N", "F_A_N", "F_T_N", "P_T_W",
+    cols = {key: [] for key in ("v_s_mps", "a_mps2", "F_R_N", "F_D_N", "F_S_N", "F_A_N", "F_T_N", "P_T_W",
                                 "T_B_Nm", "n_B_rpm", "T_max_Nm", "over_capability", "eta_m",
                                 "ED_m_W", "SF", "T_reg_Nm", "E_regen_W", "P_W", "SOC", "dV_V",
                                 "V_V", "dQ_Ah", "recharge", "SOC_next")}
@@ -119,7 +157,7 @@ def run(p, speeds, data, mode="cd", grade=None):
     over_count = 0
     for i in range(n):
         v = v_list[i]
-        a = 0.0 if i == 0 else v - v_list[i - 1]
+        a = 0.0 if i == 0 else cycle_v[i] - cycle_v[i - 1]
         theta = 0.0 if grade is None else float(grade[i])
         if v > 0:
             if use_abc:  # A = M g f_R (MODEL.md 1), so M g (f_R cos + sin) = A cos + M g sin
@@ -173,7 +211,7 @@ def run(p, speeds, data, mode="cd", grade=None):
         sum_edm += ed_m
         sum_reg += e_reg
         over_count += int(over)
-        for key, val in (("a_mps2", a), ("F_R_N", f_r), ("F_D_N", f_d), ("F_S_N", f_s),
+        for key, val in (("v_s_mps", v), ("a_mps2", a), ("F_R_N", f_r), ("F_D_N", f_d), ("F_S_N", f_s),
                          ("F_A_N", f_a), ("F_T_N", f_t), ("P_T_W", p_t), ("T_B_Nm", t_b),
                          ("n_B_rpm", rpm), ("T_max_Nm", t_max), ("over_capability", float(over)),
                          ("eta_m", eta_m), ("ED_m_W", ed_m), ("SF", sf), ("T_reg_Nm", t_reg),

@@ -40,6 +40,8 @@ def _q(*args) -> Quantity:
 PER_SECOND: tuple[Quantity, ...] = (
     _q("t_s", "t", "s", "time", "2"),
     _q("v_mps", "v", "m/s", "vehicle speed", "2"),
+    _q("v_s_mps", "v_s", "m/s", "speed at which second i's forces, powers and machine speed are "
+       "evaluated: v_i (step_rule paper) or (v_{i-1} + v_i)/2 (midpoint)", "2.1"),
     _q("grade_rad", "theta", "rad", "road grade", "2.1"),
     _q("a_mps2", "a", "m/s2", "acceleration, backward difference", "2.1"),
     _q("F_R_N", "F_R", "N", "rolling resistance (and grade) force", "2.1"),
@@ -102,6 +104,13 @@ PER_SECOND_KEYS = tuple(q.key for q in PER_SECOND)
 SUMMARY_KEYS = tuple(q.key for q in SUMMARY)
 
 
+def finite_or_none(value):
+    """``value``, or None where it is a non-finite number (NaN, inf): JSON has neither."""
+    if isinstance(value, (float, np.floating)) and not np.isfinite(value):
+        return None
+    return value
+
+
 @dataclass
 class Result:
     """One run of the model: per-second table, summary, 0-60 run and warnings.
@@ -128,12 +137,14 @@ class Result:
     extras: dict[str, Any] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
-        """The summary as a plain dict (JSON-ready: numbers, strings and None)."""
-        return dict(self.summary)
+        """The summary as a plain dict (JSON-ready: numbers, strings and None; a non-finite
+        number, which the engine refuses to produce, would be None: MODEL.md 10)."""
+        return {k: finite_or_none(v) for k, v in self.summary.items()}
 
     def to_json(self, **kw) -> str:
-        """The summary as one JSON object with exactly the keys of :data:`SUMMARY`."""
-        return json.dumps(self.to_dict(), **kw)
+        """The summary as one JSON object with exactly the keys of :data:`SUMMARY`: always valid
+        JSON (null where a value is undefined, never NaN or Infinity)."""
+        return json.dumps(self.to_dict(), allow_nan=False, **kw)
 
     @property
     def per_second_quantities(self) -> tuple[Quantity, ...]:

@@ -27,7 +27,9 @@ from ..result import SUMMARY_KEYS as BEV_SUMMARY_KEYS
 from ..result import Quantity, Result
 from . import engine as eng
 from . import gearbox
-from ..simulate import TIRE_PATCH_KEYS, Resizing, goal_seek_torque_scale, tire_patch
+from ..errors import ParameterError
+from ..simulate import (TIRE_PATCH_KEYS, Resizing, check_finite, check_tire_radius,
+                        goal_seek_torque_scale, tire_patch)
 from .params import ICVParameters
 
 MODE = "icv"
@@ -145,7 +147,8 @@ def per_second(params: ICVParameters, speed_mps, grade_rad=None, engine: Machine
     p = params
     engine = engine or eng.engine_map_from(None)
     cols = tire_patch(p, speed_mps, grade_rad)  # paper 2.1, as the BEV
-    sh = gearbox.shift(p, engine, cols["v_mps"], cols["T_T_Nm"])
+    # the gearbox sees the speed at which the second is evaluated (v_s: step_rule, MODEL.md 0)
+    sh = gearbox.shift(p, engine, cols["v_s_mps"], cols["T_T_Nm"])
     cols.update({k: sh[k] for k in ICV_PER_SECOND_KEYS if k in sh})
     return cols, sh
 
@@ -161,9 +164,18 @@ def simulate(params: ICVParameters, cycle, engine: MachineMap | None = None) -> 
     p = params
     engine = engine or eng.engine_map_from(None)
     v, grade = cycle_arrays(cycle)
-    cols, sh = per_second(p, v, grade, engine)
+    top = float(np.max(v)) if v.size else 0.0
+    p.check_road_load_positive(top)  # MODEL.md 1
+    check_tire_radius(p, top)  # MODEL.md 10
+    for name in ("idle_speed_rpm", "launch_speed_rpm", "min_engine_speed_rpm"):
+        if not getattr(p, name) * RAD_PER_S_PER_RPM > 0:  # a subnormal speed: w underflows to 0
+            raise ParameterError(f"{getattr(p, name):g} rpm is too small: the engine speed in "
+                                 f"rad/s underflows to 0 (results would be infinite)", where=name)
+    with np.errstate(all="ignore"):  # non-finite values are found and named below
+        cols, sh = per_second(p, v, grade, engine)
     acc = acceleration_for(p, engine)
     summary, warnings = summarise(p, cycle, cols, acc)
+    check_finite(cols, summary, p)
     extras = {k: sh[k] for k in ("n_all_rpm", "T_all_Nm", "T_max_all_Nm", "speed_ok_all",
                                  "fuel_all_W", "feasible_all")}
     return Result(cols, summary, acc, MODE, p, warnings, extras=extras)
@@ -172,7 +184,7 @@ def simulate(params: ICVParameters, cycle, engine: MachineMap | None = None) -> 
 def summarise(p: ICVParameters, cycle, cols, acc: Acceleration):
     """The summary of one ICV run (keys :data:`ICV_SUMMARY_KEYS`) and the user's warnings."""
     warnings = list(getattr(cycle, "notes", ()))
-    distance = float(road_load.cycle_distance_km(cols["v_mps"]))
+    distance = float(road_load.cycle_distance_km(cols["v_s_mps"]))  # MODEL.md 0: L_DC
     state = cols["state"]
     over = int(np.sum(cols["over_capability"]))
     if over:

@@ -168,8 +168,6 @@ def _f(x, digits=4):
 
 
 def cmd_compute(args) -> int:
-    import json
-
     from ..cli import warn
     from .compute import compute_workbook
 
@@ -180,7 +178,9 @@ def cmd_compute(args) -> int:
         out = dict(report.result.summary)
         if report.resizing:
             out["resizing"] = report.resizing.to_dict()
-        print(json.dumps(out))
+        from ..analysis.output import json_line
+
+        print(json_line(out))
         return 0
     s = report.result.summary
     mode = report.model.mode
