@@ -89,19 +89,35 @@ def test_recalc_only_calculates_when_layout_fits(tmp_path):
     assert book.calculated == 1 and book.reopened == 0
 
 
-def test_recalc_lays_out_anew_for_another_cycle(tmp_path):
+def test_recalc_lays_out_anew_only_for_a_longer_cycle(tmp_path):
+    import sys
+
+    sys.path.insert(0, str(Path(__file__).parent))
+    from workbook_helpers import edit_cells, openpyxl_edit
+
     path = _book(tmp_path)
-    # the user picks hwfet on Inputs: simulate by writing a workbook whose Inputs say hwfet but
-    # whose Calc still has the udds rows
-    model = read_workbook(path)
-    udds_result = evaluate(model, resize=False)[1]
-    model.cycle_name = "hwfet"
-    write_model(model, udds_result, path)
-    book = FakeBook(path)
+    # the user picks hwfet on Inputs: Calc has the rows of the longest cycle (udds), no relayout
+    picked = tmp_path / "hwfet.xlsx"
+    edit_cells(path, picked, {(L.INPUTS, L.cell(L.INPUT_ROW_OF["cycle_name"], 1)): "hwfet"})
+    book = FakeBook(picked)
     assert book.calc_rows() == 1370
+    assert excel.recalc(book) == "calculated" and book.reopened == 0
+    # a cycle of 1500 s pasted into a spare column: longer than Calc, laid out anew
+
+    def add(wb):
+        ws = wb[L.CYCLES]
+        col = ws.max_column + 1
+        ws.cell(1, col, "long")
+        ws.cell(2, col, L.SPEED_UNIT_LABEL)
+        for k in range(1500):
+            ws.cell(L.CYCLES_FIRST_DATA_ROW + 1 + k, col, 5.0 if 0 < k < 1499 else 0.0)
+
+    longer = tmp_path / "long.xlsx"
+    openpyxl_edit(picked, longer, add)
+    book = FakeBook(longer)
     assert excel.recalc(book) == "laid out anew"
     assert book.reopened == 1
-    assert book.calc_rows() == 766
+    assert book.calc_rows() == 1500
 
 
 def test_recalc_shows_input_errors(tmp_path):

@@ -174,7 +174,7 @@ def test_icv_libreoffice_parity(icv_cases, name):
     m = case.model
     assert case.expected[(IL.RESULTS, icv_result(m, "cycle"))] == CASES[name][1]
     rows = [c for s, c in case.expected if s == IL.CALC and c.startswith("A") and c[1:].isdigit()]
-    assert len(rows) == m.cycle.duration_s
+    assert len(rows) == max(c.duration_s for c in m.cycles.values()) >= m.cycle.duration_s
     # LibreOffice's fuel figure is the engine's
     key = (IL.RESULTS, icv_result(m, "fuel_L_per_100km"))
     assert case.after[key] == pytest.approx(case.result.summary["fuel_L_per_100km"], rel=1e-9)

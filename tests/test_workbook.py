@@ -128,9 +128,10 @@ def test_libreoffice_parity_presets_cycles_modes(lo_cases, name):
     assert_parity(case)
     assert case.model.mode == name.split("-")[2]
     assert case.expected[(L.RESULTS, result_cell("cycle"))] == name.split("-")[1]
-    n = case.model.cycle.duration_s
+    # Calc has rows for the longest cycle on the sheet (the chosen one and one other)
+    n = max(c.duration_s for c in case.model.cycles.values())
     rows = [c for s, c in case.expected if s == L.CALC and c.startswith("A") and c[1:].isdigit()]
-    assert len(rows) == n
+    assert len(rows) == n >= case.model.cycle.duration_s
 
 
 @needs_soffice
@@ -139,7 +140,7 @@ def test_libreoffice_parity_small_battery_recharges_in_cycle(lo_cases):
     assert_parity(case)
     rc = [(s, c) for (s, c) in case.expected if s == L.CALC and
           c.rstrip("0123456789") == L.col_letter(L.CALC_COL_OF["rc"])]
-    assert len(rc) == case.model.cycle.duration_s
+    assert len(rc) == max(c.duration_s for c in case.model.cycles.values())
     assert any(case.expected[k] == 1 for k in rc), "the 1-Ah battery is never recharged"
     assert any(case.after[k] == 1 for k in rc)
     assert case.after[(L.RESULTS, result_cell("recharges"))] == case.result.summary["recharges"] > 0
@@ -333,7 +334,10 @@ def _calc_rows(path: Path) -> int:
     return sum(1 for s, c in f if c.startswith("A") and c[1:].isdigit())
 
 
-def test_compute_lays_calc_out_anew_when_the_cycle_changes(udds_book, tmp_path):
+def test_compute_keeps_calc_rows_of_the_longest_cycle_when_the_cycle_changes(udds_book,
+                                                                           tmp_path):
+    """Calc has rows for the longest cycle on the sheet (UDDS): choosing HWFET needs no new
+    layout; compute writes the same rows, those past HWFET's end out of the cycle."""
     src, m, r = udds_book
     edited = tmp_path / "edited.xlsx"
     edit_cells(src, edited, {(L.INPUTS, input_cell("cycle_name")): "hwfet"})
@@ -341,11 +345,12 @@ def test_compute_lays_calc_out_anew_when_the_cycle_changes(udds_book, tmp_path):
     out = tmp_path / "out.xlsx"
     assert main(["compute", str(edited), "-o", str(out)]) == 0
     n = m.cycles["hwfet"].duration_s
-    assert _calc_rows(out) == n != 1370
+    assert _calc_rows(out) == 1370 != n
     vals = read_values(out, [L.RESULTS, L.INPUTS, L.CALC])
     assert vals[(L.RESULTS, result_cell("cycle"))] == "hwfet"
+    assert vals[(L.RESULTS, "A1")].startswith("xlsim results: hwfet, charge depleting")
     assert vals[(L.RESULTS, result_cell("cycle_rows_ok"))] is True
-    assert (L.CALC, calc_cell("t", n)) not in vals  # no rows left over from UDDS
+    assert vals[(L.CALC, calc_cell("in", n - 1))] == 1 and vals[(L.CALC, calc_cell("in", n))] == 0
     eng = simulate(m.params, m.cycles["hwfet"], m.data, "cd")
     assert vals[(L.RESULTS, result_cell("ED_el_MJ_per_100km"))] == pytest.approx(
         eng.summary["ED_el_MJ_per_100km"], rel=1e-12)
@@ -381,7 +386,7 @@ def test_compute_reads_a_cycle_the_user_appended(udds_book, tmp_path):
     vals = read_values(out, [L.RESULTS])
     for key in ("distance_km", "ED_el_MJ_per_100km", "dQ_total_Ah"):
         assert vals[(L.RESULTS, result_cell(key))] == pytest.approx(eng.summary[key], rel=1e-12)
-    assert _calc_rows(out) == 90
+    assert _calc_rows(out) == 1370  # the longest cycle on the sheet (UDDS)
     assert read_workbook(out).cycles["my_trip"].speed_mps.tolist() == speeds.tolist()
 
 

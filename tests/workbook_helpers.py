@@ -211,6 +211,8 @@ def fast_cells(path: Path, sheets, formulas_only: bool = False) -> dict:
                     if v is None:
                         continue
                     raw = v.group(1)
+                    if raw == "" and t not in ("str", "inlineStr"):
+                        continue  # a formula without a cached value (openpyxl writes <v></v>)
                     if t == "s":
                         value = strings[int(raw)]
                     elif t in ("str", "e"):

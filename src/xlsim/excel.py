@@ -13,8 +13,9 @@ for the goal seek; an ICV workbook, told by its EngineMap sheet, goes through
 * ``resize_motor()`` writes the goal seek's motor_torque_scale (and the scale before it) into the
   Inputs cells; Excel's own recalculation then shows the resized vehicle;
 * ``recalc()`` validates the inputs (errors are shown in a message box, naming the cell), resizes
-  when Inputs asks for it, and when the chosen cycle's length differs from Calc's rows (a new cycle)
-  lays the workbook out anew: it closes the book, runs ``xlsim compute`` on the file and opens it
+  when Inputs asks for it, and when Calc's rows are not those of the longest cycle on the Cycles
+  sheet (a longer cycle pasted in; every cycle that fits works live without it) lays the workbook
+  out anew: it closes the book, runs ``xlsim compute`` on the file and opens it
   again.
 
 Everything below the thin :class:`XlwingsBook` wrapper is tested on Linux with a stand-in book; the
@@ -149,8 +150,8 @@ def _gear_blocks(path: Path) -> int | None:
 
 
 def recalc(book: Book | None = None) -> str:
-    """Validate, resize if asked, and recalculate; lay Calc out anew when the cycle changed (or,
-    in an ICV workbook, the number of gears).
+    """Validate, resize if asked, and recalculate; lay Calc out anew when the longest cycle on the
+    Cycles sheet changed (or, in an ICV workbook, the number of gears).
 
     Returns what was done: "calculated", "resized" or "laid out anew" (or the error shown).
     """
@@ -163,7 +164,9 @@ def recalc(book: Book | None = None) -> str:
     except XlsimError as exc:
         book.alert(exc.one_line())
         return exc.one_line()
-    if model.cycle.duration_s != book.calc_rows() or (
+    from .workbook.writer import calc_rows
+
+    if calc_rows(model) != book.calc_rows() or (
             blocks is not None and blocks != model.params.n_gears):
         def relayout():
             compute_workbook(path)

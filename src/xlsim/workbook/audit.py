@@ -161,31 +161,34 @@ class _Powertrain:
     result_pairs: list | None = None
     calc_columns: int | None = None
     """Calc columns the layout declares (the ICV's depend on the gear count); None: not checked."""
+    notes: list = field(default_factory=list)
+    """What the reader noted (numeric text read as a number)."""
 
 
 def _bev(path: Path) -> _Powertrain:
     from ..simulate import simulate
     from .reader import read_workbook
-    from .writer import expected_cells
+    from .writer import calc_rows, expected_cells
 
     model = read_workbook(path)
     result = simulate(model.params, model.cycle, model.data, model.mode)
     baseline = acceleration_for(model.baseline_params(), model.data.motor)
-    return _Powertrain(L.SHEETS, expected_cells(model, result, baseline),
-                       model.cycle.duration_s)
+    return _Powertrain(L.SHEETS, expected_cells(model, result, baseline), calc_rows(model),
+                       notes=list(model.notes))
 
 
 def _icv(path: Path) -> _Powertrain:
     from . import icv_book as IB
     from .icv_layout import SHEETS, icv_layout
+    from .writer import calc_rows
 
     model = IB.read_icv_workbook(path)
     result = IB.simulate(model.params, model.cycle, model.engine)
     baseline = IB.acceleration_for(model.baseline_params(), model.engine)
     lay = icv_layout(model.params.n_gears)
     return _Powertrain(SHEETS, IB.expected_cells(model, result, baseline),
-                       model.cycle.duration_s, lay.lookup_pairs(), lay.result_lookup_pairs(),
-                       len(lay.calc_columns))
+                       calc_rows(model), lay.lookup_pairs(), lay.result_lookup_pairs(),
+                       len(lay.calc_columns), notes=list(model.notes))
 
 
 def audit_model(path: str | Path, evaluator: str = "auto", rel_tol: float = DEFAULT_REL_TOL,
@@ -203,11 +206,11 @@ def audit_model(path: str | Path, evaluator: str = "auto", rel_tol: float = DEFA
     for k in formulas:
         cached.setdefault(k, None)
     recalculated, name = recalculate(path, evaluator, sheets=pt.sheets)
-    report = AuditReport(evaluator=name)
+    report = AuditReport(evaluator=name, notes=list(pt.notes))
     if pt.n_rows != sum(1 for (s, c) in formulas if s == L.CALC and
                         c.startswith("A") and c[1:].isdigit()):
-        report.notes.append("Calc's rows do not match the chosen cycle's length: run xlsim "
-                            "compute to lay Calc out anew")
+        report.notes.append(f"Calc's rows do not match the longest cycle on the Cycles sheet "
+                            f"({pt.n_rows} s): run xlsim compute to lay Calc out anew")
     if pt.calc_columns is not None and pt.calc_columns != len(
             {c.rstrip("0123456789") for s, c in formulas if s == L.CALC}):
         report.notes.append("Calc's gear blocks do not match the gearbox on Inputs: run xlsim "

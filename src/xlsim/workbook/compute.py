@@ -248,7 +248,7 @@ def compute_workbook(path: str | Path, out: str | Path | None = None, backup: bo
     target = _check_output_path(Path(out)) if out is not None else path
     in_place = target.resolve() == path.resolve()
     vba = _vba_project(path) if path.suffix.lower() == ".xlsm" else None
-    warnings = []
+    warnings = list(model.notes)  # numeric text read as numbers
     if vba is None and target.suffix.lower() == ".xlsm":
         raise WorkbookError("an .xlsm holds macros, and this workbook has none to write into it "
                             "(Excel refuses an .xlsm without them)", where=str(target),

@@ -33,9 +33,10 @@ from .model import ResizingInputs
 from .compute import apply_resizing
 from .reader import (SheetReader, check_workbook_file, foreign_content, open_workbook,
                      read_map_sheet, require_sheets)
-from .writer import (column_values, cycle_columns, cycle_name_validation, expected_block,
-                     input_values, new_xlsx, write_block, write_cycles_sheet, write_input_sheet,
-                     write_map_sheet, write_results_sheet)
+from .writer import (CHECKS_PASSED, calc_rows, column_values, cycle_columns,
+                     cycle_name_validation, expected_block, expected_inputs, input_values,
+                     new_xlsx, padded_columns, padded_cycle, results_title, write_block,
+                     write_cycles_sheet, write_input_sheet, write_map_sheet, write_results_sheet)
 
 MODE = "icv"
 
@@ -54,6 +55,7 @@ class ICVWorkbookModel(ResizingInputs):
     engine_torque_scale_before_resize: float | None = None
     sources: dict[str, str] = field(default_factory=lambda: {"engine_map_source": "default"})
     foreign: list[str] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)
     mode: str = MODE
     SCALE = "engine_torque_scale"
 
@@ -137,7 +139,7 @@ def read_icv_workbook(path: str | Path) -> ICVWorkbookModel:
                             target_t_0_60_s=resize["target_t_0_60_s"],
                             engine_torque_scale_before_resize=resize[
                                 "engine_torque_scale_before_resize"],
-                            sources=sources, foreign=foreign)
+                            sources=sources, foreign=foreign, notes=rd.notes)
 
 
 # -- writing ----------------------------------------------------------------------------------------
@@ -147,14 +149,21 @@ def _t1(engine: MachineMap) -> float:
 
 
 def _ctx(model: ICVWorkbookModel, torque_scale: float) -> SimpleNamespace:
-    return SimpleNamespace(engine=model.engine, k=torque_scale, t1=_t1(model.engine))
+    return SimpleNamespace(engine=model.engine, k=torque_scale, t1=_t1(model.engine),
+                           cycle_length_s=model.cycle.duration_s)
 
 
-def _calc_values(result: Result) -> dict[str, np.ndarray]:
-    """The engine's per-second columns and its all-gears arrays (Calc's per-gear columns)."""
-    d = dict(result.per_second)
-    d.update(result.extras)
-    return d
+def _calc_values(model: ICVWorkbookModel, result: Result) -> dict[str, np.ndarray]:
+    """The engine's per-second columns and its all-gears arrays (Calc's per-gear columns) for
+    every Calc row (the longest cycle's: past the chosen cycle's end, standstill)."""
+    def columns(res):
+        d = dict(res.per_second)
+        d.update(res.extras)
+        return d
+
+    n_rows = calc_rows(model)
+    return padded_columns(columns(result), lambda: columns(simulate(
+        model.params, padded_cycle(model.cycle, n_rows), model.engine)), n_rows)
 
 
 def _acc_dict(acc) -> dict[str, np.ndarray]:
@@ -180,6 +189,7 @@ def _derived_values(model: ICVWorkbookModel) -> dict[str, object]:
         "cycle_column": headers.index(model.cycle_name) + 1,
         "cycle_grade_column": (headers.index(model.cycle_name + B.GRADE_SUFFIX) + 1
                                if model.cycle_name + B.GRADE_SUFFIX in headers else 0),
+        "cycle_length_s": model.cycle.duration_s,
         "baseline_mass_used": (model.baseline_mass_kg if model.baseline_mass_kg is not None
                                else p.mass_kg),
     }
@@ -206,7 +216,7 @@ def result_helper_values(model: ICVWorkbookModel, result: Result, baseline) -> d
         "idle_fuel_W": eng.idle_fuel_power_W(e, n_idle, k, p.idle_fuel_power_W, p.aux_power_W),
         "t_0_60_baseline_s": t_base, "t_0_60_target_s": target,
         "t_0_60_gap_s": (t_now - target) if (t_now is not None and target is not None) else None,
-        "cycle_rows_ok": True, "gears_ok": True,
+        **CHECKS_PASSED,
     }
 
 
@@ -216,14 +226,14 @@ def write_icv_workbook(path: str | Path, model: ICVWorkbookModel, result: Result
     lay = IL.icv_layout(model.params.n_gears)
     wb, fm = new_xlsx(path, vba_project)
     names = dict(lay.defined_names_fixed())
-    n_rows = result.per_second["t_s"].size
+    n_rows = calc_rows(model)
     _write_inputs(wb, fm, model)
     names.update(write_cycles_sheet(wb, fm, model))
     names.update(write_map_sheet(wb, fm, IL.ENGINE_SHEET, model.engine))
     ctx = _ctx(model, model.params.engine_torque_scale)
     # Calc
     ws = wb.add_worksheet(IL.CALC)
-    values = column_values(lay.calc_columns, _calc_values(result), ctx)
+    values = column_values(lay.calc_columns, _calc_values(model, result), ctx)
     write_block(ws, fm, lay.calc_columns, lay.calc_col_of, values, IL.CALC_FIRST_ROW, n_rows)
     ws.set_row(1, 60)
     ws.set_column(0, len(lay.calc_columns) - 1, 11)
@@ -268,8 +278,7 @@ def _result_value(row, result: Result, helpers: dict):
 def _write_results(wb, fm, model, result, baseline, n_rows, lay) -> None:
     helpers = result_helper_values(model, result, baseline)
     write_results_sheet(
-        wb, fm, f"xlsim results: combustion vehicle on {model.cycle_name} (every value is a "
-                f"formula over Calc and Accel)", lay.results_rows(), lay.calc_col_of,
+        wb, fm, (IL.RESULTS_TITLE, results_title(model)), lay.results_rows(), lay.calc_col_of,
         lay.result_ranges(n_rows), lambda row: _result_value(row, result, helpers))
 
 
@@ -278,19 +287,17 @@ def expected_cells(model: ICVWorkbookModel, result: Result, baseline
     """Every formula cell of the ICV workbook with the value the engine says it must have."""
     lay = IL.icv_layout(model.params.n_gears)
     out: dict[tuple[str, str], object] = {}
-    derived = _derived_values(model)
-    for name, row in IL.INPUT_ROWS.items():
-        if row.kind == "derived":
-            out[(IL.INPUTS, B.cell(IL.INPUT_ROW_OF[name], IL.INPUT_VALUE_COL))] = derived[name]
+    expected_inputs(out, IL.INPUT_ROWS, IL.INPUT_ROW_OF, _derived_values(model))
     ctx = _ctx(model, model.params.engine_torque_scale)
-    n = result.per_second["t_s"].size
-    expected_block(out, IL.CALC, column_values(lay.calc_columns, _calc_values(result), ctx),
-                   IL.CALC_FIRST_ROW, n, 0)
+    calc = _calc_values(model, result)
+    expected_block(out, IL.CALC, column_values(lay.calc_columns, calc, ctx),
+                   IL.CALC_FIRST_ROW, calc["t_s"].size, 0)
     for cols, a, off in ((lay.accel_columns, result.acceleration, 0),
                          (lay.base_columns, baseline, lay.base_first_col)):
         expected_block(out, IL.ACCEL, column_values(cols, _acc_dict(a), ctx),
                        IL.ACCEL_FIRST_ROW, IL.ACCEL_ROWS, off)
     helpers = result_helper_values(model, result, baseline)
+    out[(IL.RESULTS, "A1")] = results_title(model)
     rows = {r.key: r for _, r in lay.results_rows() if r is not None}
     for key, row0 in lay.result_row_of.items():
         out[(IL.RESULTS, B.cell(row0, IL.RESULT_VALUE_COL))] = _result_value(rows[key], result,

@@ -57,13 +57,35 @@ W = "PI()/30"
 
 
 # -- Inputs -----------------------------------------------------------------------------------------
+def _gear_check(g: int) -> tuple[str, str, None]:
+    prev = f"gear_ratio_{g - 1}"
+    return (f"ISNUMBER({prev}),gear_ratio_{g}<{prev}", f"; below gear {g - 1}'s, gears without "
+            f"gaps", None)
+
+
+_CROSS_CHECKS = {
+    "gear_ratio_1": (None, " (gear 1 is required)", False),
+    **{f"gear_ratio_{g}": _gear_check(g) for g in range(2, MAX_GEARS + 1)},
+    "fuel_cutoff": ("OR(fuel_cutoff=0,fuel_cutoff=1)", ": 0 or 1", None),
+    "stop_start": ("OR(stop_start=0,stop_start=1)", ": 0 or 1", None),
+    "min_engine_speed_rpm": ("min_engine_speed_rpm>=idle_speed_rpm", "; not below idle_speed_rpm",
+                             None),
+    "max_engine_speed_rpm": ("max_engine_speed_rpm>min_engine_speed_rpm",
+                             "; above min_engine_speed_rpm", None),
+    **{n: (B.ROAD_LOAD_TOGETHER, B.ROAD_LOAD_TEXT, None) for n in
+       ("road_load_A_N", "road_load_B_N_per_mps", "road_load_C_N_per_mps2")},
+}
+"""(extra check, its words, optional) of ICV parameters: the checks across inputs that
+:class:`xlsim.icv.params.ICVParameters` makes, on the row they name."""
+
+
 def _input_rows() -> list[tuple[str | None, InputRow | None]]:
     bev = B.INPUT_ROWS
     rows: list[tuple[str | None, InputRow | None]] = [("Vehicle parameters (ICV)", None)]
     for s in ICV_PARAMETERS:
+        extra, text, optional = _CROSS_CHECKS.get(s.name, (None, "", None))
         rows.append((None, InputRow(s.name, s.unit, s.symbol, s.section, s.description, "param",
-                                    s.default, valid=s.range_text() + (" or empty" if s.optional
-                                                                       else ""))))
+                                    s.default, **B.param_check(s, extra, optional, text))))
     rows += [
         ("Run", None),
         (None, InputRow("powertrain", "", "", "part 1", "icv: this workbook models a combustion "
@@ -74,16 +96,17 @@ def _input_rows() -> list[tuple[str | None, InputRow | None]]:
          "run `xlsim compute`, which sets engine_torque_scale", None),
         (None, InputRow("baseline_mass_kg", "kg", "M_1", "2.6",
                         "mass of the baseline vehicle whose 0-60 mph time is restored (empty: same "
-                        "as mass_kg)", "resize", None, valid="> 0 or empty")),
+                        "as mass_kg)", "resize", None,
+                        **B.positive_check("baseline_mass_kg", True))),
         (None, InputRow("baseline_engine_torque_scale", "-", "k_1", "2.6",
                         "engine torque scale of the baseline vehicle", "resize", 1.0,
-                        valid="> 0")),
-        (None, InputRow("target_t_0_60_s", "s", "t_0-60", "2.6",
-                        "0-60 mph time to resize to (empty: the baseline vehicle's)", "resize",
-                        None, valid="> 0 or empty")),
+                        **B.positive_check("baseline_engine_torque_scale", False))),
+        (None, bev["target_t_0_60_s"]),
         (None, InputRow("engine_torque_scale_before_resize", "-", "k", "2.6",
                         "engine_torque_scale before the last resizing (recorded by xlsim "
-                        "compute)", "resize", None, valid="written by xlsim")),
+                        "compute)", "resize", None,
+                        **{**B.positive_check("engine_torque_scale_before_resize", True),
+                           "valid": "written by xlsim (> 0 or empty)"})),
         ("Constants", None),
         (None, bev["g_mps2"]),
         (None, bev["mph_mps"]),
@@ -113,6 +136,7 @@ def _input_rows() -> list[tuple[str | None, InputRow | None]]:
                         "derived", formula="=INDEX(engine_torque_axis,engine_T1_row+1)")),
         (None, bev["cycle_column"]),
         (None, bev["cycle_grade_column"]),
+        (None, bev["cycle_length_s"]),
         (None, bev["baseline_mass_used"]),
         ("Data tables", None),
         (None, InputRow("engine_map_source", "", "", "part 1", "where the EngineMap sheet came "
@@ -206,7 +230,7 @@ def _eff(g: int) -> str:
 # -- Calc -----------------------------------------------------------------------------------------
 STATE_TEXT = ("state: 0 standstill, 1 in gear driving, 2 clutch slip, 3 fuel cut-off, 4 idle "
               "with the clutch open, 5 in gear at no load (cut-off off), 6 over capability")
-TIRE_PATCH_COLUMNS = ("t", "v", "theta", "a", "F_R", "F_D", "F_S", "F_A", "F_T", "P_T", "T_T",
+TIRE_PATCH_COLUMNS = ("t", "in", "v", "theta", "a", "F_R", "F_D", "F_S", "F_A", "F_T", "P_T", "T_T",
                       "Omega_T")
 """The BEV Calc columns of paper 2.1, reused verbatim."""
 
@@ -439,22 +463,31 @@ def _result_rows(n: int):
     def per100(expr):
         return f"=IF({L}>0,{expr}/(0.01*{L})/1000000,\"n/a\")"
 
-    idle = ("(SUMIF({calc:state},0,{calc:P_fuel})+SUMIF({calc:state},4,{calc:P_fuel}))")
+    within = B.sum_within
+
+    idle = ("(SUMIFS({calc:P_fuel},{calc:in},1,{calc:state},0)+"
+            "SUMIFS({calc:P_fuel},{calc:in},1,{calc:state},4))")
+    gears_reason = ('"the gearbox on Inputs has "&n_gears&" gears, Calc and Accel have blocks '
+                    f'for {n}: run xlsim compute, which lays them out again"')
     main = [
-        R("cycle", "cycle", "", "2", "driving cycle", "=cycle_name", "cycle"),
-        R("distance_km", "L_DC", "km", "2.3", "cycle length sum(v)/1000", "=SUM({calc:v})/1000",
+        R("cycle", "cycle", "", "2", "driving cycle", "=cycle_name", "cycle", gated=False),
+        *B.check_rows(("gears_ok",), (("gears_ok", gears_reason),)),
+        R("gears_ok", f"gear blocks = n_gears ({n})", "", "2.2",
+          "FALSE: the gearbox changed on Inputs, run xlsim compute to lay Calc and Accel out anew",
+          f"=n_gears={n}", value="gears_ok", gated=False),
+        R("distance_km", "L_DC", "km", "2.3", "cycle length sum(v)/1000", f"={within('v')}/1000",
           "distance_km"),
         R("ED_T_MJ_per_100km", "ED_T", "MJ/100 km", "2.1", "energy demand at the tire patch",
-          per100("SUM({calc:P_T})"), "ED_T_MJ_per_100km"),
+          per100(within("P_T")), "ED_T_MJ_per_100km"),
         R("ED_f_MJ_per_100km", "ED_f", "MJ/100 km", "part 1", "fuel energy demand",
-          per100("SUM({calc:P_fuel})"), "ED_f_MJ_per_100km"),
+          per100(within("P_fuel")), "ED_f_MJ_per_100km"),
         R("efficiency", "eta = ED_T/ED_f", "-", "3.1", "powertrain efficiency",
           '=IFERROR(r_ED_T_MJ_per_100km/r_ED_f_MJ_per_100km,"n/a")', "efficiency"),
         R("fuel_L_per_100km", "FC", "L/100 km", "part 1", "fuel consumption ED_f / fuel energy "
           "density", '=IFERROR(r_ED_f_MJ_per_100km/fuel_energy_density_MJ_per_L,"n/a")',
           "fuel_L_per_100km"),
         R("ED_E_MJ_per_100km", "ED_E", "MJ/100 km", "part 1", "engine brake energy (shaft work)",
-          per100('SUMIF({calc:P_E},">0")'), "ED_E_MJ_per_100km"),
+          per100('SUMIFS({calc:P_E},{calc:in},1,{calc:P_E},">0")'), "ED_E_MJ_per_100km"),
         R("engine_mean_efficiency", "ED_E/ED_f", "-", "part 1", "mean engine efficiency",
           '=IFERROR(r_ED_E_MJ_per_100km/r_ED_f_MJ_per_100km,"n/a")', "engine_mean_efficiency"),
         R("driveline_efficiency", "ED_T/ED_E", "-", "part 1", "gearbox, differential, clutch, "
@@ -463,14 +496,14 @@ def _result_rows(n: int):
         R("idle_fuel_MJ_per_100km", "ED_f,idle", "MJ/100 km", "part 1", "fuel burnt at idle "
           "(states 0 and 4)", per100(idle), "idle_fuel_MJ_per_100km"),
         R("seconds_over_capability", "over", "s", "part 1", "seconds the engine cannot follow",
-          "=SUM({calc:over})", "seconds_over_capability"),
+          f"={within('over')}", "seconds_over_capability"),
         R("seconds_idle", "", "s", "part 1", "seconds idling (states 0 and 4 with fuel)",
-          '=COUNTIFS({calc:state},0,{calc:P_fuel},">0")+COUNTIFS({calc:state},4,'
-          '{calc:P_fuel},">0")', "seconds_idle"),
+          '=COUNTIFS({calc:in},1,{calc:state},0,{calc:P_fuel},">0")+'
+          'COUNTIFS({calc:in},1,{calc:state},4,{calc:P_fuel},">0")', "seconds_idle"),
         R("seconds_fuel_cut", "", "s", "part 1", "seconds with the fuel cut off (state 3)",
-          "=COUNTIF({calc:state},3)", "seconds_fuel_cut"),
+          "=COUNTIFS({calc:in},1,{calc:state},3)", "seconds_fuel_cut"),
         R("seconds_clutch_slip", "", "s", "part 1", "seconds pulling away with a slipping clutch "
-          "(state 2)", "=COUNTIF({calc:state},2)", "seconds_clutch_slip"),
+          "(state 2)", "=COUNTIFS({calc:in},1,{calc:state},2)", "seconds_clutch_slip"),
         R("engine_torque_scale", "k", "-", "2.6", "engine torque scale used",
           "=engine_torque_scale", "engine_torque_scale"),
         R("t_0_60_s", "t_0-60", "s", "2.6", "0-60 mph time with gears (sum of Accel dt)",
@@ -514,19 +547,14 @@ def _result_rows(n: int):
         R("t_0_60_gap_s", "t_0-60 - target", "s", "2.6",
           "0 after resizing (within the goal seek's tolerance)",
           '=IFERROR(r_t_0_60_s-r_t_0_60_target_s,"n/a")', value="t_0_60_gap_s"),
-        R("cycle_rows_ok", "Calc rows = cycle length", "", "2",
-          "FALSE: the cycle changed, run xlsim compute to lay Calc out anew",
-          "=AND(ISNUMBER(INDEX(cycle_data,COUNT({calc:t}),cycle_column)),"
-          "NOT(ISNUMBER(INDEX(cycle_data,COUNT({calc:t})+1,cycle_column))))",
-          value="cycle_rows_ok"),
-        R("gears_ok", f"gear blocks = n_gears ({n})", "", "2.2",
-          "FALSE: the gearbox changed on Inputs, run xlsim compute to lay Calc and Accel out anew",
-          f"=n_gears={n}", value="gears_ok"),
     ]
     return main, [("Idle fuel: engine map lookups at idle speed (part 1)", idle_rows),
-                  ("Engine resizing (2.6) and checks", resize)]
+                  ("Engine resizing (2.6)", resize)]
 
 
+RESULTS_TITLE = ('="xlsim results: combustion vehicle on "&cycle_name&" (every value is a '
+                 'formula over Calc and Accel)"')
+"""Results!A1: the title follows the chosen cycle."""
 RESULTS_COLUMNS = B.RESULTS_COLUMNS
 RESULTS_HEADER_ROW = B.RESULTS_HEADER_ROW
 RESULT_VALUE_COL = B.RESULT_VALUE_COL
@@ -591,6 +619,7 @@ class ICVLayout:
 
     def defined_names_fixed(self) -> dict[str, str]:
         names = {name: input_ref(name) for name in INPUT_ROW_OF}
+        names.update(B.input_table_names(len(INPUT_LAYOUT)))
         for key, row in self.result_row_of.items():
             names[f"r_{key}"] = f"{RESULTS}!{cell(row, RESULT_VALUE_COL, True)}"
         return names

@@ -68,37 +68,122 @@ class InputRow:
     default: object = None
     formula: str | None = None  # for kind == "derived"
     valid: str = ""
+    check: str | None = None
+    """Excel expression (over defined names) TRUE when the value is valid: column ``check``."""
+    entry: str | None = None
+    """Data-validation formula of the value cell itself, ``{x}`` standing for the cell."""
 
 
 INPUTS_HEADER_ROW = 3  # 0-based: row 4 in Excel
-INPUTS_COLUMNS = ("name", "value", "unit", "symbol", "paper", "description", "valid range")
+INPUTS_COLUMNS = ("name", "value", "unit", "symbol", "paper", "description", "valid range",
+                  "check")
+INPUT_CHECK_COL = INPUTS_COLUMNS.index("check")
+"""Column of the per-input checks: ``=IFERROR(<InputRow.check>,FALSE)``, TRUE when valid."""
+
+
+# -- checks of the Inputs values (the parameter table's ranges, as Excel expressions) --------------
+def excel_number(x: float) -> str:
+    """A number as Excel formula text (``1500``, ``0.0085``, ``1E+12``)."""
+    x = float(x)
+    if x.is_integer() and abs(x) < 1e15:
+        return str(int(x))
+    return repr(x).upper()
+
+
+def range_test(x: str, spec, extra: str | None = None) -> str:
+    """``AND(ISNUMBER(x), low < x, x <= high, extra)`` with the bounds open or closed as the
+    parameter table says (``spec``: a :class:`xlsim.params.ParamSpec`)."""
+    lo = f"{x}{'>' if spec.low_open else '>='}{excel_number(spec.low)}"
+    hi = f"{x}{'<' if spec.high_open else '<='}{excel_number(spec.high)}"
+    return f"AND(ISNUMBER({x}),{lo},{hi}{',' + extra if extra else ''})"
+
+
+def param_check(spec, extra: str | None = None, optional: bool | None = None,
+                extra_text: str = "") -> dict:
+    """InputRow fields ``check``, ``entry`` and ``valid`` of a parameter: its range (and
+    ``extra``, a cross-check with other inputs, only in the check column); empty allowed when
+    ``optional`` (default: the table's)."""
+    optional = spec.optional if optional is None else optional
+    check = range_test(spec.name, spec, extra)
+    entry = range_test("{x}", spec)
+    if optional:
+        check, entry = f"OR(ISBLANK({spec.name}),{check})", f"OR(ISBLANK({{x}}),{entry})"
+    return {"check": check, "entry": entry,
+            "valid": spec.range_text() + (" or empty" if optional else "") + extra_text}
+
+
+def positive_check(name: str, optional: bool) -> dict:
+    """``check``/``entry``/``valid`` of a resizing input: a positive number (or empty)."""
+    test = f"AND(ISNUMBER({{x}}),{{x}}>0)"
+    if optional:
+        test = f"OR(ISBLANK({{x}}),{test})"
+    return {"check": test.replace("{x}", name), "entry": test,
+            "valid": "> 0 or empty" if optional else "> 0"}
+
+
+ROAD_LOAD_TOGETHER = ("OR(COUNT(road_load_A_N,road_load_B_N_per_mps,road_load_C_N_per_mps2)=0,"
+                      "COUNT(road_load_A_N,road_load_B_N_per_mps,road_load_C_N_per_mps2)=3)")
+ROAD_LOAD_TEXT = "; A, B and C given together"
+BEV_CROSS_CHECKS = {
+    "depth_of_discharge": ("1-depth_of_discharge<soc_initial", "; 1 - DOD below soc_initial"),
+    **{n: (ROAD_LOAD_TOGETHER, ROAD_LOAD_TEXT) for n in
+       ("road_load_A_N", "road_load_B_N_per_mps", "road_load_C_N_per_mps2")},
+}
+"""Checks across inputs (those :class:`xlsim.params.Parameters` makes), on the row they name."""
+
+
+def bev_param_row(s) -> "InputRow":
+    """The Inputs row of a BEV parameter; gears 2 .. 4 must stay empty (one gear in Calc)."""
+    if s.group == "gearbox":
+        fields = {"check": f"ISBLANK({s.name})", "entry": "ISBLANK({x})",
+                  "valid": "empty (the workbook models one gear)"}
+    else:
+        extra, text = BEV_CROSS_CHECKS.get(s.name, (None, ""))
+        fields = param_check(s, extra, extra_text=text)
+    return InputRow(s.name, s.unit, s.symbol, s.section, s.description, "param", s.default,
+                    **fields)
+
+
+CYCLE_NAME_CHECK = ('AND(ISNUMBER(MATCH(cycle_name,cycle_names,0)),'
+                    'RIGHT(cycle_name,6)<>".grade",cycle_length_s>=2)')
+
+
+CYCLE_LENGTH_FORMULA = ("=SUMPRODUCT(ISNUMBER(cycle_data)*"
+                        "(COLUMN(cycle_data)-COLUMN(Cycles!$A$1)=cycle_column))")
+"""Numbers in the chosen cycle's column of ``cycle_data`` (which has one row more than Calc, so a
+cycle too long for Calc counts more than Calc's rows). SUMPRODUCT rather than
+``COUNT(INDEX(cycle_data,0,cycle_column))``, which the ``formulas`` package evaluates wrongly."""
 
 
 def _input_rows() -> list[tuple[str | None, InputRow | None]]:
     rows: list[tuple[str | None, InputRow | None]] = [("Vehicle parameters", None)]
     for s in PARAMETERS:
-        rows.append((None, InputRow(s.name, s.unit, s.symbol, s.section, s.description, "param",
-                                    s.default, valid=s.range_text() + (" or empty" if s.optional
-                                                                       else ""))))
+        rows.append((None, bev_param_row(s)))
     rows += [
         ("Run", None),
         (None, InputRow("cycle_name", "", "", "2", "driving cycle: a column name of the Cycles sheet",
-                        "run", "udds", valid="a name in Cycles row 1")),
+                        "run", "udds", valid="a cycle named in Cycles row 1 (not a .grade)",
+                        check=CYCLE_NAME_CHECK)),
         (None, InputRow("run_mode", "", "", "2.5", "cd: charge depleting (plug electricity); cs: charge "
-                        "sustaining (series PHEV, fuel)", "run", "cd", valid="cd or cs")),
+                        "sustaining (series PHEV, fuel)", "run", "cd", valid="cd or cs",
+                        check='OR(run_mode="cd",run_mode="cs")')),
         ("Motor resizing (paper 2.6): fill in a baseline mass or a target time, then run "
          "`xlsim compute`, which sets motor_torque_scale", None),
         (None, InputRow("baseline_mass_kg", "kg", "M_1", "2.6",
                         "mass of the baseline vehicle whose 0-60 mph time is restored (empty: same "
-                        "as mass_kg)", "resize", None, valid="> 0 or empty")),
+                        "as mass_kg)", "resize", None,
+                        **positive_check("baseline_mass_kg", True))),
         (None, InputRow("baseline_motor_torque_scale", "-", "k_1", "2.6",
-                        "motor torque scale of the baseline vehicle", "resize", 1.0, valid="> 0")),
+                        "motor torque scale of the baseline vehicle", "resize", 1.0,
+                        **positive_check("baseline_motor_torque_scale", False))),
         (None, InputRow("target_t_0_60_s", "s", "t_0-60", "2.6",
                         "0-60 mph time to resize to (empty: the baseline vehicle's)", "resize",
-                        None, valid="> 0 or empty")),
+                        None, **positive_check("target_t_0_60_s", True))),
         (None, InputRow("motor_torque_scale_before_resize", "-", "k", "2.6",
                         "motor_torque_scale before the last resizing (recorded by xlsim compute)",
-                        "resize", None, valid="written by xlsim")),
+                        "resize", None, **{**positive_check("motor_torque_scale_before_resize",
+                                                            True),
+                                           "valid": "written by xlsim (> 0 or empty)"})),
         ("Constants", None),
         (None, InputRow("g_mps2", "m/s2", "g", "2.1", "acceleration of gravity", "constant", 9.81)),
         (None, InputRow("mph_mps", "m/s", "", "2.4", "one mile per hour", "constant", 0.44704)),
@@ -131,6 +216,9 @@ def _input_rows() -> list[tuple[str | None, InputRow | None]]:
         (None, InputRow("cycle_grade_column", "-", "", "2.1",
                         "column of the chosen cycle's grade in Cycles (0: flat)", "derived",
                         formula='=IFERROR(MATCH(cycle_name&".grade",cycle_names,0),0)')),
+        (None, InputRow("cycle_length_s", "s", "", "2", "seconds of the chosen cycle (numbers "
+                        "in its Cycles column); Calc's rows past it count for nothing",
+                        "derived", formula=CYCLE_LENGTH_FORMULA)),
         (None, InputRow("baseline_mass_used", "kg", "M_1", "2.6", "baseline mass used", "derived",
                         formula="=IF(ISNUMBER(baseline_mass_kg),baseline_mass_kg,mass_kg)")),
         ("Data tables", None),
@@ -161,6 +249,20 @@ INPUT_VALUE_COL = 1
 def input_ref(name: str) -> str:
     """Absolute reference of an Inputs value cell (the destination of its defined name)."""
     return f"{INPUTS}!{cell(INPUT_ROW_OF[name], INPUT_VALUE_COL, True)}"
+
+
+INPUTS_FIRST_ROW = INPUTS_HEADER_ROW + 1
+"""0-based first row of the Inputs table (the first heading)."""
+
+
+def input_table_names(n_rows: int) -> dict[str, str]:
+    """Defined names of the Inputs table's columns (``n_rows`` rows after the header):
+    ``input_names``, ``input_values``, ``input_valid`` and ``input_checks``."""
+    last = INPUTS_FIRST_ROW + n_rows - 1
+    return {f"input_{what}": area(INPUTS, INPUTS_FIRST_ROW, col, last, col)
+            for what, col in (("names", 0), ("values", INPUT_VALUE_COL),
+                              ("valid", INPUTS_COLUMNS.index("valid range")),
+                              ("checks", INPUT_CHECK_COL))}
 
 
 # -- Cycles ---------------------------------------------------------------------------------------
@@ -285,11 +387,15 @@ def _calc_columns() -> tuple[Column, ...]:
     C = Column
     cols = [
         C("t", "t", "s", "2", "time", "={t:prev}+1", "=0", "t_s"),
-        C("v", "v", "m/s", "2", "speed of the chosen cycle (Cycles sheet)",
-          "=INDEX(cycle_data,{t}+1,cycle_column)", None, "v_mps"),
+        C("in", "in_cycle", "1/0", "2", "1 within the chosen cycle (t < cycle_length_s); Calc has "
+          "rows for the longest cycle, and Results counts only the rows with 1",
+          "=IF({t}<cycle_length_s,1,0)", None,
+          value=lambda c, d: (np.asarray(c["t_s"]) < d.cycle_length_s).astype(float)),
+        C("v", "v", "m/s", "2", "speed of the chosen cycle (Cycles sheet); 0 past its end",
+          "=IF({in}=1,INDEX(cycle_data,{t}+1,cycle_column),0)", None, "v_mps"),
         C("theta", "theta", "rad", "2.1", "road grade (0 unless the cycle has a .grade column)",
-          "=IF(cycle_grade_column=0,0,INDEX(cycle_data,{t}+1,cycle_grade_column))", None,
-          "grade_rad"),
+          "=IF(OR({in}=0,cycle_grade_column=0),0,INDEX(cycle_data,{t}+1,cycle_grade_column))",
+          None, "grade_rad"),
         C("a", "a", "m/s2", "2.1", "acceleration, backward difference", "={v}-{v:prev}", "=0",
           "a_mps2"),
         C("F_R", "F_R", "N", "2.1", "rolling resistance (and grade), 0 at standstill",
@@ -492,6 +598,65 @@ class ResultRow:
     result_key: str | None = None
     none_text: str = "n/a"
     value: Callable | None = field(default=None, compare=False)
+    gated: bool = True
+    """True: the formula shows #N/A while a check fails (``IF(r_results_ok, ..., NA())``)."""
+
+
+def result_formula(row: ResultRow, col_of: dict[str, int], ranges: dict[str, str]) -> str:
+    """The Excel formula of a Results row: its template expanded, and gated by ``r_results_ok``
+    (a failed check shows #N/A, never a plausible wrong number)."""
+    formula = expand(row.formula, col_of, 0, ranges=ranges)
+    return f"=IF(r_results_ok,{formula[1:]},NA())" if row.gated else formula
+
+
+INPUTS_DATA_ROW1 = INPUTS_HEADER_ROW + 2
+"""1-based sheet row of the first entry of the ``input_*`` names."""
+
+
+def check_rows(extra_ok: tuple[str, ...] = (), extra_reasons: tuple[tuple[str, str], ...] = ()
+               ) -> list[ResultRow]:
+    """The checks at the top of Results (BEV and ICV): ``message`` (``ok`` or why the results
+    show #N/A, in words), ``inputs_ok`` (every Inputs check), the first failing input,
+    ``cycle_rows_ok`` (Calc has rows for the chosen cycle) and ``results_ok``, which gates every
+    result. ``extra_ok`` names further check rows (ICV: ``gears_ok``) and ``extra_reasons`` their
+    (row key, message expression)."""
+    R = ResultRow
+    k = "r_first_bad_input"
+    bad_input = (f'INDEX(input_names,{k})&" = "&IF(ISBLANK(INDEX(input_values,{k})),"(empty)",'
+                 f'INDEX(input_values,{k})&IF(ISTEXT(INDEX(input_values,{k}))," (text)",""))'
+                 f'&" in Inputs!B"&({k}+{INPUTS_DATA_ROW1 - 1})&": expected "&'
+                 f'INDEX(input_valid,{k})')
+    too_long = ('"the chosen cycle "&cycle_name&" is longer than the "&COUNT({calc:t})&'
+                '" rows of Calc (one per second): run xlsim compute, which lays Calc out again"')
+    reason = too_long
+    for key, text in reversed(extra_reasons):
+        reason = f"IF(NOT(r_{key}),{text},{reason})"
+    oks = ",".join(("r_inputs_ok", "r_cycle_rows_ok") + tuple(f"r_{k}" for k in extra_ok))
+    return [
+        R("message", "check", "", "", "ok, or why the results show #N/A (red)",
+          f'=IF(r_results_ok,"ok",IF(NOT(r_inputs_ok),{bad_input},{reason}))', gated=False,
+          value="message"),
+        R("inputs_ok", "inputs ok", "", "", "TRUE when every check on Inputs (column H) holds",
+          "=AND(input_checks)", gated=False, value="inputs_ok"),
+        R("first_bad_input", "first failing input", "-", "", "position of the first failing "
+          "Inputs check in the table (0: none)", "=IFERROR(MATCH(FALSE,input_checks,0),0)",
+          gated=False, value="first_bad_input"),
+        R("cycle_rows_ok", "Calc rows >= cycle length", "", "2",
+          "FALSE: the chosen cycle is longer than Calc: run xlsim compute to lay Calc out again",
+          "=IFERROR(cycle_length_s<=COUNT({calc:t}),FALSE)", gated=False, value="cycle_rows_ok"),
+        R("results_ok", "results ok", "", "", "TRUE when every check holds; else every result "
+          "shows #N/A", f"=AND({oks})", gated=False, value="results_ok"),
+    ]
+
+
+def sum_within(key: str) -> str:
+    """Template of the sum of Calc column ``key`` over the chosen cycle's rows (``in_cycle`` 1)."""
+    return f"SUMIF({{calc:in}},1,{{calc:{key}}})"
+
+
+RESULTS_TITLE = ('="xlsim results: "&cycle_name&", "&IF(run_mode="cd","charge depleting",'
+                 '"charge sustaining")&" mode (every value is a formula over Calc and Accel)"')
+"""Results!A1: the title follows the chosen cycle and mode."""
 
 
 def _soc_lookup(tag: str, soc_expr: str) -> list[ResultRow]:
@@ -512,21 +677,23 @@ def _soc_lookup(tag: str, soc_expr: str) -> list[ResultRow]:
 def _result_rows() -> tuple[list[ResultRow], list[tuple[str, list[ResultRow]]]]:
     R = ResultRow
     L = "r_distance_km"
+    within = sum_within
     main = [
-        R("cycle", "cycle", "", "2", "driving cycle", "=cycle_name", "cycle"),
-        R("distance_km", "L_DC", "km", "2.3", "cycle length sum(v)/1000", "=SUM({calc:v})/1000",
-          "distance_km"),
+        R("cycle", "cycle", "", "2", "driving cycle", "=cycle_name", "cycle", gated=False),
+        *check_rows(),
+        R("distance_km", "L_DC", "km", "2.3", "cycle length sum(v)/1000",
+          f"={within('v')}/1000", "distance_km"),
         R("ED_T_MJ_per_100km", "ED_T", "MJ/100 km", "2.1", "energy demand at the tire patch",
-          f"=IF({L}>0,SUM({{calc:P_T}})/(0.01*{L})/1000000,\"n/a\")", "ED_T_MJ_per_100km"),
+          f"=IF({L}>0,{within('P_T')}/(0.01*{L})/1000000,\"n/a\")", "ED_T_MJ_per_100km"),
         R("ED_m_MJ_per_100km", "ED_m", "MJ/100 km", "2.3", "motor electricity demand",
-          f"=IF({L}>0,SUM({{calc:ED_m}})/(0.01*{L})/1000000,\"n/a\")", "ED_m_MJ_per_100km"),
+          f"=IF({L}>0,{within('ED_m')}/(0.01*{L})/1000000,\"n/a\")", "ED_m_MJ_per_100km"),
         R("E_regen_MJ_per_100km", "E_regen", "MJ/100 km", "2.4", "electricity recovered",
-          f"=IF({L}>0,SUM({{calc:E_regen}})/(0.01*{L})/1000000,\"n/a\")",
+          f"=IF({L}>0,{within('E_regen')}/(0.01*{L})/1000000,\"n/a\")",
           "E_regen_MJ_per_100km"),
-        R("dQ_total_Ah", "dQ_total", "Ah", "2.5", "net charge removed", "=SUM({calc:dQ})",
+        R("dQ_total_Ah", "dQ_total", "Ah", "2.5", "net charge removed", f"={within('dQ')}",
           "dQ_total_Ah"),
         R("recharges", "n", "-", "2.5", "stationary recharges within the cycle",
-          "=SUM({calc:rc})", "recharges"),
+          f"={within('rc')}", "recharges"),
         R("SCL_kWh", "SCL", "kWh", "2.5",
           "stationary charging losses n (dV0 + dVmin)/2 (SOC_0 - SOC_min) Q_0/1000 + "
           "(dV0 + dVend)/2 (SOC_0 - SOC_end) Q_0/1000",
@@ -553,14 +720,14 @@ def _result_rows() -> tuple[list[ResultRow], list[tuple[str, list[ResultRow]]]]:
           f'=IF(AND(run_mode="cd",r_dQ_total_Ah>0,{L}>0),(soc_initial-soc_min)*battery_capacity_Ah/'
           f'r_dQ_total_Ah*{L},"n/a")', "range_km"),
         R("seconds_over_capability", "over", "s", "2.3", "seconds the motor cannot follow",
-          "=SUM({calc:over})", "seconds_over_capability"),
+          f"={within('over')}", "seconds_over_capability"),
         R("t_0_60_s", "t_0-60", "s", "2.6", "0-60 mph time (sum of Accel dt)",
           '=IF(COUNTIF({accel:F_net},"<=0")>0,"not reached",SUM({accel:dt}))', "t_0_60_s",
           none_text="not reached"),
     ]
     scl = [
         R("soc_end", "SOC_end", "-", "2.5", "SOC at the end of the cycle, before the final "
-          "recharge", "={calc_last:SOC_next}", value=("soc_end", None)),
+          "recharge", "=INDEX({calc:SOC_next},cycle_length_s)", value=("soc_end", None)),
         R("scl_i", "i_P(P_chg)", "-", "2.5", "power row index of the charging power",
           _idx_col_f("battery_power_axis", "charging_power_W"), value=("power_index", None)),
         R("scl_fP", "f_P(P_chg)", "-", "2.5", "fraction between power rows",
@@ -582,14 +749,9 @@ def _result_rows() -> tuple[list[ResultRow], list[tuple[str, list[ResultRow]]]]:
         R("t_0_60_gap_s", "t_0-60 - target", "s", "2.6",
           "0 after resizing (within the goal seek's tolerance)",
           '=IFERROR(r_t_0_60_s-r_t_0_60_target_s,"n/a")', value=("gap_t", None)),
-        R("cycle_rows_ok", "Calc rows = cycle length", "", "2",
-          "FALSE: the cycle changed, run xlsim compute to lay Calc out anew",
-          "=AND(ISNUMBER(INDEX(cycle_data,COUNT({calc:t}),cycle_column)),"
-          "NOT(ISNUMBER(INDEX(cycle_data,COUNT({calc:t})+1,cycle_column))))",
-          value=("rows_ok", None)),
     ]
     return main, [("Stationary charging losses: over-potential lookups (2.5)", scl),
-                  ("Motor resizing (2.6) and checks", resize)]
+                  ("Motor resizing (2.6)", resize)]
 
 
 RESULT_MAIN, RESULT_BLOCKS = _result_rows()
@@ -692,6 +854,7 @@ def result_ranges(n_rows: int) -> dict[str, str]:
 def defined_names_fixed() -> dict[str, str]:
     """Defined names that do not depend on data sizes: Inputs values and Results values."""
     names = {name: input_ref(name) for name in INPUT_ROW_OF}
+    names.update(input_table_names(len(INPUT_LAYOUT)))
     for key, row in RESULT_ROW_OF.items():
         names[f"r_{key}"] = f"{RESULTS}!{cell(row, RESULT_VALUE_COL, True)}"
     return names

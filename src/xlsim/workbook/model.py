@@ -67,4 +67,6 @@ class WorkbookModel(ResizingInputs):
         "battery_table_source": "compact"})
     foreign: list[str] = field(default_factory=list)
     """What the reader found that xlsim did not write (extra sheets, charts, macros, cells)."""
+    notes: list[str] = field(default_factory=list)
+    """What the reader noted: an input cell holding numeric text, read as its number."""
 

@@ -325,7 +325,15 @@ def _a1(row0: int, col0: int) -> str:
     return L.cell(row0, col0)
 
 
-def _number_or_none(value, where: str, what: str, optional: bool):
+NUMERIC_TEXT = re.compile(r"[+-]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")
+"""A number typed as text (``'1400``, `` 0.31 ``): read as its number, as Excel and LibreOffice
+compute with it; plain decimal notation only (no ``inf``, ``nan``, ``1_000`` or thousands
+separators)."""
+
+
+def _number_or_none(value, where: str, what: str, optional: bool, notes: list | None = None):
+    """The number of an input cell, or None when empty and ``optional``. Numeric text is read as
+    its number, with a note in ``notes`` saying which cell held text."""
     if value is None or (isinstance(value, str) and value.strip() == ""):
         if optional:
             return None
@@ -333,6 +341,14 @@ def _number_or_none(value, where: str, what: str, optional: bool):
     if isinstance(value, str) and value.startswith("="):
         raise WorkbookError(f"holds the formula {value[:60]!r}, expected {what} (xlsim reads the "
                             f"values of input cells: type the number)", where=where)
+    if isinstance(value, str) and NUMERIC_TEXT.fullmatch(value.strip()):
+        num = _finite(value.strip())
+        if num is not None:
+            if notes is not None:
+                notes.append(f"{where} holds the text {value[:40]!r}: read as the number "
+                             f"{num:g} (the sheet's checks show it red until it is typed as a "
+                             f"number; xlsim compute writes it as one)")
+            return num
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise WorkbookError(f"holds {str(value)[:60]!r}, expected {what}", where=where)
     num = _finite(value)
@@ -362,6 +378,8 @@ class SheetReader:
     def __init__(self, wb, path: Path, input_ref=None):
         self.wb, self.path, self.input_ref = wb, path, input_ref
         self.sheets: dict[str, dict] = {}
+        self.notes: list[str] = []
+        """Numeric text read as a number (one line per cell)."""
 
     def cells_of(self, sheet: str) -> dict:
         if sheet not in self.sheets:
@@ -390,7 +408,7 @@ class SheetReader:
         for spec in specs:
             raw, where = self.value_of(spec.name)
             num = _number_or_none(raw, f"{where} ({spec.name})", f"a number in {spec.unit}",
-                                  spec.optional)
+                                  spec.optional, self.notes)
             try:
                 values[spec.name] = spec.check(num)
             except ParameterError as exc:
@@ -420,7 +438,8 @@ class SheetReader:
         out = {}
         for name, optional in names_optional:
             raw, where = self.value_of(name)
-            v = _number_or_none(raw, f"{where} ({name})", "a positive number", optional)
+            v = _number_or_none(raw, f"{where} ({name})", "a positive number", optional,
+                                self.notes)
             if v is not None and not v > 0:
                 raise WorkbookError(f"{v:g} is not positive", where=f"{where} ({name})")
             out[name] = v
@@ -490,7 +509,7 @@ def read_workbook(path: str | Path) -> WorkbookModel:
                          baseline_motor_torque_scale=resize["baseline_motor_torque_scale"],
                          target_t_0_60_s=resize["target_t_0_60_s"],
                          motor_torque_scale_before_resize=resize["motor_torque_scale_before_resize"],
-                         sources=sources, foreign=foreign)
+                         sources=sources, foreign=foreign, notes=rd.notes)
 
 
 # -- Cycles ---------------------------------------------------------------------------------------

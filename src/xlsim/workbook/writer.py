@@ -44,6 +44,8 @@ class Formats:
         self.derived = wb.add_format({"bg_color": "#E2EFDA", "border": 1})
         self.num = wb.add_format({"num_format": "0.000000"})
         self.gen = wb.add_format({})
+        self.bad = wb.add_format({"bg_color": "#FF7C80", "font_color": "#7F0000", "bold": True})
+        """Conditional format of a failed check (red fill, dark red bold text)."""
 
 
 def write_workbook(path: str | Path, model: WorkbookModel, result: Result,
@@ -56,16 +58,15 @@ def write_workbook(path: str | Path, model: WorkbookModel, result: Result,
     """
     wb, fm = new_xlsx(path, vba_project)
     names = dict(L.defined_names_fixed())
-    n_rows = result.per_second["t_s"].size
+    n_rows = calc_rows(model)
     inputs_values = _write_inputs(wb, fm, model, result)
     names.update(write_cycles_sheet(wb, fm, model))
     for sheet, mp in ((L.MOTOR_SHEET, model.data.motor), (L.GENERATOR_SHEET,
                                                           model.data.generator)):
         names.update(write_map_sheet(wb, fm, sheet, mp))
     names.update(_write_battery(wb, fm, model.data.battery))
-    ctx = SimpleNamespace(motor=model.data.motor, generator=model.data.generator,
-                          battery=model.data.battery, k=model.params.motor_torque_scale)
-    _write_calc(wb, fm, result, ctx)
+    ctx = _ctx(model)
+    _write_calc(wb, fm, calc_per_second(model, result), ctx)
     _write_accel(wb, fm, result.acceleration, baseline, ctx)
     _write_results(wb, fm, model, result, baseline, n_rows)
     for name, ref in names.items():
@@ -89,6 +90,62 @@ def new_xlsx(path, vba_project: bytes | None = None):
     return wb, Formats(wb)
 
 
+# -- Calc rows: the longest cycle ----------------------------------------------------------------
+def calc_rows(model) -> int:
+    """Rows of Calc: the longest cycle the workbook holds (BEV or ICV model), so that every cycle
+    on the Cycles sheet works live; rows past the chosen cycle's end count for nothing
+    (``in_cycle`` 0). ``xlsim compute`` lays Calc out again when this changes."""
+    return max(c.duration_s for c in model.cycles.values())
+
+
+def padded_cycle(cycle, n_rows: int):
+    """``cycle`` followed by standstill (v = 0, flat) up to ``n_rows`` seconds: what Calc computes
+    in its rows past the cycle's end."""
+    from ..cycles import Cycle
+
+    n = cycle.duration_s
+    if n_rows <= n:
+        return cycle
+    v, g = np.zeros(n_rows), np.zeros(n_rows)
+    v[:n], g[:n] = cycle.speed_mps, cycle.grade_rad
+    return Cycle(cycle.name, v, g, cycle.source)
+
+
+def padded_columns(per_second: dict, run_padded, n_rows: int) -> dict:
+    """The per-second columns of every Calc row: ``per_second`` (the engine on the chosen cycle)
+    where Calc has no rows past the cycle, else ``run_padded()`` (the engine on
+    :func:`padded_cycle`), whose rows within the cycle must equal ``per_second`` bit for bit (every
+    second depends only on the seconds before it)."""
+    n = np.asarray(per_second["t_s"]).size
+    if n_rows <= n:
+        return per_second
+    full = run_padded()
+    for key, vals in per_second.items():
+        a = np.asarray(vals)
+        b = np.asarray(full[key])[..., :n]
+        if a.shape == b.shape and not np.array_equal(a, b, equal_nan=True):
+            raise RuntimeError(f"internal: the run padded to {n_rows} s differs from the run on "
+                               f"the cycle in {key!r}")
+    return full
+
+
+def calc_per_second(model: WorkbookModel, result: Result) -> dict:
+    """The engine's per-second columns for every Calc row of a BEV workbook."""
+    from ..simulate import simulate
+
+    return padded_columns(result.per_second, lambda: simulate(
+        model.params, padded_cycle(model.cycle, calc_rows(model)), model.data,
+        model.mode).per_second, calc_rows(model))
+
+
+def _ctx(model: WorkbookModel) -> SimpleNamespace:
+    """What the lookup helper columns' values need: the tables, the torque scale, and the chosen
+    cycle's length (``in_cycle``)."""
+    return SimpleNamespace(motor=model.data.motor, generator=model.data.generator,
+                           battery=model.data.battery, k=model.params.motor_torque_scale,
+                           cycle_length_s=model.cycle.duration_s)
+
+
 # -- Inputs -----------------------------------------------------------------------------------------
 def write_input_sheet(wb, fm, title: str, note: str, input_layout, values: dict,
                       derived: dict):
@@ -105,6 +162,7 @@ def write_input_sheet(wb, fm, title: str, note: str, input_layout, values: dict,
     ws.set_column(2, 4, 10)
     ws.set_column(5, 5, 70)
     ws.set_column(6, 6, 22)
+    ws.set_column(L.INPUT_CHECK_COL, L.INPUT_CHECK_COL, 8)
     r = L.INPUTS_HEADER_ROW + 1
     for heading, row in input_layout:
         if row is None:
@@ -112,6 +170,8 @@ def write_input_sheet(wb, fm, title: str, note: str, input_layout, values: dict,
             r += 1
             continue
         ws.write(r, 0, row.name)
+        if row.check:
+            write_input_check(ws, fm, r, row)
         if row.kind == "constant":
             ws.write_number(r, 1, row.default, fm.input)
         elif row.kind == "derived":
@@ -132,13 +192,48 @@ def write_input_sheet(wb, fm, title: str, note: str, input_layout, values: dict,
     return ws
 
 
+INPUT_CHECK_TEXT = "=IFERROR({check},FALSE)"
+"""Formula of an Inputs check cell (column H): TRUE when the value on its row is valid."""
+
+
+def _validation_texts(row) -> dict:
+    """Input message (unit and meaning) and stop alert of a data validation, in Excel's limits
+    (title 32, message 255 characters)."""
+    unit = f" ({row.unit})" if row.unit and row.unit != "-" else ""
+    meaning = f"{row.description}{unit}. Valid: {row.valid}."
+    return {"input_title": row.name[:32], "input_message": meaning[:255],
+            "error_type": "stop", "error_title": f"{row.name} not valid"[:32],
+            "error_message": f"{row.name}: expected {row.valid}"[:255]}
+
+
+def write_input_check(ws, fm, r: int, row) -> None:
+    """The check of an Inputs value cell in row ``r`` (0-based): the check cell in column H
+    (``=IFERROR(check, FALSE)``, caching TRUE: xlsim writes valid inputs), the value cell's data
+    validation (``row.entry``: the cell's own number and range) with an input message and a stop
+    alert, and a red fill on both cells while the check is FALSE."""
+    ws.write_formula(r, L.INPUT_CHECK_COL, INPUT_CHECK_TEXT.format(check=row.check),
+                     fm.derived, True)
+    if row.entry:
+        ref = L.cell(r, L.INPUT_VALUE_COL, True)
+        ws.data_validation(r, L.INPUT_VALUE_COL, r, L.INPUT_VALUE_COL,
+                           {"validate": "custom", "value": "=" + row.entry.replace("{x}", ref),
+                            "ignore_blank": True, **_validation_texts(row)})
+    ws.conditional_format(r, L.INPUT_VALUE_COL, r, L.INPUT_CHECK_COL, {
+        "type": "formula", "criteria": f"={L.cell(r, L.INPUT_CHECK_COL, True)}=FALSE",
+        "format": fm.bad, "stop_if_true": True})
+
+
+def list_validation(ws, row0: int, row, source) -> None:
+    """A drop-down list on an Inputs value cell (``source``: a list or a ``=range``), stop alert."""
+    ws.data_validation(row0, L.INPUT_VALUE_COL, row0, L.INPUT_VALUE_COL,
+                       {"validate": "list", "source": source, **_validation_texts(row)})
+
+
 def cycle_name_validation(ws, row0: int, model) -> None:
-    """The cycle_name cell's drop-down list: the names in Cycles row 1 (a warning, not a stop)."""
+    """The cycle_name cell's drop-down list: the names in Cycles row 1 (spare columns included)."""
     n_cols = len(cycle_columns(model)) + L.CYCLES_SPARE_COLUMNS
-    ws.data_validation(row0, 1, row0, 1,
-                       {"validate": "list", "source": "=" + L.area(
-                           L.CYCLES, 0, L.CYCLES_FIRST_COL, 0, L.CYCLES_FIRST_COL + n_cols - 1),
-                        "error_type": "warning"})
+    list_validation(ws, row0, L.INPUT_ROWS["cycle_name"], "=" + L.area(
+        L.CYCLES, 0, L.CYCLES_FIRST_COL, 0, L.CYCLES_FIRST_COL + n_cols - 1))
 
 
 def input_values(model, input_rows: dict) -> dict:
@@ -163,8 +258,7 @@ def _write_inputs(wb, fm, model: WorkbookModel, result: Result):
         "Edit the yellow cells. Each value cell is a defined name equal to its name in column A; "
         "Calc, Accel and Results refer to them by name. Green cells are formulas.",
         L.INPUT_LAYOUT, input_values(model, L.INPUT_ROWS), derived)
-    ws.data_validation(L.INPUT_ROW_OF["run_mode"], 1, L.INPUT_ROW_OF["run_mode"], 1,
-                       {"validate": "list", "source": ["cd", "cs"]})
+    list_validation(ws, L.INPUT_ROW_OF["run_mode"], L.INPUT_ROWS["run_mode"], ["cd", "cs"])
     cycle_name_validation(ws, L.INPUT_ROW_OF["cycle_name"], model)
     return derived
 
@@ -204,6 +298,7 @@ def _derived_values(model: WorkbookModel, result: Result) -> dict[str, object]:
         "cycle_column": headers.index(model.cycle_name) + 1,
         "cycle_grade_column": (headers.index(model.cycle_name + L.GRADE_SUFFIX) + 1
                                if model.cycle_name + L.GRADE_SUFFIX in headers else 0),
+        "cycle_length_s": model.cycle.duration_s,
         "baseline_mass_used": (model.baseline_mass_kg if model.baseline_mass_kg is not None
                                else p.mass_kg),
     }
@@ -231,7 +326,7 @@ def write_cycles_sheet(wb, fm, model: WorkbookModel) -> dict[str, str]:
                         fm.note)
     ws.set_column(0, last, 14)
     ws.freeze_panes(L.CYCLES_FIRST_DATA_ROW, 1)
-    last_row = L.CYCLES_FIRST_DATA_ROW + n_max - 1
+    last_row = L.CYCLES_FIRST_DATA_ROW + n_max  # one row more than Calc: see cycle_length_s
     return {"cycle_names": L.area(L.CYCLES, 0, L.CYCLES_FIRST_COL, 0, last),
             "cycle_data": L.area(L.CYCLES, L.CYCLES_FIRST_DATA_ROW, L.CYCLES_FIRST_COL, last_row,
                                  last)}
@@ -333,10 +428,10 @@ def _write_formula_column(ws, col, first_row0, n, first, rest, vals):
         table[row0][col] = tuple_type((first if i == 0 else rest)(row0)[1:], None, vals[i])
 
 
-def _write_calc(wb, fm, result: Result, ctx):
+def _write_calc(wb, fm, per_second: dict, ctx):
     ws = wb.add_worksheet(L.CALC)
-    n = result.per_second["t_s"].size
-    values = column_values(L.CALC_COLUMNS, result.per_second, ctx)
+    n = per_second["t_s"].size
+    values = column_values(L.CALC_COLUMNS, per_second, ctx)
     write_block(ws, fm, L.CALC_COLUMNS, L.CALC_COL_OF, values, L.CALC_FIRST_ROW, n)
     ws.set_row(1, 60)
     ws.set_column(0, len(L.CALC_COLUMNS) - 1, 12)
@@ -383,15 +478,33 @@ def result_helper_values(model: WorkbookModel, result: Result, baseline: Acceler
     out["t_0_60_baseline_s"] = t_base
     out["t_0_60_target_s"] = target
     out["t_0_60_gap_s"] = (t_now - target) if (t_now is not None and target is not None) else None
-    out["cycle_rows_ok"] = True
+    out.update(CHECKS_PASSED)
     return out
 
 
-def write_results_sheet(wb, fm, title: str, rows, col_of: dict, ranges: dict, value_of) -> None:
-    """The Results sheet: ``rows`` ((heading, None) or (None, ResultRow)), each a formula over
-    ``ranges`` caching ``value_of(row)`` (a number, a bool or the text the formula shows)."""
+CHECKS_PASSED = {"message": "ok", "inputs_ok": True, "first_bad_input": 0, "cycle_rows_ok": True,
+                 "results_ok": True, "gears_ok": True}
+"""Values of the Results check rows in a workbook xlsim writes (its inputs are valid)."""
+
+
+def results_title(model) -> str:
+    """What the Results title formula (:data:`layout.RESULTS_TITLE`) shows for ``model``."""
+    if model.mode == "icv":
+        return (f"xlsim results: combustion vehicle on {model.cycle_name} (every value is a "
+                f"formula over Calc and Accel)")
+    return (f"xlsim results: {model.cycle_name}, "
+            f"{'charge depleting' if model.mode == 'cd' else 'charge sustaining'} mode "
+            f"(every value is a formula over Calc and Accel)")
+
+
+def write_results_sheet(wb, fm, title: tuple[str, str], rows, col_of: dict, ranges: dict,
+                        value_of) -> None:
+    """The Results sheet: ``title`` (formula, the text it shows), ``rows`` ((heading, None) or
+    (None, ResultRow)), each a formula over ``ranges`` (gated by ``r_results_ok``:
+    :func:`layout.result_formula`) caching ``value_of(row)`` (a number, a bool or the text the
+    formula shows). A failed check is red: the message, the check cells and every #N/A."""
     ws = wb.add_worksheet(L.RESULTS)
-    ws.write(0, 0, title, fm.title)
+    ws.write_formula(0, 0, title[0], fm.title, title[1])
     for c, h in enumerate(L.RESULTS_COLUMNS):
         ws.write(L.RESULTS_HEADER_ROW, c, h, fm.head)
     r = L.RESULTS_HEADER_ROW + 1
@@ -402,10 +515,17 @@ def write_results_sheet(wb, fm, title: str, rows, col_of: dict, ranges: dict, va
             r += 1
             continue
         value = value_of(row)
-        formula = L.expand(row.formula, col_of, 0, ranges=ranges)
+        formula = L.result_formula(row, col_of, ranges)
         ws.write_string(r, 0, row.key)
         ws.write_formula(r, 1, formula, fm.derived, _num(value) if not isinstance(value, str)
                          else value)
+        if row.key == "message":
+            bad = f'={L.cell(r, 1, True)}<>"ok"'
+        elif row.key.endswith("_ok"):
+            bad = f"={L.cell(r, 1, True)}=FALSE"
+        else:
+            bad = f"=ISNA({L.cell(r, 1, True)})"
+        ws.conditional_format(r, 0, r, 1, {"type": "formula", "criteria": bad, "format": fm.bad})
         for c, text in ((2, row.unit), (3, row.symbol), (4, row.section), (5, row.description)):
             if text:
                 ws.write_string(r, c, text)
@@ -425,9 +545,7 @@ def _write_results(wb, fm, model: WorkbookModel, result: Result, baseline: Accel
                    n_rows: int):
     helpers = result_helper_values(model, result, baseline)
     write_results_sheet(
-        wb, fm, f"xlsim results: {model.cycle_name}, "
-                f"{'charge depleting' if model.mode == 'cd' else 'charge sustaining'} mode "
-                f"(every value is a formula over Calc and Accel)",
+        wb, fm, (L.RESULTS_TITLE, results_title(model)),
         L.results_rows(), L.CALC_COL_OF, L.result_ranges(n_rows),
         lambda row: _result_value(row, result, helpers))
 
@@ -440,6 +558,16 @@ def expected_block(out: dict, sheet: str, values, first_row0: int, rows: int, of
             out[(sheet, L.cell(first_row0 + i, off + j))] = "#N/A" if v != v else v
 
 
+def expected_inputs(out: dict, input_rows: dict, row_of: dict, derived: dict) -> None:
+    """The Inputs formula cells into ``out``: derived values, and TRUE in every check cell."""
+    for name, row in input_rows.items():
+        r = row_of[name]
+        if row.kind == "derived":
+            out[(L.INPUTS, L.cell(r, L.INPUT_VALUE_COL))] = derived[name]
+        if row.check:
+            out[(L.INPUTS, L.cell(r, L.INPUT_CHECK_COL))] = True
+
+
 def expected_cells(model: WorkbookModel, result: Result, baseline: Acceleration
                    ) -> dict[tuple[str, str], object]:
     """Every formula cell xlsim writes, with the value the engine says it must have.
@@ -448,20 +576,17 @@ def expected_cells(model: WorkbookModel, result: Result, baseline: Acceleration
     Undefined values are the text the formula shows ("n/a", "not reached", "#N/A").
     """
     out: dict[tuple[str, str], object] = {}
-    derived = _derived_values(model, result)
-    for name, row in L.INPUT_ROWS.items():
-        if row.kind == "derived":
-            out[(L.INPUTS, L.cell(L.INPUT_ROW_OF[name], L.INPUT_VALUE_COL))] = derived[name]
-    ctx = SimpleNamespace(motor=model.data.motor, generator=model.data.generator,
-                          battery=model.data.battery, k=model.params.motor_torque_scale)
-    n = result.per_second["t_s"].size
-    expected_block(out, L.CALC, column_values(L.CALC_COLUMNS, result.per_second, ctx),
-                   L.CALC_FIRST_ROW, n, 0)
+    expected_inputs(out, L.INPUT_ROWS, L.INPUT_ROW_OF, _derived_values(model, result))
+    ctx = _ctx(model)
+    per_second = calc_per_second(model, result)
+    expected_block(out, L.CALC, column_values(L.CALC_COLUMNS, per_second, ctx),
+                   L.CALC_FIRST_ROW, per_second["t_s"].size, 0)
     for cols, a, off in ((L.ACCEL_COLUMNS, result.acceleration, 0),
                          (L.BASE_COLUMNS, baseline, L.BASE_FIRST_COL)):
         expected_block(out, L.ACCEL, column_values(cols, _acc_dict(a), ctx), L.ACCEL_FIRST_ROW,
                        L.ACCEL_ROWS, off)
     helpers = result_helper_values(model, result, baseline)
+    out[(L.RESULTS, "A1")] = results_title(model)
     rows = {r.key: r for _, r in L.results_rows() if r is not None}
     for key, row0 in L.RESULT_ROW_OF.items():
         out[(L.RESULTS, L.cell(row0, L.RESULT_VALUE_COL))] = _result_value(rows[key], result,
