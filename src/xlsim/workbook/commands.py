@@ -103,6 +103,7 @@ def _powertrain_of(args) -> str:
 def cmd_new(args) -> int:
     from ..cli import warn
     from .compute import new_workbook
+    from .writer import calc_rows
 
     powertrain = _powertrain_of(args)
     if powertrain == "icv":
@@ -115,7 +116,8 @@ def cmd_new(args) -> int:
     warn(report.warnings)
     s = report.result.summary
     print(f"wrote {report.output}: {args.preset} on {report.model.cycle_name} "
-          f"({report.model.cycle.duration_s} rows in Calc); {_headline(report.model.mode, s)}")
+          f"({report.model.cycle.duration_s} s; {calc_rows(report.model)} rows in Calc, the longest "
+          f"cycle on Cycles); {_headline(report.model.mode, s)}")
     print("edit Inputs in Excel or LibreOffice (it recalculates), or run: xlsim compute "
           f"{report.output}")
     return 0
@@ -150,6 +152,7 @@ def cmd_compute(args) -> int:
 
     from ..cli import warn
     from .compute import compute_workbook
+    from .writer import calc_rows
 
     report = compute_workbook(args.path, args.output, backup=not args.no_backup,
                               resize=not args.no_resize)
@@ -164,7 +167,7 @@ def cmd_compute(args) -> int:
     mode = report.model.mode
     print(f"computed {report.output}: {report.model.cycle_name}, "
           f"{'combustion vehicle' if mode == 'icv' else 'mode ' + mode}, "
-          f"{report.model.cycle.duration_s} rows in Calc")
+          f"{report.model.cycle.duration_s} s ({calc_rows(report.model)} rows in Calc)")
     print(f"  {_headline(mode, s, 6)}")
     r = report.resizing
     if r:
