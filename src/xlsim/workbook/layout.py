@@ -145,7 +145,7 @@ def bev_param_row(s) -> "InputRow":
 
 
 CYCLE_NAME_CHECK = ('AND(ISNUMBER(MATCH(cycle_name,cycle_names,0)),'
-                    'RIGHT(cycle_name,6)<>".grade",cycle_length_s>=2)')
+                    'RIGHT(cycle_name,6)<>".grade",cycle_length_s>=1)')
 
 
 CYCLE_LENGTH_FORMULA = ("=SUMPRODUCT(ISNUMBER(cycle_data)*"
