@@ -787,7 +787,8 @@ def test_guess_reads_xlsims_own_workbook(tmp_path, capsys):
                                   extra_cycles=[short_cycle(90, "short90")]))
     g = guess_mapping(book)
     mp = g.mapping
-    optional = {s.name for s in PARAMETERS if s.optional}
+    # optional parameters and words (step_rule: the original has no such cell) are not required
+    optional = {s.name for s in PARAMETERS if s.optional or s.choices}
     assert set(mp["inputs"]) >= {s.name for s in PARAMETERS} - optional
     assert len(mp["per_second"]) >= 30
     assert mp["motor_map"]["efficiency"].startswith("MotorMap!B4")
