@@ -424,19 +424,18 @@ def test_workbook_with_both_maps_is_refused(icv_book, tmp_path):
         compute_workbook(bad)
 
 
-def test_icv_workbook_with_a_foreign_sheet_is_not_rewritten_in_place(icv_book, tmp_path):
+def test_icv_workbook_with_a_foreign_sheet_is_computed_in_place(icv_book, tmp_path):
     from workbook_helpers import openpyxl_edit
 
     path, m, r = icv_book
     mine = tmp_path / "mine.xlsx"
-    openpyxl_edit(path, mine, lambda wb: wb.create_sheet("My notes"))
-    before = mine.read_bytes()
-    with pytest.raises(WorkbookError, match="My notes"):
-        compute_workbook(mine)
-    assert mine.read_bytes() == before
-    report = compute_workbook(mine, out=tmp_path / "copy.xlsx")
+    openpyxl_edit(path, mine, lambda wb: wb.create_sheet("My notes").cell(1, 1, "mine"))
+    report = compute_workbook(mine)
     assert report.result.summary["ED_f_MJ_per_100km"] == pytest.approx(
         r.summary["ED_f_MJ_per_100km"], rel=1e-12)
+    import openpyxl
+
+    assert openpyxl.load_workbook(mine)["My notes"]["A1"].value == "mine"
 
 
 def test_icv_resize_errors_name_the_input(icv_book, tmp_path, capsys):

@@ -543,7 +543,7 @@ def test_backup_and_no_backup(base, tmp_path):
     assert not _temp_files(tmp_path, "m") and not _temp_files(tmp_path, "m.backup")
 
 
-def test_foreign_content_refused_in_place_untouched(base, tmp_path, capsys):
+def test_foreign_content_kept_in_place(base, tmp_path, capsys):
     from workbook_helpers import openpyxl_edit
 
     work = tmp_path / "mine.xlsx"
@@ -552,11 +552,11 @@ def test_foreign_content_refused_in_place_untouched(base, tmp_path, capsys):
         wb.create_sheet("My notes")["A1"] = "months of work"
     openpyxl_edit(base, work, add)
     before = work.read_bytes()
-    err = cli_error(["compute", str(work)], capsys)
-    assert "My notes" in err and "-o" in err
-    assert work.read_bytes() == before and not backup_path_of(work).exists()
-    assert main(["compute", str(work), "-o", str(tmp_path / "out.xlsx")]) == 0
-    assert work.read_bytes() == before
+    assert main(["compute", str(work)]) == 0
+    assert backup_path_of(work).read_bytes() == before
+    import openpyxl
+
+    assert openpyxl.load_workbook(work)["My notes"]["A1"].value == "months of work"
 
 
 def test_error_leaves_workbook_and_folder_untouched(base, tmp_path, capsys):

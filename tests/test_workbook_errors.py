@@ -241,8 +241,8 @@ def test_excel_lock_file(base, tmp_path, capsys):
     assert "lock" in msg and "~$model.xlsx" in msg
 
 
-# -- what xlsim would not write again ------------------------------------------------------------
-def test_extra_user_sheet(base, tmp_path, capsys):
+# -- what is the user's stays (compute patches only xlsim's cells: test_package.py) -----------
+def test_extra_user_sheet_kept_in_place_and_in_output(base, tmp_path, capsys):
     mine = tmp_path / "mine.xlsx"
 
     def add(wb):
@@ -250,21 +250,25 @@ def test_extra_user_sheet(base, tmp_path, capsys):
         ws["A1"] = "ask the supplier about the motor map"
 
     openpyxl_edit(base, mine, add)
-    msg = refused(mine, capsys)
-    assert "'My notes'" in msg and "-o" in msg
-    before = mine.read_bytes()
     out = tmp_path / "computed.xlsx"
-    capsys.readouterr()
+    before = mine.read_bytes()
     assert main(["compute", str(mine), "-o", str(out)]) == 0
     assert mine.read_bytes() == before
-    assert read_workbook(out).foreign == []  # the computed copy is xlsim's own
+    assert main(["compute", str(mine)]) == 0
+    for path in (mine, out):
+        model = read_workbook(path)
+        assert "sheet(s) 'My notes'" in model.foreign  # the user's, and kept
+        with zipfile.ZipFile(path) as z:
+            assert any(b"ask the supplier" in z.read(n) for n in z.namelist())
 
 
-def test_own_cells_on_inputs(base, tmp_path, capsys):
+def test_own_cells_on_inputs_kept(base, tmp_path, capsys):
     mine = tmp_path / "mine.xlsx"
     openpyxl_edit(base, mine, lambda wb: wb[L.INPUTS].cell(3, 10, "my note"))
-    msg = refused(mine, capsys)
-    assert "Inputs" in msg and "J3" in msg and "-o" in msg
+    assert main(["compute", str(mine)]) == 0
+    import openpyxl
+
+    assert openpyxl.load_workbook(mine)[L.INPUTS]["J3"].value == "my note"
 
 
 @pytest.fixture

@@ -174,8 +174,16 @@ def cmd_compute(args) -> int:
               f"{_f(r.t_0_60_after_s, 6)} s (target {r.target_t_0_60_s:.6g} s, tolerance "
               f"{r.tolerance_s:g} s)")
     if report.backup:
-        print(f"  previous version kept as {report.backup}")
+        print(f"  previous version kept as {report.backup} (to restore it: "
+              f"{restore_command(report.backup, report.output)})")
     return 0
+
+
+def restore_command(backup: Path, output: Path) -> str:
+    """The shell command that puts the backup back in place of ``output``."""
+    import shlex
+
+    return f"cp {shlex.quote(str(backup))} {shlex.quote(str(output))}"
 
 
 def cmd_audit(args) -> int:

@@ -1,23 +1,28 @@
 """``xlsim new`` and ``xlsim compute``: read -> (resize) -> simulate -> write, atomically.
 
-The user's workbook is their data: it is replaced only by a complete new file (written beside it,
-flushed to disk, then renamed over it), after a backup copy, and only when it holds nothing xlsim
-would not write again; otherwise compute refuses and says to use ``-o``.
+The user's workbook is their data. ``new`` writes a fresh file with XlsxWriter; ``compute``
+patches only xlsim's own cells into the user's package (:mod:`xlsim.workbook.package`), so their
+sheets, charts, comments, formats and macros stay. The result is written beside the file, flushed
+to disk and renamed over it (:mod:`xlsim.files`: never over a save made meanwhile, never through a
+hard link or a read-only file), after a backup copy of the version it replaces.
 """
 
 from __future__ import annotations
 
+import contextlib
 import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..cycles import Cycle, bundled_cycles, load_cycle
 from ..errors import PerformanceError, WorkbookError
-from ..files import atomic_write
+from ..files import (Snapshot, atomic_path, atomic_write, check_unchanged, snapshot,
+                     writable_target)
 from ..presets import get_preset
 from ..result import Result
 from ..simulate import Resizing, VehicleData, acceleration_for, resize_motor, simulate
 from .model import WorkbookModel
+from .package import PatchSpec, patch_package
 from .reader import MAX_WORKBOOK_CYCLE_S, check_cycle_name, lock_file_of, read_workbook
 from .writer import write_workbook
 
@@ -236,48 +241,115 @@ def backup_path_of(path: Path) -> Path:
 
 def compute_workbook(path: str | Path, out: str | Path | None = None, backup: bool = True,
                      resize: bool = True) -> ComputeReport:
-    """``xlsim compute``: read the workbook's inputs, resize if asked, recompute, rewrite.
+    """``xlsim compute``: read the workbook's inputs, resize if asked, recompute, patch.
 
-    In place (``out`` None) only when the workbook holds nothing xlsim would drop. The file that
+    The result is the workbook itself (or, with ``out``, a copy of it) with only xlsim's cells
+    changed (:mod:`xlsim.workbook.package`): everything else the user added stays. The file that
     is replaced (the workbook itself, or an existing ``out``) is kept as ``<name>.backup.xlsx``
-    unless ``backup`` is False.
+    unless ``backup`` is False; a file another program saved meanwhile is never replaced.
     """
     path = Path(path)
-    read, evaluate_model, write = powertrain_functions(path)
+    read, evaluate_model, _write = powertrain_functions(path)
+    source = snapshot(path)
     model = read(path)
     target = _check_output_path(Path(out)) if out is not None else path
     in_place = target.resolve() == path.resolve()
+    warnings = _macro_warnings(path, target)
+    _refuse_locked(target)
+    before = source if in_place else (snapshot(target) if target.exists() else None)
+    if before is not None:
+        writable_target(target)  # hard-linked or read-only: refused before the work
+    warnings += stale_temp_files(target)
+    model, result, resizing = evaluate_model(model, resize=resize)
+    saved = backup_path_of(target) if backup and target.exists() else None
+    warnings += patch_into(path, target, model, result, resizing, before, saved)
+    return ComputeReport(model, result, target, resizing, saved, warnings + list(result.warnings))
+
+
+def _macro_warnings(path: Path, target: Path) -> list[str]:
+    """An .xlsx cannot become an .xlsm (no macros to write); an .xlsm written as .xlsx loses its
+    macros (one warning line)."""
     vba = _vba_project(path) if path.suffix.lower() == ".xlsm" else None
-    warnings = []
     if vba is None and target.suffix.lower() == ".xlsm":
         raise WorkbookError("an .xlsm holds macros, and this workbook has none to write into it "
                             "(Excel refuses an .xlsm without them)", where=str(target),
                             hint="write an .xlsx (-o NAME.xlsx)")
     if vba is not None and target.suffix.lower() != ".xlsm":
-        warnings.append(f"the macros of {path.name} are not copied into {target.name} (an .xlsx "
-                        f"holds no macros)")
-    if in_place:
-        foreign = [f for f in model.foreign if not (f == MACROS and vba is not None)]
-        if foreign:
-            raise WorkbookError(
-                "holds things xlsim would not write again: " + "; ".join(foreign),
-                where=str(path), hint="use -o OUT.xlsx to write the computed model to a new "
-                                      "file and keep this one as it is")
-        lock = lock_file_of(path)
-        if lock is not None:
-            raise WorkbookError(f"is open in a spreadsheet program (lock file {lock.name})",
-                                where=str(path), hint="close it there first, or use -o OUT.xlsx")
-    elif target.exists():
-        lock = lock_file_of(target)
-        if lock is not None:
-            raise WorkbookError(f"is open in a spreadsheet program (lock file {lock.name})",
-                                where=str(target), hint="close it there first")
-    warnings += stale_temp_files(target)
-    model, result, resizing = evaluate_model(model, resize=resize)
-    saved = None
-    if backup and target.exists():  # the file about to be replaced, in place or at -o
-        saved = backup_path_of(target)
-        atomic_write(saved, lambda tmp: shutil.copyfile(target, tmp),
-                     suffix=target.suffix.lower())
-    write(model, result, target, vba)
-    return ComputeReport(model, result, target, resizing, saved, warnings + list(result.warnings))
+        return [f"the macros of {path.name} are not copied into {target.name} (an .xlsx holds "
+                f"no macros)"]
+    return []
+
+
+def _refuse_locked(target: Path) -> None:
+    """A workbook open in a spreadsheet program (its lock file beside it) is not replaced."""
+    if not target.exists():
+        return
+    lock = lock_file_of(target)
+    if lock is not None:
+        raise WorkbookError(
+            f"is open in a spreadsheet program (lock file {lock.name})", where=str(target),
+            hint=f"save and close it there first; if no program has it open (a lock left by a "
+                 f"crash), delete the lock file: rm '{lock}'")
+
+
+def generator_of(model):
+    """``generate(model, result, path)``: write the whole workbook xlsim would write for
+    ``model`` (BEV or ICV) to a new file ``path`` (XlsxWriter)."""
+    if getattr(model, "mode", None) == "icv":
+        from ..icv.simulate import acceleration_for as icv_acceleration_for
+        from .icv_book import write_icv_workbook
+
+        return lambda m, r, p: write_icv_workbook(
+            p, m, r, icv_acceleration_for(m.baseline_params(), m.engine))
+    return lambda m, r, p: write_workbook(p, m, r, acceleration_for(m.baseline_params(),
+                                                                   m.data.motor))
+
+
+def patch_spec(model, resizing: Resizing | None, target: Path, source: Path) -> PatchSpec:
+    """What of the generated workbook is xlsim's (:class:`~xlsim.workbook.package.PatchSpec`):
+    the computed sheets, Inputs' formula cells, and the machine scale resizing set."""
+    if getattr(model, "mode", None) == "icv":
+        from . import icv_layout as IL
+
+        sheets, inputs = IL.COMPUTED_SHEETS, IL.INPUTS
+    else:
+        from . import layout as L
+
+        sheets, inputs = L.COMPUTED_SHEETS, L.INPUTS
+    names = (model.SCALE, f"{model.SCALE}_before_resize") if resizing is not None else ()
+    return PatchSpec(tuple(sheets), inputs, names,
+                     drop_macros=source.suffix.lower() == ".xlsm"
+                     and target.suffix.lower() != ".xlsm")
+
+
+def patch_into(source: Path, target: Path, model, result: Result, resizing: Resizing | None,
+               before: Snapshot | None, backup: Path | None) -> list[str]:
+    """Replace ``target`` by ``source`` with xlsim's cells for ``model`` and ``result`` patched in.
+
+    ``before``: the snapshot of ``target`` taken before reading (it is replaced only if still the
+    same); ``backup``: where to keep ``target``'s current version, written last, just before the
+    replacement. Returns the patcher's warnings.
+    """
+    import os
+    import tempfile
+
+    if model.cycle.duration_s > MAX_WORKBOOK_CYCLE_S:  # the reader refuses it earlier
+        raise WorkbookError(f"the cycle {model.cycle_name!r} has {model.cycle.duration_s} points, "
+                            f"more than a workbook holds ({MAX_WORKBOOK_CYCLE_S})",
+                            where=str(target))
+    spec = patch_spec(model, resizing, target, source)
+    fd, generated = tempfile.mkstemp(prefix="xlsim-", suffix=".xlsx")
+    os.close(fd)
+    warnings: list[str] = []
+    try:
+        generator_of(model)(model, result, generated)
+        with atomic_path(target, suffix=target.suffix.lower(), expect=before) as tmp:
+            warnings += patch_package(source, Path(generated), tmp, spec)
+            if backup is not None and before is not None:
+                check_unchanged(before, target)
+                atomic_write(backup, lambda b: shutil.copyfile(before.path, b),
+                             suffix=target.suffix.lower())
+    finally:
+        with contextlib.suppress(OSError):
+            os.unlink(generated)
+    return warnings

@@ -1,0 +1,904 @@
+"""``xlsim compute`` in place: patch xlsim's own cells into the user's .xlsx/.xlsm package.
+
+The workbook is the user's document. ``compute`` therefore never rewrites it whole: it writes the
+workbook xlsim would write for the new model (XlsxWriter, into a temporary file) and then moves
+only xlsim's cells from that *generated* package into the *user's* package:
+
+- on every computed sheet (Calc, Accel, Results): every cell the generated sheet holds (formula,
+  cached value, header and label texts); the cells of xlsim's previous block that the new block
+  lacks (a shorter Calc, an ICV gearbox with fewer gears) are removed;
+- on Inputs: the formula cells xlsim writes (the derived rows, found through their defined names)
+  and the values compute sets (``motor_torque_scale`` after resizing ...), also by defined name;
+- xlsim's defined names (ranges on Cycles and the map sheets, the Results names); a name on Inputs
+  keeps the user's reference (the reader read it there).
+
+Everything else is copied unchanged: every other part byte for byte (its compressed bytes are
+copied as they are), and in the patched parts every element that is not one of those cells (the
+user's cells beside or below xlsim's blocks, styles of cells they coloured, column widths, merged
+cells, conditional formats, data validation, protection, views ...). New cells get xlsim's styles,
+merged into the user's styles.xml. Texts are written as inline strings, so the shared-string table
+is not touched. ``calcChain.xml`` (the order of a previous calculation) is dropped and
+``fullCalcOnLoad`` set, since formulas changed.
+
+Where xlsim's block lies is recorded in hidden defined names ``_xlsim_block_<n>`` (one per computed
+sheet); a workbook without them (written before they existed) has its previous block found by its
+formula cells (:func:`_old_block`).
+"""
+
+from __future__ import annotations
+
+import copy
+import gc
+import re
+import struct
+import zipfile
+from dataclasses import dataclass, field
+from pathlib import Path, PurePosixPath
+
+from lxml import etree
+
+from ..errors import WorkbookError
+
+NS = "http://schemas.openxmlformats.org/spreadsheetml/2006/main"
+R_NS = "http://schemas.openxmlformats.org/officeDocument/2006/relationships"
+PKG_REL_NS = "http://schemas.openxmlformats.org/package/2006/relationships"
+CT_NS = "http://schemas.openxmlformats.org/package/2006/content-types"
+_Q = "{%s}" % NS
+ROW, CELL, SHEET_DATA = _Q + "row", _Q + "c", _Q + "sheetData"
+CALC_CHAIN_TYPE = R_NS + "/calcChain"
+VBA_TYPE = "http://schemas.microsoft.com/office/2006/relationships/vbaProject"
+MACRO_MAIN = "application/vnd.ms-excel.sheet.macroEnabled.main+xml"
+XLSX_MAIN = "application/vnd.openxmlformats-officedocument.spreadsheetml.sheet.main+xml"
+BLOCK_NAME = "_xlsim_block_{}"
+"""Hidden defined name holding the range of xlsim's block on a computed sheet."""
+
+_PARSER = etree.XMLParser(resolve_entities=False, no_network=True, huge_tree=True,
+                          remove_blank_text=False)
+_REF = re.compile(r"^\$?([A-Za-z]{1,3})\$?(\d+)$")
+_COL_CACHE: dict[str, int] = {}
+
+
+# -- cell references ------------------------------------------------------------------------------
+def col_index(letters: str) -> int:
+    """0-based column of ``letters`` ("A" -> 0)."""
+    try:
+        return _COL_CACHE[letters]
+    except KeyError:
+        n = 0
+        for ch in letters.upper():
+            n = n * 26 + ord(ch) - 64
+        _COL_CACHE[letters] = n - 1
+        return n - 1
+
+
+_DIGITS = "0123456789"
+
+
+def _ref_col(ref: str) -> int:
+    """0-based column of a cell reference without ``$`` ("BX12" -> 75)."""
+    try:
+        return _COL_CACHE[ref.rstrip(_DIGITS)]
+    except KeyError:
+        return col_index(ref.rstrip(_DIGITS))
+
+
+def col_letters(index0: int) -> str:
+    s, n = "", index0 + 1
+    while n:
+        n, r = divmod(n - 1, 26)
+        s = chr(65 + r) + s
+    return s
+
+
+def split_ref(ref: str) -> tuple[int, int]:
+    """(row0, col0) of an A1 reference (``$`` allowed)."""
+    m = _REF.match(ref)
+    if not m:
+        raise ValueError(ref)
+    return int(m.group(2)) - 1, col_index(m.group(1))
+
+
+@dataclass(frozen=True)
+class Rect:
+    """Rows r0..r1 and columns c0..c1, 0-based, inclusive."""
+
+    r0: int
+    c0: int
+    r1: int
+    c1: int
+
+    def has(self, r: int, c: int) -> bool:
+        return self.r0 <= r <= self.r1 and self.c0 <= c <= self.c1
+
+    def a1(self) -> str:
+        return (f"${col_letters(self.c0)}${self.r0 + 1}:${col_letters(self.c1)}${self.r1 + 1}")
+
+
+def _parse_area(text: str) -> tuple[str, Rect] | None:
+    """``Sheet!$A$1:$B$2`` (or one cell) as (sheet, Rect); None for anything else."""
+    m = re.match(r"^(?:'((?:[^']|'')+)'|([^'!]+))!(\$?[A-Za-z]+\$?\d+)(?::(\$?[A-Za-z]+\$?\d+))?$",
+                 text.strip())
+    if not m:
+        return None
+    sheet = (m.group(1) or "").replace("''", "'") or m.group(2)
+    a = split_ref(m.group(3))
+    b = split_ref(m.group(4)) if m.group(4) else a
+    return sheet, Rect(min(a[0], b[0]), min(a[1], b[1]), max(a[0], b[0]), max(a[1], b[1]))
+
+
+def quote_sheet(name: str) -> str:
+    return name if re.fullmatch(r"[A-Za-z_][A-Za-z0-9_.]*", name) else \
+        "'" + name.replace("'", "''") + "'"
+
+
+# -- the package ---------------------------------------------------------------------------------
+class Package:
+    """An open .xlsx/.xlsm package: its parts, and where each sheet lies."""
+
+    def __init__(self, path: Path):
+        self.path = Path(path)
+        self.zip = zipfile.ZipFile(self.path)
+        self.infos = {i.filename: i for i in self.zip.infolist()}
+        self.workbook_part = self._main_part()
+        self.workbook = self.xml(self.workbook_part)
+        self.rels_part = _rels_of(self.workbook_part)
+        self.rels = self.xml(self.rels_part)
+        self.sheet_parts: dict[str, str] = {}
+        targets = {r.get("Id"): r for r in self.rels}
+        for s in self.workbook.iter(_Q + "sheet"):
+            rel = targets.get(s.get("{%s}id" % R_NS))
+            if rel is not None and rel.get("Type", "").endswith("/worksheet"):
+                self.sheet_parts[s.get("name")] = _resolve(self.workbook_part, rel.get("Target"))
+
+    def _main_part(self) -> str:
+        rels = self.xml("_rels/.rels")
+        for r in rels:
+            if r.get("Type", "").endswith("/officeDocument"):
+                return _resolve("", r.get("Target"))
+        return "xl/workbook.xml"
+
+    def read(self, name: str) -> bytes:
+        return self.zip.read(self.infos[name])
+
+    def xml(self, name: str):
+        return etree.fromstring(self.read(name), _PARSER)
+
+    def close(self) -> None:
+        self.zip.close()
+
+
+def _rels_of(part: str) -> str:
+    p = PurePosixPath(part)
+    return str(p.parent / "_rels" / (p.name + ".rels"))
+
+
+def _resolve(base_part: str, target: str) -> str:
+    if target.startswith("/"):
+        return target.lstrip("/")
+    parts = list(PurePosixPath(base_part).parent.parts) if base_part else []
+    for seg in target.split("/"):
+        if seg == "..":
+            if parts:
+                parts.pop()
+        elif seg and seg != ".":
+            parts.append(seg)
+    return "/".join(parts)
+
+
+def _raw_entry(z: zipfile.ZipFile, info: zipfile.ZipInfo) -> bytes:
+    """The compressed bytes of one entry, as stored (to copy it without recompressing)."""
+    fp = z.fp
+    fp.seek(info.header_offset)
+    head = fp.read(30)
+    sig, *_rest, n_name, n_extra = struct.unpack("<4s5H3L2H", head)
+    if sig != b"PK\x03\x04":
+        raise zipfile.BadZipFile(f"bad local header for {info.filename}")
+    fp.seek(info.header_offset + 30 + n_name + n_extra)
+    return fp.read(info.compress_size)
+
+
+class _ZipOut:
+    """A zip written entry by entry: parts copied raw (compressed bytes unchanged) or new."""
+
+    def __init__(self, path: Path):
+        self.z = zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED)
+
+    def copy_raw(self, src: zipfile.ZipFile, info: zipfile.ZipInfo) -> None:
+        if info.flag_bits & 0x1 or info.file_size >= 0xFFFFFFFF:  # encrypted or zip64: recompress
+            self.write(info.filename, src.read(info))
+            return
+        raw = _raw_entry(src, info)
+        zi = zipfile.ZipInfo(info.filename, date_time=info.date_time)
+        zi.compress_type = info.compress_type
+        zi.CRC, zi.compress_size, zi.file_size = info.CRC, info.compress_size, info.file_size
+        zi.external_attr, zi.create_system = info.external_attr, info.create_system
+        zi.flag_bits = info.flag_bits & ~0x08
+        z = self.z
+        zi.header_offset = z.fp.tell()
+        z.fp.write(zi.FileHeader(zip64=False))
+        z.fp.write(raw)
+        z.filelist.append(zi)
+        z.NameToInfo[zi.filename] = zi
+        z.start_dir = z.fp.tell()
+        z._didModify = True
+
+    def write(self, name: str, data: bytes) -> None:
+        zi = zipfile.ZipInfo(name, date_time=(1980, 1, 1, 0, 0, 0))
+        zi.compress_type = zipfile.ZIP_DEFLATED
+        self.z.writestr(zi, data, compresslevel=6 if len(data) < (1 << 20) else 1)
+
+    def close(self) -> None:
+        self.z.close()
+
+
+def _serialize(root) -> bytes:
+    return etree.tostring(root, xml_declaration=True, encoding="UTF-8", standalone=True)
+
+
+# -- styles ----------------------------------------------------------------------------------------
+class StyleMerger:
+    """Copies xlsim's cell formats (generated styles.xml) into the user's styles.xml on demand."""
+
+    def __init__(self, user: Package, gen: Package):
+        self.user_part = _styles_part(user)
+        self.u = user.xml(self.user_part) if self.user_part else None
+        gp = _styles_part(gen)
+        self.g = gen.xml(gp) if gp else None
+        self.map: dict[str, str] = {}
+        self.changed = False
+        self._index: dict[str, dict[bytes, int]] = {}
+
+    def _list(self, root, tag):
+        el = root.find(_Q + tag)
+        if el is None and root is self.u:
+            el = etree.SubElement(root, _Q + tag)
+            _reorder_styles(root)
+        return el
+
+    def _find_or_add(self, tag: str, elem) -> int:
+        lst = self._list(self.u, tag)
+        key = etree.tostring(elem, method="c14n")
+        index = self._index.get(tag)
+        if index is None:
+            index = {}
+            for i, e in enumerate(lst):
+                index.setdefault(etree.tostring(e, method="c14n"), i)
+            self._index[tag] = index
+        if key in index:
+            return index[key]
+        lst.append(copy.deepcopy(elem))
+        index[key] = len(lst) - 1
+        lst.set("count", str(len(lst)))
+        self.changed = True
+        return len(lst) - 1
+
+    def user_style(self, g_style: str | None) -> str | None:
+        """The user's cellXfs index equal to the generated workbook's ``g_style``."""
+        if not g_style or g_style == "0" or self.u is None or self.g is None:
+            return None
+        if g_style in self.map:
+            return self.map[g_style]
+        g_xfs = self.g.find(_Q + "cellXfs")
+        xf = copy.deepcopy(g_xfs[int(g_style)])
+        for attr, tag in (("fontId", "fonts"), ("fillId", "fills"), ("borderId", "borders")):
+            if xf.get(attr) is not None:
+                src = self.g.find(_Q + tag)[int(xf.get(attr))]
+                xf.set(attr, str(self._find_or_add(tag, src)))
+        num = int(xf.get("numFmtId", "0"))
+        if num >= 164:
+            code = next((n.get("formatCode") for n in self.g.iter(_Q + "numFmt")
+                         if n.get("numFmtId") == str(num)), None)
+            xf.set("numFmtId", str(self._num_fmt(code)) if code is not None else "0")
+        xf.set("xfId", "0")
+        out = str(self._find_or_add("cellXfs", xf))
+        self.map[g_style] = out
+        return out
+
+    def _num_fmt(self, code: str) -> int:
+        fmts = self._list(self.u, "numFmts")
+        for n in fmts:
+            if n.get("formatCode") == code:
+                return int(n.get("numFmtId"))
+        new_id = max([163] + [int(n.get("numFmtId")) for n in fmts]) + 1
+        etree.SubElement(fmts, _Q + "numFmt", numFmtId=str(new_id), formatCode=code)
+        fmts.set("count", str(len(fmts)))
+        self.changed = True
+        return new_id
+
+
+_STYLE_ORDER = ("numFmts", "fonts", "fills", "borders", "cellStyleXfs", "cellXfs", "cellStyles",
+                "dxfs", "tableStyles", "colors", "extLst")
+
+
+def _reorder_styles(root) -> None:
+    rank = {_Q + t: i for i, t in enumerate(_STYLE_ORDER)}
+    kids = sorted(root, key=lambda e: rank.get(e.tag, len(rank)))
+    root[:] = kids
+
+
+def _styles_part(pkg: Package) -> str | None:
+    for r in pkg.rels:
+        if r.get("Type", "").endswith("/styles"):
+            return _resolve(pkg.workbook_part, r.get("Target"))
+    return None
+
+
+# -- cells -----------------------------------------------------------------------------------------
+def _shared_strings(pkg: Package) -> list[str]:
+    for r in pkg.rels:
+        if r.get("Type", "").endswith("/sharedStrings"):
+            root = pkg.xml(_resolve(pkg.workbook_part, r.get("Target")))
+            return ["".join(si.itertext()) for si in root.iter(_Q + "si")]
+    return []
+
+
+class _Cells:
+    """The rows of a sheet part, cells indexed by column (positions filled in where omitted)."""
+
+    def __init__(self, root):
+        self.root = root
+        self.data = root.find(SHEET_DATA)
+        if self.data is None:
+            self.data = etree.SubElement(root, SHEET_DATA)
+        self.rows: dict[int, object] = {}
+        prev = -1
+        for row in self.data.iter(ROW):
+            r = int(row.get("r")) - 1 if row.get("r") else prev + 1
+            row.set("r", str(r + 1))
+            self.rows[r] = row
+            prev = r
+
+    @staticmethod
+    def cells(row) -> dict[int, object]:
+        """The row's cells by 0-based column (references filled in where omitted)."""
+        out, prev = {}, -1
+        for c in row.iterchildren(CELL):
+            ref = c.get("r")
+            if ref:
+                col = _ref_col(ref)
+            else:
+                col = prev + 1
+                c.set("r", f"{col_letters(col)}{row.get('r')}")
+            out[col] = c
+            prev = col
+        return out
+
+    def row(self, r: int, template=None):
+        """The row element of 0-based row ``r``, made (in order) when missing."""
+        row = self.rows.get(r)
+        if row is not None:
+            return row
+        row = etree.Element(ROW, r=str(r + 1))
+        if template is not None:
+            for a in ("ht", "customHeight", "hidden"):
+                if template.get(a) is not None:
+                    row.set(a, template.get(a))
+        later = [k for k in self.rows if k > r]
+        if later:
+            self.rows[min(later)].addprevious(row)
+        else:
+            self.data.append(row)
+        self.rows[r] = row
+        return row
+
+
+def _plain_cell(c, sst: list[str]):
+    """A generated cell as the user's package can hold it: shared strings made inline."""
+    if c.get("t") == "s":
+        _inline(c, sst, _Q + "v")
+    return c
+
+
+def _inline(c, sst: list[str], v_tag: str) -> None:
+    v = c.find(v_tag)
+    text = sst[int(v.text)] if v is not None and v.text else ""
+    if v is not None:
+        c.remove(v)
+    c.set("t", "inlineStr")
+    is_ = etree.SubElement(c, _Q + "is")
+    t = etree.SubElement(is_, _Q + "t")
+    t.text = text
+    if text != text.strip():
+        t.set("{http://www.w3.org/XML/1998/namespace}space", "preserve")
+
+
+def _is_formula(c) -> bool:
+    return c.find(_Q + "f") is not None
+
+
+@dataclass
+class _SheetPatch:
+    """What happened to one sheet: the new block, warnings."""
+
+    block: Rect | None = None
+    warnings: list[str] = field(default_factory=list)
+
+
+def _block_of(cells: _Cells) -> Rect | None:
+    """The rectangle the sheet's cells span (cells lie in column order within a row)."""
+    r0 = c0 = 10 ** 9
+    r1 = c1 = -1
+    for r, row in cells.rows.items():
+        first = next(row.iterchildren(CELL), None)
+        if first is None:
+            continue
+        last = row.findall(CELL)[-1] if len(row) > 1 else first
+        if first.get("r") is None or last.get("r") is None:
+            cs = cells.cells(row)
+            lo, hi = min(cs), max(cs)
+        else:
+            lo, hi = _ref_col(first.get("r")), _ref_col(last.get("r"))
+        r0, r1 = min(r0, r), max(r1, r)
+        c0, c1 = min(c0, lo), max(c1, hi)
+    return None if r1 < 0 else Rect(r0, c0, r1, c1)
+
+
+def _dimension_of(root) -> Rect | None:
+    dim = root.find(_Q + "dimension")
+    if dim is None or not dim.get("ref"):
+        return None
+    parts = dim.get("ref").split(":")
+    try:
+        a = split_ref(parts[0])
+        b = split_ref(parts[-1])
+    except ValueError:
+        return None
+    return Rect(a[0], a[1], b[0], b[1])
+
+
+def _old_block(u: _Cells, new: Rect) -> Rect:
+    """xlsim's previous block on a sheet without a ``_xlsim_block_`` name: the new block, grown
+    by the rows below and the columns to the right that hold formulas within it (a longer Calc
+    of a previous cycle, an ICV gearbox's extra gear columns). Cells that are not formulas
+    there, or formulas not touching the block, are the user's."""
+    r1, c1 = new.r1, new.c1
+    rows_with_formula = {}
+    for r, row in u.rows.items():
+        last = row.findall(CELL)
+        if not last or (r <= new.r1 and last[-1].get("r")
+                        and _ref_col(last[-1].get("r")) <= new.c1):
+            continue  # nothing outside the new block in this row
+        cols = [c for c, cell in u.cells(row).items() if _is_formula(cell)
+                and (r > new.r1 or c > new.c1)]
+        if cols:
+            rows_with_formula[r] = cols
+    while any(new.c0 <= c <= c1 for c in rows_with_formula.get(r1 + 1, ())):
+        r1 += 1
+    grown = True
+    while grown:
+        grown = any(c == c1 + 1 for r, cols in rows_with_formula.items() if new.r0 <= r <= r1
+                    for c in cols)
+        c1 += grown
+    return Rect(new.r0, new.c0, r1, c1)
+
+
+_M = {"m": NS}
+
+
+def patch_sheet(u_root, g_root, sst: list[str], styles: StyleMerger,
+                old_block: Rect | None) -> _SheetPatch:
+    """Move every cell of the generated sheet ``g_root`` into the user's sheet ``u_root``.
+
+    A user's cell at a generated cell's place keeps its style (``s``: a cell they coloured stays
+    coloured); a new one gets xlsim's. Cells of ``old_block`` outside the new block are removed;
+    every other cell of the user's stays as it is.
+    """
+    u, g = _Cells(u_root), _Cells(g_root)
+    rep = _SheetPatch()
+    new = _dimension_of(g_root) or _block_of(g)  # XlsxWriter's dimension is exact
+    if new is None or not g.rows:
+        return rep
+    rep.block = new
+    old = old_block if old_block is not None else _old_block(u, new)
+    masters = {f.get("si"): f for f in u_root.xpath("//m:f[@t='shared'][@ref]", namespaces=_M)}
+    touched = set()
+    for r, g_row in g.rows.items():
+        g_list = list(g_row.iterchildren(CELL))
+        if g_list:
+            _patch_row(u, r, g_row, g_list, sst, styles, old, new)
+            touched.add(r)
+    for r, u_row in list(u.rows.items()):  # old block rows the new block lacks
+        if r in touched or not (old.r0 <= r <= old.r1):
+            continue
+        cells = u.cells(u_row)
+        kept = [cell for col, cell in cells.items() if not (old.has(r, col)
+                                                             and not new.has(r, col))]
+        if len(kept) != len(cells):
+            u_row[:] = kept
+            u_row.attrib.pop("spans", None)
+            if not kept and set(u_row.attrib) <= {"r", "spans"}:
+                u.data.remove(u_row)
+                del u.rows[r]
+    if masters:
+        _orphaned_shared_formulas(u_root, masters, rep)
+    _fix_dimension(u_root, u)
+    _merge_cols(u_root, g_root)
+    return rep
+
+
+def _patch_row(u: _Cells, r: int, g_row, g_list, sst, styles: StyleMerger, old: Rect,
+               new: Rect) -> None:
+    """Row ``r``: the generated cells ``g_list`` replace the user's at their places (keeping
+    their style); the user's other cells stay, except old-block cells outside the new block."""
+    u_row = u.rows.get(r)
+    s_attr, v_tag = "s", _Q + "v"
+    u_list = [] if u_row is None else list(u_row)
+    if u_row is not None and len(u_list) == len(g_list) and all(
+            a.get("r") == b.get("r") for a, b in zip(u_list, g_list)):
+        for uc, gc in zip(u_list, g_list):  # the usual case: the same cells, one for one
+            style = uc.get(s_attr)
+            if style is None:
+                gc.attrib.pop(s_attr, None)
+            else:
+                gc.set(s_attr, style)
+            if gc.get("t") == "s":
+                _inline(gc, sst, v_tag)
+        u_row[:] = g_list
+        u_row.attrib.pop("spans", None)
+        return
+    if u_row is None:
+        u_row, u_cells = u.row(r, g_row), {}
+    else:
+        u_cells = u.cells(u_row)
+    merged = {col: cell for col, cell in u_cells.items()
+              if not (old.has(r, col) and not new.has(r, col))}
+    for gc in g_list:
+        col = _ref_col(gc.get("r"))
+        uc = u_cells.get(col)
+        style = uc.get(s_attr) if uc is not None else styles.user_style(gc.get(s_attr))
+        if style is None:
+            gc.attrib.pop(s_attr, None)
+        else:
+            gc.set(s_attr, style)
+        if gc.get("t") == "s":
+            _inline(gc, sst, v_tag)
+        merged[col] = gc
+    u_row[:] = [merged[c] for c in sorted(merged)]
+    u_row.attrib.pop("spans", None)
+
+
+def _orphaned_shared_formulas(u_root, masters: dict, rep: _SheetPatch) -> None:
+    """A cell of the user's that shared the formula of a cell compute replaced keeps its value
+    but loses the formula (one warning line): its master formula is gone."""
+    gone = {si for si, f in masters.items() if f.getroottree() is not u_root.getroottree()
+            or not _in_tree(f, u_root)}
+    if not gone:
+        return
+    orphans = [f for f in u_root.xpath("//m:f[@t='shared']", namespaces=_M)
+               if f.get("si") in gone]
+    if orphans:
+        first = orphans[0].getparent().get("r")
+        rep.warnings.append(f"{len(orphans)} cell(s) of yours (first {first}) shared a formula "
+                            f"with a cell of xlsim's block that compute replaced: they keep "
+                            f"their last value but lost the formula")
+        for f in orphans:
+            f.getparent().remove(f)
+
+
+def _in_tree(el, root) -> bool:
+    while el is not None:
+        if el is root:
+            return True
+        el = el.getparent()
+    return False
+
+
+def _fix_dimension(root, cells: _Cells) -> None:
+    box = _block_of(cells)
+    dim = root.find(_Q + "dimension")
+    ref = "A1" if box is None else (
+        f"{col_letters(box.c0)}{box.r0 + 1}" if (box.r0, box.c0) == (box.r1, box.c1)
+        else f"{col_letters(box.c0)}{box.r0 + 1}:{col_letters(box.c1)}{box.r1 + 1}")
+    if dim is None:
+        dim = etree.Element(_Q + "dimension")
+        sp = root.find(_Q + "sheetPr")
+        if sp is not None:
+            sp.addnext(dim)
+        else:
+            root.insert(0, dim)
+    dim.set("ref", ref)
+
+
+def _merge_cols(u_root, g_root) -> None:
+    """Column widths of the generated sheet for columns the user's sheet sets none for."""
+    g_cols = g_root.find(_Q + "cols")
+    if g_cols is None:
+        return
+    u_cols = u_root.find(_Q + "cols")
+    spans = [] if u_cols is None else [(int(c.get("min")), int(c.get("max"))) for c in u_cols]
+    add = []
+    for c in g_cols:
+        lo, hi = int(c.get("min")), int(c.get("max"))
+        free, x = [], lo
+        for a, b in sorted(spans):
+            if b < x or a > hi:
+                continue
+            if a > x:
+                free.append((x, a - 1))
+            x = max(x, b + 1)
+        if x <= hi:
+            free.append((x, hi))
+        for a, b in free:
+            e = copy.deepcopy(c)
+            e.set("min", str(a))
+            e.set("max", str(b))
+            e.attrib.pop("style", None)
+            add.append(e)
+    if not add:
+        return
+    if u_cols is None:
+        u_cols = etree.Element(_Q + "cols")
+        u_root.find(SHEET_DATA).addprevious(u_cols)
+    kids = list(u_cols) + add
+    u_cols[:] = sorted(kids, key=lambda e: int(e.get("min")))
+
+
+def _cell_at(cells: _Cells, r: int, c: int):
+    row = cells.rows.get(r)
+    return None if row is None else cells.cells(row).get(c)
+
+
+# -- the workbook part -----------------------------------------------------------------------------
+def _defined_names(root) -> dict[str, object]:
+    """Global defined names of a workbook.xml: name -> element."""
+    dn = root.find(_Q + "definedNames")
+    if dn is None:
+        return {}
+    return {e.get("name"): e for e in dn if e.get("localSheetId") is None}
+
+
+def _set_name(root, name: str, text: str, hidden: bool = False) -> None:
+    dn = root.find(_Q + "definedNames")
+    if dn is None:
+        dn = etree.Element(_Q + "definedNames")
+        anchor = root.find(_Q + "sheets")
+        anchor.addnext(dn)
+    for e in dn:
+        if e.get("name") == name and e.get("localSheetId") is None:
+            e.text = text
+            return
+    e = etree.Element(_Q + "definedName", name=name)
+    if hidden:
+        e.set("hidden", "1")
+    e.text = text
+    later = [x for x in dn if x.get("name", "").lower() > name.lower()]
+    if later:
+        later[0].addprevious(e)
+    else:
+        dn.append(e)
+
+
+def _full_calc_on_load(root) -> None:
+    calc = root.find(_Q + "calcPr")
+    if calc is None:
+        calc = etree.Element(_Q + "calcPr")
+        after = None
+        for tag in ("definedNames", "sheets"):
+            after = root.find(_Q + tag)
+            if after is not None:
+                break
+        after.addnext(calc)
+    calc.set("fullCalcOnLoad", "1")
+
+
+# -- the whole package -----------------------------------------------------------------------------
+@dataclass
+class PatchSpec:
+    """What of the generated workbook is xlsim's: its computed sheets (every cell), the Inputs
+    sheet (formula cells and ``set_names``, by defined name)."""
+
+    computed_sheets: tuple[str, ...]
+    inputs_sheet: str
+    set_names: tuple[str, ...] = ()
+    drop_macros: bool = False
+
+
+def patch_package(user_path: Path, generated_path: Path, out_path: Path,
+                  spec: PatchSpec) -> list[str]:
+    """Write ``out_path``: the user's package with xlsim's cells taken from the generated one.
+
+    Returns warnings (one line each) for anything of the user's that could not be kept.
+    """
+    user, gen = Package(user_path), Package(generated_path)
+    collect = gc.isenabled()
+    gc.disable()  # ~10**5 element proxies, no cycles: the collector's passes would double the time
+    try:
+        return _patch(user, gen, Path(out_path), spec)
+    finally:
+        if collect:
+            gc.enable()
+        user.close()
+        gen.close()
+
+
+def _patch(user: Package, gen: Package, out_path: Path, spec: PatchSpec) -> list[str]:
+    warnings: list[str] = []
+    sst = _shared_strings(gen)
+    styles = StyleMerger(user, gen)
+    changed: dict[str, bytes] = {}
+    dropped: set[str] = set()
+    u_names = _defined_names(user.workbook)
+    g_names = _defined_names(gen.workbook)
+    blocks: dict[str, Rect] = {}
+
+    for sheet in spec.computed_sheets:
+        g_part = gen.sheet_parts.get(sheet)
+        if g_part is None:
+            continue
+        u_part = user.sheet_parts.get(sheet)
+        if u_part is None:
+            u_part = _add_sheet(user, sheet, changed)
+            u_root = etree.fromstring(
+                f'<worksheet xmlns="{NS}" xmlns:r="{R_NS}"><sheetData/></worksheet>'.encode())
+        else:
+            u_root = user.xml(u_part)
+        marker = u_names.get(BLOCK_NAME.format(sheet))
+        old = None
+        if marker is not None and marker.text:
+            parsed = _parse_area(marker.text)
+            if parsed and parsed[0] == sheet:
+                old = parsed[1]
+        rep = patch_sheet(u_root, gen.xml(g_part), sst, styles, old)
+        warnings += [f"{sheet}: {w}" for w in rep.warnings]
+        if rep.block is not None:
+            blocks[sheet] = rep.block
+        changed[u_part] = _serialize(u_root)
+
+    _patch_inputs(user, gen, spec, u_names, g_names, sst, styles, changed, warnings)
+
+    wb = user.workbook
+    for name, e in g_names.items():
+        if name.startswith("_xlnm.") or not e.text:
+            continue
+        area = _parse_area(e.text)
+        if name in u_names and area is not None and area[0] == spec.inputs_sheet:
+            continue  # the user's reference: the reader read the value there
+        _set_name(wb, name, e.text, hidden=e.get("hidden") == "1")
+    for sheet, rect in blocks.items():
+        _set_name(wb, BLOCK_NAME.format(sheet), f"{quote_sheet(sheet)}!{rect.a1()}", hidden=True)
+    _full_calc_on_load(wb)
+    _drop_calc_chain(user, dropped, changed)
+    if spec.drop_macros:
+        _drop_macros(user, dropped, changed)
+    changed[user.workbook_part] = _serialize(wb)
+    if styles.changed:
+        changed[styles.user_part] = _serialize(styles.u)
+
+    out = _ZipOut(out_path)
+    try:
+        for name, info in user.infos.items():
+            if name in dropped:
+                continue
+            if name in changed:
+                out.write(name, changed.pop(name))
+            else:
+                out.copy_raw(user.zip, info)
+        for name, data in changed.items():  # parts the user's package did not have
+            out.write(name, data)
+    finally:
+        out.close()
+    return warnings
+
+
+def _patch_inputs(user, gen, spec, u_names, g_names, sst, styles, changed, warnings) -> None:
+    """xlsim's Inputs cells: the generated formula cells and ``spec.set_names``, by name."""
+    g_part = gen.sheet_parts.get(spec.inputs_sheet)
+    u_part = user.sheet_parts.get(spec.inputs_sheet)
+    if g_part is None or u_part is None:
+        return
+    g_cells = _Cells(gen.xml(g_part))
+    u_root = user.xml(u_part)
+    u_cells = _Cells(u_root)
+    n = 0
+    for name, e in g_names.items():
+        ga = _parse_area(e.text or "")
+        if ga is None or ga[0] != spec.inputs_sheet or (ga[1].r0, ga[1].c0) != (ga[1].r1,
+                                                                               ga[1].c1):
+            continue
+        g_cell = _cell_at(g_cells, ga[1].r0, ga[1].c0)
+        if g_cell is None or not (_is_formula(g_cell) or name in spec.set_names):
+            continue
+        ue = u_names.get(name)
+        ua = _parse_area(ue.text or "") if ue is not None else None
+        if ua is None:
+            warnings.append(f"{spec.inputs_sheet}: the defined name {name} is missing: its "
+                            f"value was not written")
+            continue
+        if ua[0] != spec.inputs_sheet:
+            continue
+        r, c = ua[1].r0, ua[1].c0
+        row = u_cells.row(r, None)
+        cells = u_cells.cells(row)
+        old = cells.get(c)
+        cell = _plain_cell(copy.deepcopy(g_cell), sst)
+        cell.set("r", f"{col_letters(c)}{r + 1}")
+        style = old.get("s") if old is not None else styles.user_style(g_cell.get("s"))
+        cell.attrib.pop("s", None)
+        if style is not None:
+            cell.set("s", style)
+        cells[c] = cell
+        row[:] = [cells[k] for k in sorted(cells)]
+        row.attrib.pop("spans", None)
+        n += 1
+    if n:
+        _fix_dimension(u_root, u_cells)
+        changed[u_part] = _serialize(u_root)
+
+
+def _add_sheet(user: Package, sheet: str, changed: dict) -> str:
+    """A new worksheet part for a computed sheet the user's package lacks (appended last)."""
+    n = 1
+    while f"xl/worksheets/sheet{n}.xml" in user.infos or f"xl/worksheets/sheet{n}.xml" in changed:
+        n += 1
+    part = f"xl/worksheets/sheet{n}.xml"
+    ids = {r.get("Id") for r in user.rels}
+    k = 1
+    while f"rId{k}" in ids:
+        k += 1
+    rel = etree.SubElement(user.rels, "{%s}Relationship" % PKG_REL_NS, Id=f"rId{k}",
+                           Type=R_NS + "/worksheet",
+                           Target=str(PurePosixPath(part).relative_to(
+                               PurePosixPath(user.workbook_part).parent)))
+    _ = rel
+    sheets = user.workbook.find(_Q + "sheets")
+    sid = max([0] + [int(s.get("sheetId", "0")) for s in sheets]) + 1
+    etree.SubElement(sheets, _Q + "sheet", name=sheet, sheetId=str(sid),
+                     attrib={"{%s}id" % R_NS: f"rId{k}"})
+    ct = _content_types(user, changed)
+    etree.SubElement(ct, "{%s}Override" % CT_NS, PartName="/" + part,
+                     ContentType="application/vnd.openxmlformats-officedocument."
+                                 "spreadsheetml.worksheet+xml")
+    changed["[Content_Types].xml"] = ct
+    changed[user.rels_part] = user.rels
+    user.sheet_parts[sheet] = part
+    return part
+
+
+def _content_types(user: Package, changed: dict):
+    ct = changed.get("[Content_Types].xml")
+    if ct is None or isinstance(ct, bytes):
+        ct = user.xml("[Content_Types].xml") if ct is None else etree.fromstring(ct, _PARSER)
+    return ct
+
+
+def _finish_xml_parts(changed: dict) -> None:
+    for k, v in list(changed.items()):
+        if not isinstance(v, bytes):
+            changed[k] = _serialize(v)
+
+
+def _drop_related(user: Package, rel_type: str, dropped: set, changed: dict) -> None:
+    for r in list(user.rels):
+        if r.get("Type") == rel_type or r.get("Type", "").endswith("/" + rel_type.rsplit(
+                "/", 1)[-1]):
+            part = _resolve(user.workbook_part, r.get("Target"))
+            user.rels.remove(r)
+            dropped.add(part)
+            dropped.add(_rels_of(part))
+            ct = _content_types(user, changed)
+            for o in list(ct):
+                if o.get("PartName", "").lstrip("/") == part:
+                    ct.remove(o)
+            changed["[Content_Types].xml"] = ct
+            changed[user.rels_part] = user.rels
+
+
+def _drop_calc_chain(user: Package, dropped: set, changed: dict) -> None:
+    _drop_related(user, CALC_CHAIN_TYPE, dropped, changed)
+    _finish_xml_parts(changed)
+
+
+def _drop_macros(user: Package, dropped: set, changed: dict) -> None:
+    _drop_related(user, VBA_TYPE, dropped, changed)
+    ct = _content_types(user, changed)
+    for o in ct:
+        if o.get("ContentType") == MACRO_MAIN:
+            o.set("ContentType", XLSX_MAIN)
+    for d in list(ct):
+        if d.get("Extension") == "bin" and "vbaProject" in d.get("ContentType", ""):
+            ct.remove(d)
+    changed["[Content_Types].xml"] = ct
+    _finish_xml_parts(changed)
+
+
+__all__ = ["PatchSpec", "patch_package", "patch_sheet", "BLOCK_NAME", "Rect", "WorkbookError"]
