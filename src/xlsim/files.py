@@ -98,9 +98,9 @@ def check_unchanged(snap: Snapshot, shown: str | os.PathLike | None = None) -> N
     except FileNotFoundError:
         raise FileWriteError("was removed or renamed since xlsim read it: nothing was written",
                              where=where) from None
-    same = st.st_size == snap.size and st.st_mtime_ns == snap.mtime_ns
-    if same:
-        same = _sha256(snap.path) == snap.sha256
+    # a new size is a change; otherwise the content decides (the same mtime does not prove the
+    # same content, and a save of the same bytes with a new mtime loses nothing)
+    same = st.st_size == snap.size and _sha256(snap.path) == snap.sha256
     if not same:
         raise FileWriteError(
             "changed since xlsim read it (another program saved it meanwhile): it was not "

@@ -54,12 +54,15 @@ def register(sub) -> None:
         description="Read Inputs, Cycles, the maps and the battery table (an ICV workbook: "
                     "Inputs, Cycles, EngineMap), validate, resize the motor (engine) when Inputs "
                     "asks for it (baseline_mass_kg or target_t_0_60_s), "
-                    "recompute and rewrite the workbook atomically, keeping a backup "
-                    "<name>.backup.xlsx. A workbook holding things xlsim would not write again "
-                    "(your own sheets, charts, macros) is not rewritten: use -o.")
+                    "recompute, and write xlsim's own cells (Calc, Accel, Results, Inputs' "
+                    "formulas and the resized scale) into the workbook: your own sheets, charts, "
+                    "comments, formats, names and macros stay as they are. The version replaced "
+                    "is kept as <name>.backup.xlsx (restore it with cp); a workbook another "
+                    "program saved meanwhile is never overwritten.")
     p.add_argument("path", help="the model workbook (.xlsx)")
     p.add_argument("-o", "--output", default=None,
-                   help="write the computed workbook here instead of replacing PATH")
+                   help="write the computed copy of PATH (with all of your additions) here "
+                        "instead of replacing PATH")
     p.add_argument("--no-backup", action="store_true", help="do not keep <name>.backup.xlsx")
     p.add_argument("--no-resize", action="store_true",
                    help="ignore the resizing inputs (keep motor_torque_scale, or "

@@ -1,0 +1,244 @@
+"""No edit is ever lost, no file broken (xlsim.files and ``xlsim compute``).
+
+Real conditions where they can be made (a symlink, a hard link, a read-only file, a read-only
+folder for a non-root user, a save by another program between read and replace); errno values
+that cannot be made here (a full disk, a read-only file system, a busy file, a quota) are raised
+by monkeypatching the system call that would meet them. Each: exit status 2, one line naming the
+file and the cause, the file byte for byte intact, no temporary file left, no traceback.
+"""
+
+from __future__ import annotations
+
+import errno
+import os
+import stat
+from pathlib import Path
+
+import pytest
+
+from workbook_helpers import short_cycle, small_model, write_small
+from xlsim.cli import main
+from xlsim.files import FileWriteError, atomic_write, check_unchanged, snapshot
+from xlsim.workbook.compute import backup_path_of
+
+
+@pytest.fixture(scope="module")
+def base(tmp_path_factory) -> Path:
+    path = tmp_path_factory.mktemp("safety") / "base.xlsx"
+    write_small(path, small_model("compact", "short60", "cd",
+                                  extra_cycles=[short_cycle(60, "short60")]))
+    return path
+
+
+@pytest.fixture
+def work(base, tmp_path) -> Path:
+    p = tmp_path / "m.xlsx"
+    p.write_bytes(base.read_bytes())
+    return p
+
+
+def _no_temp(folder: Path) -> None:
+    assert not [p.name for p in folder.iterdir() if ".tmp" in p.name]
+
+
+def refused(args, capsys, path: Path, *words) -> str:
+    before = path.read_bytes() if path.exists() else None
+    capsys.readouterr()
+    assert main(args) == 2
+    out, err = capsys.readouterr()
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("xlsim: error: "), err
+    assert "Traceback" not in out + err and "internal error" not in err
+    assert str(path) in lines[0] or path.name in lines[0]
+    for w in words:
+        assert w in lines[0], (w, lines[0])
+    if before is not None:
+        assert path.read_bytes() == before
+    _no_temp(path.parent)
+    return lines[0]
+
+
+# -- links -------------------------------------------------------------------------------------------
+def test_symlink_target_is_updated_and_link_stays(work, tmp_path):
+    link = tmp_path / "link.xlsx"
+    link.symlink_to(work.name)
+    before = work.read_bytes()
+    assert main(["compute", str(link)]) == 0
+    assert link.is_symlink() and os.readlink(link) == work.name
+    assert work.read_bytes() != before  # the target was patched
+    assert backup_path_of(link).read_bytes() == before
+
+
+def test_atomic_write_through_symlink(tmp_path):
+    target = tmp_path / "real.csv"
+    target.write_text("old")
+    link = tmp_path / "l.csv"
+    link.symlink_to(target)
+    atomic_write(link, lambda tmp: tmp.write_text("new"))
+    assert link.is_symlink() and target.read_text() == "new"
+
+
+def test_hard_linked_workbook_refused(work, tmp_path, capsys):
+    other = tmp_path / "other_name.xlsx"
+    os.link(work, other)
+    refused(["compute", str(work)], capsys, work, "hard links")
+    assert os.stat(work).st_ino == os.stat(other).st_ino  # still one file
+
+
+def test_read_only_file_refused_even_for_root(work, tmp_path, capsys):
+    work.chmod(0o444)
+    try:
+        msg = refused(["compute", str(work)], capsys, work, "read-only", "0444")
+        assert "chmod" in msg
+        assert stat.S_IMODE(work.stat().st_mode) == 0o444
+        assert not backup_path_of(work).exists()
+    finally:
+        work.chmod(0o644)
+
+
+def test_read_only_folder(work, tmp_path, capsys, monkeypatch):
+    """A real read-only folder (root may write there anyway: then the EACCES it would meet as a
+    user is simulated at the temporary file)."""
+    folder = work.parent
+    if os.geteuid() == 0:
+        import tempfile
+
+        def denied(*a, **k):
+            raise PermissionError(errno.EACCES, "Permission denied", str(folder))
+        monkeypatch.setattr(tempfile, "mkstemp", denied)
+        refused(["compute", str(work), "--no-backup"], capsys, work, "permission denied")
+        return
+    folder.chmod(0o555)
+    try:
+        refused(["compute", str(work)], capsys, work, "permission denied")
+    finally:
+        folder.chmod(0o755)
+
+
+# -- errno at each step --------------------------------------------------------------------------
+@pytest.mark.parametrize("code, words", [
+    (errno.ENOSPC, "disk is full"), (errno.EROFS, "read-only"), (errno.EBUSY, "busy"),
+    (errno.EDQUOT, "quota"), (errno.EPERM, "not permitted"), (errno.EACCES, "permission"),
+    (errno.EIO, "input/output"),
+])
+@pytest.mark.parametrize("step", ["replace", "fsync"])
+def test_os_errors_are_one_line_and_leave_the_file(work, capsys, monkeypatch, code, words, step):
+    import xlsim.files as F
+
+    def fail(*a, **k):
+        raise OSError(code, os.strerror(code))
+    if step == "replace":
+        monkeypatch.setattr(F.os, "replace", fail)
+    else:
+        monkeypatch.setattr(F.os, "fsync", fail)
+    msg = refused(["compute", str(work), "--no-backup"], capsys, work, words)
+    assert errno.errorcode[code] in msg and "unchanged" in msg
+
+
+def test_disk_full_while_writing(work, capsys, monkeypatch):
+    """ENOSPC in the middle of writing the patched package."""
+    import xlsim.workbook.package as P
+
+    real = P._ZipOut.write
+
+    def full(self, name, data):
+        if name.startswith("xl/worksheets/"):
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return real(self, name, data)
+    monkeypatch.setattr(P._ZipOut, "write", full)
+    refused(["compute", str(work)], capsys, work, "disk is full")
+    assert not backup_path_of(work).exists()
+
+
+# -- a save by another program between read and replace ------------------------------------------
+def test_changed_since_read_is_not_overwritten(work, capsys, monkeypatch):
+    import xlsim.workbook.compute as C
+
+    real = C.patch_package
+    theirs = {}
+
+    def save_meanwhile(source, generated, out, spec):
+        warnings = real(source, generated, out, spec)
+        work.write_bytes(work.read_bytes())  # saved again unchanged: a new mtime, the same hash
+        os.utime(work, ns=(1, 1))
+        theirs["ok"] = True
+        return warnings
+    monkeypatch.setattr(C, "patch_package", save_meanwhile)
+    assert main(["compute", str(work)]) == 0 and theirs  # same content: replacing loses nothing
+
+    def edit_meanwhile(source, generated, out, spec):
+        warnings = real(source, generated, out, spec)
+        work.write_bytes(b"PK" + b"their new version" * 10)
+        theirs["data"] = work.read_bytes()
+        return warnings
+    monkeypatch.setattr(C, "patch_package", edit_meanwhile)
+    backup = backup_path_of(work)
+    backup_before = backup.read_bytes()
+    capsys.readouterr()
+    assert main(["compute", str(work)]) == 2
+    err = capsys.readouterr().err
+    assert "changed since xlsim read it" in err and str(work) in err
+    assert len(err.strip().splitlines()) == 1
+    assert work.read_bytes() == theirs["data"]  # their save is kept
+    assert backup.read_bytes() == backup_before  # and the backup not replaced by it
+    _no_temp(work.parent)
+
+
+def test_snapshot_detects_same_size_same_mtime_edit(tmp_path):
+    p = tmp_path / "f.bin"
+    p.write_bytes(b"aaaa")
+    snap = snapshot(p)
+    st = p.stat()
+    p.write_bytes(b"bbbb")
+    os.utime(p, ns=(st.st_atime_ns, st.st_mtime_ns))
+    with pytest.raises(FileWriteError, match="changed since"):
+        check_unchanged(snap)
+
+
+def test_concurrent_saves_never_lost(work, tmp_path):
+    """20 trials of a save (another mass) racing ``compute``: afterwards the workbook always holds
+    the saved mass, either as saved (compute refused) or computed from it (the save came before
+    compute read it); never compute's result from the older version."""
+    import random
+    import threading
+
+    from workbook_helpers import edit_cells, input_cell
+    from xlsim.workbook import layout as L
+    from xlsim.workbook.compute import compute_workbook
+    from xlsim.workbook.reader import read_workbook
+
+    v1 = work.read_bytes()
+    theirs = tmp_path / "theirs.xlsx"
+    edit_cells(work, theirs, {(L.INPUTS, input_cell("mass_kg")): 1777.0})
+    v2 = theirs.read_bytes()
+    rng = random.Random(11)
+    outcomes = set()
+    for i in range(20):
+        work.write_bytes(v1)
+        delay = rng.uniform(0.0, 0.5)
+
+        def save():
+            threading.Event().wait(delay)
+            part = tmp_path / f"save{i}.part"
+            part.write_bytes(v2)
+            os.replace(part, work)  # as a spreadsheet program saves
+        t = threading.Thread(target=save)
+        t.start()
+        try:
+            compute_workbook(work, backup=False)
+            outcome = "computed"
+        except FileWriteError:
+            outcome = "refused"
+        t.join()
+        outcomes.add(outcome)
+        assert read_workbook(work).params.mass_kg == 1777.0, (i, delay, outcome)
+    assert outcomes  # both outcomes are legitimate; the assertion above is the point
+    _no_temp(tmp_path)
+
+
+# -- lock files ------------------------------------------------------------------------------------
+def test_stale_lock_file_message_says_how_to_remove_it(work, capsys):
+    lock = work.with_name(f".~lock.{work.name}#")
+    lock.write_text(",someone,host,16.12.2026 07:00,file:///home/someone/.config/libreoffice/4;")
+    msg = refused(["compute", str(work)], capsys, work, "lock file", "rm ")
+    assert str(lock) in msg and "crash" in msg
