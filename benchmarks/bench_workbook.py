@@ -1,9 +1,13 @@
-"""Workbook benchmark (issues 3 and 7): whole-process time of `xlsim new` and `xlsim compute` on a
-WLTC 3b workbook, BEV and ICV (6-speed), and of LibreOffice's forced recalculation of the same files,
-in one run.
+"""Workbook benchmark (issues 3, 7 and 11): whole-process time of `xlsim new` and `xlsim compute`
+on a WLTC 3b workbook, BEV and ICV (6-speed), of `xlsim compute` in place on the same workbook
+holding a user's additions (a sheet of notes, a hidden sheet, notes beside Calc and Results, a
+colour, a comment, a defined name, data validation, a conditional format, document properties;
+saved by LibreOffice when it is installed, as a user's file would be), and of LibreOffice's forced
+recalculation of the same files, in one run.
 
 Run: python benchmarks/bench_workbook.py [--repeat 5]
-Prints medians (s) of separate processes, as a user would see them. Target (BEV): compute <= 1.5 s.
+Prints medians (s) of separate processes, as a user would see them. Targets: compute <= 1.5 s
+(BEV), compute in place with the additions <= 1.5 s (BEV) and <= 3 s (ICV).
 """
 
 from __future__ import annotations
@@ -27,6 +31,37 @@ def timed(cmd, env) -> float:
     return time.perf_counter() - t
 
 
+def add_user_content(src: Path, dst: Path) -> None:
+    """The user's additions of issue 11, made with openpyxl (which drops cached values: compute
+    writes them again)."""
+    import openpyxl
+    from openpyxl.comments import Comment
+    from openpyxl.formatting.rule import CellIsRule
+    from openpyxl.styles import Font, PatternFill
+    from openpyxl.workbook.defined_name import DefinedName
+    from openpyxl.worksheet.datavalidation import DataValidation
+
+    wb = openpyxl.load_workbook(src)
+    notes = wb.create_sheet("My notes")
+    notes["A1"] = "ask the supplier about the motor map"
+    wb.create_sheet("Scratch").sheet_state = "hidden"
+    calc, res, inp = wb["Calc"], wb["Results"], wb["Inputs"]
+    calc.cell(2, calc.max_column + 2, "my check column")
+    res.cell(4, 9, "note beside Results")
+    calc["C5"].fill = PatternFill("solid", fgColor="FFFF0000")
+    res.cell(5, 2).font = Font(bold=True)
+    res.cell(6, 1).comment = Comment("the headline", "me")
+    wb.defined_names["my_note"] = DefinedName("my_note", attr_text="'My notes'!$A$1")
+    dv = DataValidation(type="whole", operator="between", formula1="0", formula2="9")
+    inp.add_data_validation(dv)
+    dv.add("J8")
+    res.conditional_formatting.add("I4:I9", CellIsRule(operator="greaterThan", formula=["0"],
+                                                       fill=PatternFill("solid",
+                                                                        fgColor="FF00FF00")))
+    wb.properties.creator = "an LCA practitioner"
+    wb.save(dst)
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=5)
@@ -42,7 +77,7 @@ def main() -> int:
         with tempfile.TemporaryDirectory() as tmp:
             tmp = Path(tmp)
             book = tmp / "wltc.xlsx"
-            news, computes, los = [], [], []
+            news, computes, los, mine = [], [], [], []
             for _ in range(args.repeat):
                 book.unlink(missing_ok=True)
                 news.append(timed(py + ["new", str(book), "--cycle", "wltc_3b", *extra], env))
@@ -51,6 +86,16 @@ def main() -> int:
                     t = time.perf_counter()
                     recalc_libreoffice(book, tmp / "lo")
                     los.append(time.perf_counter() - t)
+            users = tmp / "users.xlsx"
+            add_user_content(book, users)
+            saved_by = "openpyxl"
+            if find_soffice():  # as LibreOffice saves it (shared formulas, its own styles)
+                users = recalc_libreoffice(users, tmp / "lo_users")
+                saved_by = "LibreOffice"
+            work = tmp / "work.xlsx"
+            for _ in range(args.repeat):
+                work.write_bytes(users.read_bytes())
+                mine.append(timed(py + ["compute", str(work)], env))
             size = book.stat().st_size
         print(f"workbook: {label} on WLTC 3b (1801 rows in Calc), {size / 1e6:.2f} MB")
         print(f"  xlsim new      (whole process): median {statistics.median(news):.3f} s "
@@ -59,6 +104,11 @@ def main() -> int:
                                    f"{'met' if statistics.median(computes) <= 1.5 else 'MISSED'}")
         print(f"  xlsim compute  (whole process): median {statistics.median(computes):.3f} s "
               f"(min {min(computes):.3f}, n={len(computes)}){target}")
+        limit = 3.0 if extra else 1.5
+        print(f"  xlsim compute in place, with a user's additions (saved by {saved_by}), "
+              f"backup included: median {statistics.median(mine):.3f} s (min {min(mine):.3f}, "
+              f"n={len(mine)}); target <= {limit} s: "
+              f"{'met' if statistics.median(mine) <= limit else 'MISSED'}")
         if los:
             print(f"  LibreOffice forced recalculation: median {statistics.median(los):.3f} s "
                   f"(min {min(los):.3f}); compute / LibreOffice = "

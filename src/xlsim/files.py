@@ -201,7 +201,9 @@ def _about_target(exc: OSError, target: Path, tmp: str | None) -> bool:
         return True
     name = os.path.abspath(os.fsdecode(name))
     folder = os.path.abspath(target.parent if str(target.parent) else ".")
-    return name in (os.path.abspath(target), folder) or (
+    ours = os.path.dirname(name) == folder and os.path.basename(name).startswith(
+        f".{target.stem}.")  # a temporary file of this write
+    return name in (os.path.abspath(target), folder) or ours or (
         tmp is not None and name == os.path.abspath(tmp))
 
 

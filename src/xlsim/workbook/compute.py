@@ -338,18 +338,21 @@ def patch_into(source: Path, target: Path, model, result: Result, resizing: Resi
                             f"more than a workbook holds ({MAX_WORKBOOK_CYCLE_S})",
                             where=str(target))
     spec = patch_spec(model, resizing, target, source)
-    fd, generated = tempfile.mkstemp(prefix="xlsim-", suffix=".xlsx")
-    os.close(fd)
     warnings: list[str] = []
-    try:
-        generator_of(model)(model, result, generated)
-        with atomic_path(target, suffix=target.suffix.lower(), expect=before) as tmp:
+    with atomic_path(target, suffix=target.suffix.lower(), expect=before) as tmp:
+        # the generated workbook lies beside the target too (named like the temporary file,
+        # so that one left by a killed run is reported by stale_temp_files)
+        fd, generated = tempfile.mkstemp(prefix=f".{target.stem}.", suffix=".tmp-gen.xlsx",
+                                         dir=tmp.parent)
+        os.close(fd)
+        try:
+            generator_of(model)(model, result, generated)
             warnings += patch_package(source, Path(generated), tmp, spec)
-            if backup is not None and before is not None:
-                check_unchanged(before, target)
-                atomic_write(backup, lambda b: shutil.copyfile(before.path, b),
-                             suffix=target.suffix.lower())
-    finally:
-        with contextlib.suppress(OSError):
-            os.unlink(generated)
+        finally:
+            with contextlib.suppress(OSError):
+                os.unlink(generated)
+        if backup is not None and before is not None:
+            check_unchanged(before, target)
+            atomic_write(backup, lambda b: shutil.copyfile(before.path, b),
+                         suffix=target.suffix.lower())
     return warnings
