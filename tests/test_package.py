@@ -461,3 +461,48 @@ def test_shorter_calc_without_block_names(tmp_path):
     for (_, ref) in fast_cells(work, (L.CALC,)):
         assert rect.has(*split_ref(ref)), ref
     assert_engine_values(work, work)
+
+
+def test_icv_gearbox_change_and_engine_resizing_keep_the_users_cells(tmp_path):
+    """The ICV workbook through the same path: gear 6 emptied (Calc loses a gear block) and a
+    target 0-60 time (compute sets engine_torque_scale on Inputs); the user's note beside Calc,
+    their sheet and colour stay; Calc holds no column of the old sixth gear."""
+    from openpyxl.styles import PatternFill
+
+    from workbook_helpers import edit_cells
+    from xlsim.workbook import icv_book as IB
+    from xlsim.workbook import icv_layout as IL
+
+    m = IB.build_icv_model("compact-icv", "udds")
+    m.cycles = {"udds": m.cycles["udds"]}
+    m, r, _ = IB.evaluate_icv(m, resize=False)
+    fresh = tmp_path / "icv.xlsx"
+    IB.write_icv_model(m, r, fresh)
+
+    def add(wb):
+        calc = wb[IL.CALC]
+        calc.cell(5, calc.max_column + 4, "my gear notes")
+        wb.create_sheet("Mine")["B2"] = "kept"
+        wb[IL.RESULTS].cell(5, 2).fill = PatternFill("solid", fgColor="FF00FFFF")
+    mine = tmp_path / "mine.xlsx"
+    openpyxl_edit(fresh, mine, add)
+    work = tmp_path / "work.xlsx"
+    edit_cells(mine, work, {(IL.INPUTS, IL.input_ref("gear_ratio_6").split("!")[1]
+                             .replace("$", "")): None,
+                            (IL.INPUTS, IL.input_ref("target_t_0_60_s").split("!")[1]
+                             .replace("$", "")): 9.5})
+    rep = compute_workbook(work)
+    assert rep.model.params.n_gears == 5 and rep.resizing is not None
+    cells = fast_cells(work, (IL.CALC, IL.INPUTS, "Mine"))
+    scale_ref = IL.input_ref("engine_torque_scale").split("!")[1].replace("$", "")
+    assert cells[(IL.INPUTS, scale_ref)] == pytest.approx(rep.resizing.torque_scale, rel=1e-15)
+    assert cells[("Mine", "B2")] == "kept"
+    rect = blocks_of(parts(work))[IL.CALC]
+    assert rect.c1 + 1 == len(IL.icv_layout(5).calc_columns)
+    outside = {k: v for k, v in cells.items() if k[0] == IL.CALC
+               and not rect.has(*split_ref(k[1]))}
+    assert list(outside.values()) == ["my gear notes"]
+    import openpyxl
+
+    wb = openpyxl.load_workbook(work)
+    assert wb[IL.RESULTS].cell(5, 2).fill.fgColor.rgb == "FF00FFFF"

@@ -85,14 +85,20 @@ def test_user_session_in_libreoffice_then_compute(tmp_path, powertrain, mass_kg)
     # the user's inputs, and LibreOffice's recalculation equal to the engine's
     model, want = engine_values(book, powertrain)
     assert model.cycle_name == "hwfet" and model.params.mass_kg == mass_kg
-    n = 0
-    for (sheet, ref), v in want.items():
-        if sheet not in seen["values"] or isinstance(v, bool) or not isinstance(v, float):
-            continue
-        got = seen["values"][sheet].get(ref)
-        if not math.isfinite(v):
-            continue
-        assert isinstance(got, float), (sheet, ref, got, v)
-        assert abs(got - v) <= 1e-9 * max(abs(got), abs(v)) + 1e-9, (sheet, ref, got, v)
-        n += 1
-    assert n > 766 * 10  # Calc's rows for HWFET, all compared
+    from xlsim.workbook.audit import drop_equivalent_lookups
+    from xlsim.workbook.recalc import compare_values
+
+    want = {k: v for k, v in want.items() if k[0] in seen["values"] and (
+        isinstance(v, bool) or (isinstance(v, (int, float)) and math.isfinite(v)))}
+    got = {k: seen["values"][k[0]].get(k[1]) for k in want}
+    assert len(want) > 766 * 10  # Calc's rows for HWFET, all compared
+    pairs = {}
+    if powertrain == "icv":
+        from xlsim.workbook import icv_layout as IL
+
+        lay = IL.icv_layout(model.params.n_gears)
+        pairs = {"pairs": lay.lookup_pairs(), "result_pairs": lay.result_lookup_pairs()}
+    # an index/fraction helper pair at a grid point names the same lookup either way
+    # (LibreOffice computes 1 - 0.9 as exactly 0.1): the audit's own rule
+    diffs = drop_equivalent_lookups(compare_values(want, got, 1e-9, 1e-9), want, got, **pairs)
+    assert not diffs, "; ".join(map(str, diffs[:8]))

@@ -343,8 +343,12 @@ class _Cells:
         self.rows: dict[int, object] = {}
         prev = -1
         for row in self.data.iter(ROW):
-            r = int(row.get("r")) - 1 if row.get("r") else prev + 1
-            row.set("r", str(r + 1))
+            ref = row.get("r")
+            if ref:
+                r = int(ref) - 1
+            else:
+                r = prev + 1
+                row.set("r", str(r + 1))
             self.rows[r] = row
             prev = r
 
@@ -522,20 +526,23 @@ def _patch_row(u: _Cells, r: int, g_row, g_list, sst, styles: StyleMerger, old: 
     their style); the user's other cells stay, except old-block cells outside the new block."""
     u_row = u.rows.get(r)
     s_attr, v_tag = "s", _Q + "v"
-    u_list = [] if u_row is None else list(u_row)
-    if u_row is not None and len(u_list) == len(g_list) and all(
-            a.get("r") == b.get("r") for a, b in zip(u_list, g_list)):
-        for uc, gc in zip(u_list, g_list):  # the usual case: the same cells, one for one
-            style = uc.get(s_attr)
-            if style is None:
-                gc.attrib.pop(s_attr, None)
-            else:
-                gc.set(s_attr, style)
-            if gc.get("t") == "s":
-                _inline(gc, sst, v_tag)
-        u_row[:] = g_list
-        u_row.attrib.pop("spans", None)
-        return
+    if u_row is not None and len(u_row) == len(g_list):
+        styles_ = []
+        for uc, gc in zip(u_row, g_list):  # the usual case: the same cells, one for one
+            if uc.get("r") != gc.get("r"):
+                break
+            styles_.append(uc.get(s_attr))
+        else:
+            for style, gc in zip(styles_, g_list):
+                if style is None:
+                    gc.attrib.pop(s_attr, None)
+                else:
+                    gc.set(s_attr, style)
+                if gc.get("t") == "s":
+                    _inline(gc, sst, v_tag)
+            u_row[:] = g_list
+            u_row.attrib.pop("spans", None)
+            return
     if u_row is None:
         u_row, u_cells = u.row(r, g_row), {}
     else:
@@ -553,7 +560,8 @@ def _patch_row(u: _Cells, r: int, g_row, g_list, sst, styles: StyleMerger, old: 
         if gc.get("t") == "s":
             _inline(gc, sst, v_tag)
         merged[col] = gc
-    u_row[:] = [merged[c] for c in sorted(merged)]
+    others = [e for e in u_row if e.tag != CELL]  # a row's extLst, if any, stays last
+    u_row[:] = [merged[c] for c in sorted(merged)] + others
     u_row.attrib.pop("spans", None)
 
 
