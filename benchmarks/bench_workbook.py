@@ -32,34 +32,11 @@ def timed(cmd, env) -> float:
 
 
 def add_user_content(src: Path, dst: Path) -> None:
-    """The user's additions of issue 11, made with openpyxl (which drops cached values: compute
-    writes them again)."""
-    import openpyxl
-    from openpyxl.comments import Comment
-    from openpyxl.formatting.rule import CellIsRule
-    from openpyxl.styles import Font, PatternFill
-    from openpyxl.workbook.defined_name import DefinedName
-    from openpyxl.worksheet.datavalidation import DataValidation
+    """The user's additions of issue 11 (tests/workbook_helpers.add_everything), with openpyxl."""
+    sys.path.insert(0, str(ROOT / "tests"))
+    from workbook_helpers import add_everything, openpyxl_edit
 
-    wb = openpyxl.load_workbook(src)
-    notes = wb.create_sheet("My notes")
-    notes["A1"] = "ask the supplier about the motor map"
-    wb.create_sheet("Scratch").sheet_state = "hidden"
-    calc, res, inp = wb["Calc"], wb["Results"], wb["Inputs"]
-    calc.cell(2, calc.max_column + 2, "my check column")
-    res.cell(4, 9, "note beside Results")
-    calc["C5"].fill = PatternFill("solid", fgColor="FFFF0000")
-    res.cell(5, 2).font = Font(bold=True)
-    res.cell(6, 1).comment = Comment("the headline", "me")
-    wb.defined_names["my_note"] = DefinedName("my_note", attr_text="'My notes'!$A$1")
-    dv = DataValidation(type="whole", operator="between", formula1="0", formula2="9")
-    inp.add_data_validation(dv)
-    dv.add("J8")
-    res.conditional_formatting.add("I4:I9", CellIsRule(operator="greaterThan", formula=["0"],
-                                                       fill=PatternFill("solid",
-                                                                        fgColor="FF00FF00")))
-    wb.properties.creator = "an LCA practitioner"
-    wb.save(dst)
+    openpyxl_edit(src, dst, add_everything)
 
 
 def main() -> int:

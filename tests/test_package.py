@@ -19,7 +19,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from lxml import etree
 
-from workbook_helpers import fast_cells, openpyxl_edit, short_cycle, small_model, write_small
+from workbook_helpers import (add_everything, fast_cells, openpyxl_edit, short_cycle,
+                              small_model, write_small)
 from xlsim.cli import main
 from xlsim.workbook import layout as L
 from xlsim.workbook.compute import backup_path_of, compute_workbook
@@ -181,46 +182,6 @@ def assert_engine_values(path: Path, model_path_for_engine: Path) -> None:
 
 
 # -- the user's additions ------------------------------------------------------------------------
-def add_everything(wb) -> None:
-    """One of each addition the issue lists."""
-    from openpyxl.comments import Comment
-    from openpyxl.formatting.rule import CellIsRule
-    from openpyxl.styles import Font, PatternFill
-    from openpyxl.worksheet.datavalidation import DataValidation
-    from openpyxl.workbook.defined_name import DefinedName
-
-    notes = wb.create_sheet("My notes")
-    notes["A1"] = "ask the supplier about the motor map"
-    notes["B3"] = 42
-    hidden = wb.create_sheet("Scratch")
-    hidden["C2"] = "hidden work"
-    hidden.sheet_state = "hidden"
-    calc, res, inp = wb[L.CALC], wb[L.RESULTS], wb[L.INPUTS]
-    calc.cell(2, calc.max_column + 2, "my check column")
-    calc.cell(calc.max_row + 3, 1, "below Calc")
-    res.cell(4, 9, "note beside Results")
-    res.cell(res.max_row + 2, 1, "below Results")
-    calc["C5"].fill = PatternFill("solid", fgColor="FFFF0000")
-    res.cell(5, 2).font = Font(bold=True, color="FF0000FF")
-    inp.cell(6, 10, "my own input note").comment = Comment("checked 2026", "me")
-    res.cell(6, 1).comment = Comment("the headline", "me")
-    for sheet in (L.MOTOR, L.BATTERY):
-        ws = wb[sheet]
-        ws.cell(1, ws.max_column + 2, f"note on {sheet}")
-    cycles = wb[L.CYCLES]  # every named column there is a cycle: a note goes below the data
-    cycles.cell(cycles.max_row + 2, 1, "note on Cycles")
-    wb.defined_names["my_total"] = DefinedName("my_total", attr_text="'My notes'!$B$3")
-    dv = DataValidation(type="whole", operator="between", formula1="0", formula2="9")
-    inp.add_data_validation(dv)
-    dv.add("J8")
-    res.conditional_formatting.add("I4:I9", CellIsRule(operator="greaterThan", formula=["0"],
-                                                       fill=PatternFill("solid",
-                                                                        fgColor="FF00FF00")))
-    wb.properties.creator = "an LCA practitioner"
-    wb.properties.keywords = "xlsim; compact"
-    res.protection.sheet = True
-
-
 def _generated(path: Path) -> dict[str, bytes]:
     """The package xlsim writes fresh for the model ``path`` holds (for the names it defines)."""
     from xlsim.workbook.compute import evaluate, generator_of

@@ -322,6 +322,25 @@ def patch_spec(model, resizing: Resizing | None, target: Path, source: Path) -> 
                      and target.suffix.lower() != ".xlsm")
 
 
+@contextlib.contextmanager
+def _uncompressed_xlsxwriter():
+    """XlsxWriter stores its parts without compressing them while the generated workbook (read
+    once, right away, then deleted) is written: deflating its ~12 MB Calc costs more than the
+    rest of writing it. Has no effect if XlsxWriter stops naming ZIP_DEFLATED in its module."""
+    import zipfile
+
+    import xlsxwriter.workbook as xw
+
+    if getattr(xw, "ZIP_DEFLATED", None) != zipfile.ZIP_DEFLATED:
+        yield
+        return
+    xw.ZIP_DEFLATED = zipfile.ZIP_STORED
+    try:
+        yield
+    finally:
+        xw.ZIP_DEFLATED = zipfile.ZIP_DEFLATED
+
+
 def patch_into(source: Path, target: Path, model, result: Result, resizing: Resizing | None,
                before: Snapshot | None, backup: Path | None) -> list[str]:
     """Replace ``target`` by ``source`` with xlsim's cells for ``model`` and ``result`` patched in.
@@ -346,7 +365,8 @@ def patch_into(source: Path, target: Path, model, result: Result, resizing: Resi
                                          dir=tmp.parent)
         os.close(fd)
         try:
-            generator_of(model)(model, result, generated)
+            with _uncompressed_xlsxwriter():
+                generator_of(model)(model, result, generated)
             warnings += patch_package(source, Path(generated), tmp, spec)
         finally:
             with contextlib.suppress(OSError):

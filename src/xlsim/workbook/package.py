@@ -534,12 +534,7 @@ def _patch_row(u: _Cells, r: int, g_row, g_list, sst, styles: StyleMerger, old: 
             styles_.append(uc.get(s_attr))
         else:
             for style, gc in zip(styles_, g_list):
-                if style is None:
-                    gc.attrib.pop(s_attr, None)
-                else:
-                    gc.set(s_attr, style)
-                if gc.get("t") == "s":
-                    _inline(gc, sst, v_tag)
+                _styled(gc, style, sst, v_tag)
             u_row[:] = g_list
             u_row.attrib.pop("spans", None)
             return
@@ -552,17 +547,23 @@ def _patch_row(u: _Cells, r: int, g_row, g_list, sst, styles: StyleMerger, old: 
     for gc in g_list:
         col = _ref_col(gc.get("r"))
         uc = u_cells.get(col)
-        style = uc.get(s_attr) if uc is not None else styles.user_style(gc.get(s_attr))
-        if style is None:
-            gc.attrib.pop(s_attr, None)
-        else:
-            gc.set(s_attr, style)
-        if gc.get("t") == "s":
-            _inline(gc, sst, v_tag)
+        _styled(gc, uc.get(s_attr) if uc is not None else styles.user_style(gc.get(s_attr)),
+                sst, v_tag)
         merged[col] = gc
     others = [e for e in u_row if e.tag != CELL]  # a row's extLst, if any, stays last
     u_row[:] = [merged[c] for c in sorted(merged)] + others
     u_row.attrib.pop("spans", None)
+
+
+def _styled(gc, style: str | None, sst: list[str], v_tag: str) -> None:
+    """A generated cell with the user's style index ``style`` (None: the default) and its text
+    inline."""
+    if style is None:
+        gc.attrib.pop("s", None)
+    else:
+        gc.set("s", style)
+    if gc.get("t") == "s":
+        _inline(gc, sst, v_tag)
 
 
 def _orphaned_shared_formulas(u_root, masters: dict, rep: _SheetPatch) -> None:
@@ -798,6 +799,7 @@ def _patch_inputs(user, gen, spec, u_names, g_names, sst, styles, changed, warni
     u_root = user.xml(u_part)
     u_cells = _Cells(u_root)
     n = 0
+    missing: list[str] = []
     for name, e in g_names.items():
         ga = _parse_area(e.text or "")
         if ga is None or ga[0] != spec.inputs_sheet or (ga[1].r0, ga[1].c0) != (ga[1].r1,
@@ -809,8 +811,7 @@ def _patch_inputs(user, gen, spec, u_names, g_names, sst, styles, changed, warni
         ue = u_names.get(name)
         ua = _parse_area(ue.text or "") if ue is not None else None
         if ua is None:
-            warnings.append(f"{spec.inputs_sheet}: the defined name {name} is missing: its "
-                            f"value was not written")
+            missing.append(name)
             continue
         if ua[0] != spec.inputs_sheet:
             continue
@@ -828,6 +829,10 @@ def _patch_inputs(user, gen, spec, u_names, g_names, sst, styles, changed, warni
         row[:] = [cells[k] for k in sorted(cells)]
         row.attrib.pop("spans", None)
         n += 1
+    if missing:
+        warnings.append(f"{spec.inputs_sheet}: the defined name(s) {', '.join(missing)} are "
+                        f"missing, so compute did not write their cells (define them again, "
+                        f"or restore the backup)")
     if n:
         _fix_dimension(u_root, u_cells)
         changed[u_part] = _serialize(u_root)
