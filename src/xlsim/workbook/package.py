@@ -708,16 +708,25 @@ def patch_package(user_path: Path, generated_path: Path, out_path: Path,
 
     Returns warnings (one line each) for anything of the user's that could not be kept.
     """
-    user, gen = Package(user_path), Package(generated_path)
     collect = gc.isenabled()
     gc.disable()  # ~10**5 element proxies, no cycles: the collector's passes would double the time
+    user = gen = None
     try:
+        user, gen = Package(user_path), Package(generated_path)
         return _patch(user, gen, Path(out_path), spec)
+    except (etree.XMLSyntaxError, zipfile.BadZipFile, KeyError, ValueError, IndexError,
+            AttributeError) as exc:  # a part missing or malformed (the reader accepted the rest)
+        raise WorkbookError(f"cannot patch xlsim's cells into the workbook: a part of it is "
+                            f"damaged or not as Excel and LibreOffice write it "
+                            f"({type(exc).__name__}: {exc})", where=str(user_path),
+                            hint="open it in Excel or LibreOffice and save it again, or write "
+                                 "the model to a new workbook with xlsim new") from None
     finally:
         if collect:
             gc.enable()
-        user.close()
-        gen.close()
+        for pkg in (user, gen):
+            if pkg is not None:
+                pkg.close()
 
 
 def _patch(user: Package, gen: Package, out_path: Path, spec: PatchSpec) -> list[str]:
