@@ -533,8 +533,13 @@ def _patch_row(u: _Cells, r: int, g_row, g_list, sst, styles: StyleMerger, old: 
                 break
             styles_.append(uc.get(s_attr))
         else:
-            for style, gc in zip(styles_, g_list):
-                _styled(gc, style, sst, v_tag)
+            for style, gc in zip(styles_, g_list):  # _styled, inlined: ~10**5 cells
+                if style is None:
+                    gc.attrib.pop(s_attr, None)
+                else:
+                    gc.set(s_attr, style)
+                if gc.get("t") == "s":
+                    _inline(gc, sst, v_tag)
             u_row[:] = g_list
             u_row.attrib.pop("spans", None)
             return
