@@ -467,3 +467,18 @@ def test_icv_gearbox_change_and_engine_resizing_keep_the_users_cells(tmp_path):
 
     wb = openpyxl.load_workbook(work)
     assert wb[IL.RESULTS].cell(5, 2).fill.fgColor.rgb == "FF00FFFF"
+
+
+def test_a_deleted_computed_sheet_is_written_again(base, tmp_path):
+    """Results deleted by the user: compute adds it again (a new part, its relationship and
+    content type), the rest as before."""
+    work = tmp_path / "nores.xlsx"
+
+    def drop(wb):
+        del wb[L.RESULTS]
+    openpyxl_edit(base, work, drop)
+    compute_workbook(work, backup=False)
+    p = parts(work)
+    assert L.RESULTS in sheet_parts(p)
+    assert sheet_parts(p)[L.RESULTS].encode().split(b"/")[-1] in p["[Content_Types].xml"]
+    assert_engine_values(work, work)
