@@ -1,0 +1,10 @@
+"""Calibration of xlsim against measured vehicles (``xlsim calibrate``, ``--calibration``).
+
+* :mod:`.vehicles` reads a table of measured vehicles (test units converted);
+* :mod:`.fit` fits chosen parameters and machine loss coefficients (scipy least squares) and
+  cross-validates;
+* :mod:`.file` writes, reads, checks and applies calibration files (JSON), the shipped ones by name;
+* :mod:`.commands` is the command line.
+
+docs/validation.md describes the shipped calibration ``epa2022`` and how well it predicts.
+"""
