@@ -763,6 +763,8 @@ def _machines_for(data) -> _Machines:
     key = id(data)
     hit = _MACHINES.get(key)
     if hit is None or hit[0] is not data:
+        if len(_MACHINES) >= 16:  # bounded: a calibration fit makes new data at every step
+            _MACHINES.clear()
         hit = (data, _Machines(data.motor, data.generator))
         _MACHINES[key] = hit
     return hit[1]

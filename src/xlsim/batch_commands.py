@@ -136,8 +136,14 @@ def cmd_batch(args) -> int:
         raise ParameterError(f"unknown parameter column {exc.where!r}",
                              where=f"{args.params}:{header_line}", hint=exc.hint) from None
     table = {k: np.array(v, dtype=object) for k, v in cols.items()}
+    from .calibration.commands import calibration_of
+    from .simulate import default_data
+
+    cal = calibration_of(args)
+    base = get_preset(args.preset).parameters(**cal.overrides()) if cal else None
+    data = cal.apply_to(default_data(get_preset(args.preset).battery_table)) if cal else None
     try:
-        pt = parameter_table(table, args.preset)
+        pt = parameter_table(table, args.preset, base=base)
     except BatchParameterError as exc:
         line = header_line if exc.row is None or not linenos else linenos[exc.row]
         col = f" ({exc.column})" if exc.column else ""
@@ -156,10 +162,12 @@ def cmd_batch(args) -> int:
         if args.dask or args.workers:
             out = run_batch_dask(pt, cycles, preset=args.preset, mode=args.mode,
                                  address=args.dask, workers=args.workers,
-                                 chunk_size=args.chunk_size, progress=bar, as_frame=False)
+                                 chunk_size=args.chunk_size, progress=bar, as_frame=False,
+                                 data=data)
         else:
             out = run_batch(pt, cycles, preset=args.preset, mode=args.mode,
-                            chunk_elements=chunk_elements, progress=bar, as_frame=False)
+                            chunk_elements=chunk_elements, progress=bar, as_frame=False,
+                            data=data)
     finally:
         bar.close(f", {pt.n} variants x {len(cycles)} cycles -> {args.output}")
     write_csv_atomic(args.output, out)
@@ -200,6 +208,9 @@ def register(subparsers) -> None:
                    help="preset for the missing values and the battery table (default: compact)")
     p.add_argument("--mode", choices=["cd", "cs"], default="cd",
                    help="cd: charge depleting (default); cs: charge sustaining")
+    from .calibration.commands import add_calibration_option
+
+    add_calibration_option(p)
     p.add_argument("-o", "--output", required=True, help="output CSV (written atomically)")
     p.add_argument("--dask", metavar="SCHEDULER_ADDRESS", default=None,
                    help="run on a dask.distributed scheduler (needs xlsim[dask])")

@@ -25,6 +25,7 @@ examples:
   xlsim compare --bev compact --icv compact-icv     BEV against ICV (paper Table 3)
   xlsim cycles                                   the bundled driving cycles
   xlsim params                                   every parameter with unit, default and range
+  xlsim run --cycle udds --calibration epa2022 --set mass_kg=1800   calibrated to EPA tests
 """
 
 
@@ -73,18 +74,26 @@ def add_vehicle_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--battery-table", metavar="CSV|NAME", default=None,
                    help="battery voltage-drop table: compact, midsize or a CSV "
                         "(power_W rows x soc columns); default: the preset's")
+    from .calibration.commands import add_calibration_option
+
+    add_calibration_option(p)
 
 
 def vehicle_from_args(args):
+    """(preset, parameters, data) of the vehicle options: the preset, then a --calibration's
+    values and maps, then the --set values."""
+    from .calibration.commands import calibration_of
     from .params import parse_assignments
     from .presets import get_preset
     from .simulate import VehicleData
 
     preset = get_preset(args.preset)
-    params = preset.parameters(**parse_assignments(args.sets))
+    cal = calibration_of(args)
+    params = preset.parameters(**{**(cal.overrides() if cal else {}),
+                                  **parse_assignments(args.sets)})
     data = VehicleData.load(args.motor_map, args.generator_map,
                             args.battery_table or preset.battery_table)
-    return preset, params, data
+    return preset, params, cal.apply_to(data) if cal else data
 
 
 # -- commands -------------------------------------------------------------------------------------
@@ -95,6 +104,13 @@ def cmd_run(args) -> int:
 
     if getattr(args, "powertrain", "bev") == "icv":
         from .icv.commands import cmd_run_icv
+
+        if getattr(args, "calibration", None) is not None:
+            from .calibration.commands import calibration_of
+
+            cal = calibration_of(args)
+            raise XlsimError(f"the calibration {cal.name!r} is for a {cal.powertrain.upper()}, "
+                             f"not for --powertrain icv", where="--calibration")
 
         return cmd_run_icv(args)
     _, params, data = vehicle_from_args(args)
@@ -247,7 +263,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 EXTRA_COMMAND_MODULES = ("xlsim.workbook.commands", "xlsim.analysis.commands",
-                         "xlsim.batch_commands", "xlsim.icv.commands")
+                         "xlsim.batch_commands", "xlsim.icv.commands",
+                         "xlsim.calibration.commands")
 """Modules that add commands (workbook, analyses, batch): each defines ``register(subparsers)``."""
 
 

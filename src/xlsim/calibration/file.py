@@ -83,12 +83,11 @@ class Calibration:
         if self.map_model is None:
             return None
         from .fit import MAP_MODELS
-        from .maps import machine_maps
 
         model = MAP_MODELS[self.map_model]
         c = {k.name: float(self.map_coefficients[k.name]) for k in model.coefficients}
-        return machine_maps(c["k_c"], c["k_i"], c["k_m"], c["P_0"],
-                            name=f"calibration {self.name}")
+        data = model.build(c, None, name=f"calibration {self.name}")
+        return data.motor, data.generator
 
     def vehicle_data(self, battery):
         """The :class:`~xlsim.simulate.VehicleData` of a calibrated run with ``battery`` (a
@@ -104,6 +103,28 @@ class Calibration:
         """``data`` (VehicleData) with this calibration's maps (its battery kept)."""
         new = self.vehicle_data(data.battery)
         return data if new is None else new
+
+    def apply_to_model(self, model, where: str = "workbook"):
+        """A BEV workbook model (:class:`xlsim.workbook.model.WorkbookModel`) with this
+        calibration: its parameter values on Inputs, its maps on MotorMap and GeneratorMap (the
+        battery table kept), the map sources naming the calibration."""
+        from ..workbook.model import WorkbookModel
+
+        if not isinstance(model, WorkbookModel):
+            raise CalibrationError(f"the calibration {self.name!r} is for a "
+                                   f"{self.powertrain.upper()}, and this is not a BEV workbook",
+                                   where=where)
+        try:
+            model.params = model.params.replace(**self.overrides())
+        except ParameterError as exc:
+            raise CalibrationError(f"cannot apply the calibration {self.name!r} to it: "
+                                   f"{exc.one_line()}", where=where) from None
+        new = self.vehicle_data(model.data.battery)
+        if new is not None:
+            model.data = new
+            model.sources = {**model.sources, "motor_map_source": new.motor.name,
+                             "generator_map_source": new.generator.name}
+        return model
 
     # -- writing -------------------------------------------------------------------------------
     def to_dict(self) -> dict:
@@ -245,16 +266,20 @@ def from_dict(obj, source: str = "calibration") -> Calibration:
 
 
 def _check_plausible(cal: Calibration, source: str) -> None:
-    """Refuse maps that are not physical (efficiency at or above 1 anywhere)."""
+    """Refuse maps that are not plausible: efficiency at or above
+    :data:`xlsim.calibration.fit.MAX_EFFICIENCY` anywhere on the grid."""
     maps = cal.maps()
     if maps is None:
         return
     import numpy as np
 
+    from .fit import MAX_EFFICIENCY
+
     top = float(max(np.max(maps[0].efficiency), np.max(maps[1].efficiency)))
-    if not top < 1.0:
-        raise CalibrationError(f"its loss coefficients give an efficiency of {top:.4f} (at least "
-                               f"1) on the map", where=f"{source}: map.coefficients")
+    if not top < MAX_EFFICIENCY:
+        raise CalibrationError(f"its loss coefficients give an efficiency of {top:.6f} on the "
+                               f"map, expected below {MAX_EFFICIENCY} everywhere",
+                               where=f"{source}: map.coefficients")
 
 
 def shipped_calibrations() -> list[str]:

@@ -78,12 +78,25 @@ class MapModel:
         return {c.name: c for c in self.coefficients}[name]
 
 
-def _build_machine_maps(values: dict, battery):
-    from ..simulate import VehicleData
-    from . import maps
+def machine_maps(values: dict, name: str = "loss model"):
+    """(motor, generator) maps of the loss model with coefficients ``values`` (``k_c``, ``k_i``,
+    ``k_m``, ``P_0``) on the default grid, unrounded
+    (:func:`xlsim.physics.loss_model.default_machine_maps`), named ``"<name> motor"`` and
+    ``"<name> generator"``."""
+    import dataclasses
 
-    motor, generator = maps.machine_maps(values["k_c"], values["k_i"], values["k_m"],
-                                         values["P_0"])
+    from ..physics.loss_model import default_machine_maps
+
+    maps = default_machine_maps(values["k_c"], values["k_i"], values["k_m"], values["P_0"],
+                                decimals=None)
+    return tuple(dataclasses.replace(m, name=f"{name} {kind}")
+                 for m, kind in zip(maps, ("motor", "generator")))
+
+
+def _build_machine_maps(values: dict, battery, name: str = "loss model"):
+    from ..simulate import VehicleData
+
+    motor, generator = machine_maps(values, name)
     return VehicleData(motor, generator, battery)
 
 
@@ -164,6 +177,9 @@ def fitted_spec(names, bounds: dict | None = None, initial: dict | None = None,
             if spec.default is not None and not isinstance(spec.default, (int, float)):
                 raise ParameterError("not a numeric parameter", where=f"--fit {name}")
             lo, hi = DEFAULT_BOUNDS.get(name, (spec.low, spec.high))
+            if name not in DEFAULT_BOUNDS:  # the valid range, less its open ends
+                lo += 1e-9 * (hi - lo) if spec.low_open else 0.0
+                hi -= 1e-9 * (hi - lo) if spec.high_open else 0.0
             kind, unit = "parameter", spec.unit
             x0 = getattr(base, name) if base is not None else spec.default
         else:
@@ -215,11 +231,18 @@ class Problem:
     battery: object             # VoltageDropTable
     map_model: MapModel = MACHINE_LOSS
     cycles: list[str] = field(default_factory=list)
+    max_efficiency: float = MAX_EFFICIENCY
+    """Highest efficiency the regenerated maps may reach (a penalty keeps the fit below it)."""
     _prepared: dict = field(default_factory=dict, repr=False)
 
     def __post_init__(self):
         if not self.cycles:
             self.cycles = list(self.vehicles.cycles)
+
+    def with_vehicles(self, vehicles) -> "Problem":
+        """The same problem on other vehicles."""
+        return Problem(vehicles, self.base, self.fitted, self.battery, self.map_model,
+                       list(self.cycles), self.max_efficiency)
 
     # -- values --------------------------------------------------------------------------------
     def initial(self) -> dict[str, float]:
@@ -300,8 +323,7 @@ def usable_vehicles(problem: Problem) -> Problem:
             reasons[i] = "no measurement on the fitted cycles"
     if reasons:
         v = v.exclude(sorted(reasons), reasons.__getitem__)
-    problem = Problem(v, problem.base, problem.fitted, problem.battery, problem.map_model,
-                      list(problem.cycles))
+    problem = problem.with_vehicles(v)
     if v.n == 0:
         raise XlsimError("no vehicle left to fit (every row was left out)", where=v.source)
     pred = problem.predict(problem.initial())
@@ -310,8 +332,7 @@ def usable_vehicles(problem: Problem) -> Problem:
         secs = {i: int(pred[over[i]]["over"][i]) for i in over}
         v = v.exclude(sorted(over), lambda i: f"cannot follow {over[i]} ({secs[i]} s over the "
                                               f"motor's capability)")
-        problem = Problem(v, problem.base, problem.fitted, problem.battery, problem.map_model,
-                          list(problem.cycles))
+        problem = problem.with_vehicles(v)
     if v.n == 0:
         raise XlsimError("no vehicle left to fit (every row was left out)", where=v.source)
     return problem
@@ -342,7 +363,7 @@ def plausibility(problem: Problem, values: dict) -> list[str]:
     """What is physically implausible about ``values`` (empty list: nothing).
 
     Loss coefficients must be positive; the regenerated maps' highest efficiency must stay below
-    :data:`MAX_EFFICIENCY`; a motor map's efficiency must rise and then fall along the torque
+    ``problem.max_efficiency`` (default :data:`MAX_EFFICIENCY`); a motor map's efficiency must rise and then fall along the torque
     axis at each speed (one maximum), as a loss model with positive coefficients does.
     """
     out = []
@@ -352,8 +373,9 @@ def plausibility(problem: Problem, values: dict) -> list[str]:
             out.append(f"loss coefficient {name} = {x:g} is not positive")
     data = problem.data(values)
     top = problem.map_model.max_efficiency(data)
-    if not top < MAX_EFFICIENCY:
-        out.append(f"the maps reach an efficiency of {top:.4f}, not below {MAX_EFFICIENCY}")
+    if not top < problem.max_efficiency:
+        out.append(f"the maps reach an efficiency of {top:.4f}, not below "
+                   f"{problem.max_efficiency}")
     eta = np.asarray(data.motor.efficiency)[1:, 1:]  # zero row/column are copies
     d = np.sign(np.diff(eta, axis=0))
     d = np.where(d == 0, 1, d)
@@ -396,7 +418,7 @@ def _residuals(problem: Problem, values: dict, measured_mask) -> np.ndarray:
     r = np.concatenate([err[c][measured_mask[c]] for c in problem.cycles])
     if problem.maps_fitted():
         top = problem.map_model.max_efficiency(problem.data(values))
-        r = np.append(r, 100.0 * max(0.0, top - (MAX_EFFICIENCY - 0.002)))
+        r = np.append(r, 100.0 * max(0.0, top - (problem.max_efficiency - 0.002)))
     return r
 
 
@@ -501,8 +523,7 @@ def cross_validate(problem: Problem, k: int = 5, seed: int = 2022, loss: str = "
     fold_values = []
     for n, test in enumerate(folds):
         train = np.setdiff1d(np.arange(v.n), test)
-        sub = Problem(v.subset(train), problem.base, problem.fitted, problem.battery,
-                      problem.map_model, list(problem.cycles))
+        sub = problem.with_vehicles(v.subset(train))
         res = fit(sub, loss=loss, f_scale=f_scale, max_nfev=max_nfev)
         fold_values.append(res.values)
         held = problem.relative_errors(res.values, v.subset(test))

@@ -46,6 +46,9 @@ def register(sub) -> None:
     p.add_argument("--set", dest="sets", action="append", default=[], metavar="NAME=VALUE",
                    help="change a parameter of the preset (repeatable)")
     p.add_argument("--force", action="store_true", help="overwrite an existing file")
+    from ..calibration.commands import add_calibration_option
+
+    add_calibration_option(p)
     p.set_defaults(func=cmd_new)
 
     p = sub.add_parser(
@@ -65,6 +68,7 @@ def register(sub) -> None:
                    help="ignore the resizing inputs (keep motor_torque_scale, or "
                         "engine_torque_scale in an ICV workbook)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    add_calibration_option(p)
     p.set_defaults(func=cmd_compute)
 
     p = sub.add_parser("audit", help="verify a workbook cell by cell",
@@ -102,6 +106,7 @@ def _powertrain_of(args) -> str:
 
 def cmd_new(args) -> int:
     from ..cli import warn
+    from ..errors import ParameterError
     from .compute import new_workbook
 
     powertrain = _powertrain_of(args)
@@ -109,9 +114,22 @@ def cmd_new(args) -> int:
         from ..icv.params import parse_assignments
     else:
         from ..params import parse_assignments
+    from ..calibration.commands import calibration_of
+
+    overrides = parse_assignments(args.sets)
+    kw = {}
+    cal = calibration_of(args)
+    if cal is not None:
+        if powertrain != "bev":
+            raise ParameterError(f"the calibration {cal.name!r} is for a BEV, not for "
+                                 f"--powertrain {powertrain}", where="--calibration")
+        from ..presets import get_preset
+        from ..simulate import default_data
+
+        overrides = {**cal.overrides(), **overrides}
+        kw["data"] = cal.apply_to(default_data(get_preset(args.preset).battery_table))
     report = new_workbook(args.path, args.preset, _cycle_arg(args), args.mode or "cd",
-                          force=args.force, powertrain=powertrain,
-                          overrides=parse_assignments(args.sets))
+                          force=args.force, powertrain=powertrain, overrides=overrides, **kw)
     warn(report.warnings)
     s = report.result.summary
     print(f"wrote {report.output}: {args.preset} on {report.model.cycle_name} "
@@ -151,8 +169,10 @@ def cmd_compute(args) -> int:
     from ..cli import warn
     from .compute import compute_workbook
 
+    from ..calibration.commands import calibration_of
+
     report = compute_workbook(args.path, args.output, backup=not args.no_backup,
-                              resize=not args.no_resize)
+                              resize=not args.no_resize, calibration=calibration_of(args))
     warn(report.warnings)
     if args.json:
         out = dict(report.result.summary)

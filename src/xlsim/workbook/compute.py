@@ -235,16 +235,20 @@ def backup_path_of(path: Path) -> Path:
 
 
 def compute_workbook(path: str | Path, out: str | Path | None = None, backup: bool = True,
-                     resize: bool = True) -> ComputeReport:
+                     resize: bool = True, calibration=None) -> ComputeReport:
     """``xlsim compute``: read the workbook's inputs, resize if asked, recompute, rewrite.
 
     In place (``out`` None) only when the workbook holds nothing xlsim would drop. The file that
     is replaced (the workbook itself, or an existing ``out``) is kept as ``<name>.backup.xlsx``
-    unless ``backup`` is False.
+    unless ``backup`` is False. ``calibration`` (:class:`xlsim.calibration.file.Calibration`)
+    is applied to the inputs read, before resizing: its values are written onto Inputs and its
+    maps onto MotorMap and GeneratorMap.
     """
     path = Path(path)
     read, evaluate_model, write = powertrain_functions(path)
     model = read(path)
+    if calibration is not None:
+        model = calibration.apply_to_model(model, str(path))
     target = _check_output_path(Path(out)) if out is not None else path
     in_place = target.resolve() == path.resolve()
     vba = _vba_project(path) if path.suffix.lower() == ".xlsm" else None

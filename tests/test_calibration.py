@@ -1,0 +1,433 @@
+"""Tests of xlsim calibrate, calibration files and --calibration (issue 12, points 5-6).
+
+The synthetic round trip makes "measured" energies with the single-run engine (``simulate``) from
+known loss coefficients and parameters, and checks that the fit (which runs the batch engine) finds
+them again. "By hand" means: the same parameter values given with --set and the maps the loss
+model makes for the same coefficients (``xlsim.physics.loss_model``, written as map CSVs), never
+through xlsim.calibration's own code.
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from xlsim.cli import main
+from xlsim.cycles import load_cycle
+from xlsim.params import SPECS, Parameters
+from xlsim.physics.loss_model import default_machine_maps
+from xlsim.simulate import VehicleData, default_data, simulate
+
+pytest.importorskip("scipy")
+
+ROOT = Path(__file__).resolve().parents[1]
+LBF, MPH = 4.4482216, 0.44704
+
+TRUTH_MAP = {"k_c": 0.034, "k_i": 0.07, "k_m": 0.3, "P_0": 160.0}
+TRUTH_PARAMS = {"aux_power_W": 350.0, "charger_efficiency": 0.87}
+
+
+def run_cli(capsys, *argv):
+    rc = main([str(a) for a in argv])
+    out, err = capsys.readouterr()
+    return rc, out, err
+
+
+def one_line_error(rc, out, err, culprit):
+    assert rc == 2, (out, err)
+    assert "Traceback" not in err
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert len(lines) == 1, err
+    assert lines[0].startswith("xlsim: error:") and culprit in lines[0], lines[0]
+    return lines[0]
+
+
+def by_hand_data(coeffs, battery="compact"):
+    motor, gen = default_machine_maps(coeffs["k_c"], coeffs["k_i"], coeffs["k_m"],
+                                      coeffs["P_0"], decimals=None)
+    return VehicleData(motor, gen, default_data(battery).battery)
+
+
+def synthetic_vehicles(n=10, seed=3):
+    """Vehicles of known parameters, in EPA test units, and their energy by the single-run
+    engine at TRUTH_MAP/TRUTH_PARAMS (kWh/mi, as EPA publishes it)."""
+    rng = np.random.default_rng(seed)
+    data = by_hand_data(TRUTH_MAP)
+    rows = []
+    for i in range(n):
+        etw = rng.uniform(3200, 6000)
+        a, b, c = rng.uniform(20, 45), rng.uniform(0.0, 0.5), rng.uniform(0.012, 0.023)
+        hp = rng.uniform(150, 450)
+        p = Parameters(mass_kg=etw * 0.45359237, road_load_A_N=a * LBF,
+                       road_load_B_N_per_mps=b * LBF / MPH,
+                       road_load_C_N_per_mps2=c * LBF / MPH**2,
+                       motor_torque_scale=hp * 0.7457 / 152, **TRUTH_PARAMS)
+        row = {"make": "Synth", "model": f"car {i}", "veh_id": f"V{i // 2}", "etw_lb": etw,
+               "A_lbf": a, "B_lbf_per_mph": b, "C_lbf_per_mph2": c, "rated_hp": hp}
+        for cyc, col in (("udds", "udds_kwh_per_mi"), ("hwfet", "hwy_kwh_per_mi"),
+                         ("us06", "us06_kwh_per_mi")):
+            s = simulate(p, load_cycle(cyc), data, "cd").summary
+            row[col] = s["ED_el_kWh_per_100km"] * 1.609344 / 100
+        rows.append(row)
+    return rows
+
+
+def write_csv(path, rows):
+    with open(path, "w", newline="", encoding="utf-8") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    return path
+
+
+@pytest.fixture(scope="module")
+def synthetic_csv(tmp_path_factory):
+    return write_csv(tmp_path_factory.mktemp("cal") / "synthetic.csv", synthetic_vehicles())
+
+
+# -- the fit finds known values again ---------------------------------------------------------------
+
+def test_round_trip_recovers_known_coefficients(synthetic_csv):
+    from xlsim.calibration.driver import calibrate
+    from xlsim.calibration.vehicles import read_vehicles
+
+    names = ["k_c", "k_i", "k_m", "P_0", "aux_power_W", "charger_efficiency"]
+    run = calibrate(read_vehicles(synthetic_csv), names, loss="linear", folds=0,
+                    initial={"k_c": 0.02, "k_i": 0.15, "k_m": 0.8, "P_0": 60.0,
+                             "aux_power_W": 100.0, "charger_efficiency": 0.95})
+    got = run.result.values
+    for name, want in {**TRUTH_MAP, **TRUTH_PARAMS}.items():
+        # k_m w is the smallest loss term on these cycles, so the least determined
+        assert got[name] == pytest.approx(want, rel=1e-2 if name == "k_m" else 2e-3), (name, got)
+    for cycle, s in run.result.statistics.items():
+        assert s["max_abs_pct"] < 1e-3, (cycle, s)
+    assert run.calibration.data["rows_used"] == 10
+
+
+def test_round_trip_cli_and_applying_reproduces_the_measurements(synthetic_csv, tmp_path,
+                                                                 capsys):
+    out = tmp_path / "synth.json"
+    rc, stdout, err = run_cli(capsys, "calibrate", synthetic_csv, "-o", out, "--fit",
+                              "k_c,P_0,charger_efficiency", "--set", "aux_power_W=350",
+                              "--set", "rotational_inertia_factor=0.03", "--folds", "0", "--loss",
+                              "linear", "--cycles", "udds,hwfet")
+    assert rc == 0, err
+    assert "in-sample" in stdout
+    cal = json.loads(out.read_text())
+    # k_i and k_m were not fitted: they stay the defaults, so the fit cannot be exact; the
+    # coefficients it fits stay positive and inside their bounds
+    for f in cal["fitted"]:
+        assert f["low"] <= f["value"] <= f["high"]
+    assert cal["data"]["file"] == "synthetic.csv"
+    assert cal["data"]["sha256"] == hashlib.sha256(Path(synthetic_csv).read_bytes()).hexdigest()
+    assert cal["data"]["rows"] == 10 and cal["protocol"]["cycles"] == ["udds", "hwfet"]
+    assert cal["step_rule"] in ("paper", "midpoint") and cal["xlsim_version"]
+
+
+# -- reading vehicles ------------------------------------------------------------------------------
+
+def test_vehicle_units_are_converted(tmp_path):
+    from xlsim.calibration.vehicles import read_vehicles
+
+    p = write_csv(tmp_path / "v.csv", [
+        {"make": "A", "etw_lb": "4000", "A_lbf": "30", "B_lbf_per_mph": "0.2",
+         "C_lbf_per_mph2": "0.02", "rated_hp": "200", "udds_kwh_per_mi": "0.2",
+         "hwfet_MJ_per_100km": "50", "usable": "1", "drive": "F"},
+        {"make": "B", "etw_lb": "4000", "A_lbf": "30", "B_lbf_per_mph": "0.2",
+         "C_lbf_per_mph2": "0.02", "rated_hp": "200", "udds_kwh_per_mi": "0.2",
+         "hwfet_MJ_per_100km": "", "usable": "0", "drive": "F"}])
+    v = read_vehicles(p)
+    assert v.n == 1 and v.excluded[0]["reason"] == "usable = 0"
+    assert v.columns["mass_kg"][0] == pytest.approx(4000 * 0.45359237, rel=1e-15)
+    assert v.columns["road_load_B_N_per_mps"][0] == pytest.approx(0.2 * 4.4482216 / 0.44704)
+    assert v.columns["road_load_C_N_per_mps2"][0] == pytest.approx(0.02 * 4.4482216 / 0.44704**2)
+    assert v.columns["motor_torque_scale"][0] == pytest.approx(200 * 0.7457 / 152)
+    assert v.measured_kWh_per_100km["udds"][0] == pytest.approx(0.2 / 1.609344 * 100)
+    assert v.measured_kWh_per_100km["hwfet"][0] == pytest.approx(50 / 3.6)
+    assert v.ignored_columns == ["drive"]
+
+
+@pytest.mark.parametrize("header,row,culprit", [
+    ("mass_kg,udds_kwh_per_mi", "1500,abc", "v.csv:2 (udds_kwh_per_mi)"),
+    ("mass_kg,udds_kwh_per_mi", "1500,-0.2", "v.csv:2 (udds_kwh_per_mi)"),
+    ("mass_kg,nowhere_kwh_per_mi", "1500,0.2", "v.csv:1 (nowhere_kwh_per_mi)"),
+    ("mass_kg,other", "1500,0.2", "v.csv:1"),
+    ("mass_kg,etw_lb,udds_kwh_per_mi", "1500,3000,0.2", "v.csv:1"),
+    ("mass_kg,udds_kwh_per_mi", "1500", "v.csv:2"),
+])
+def test_bad_vehicle_tables_name_file_line_and_column(tmp_path, capsys, header, row, culprit):
+    p = tmp_path / "v.csv"
+    p.write_text(f"{header}\n{row}\n", encoding="utf-8")
+    rc, out, err = run_cli(capsys, "calibrate", p, "-o", tmp_path / "c.json", "--folds", "0")
+    one_line_error(rc, out, err, culprit)
+    assert not (tmp_path / "c.json").exists()
+
+
+@pytest.mark.parametrize("args,culprit", [
+    (["--fit", "k_x"], "--fit k_x"),
+    (["--fit", "k_c", "--bounds", "k_c=0:1"], "--bounds k_c"),
+    (["--fit", "k_c", "--bounds", "k_c=0.5:0.1"], "--bounds k_c"),
+    (["--fit", "k_c", "--bounds", "P_0=1:2"], "P_0"),
+    (["--fit", "charger_efficiency", "--bounds", "charger_efficiency=0.5:1.5"],
+     "--bounds charger_efficiency"),
+    (["--fit", "k_c", "--initial", "k_c=9"], "--initial k_c"),
+    (["--fit", "mass_kg"], "--fit mass_kg"),
+    (["--fit", "aux_power_W", "--set", "aux_power_W=10"], "--set aux_power_W"),
+    (["--folds", "1"], "--folds"),
+    (["--folds", "99"], "--folds"),
+    (["--cycles", "us06x"], "--cycles"),
+])
+def test_bad_fit_options_are_one_line_errors(synthetic_csv, tmp_path, capsys, args, culprit):
+    rc, out, err = run_cli(capsys, "calibrate", synthetic_csv, "-o", tmp_path / "c.json", *args)
+    one_line_error(rc, out, err, culprit)
+
+
+# -- calibration files -----------------------------------------------------------------------------
+
+def minimal_calibration(**changes):
+    obj = {"format": "xlsim-calibration", "format_version": 1, "name": "t", "powertrain": "bev",
+           "step_rule": "paper", "parameters": {"charger_efficiency": 0.9, "aux_power_W": 250.0},
+           "map": {"model": "machine_loss", "coefficients": dict(TRUTH_MAP)}}
+    obj.update(changes)
+    return obj
+
+
+@pytest.mark.parametrize("change,culprit", [
+    ({"format": "something"}, "format"),
+    ({"format_version": 7}, "format_version"),
+    ({"powertrain": "boat"}, "powertrain"),
+    ({"name": "a b/c"}, "name"),
+    ({"step_rule": "euler"}, "step_rule"),
+    ({"parameters": {"mass_kgg": 1}}, "parameters.mass_kgg"),
+    ({"parameters": {"charger_efficiency": 1.5}}, "parameters.charger_efficiency"),
+    ({"parameters": {"charger_efficiency": "0.9"}}, "parameters.charger_efficiency"),
+    ({"parameters": [1, 2]}, "parameters"),
+    ({"map": {"model": "willans", "coefficients": {}}}, "map.model"),
+    ({"map": {"model": "machine_loss", "coefficients": {"k_c": 0.03}}}, "map.coefficients.k_i"),
+    ({"map": {"model": "machine_loss", "coefficients": {**TRUTH_MAP, "k_c": -1}}},
+     "map.coefficients.k_c"),
+    ({"map": {"model": "machine_loss", "coefficients": {**TRUTH_MAP, "k_z": 1}}},
+     "map.coefficients.k_z"),
+    ({"map": {"model": "machine_loss", "coefficients": {**TRUTH_MAP, "k_i": 1e-9, "k_m": 1e-9,
+                                                         "P_0": 1e-9, "k_c": 1e-9}}},
+     "map.coefficients"),
+])
+def test_bad_calibration_files_are_one_line_errors(tmp_path, capsys, change, culprit):
+    p = tmp_path / "bad.json"
+    p.write_text(json.dumps(minimal_calibration(**change)), encoding="utf-8")
+    rc, out, err = run_cli(capsys, "run", "--calibration", p)
+    line = one_line_error(rc, out, err, culprit)
+    assert str(p) in line
+
+
+@pytest.mark.parametrize("text,culprit", [
+    ("{not json", "not valid JSON"),
+    ('{"format": NaN}', "not valid JSON"),
+    ("[1, 2]", "expected a JSON object"),
+])
+def test_unreadable_calibration_files(tmp_path, capsys, text, culprit):
+    p = tmp_path / "bad.json"
+    p.write_text(text, encoding="utf-8")
+    one_line_error(*run_cli(capsys, "run", "--calibration", p), culprit)
+
+
+def test_unknown_calibration_name_lists_the_shipped_ones(capsys):
+    line = one_line_error(*run_cli(capsys, "run", "--calibration", "epa2021"), "--calibration")
+    assert "epa2022" in line
+
+
+def test_calibration_and_motor_map_together_are_refused(capsys):
+    one_line_error(*run_cli(capsys, "run", "--calibration", "epa2022", "--motor-map", "x.csv"),
+                   "--motor-map")
+
+
+# -- --calibration equals the same overrides by hand --------------------------------------------------
+
+@pytest.fixture(scope="module")
+def cal_file(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("calfile")
+    p = folder / "t.json"
+    p.write_text(json.dumps(minimal_calibration()), encoding="utf-8")
+    # the same maps, written by hand as map CSVs (full precision)
+    motor, gen = default_machine_maps(**{k if k != "P_0" else "P_0_W": v
+                                         for k, v in TRUTH_MAP.items()}, decimals=None)
+    for m, stem in ((motor, "motor"), (gen, "generator")):
+        lines = ["torque_Nm\\speed_rpm," + ",".join(repr(float(x)) for x in m.speed_rpm)]
+        lines += [repr(float(t)) + "," + ",".join(repr(float(x)) for x in row)
+                  for t, row in zip(m.torque_Nm, m.efficiency)]
+        (folder / f"{stem}.csv").write_text("\n".join(lines) + "\n", encoding="utf-8")
+        curve = ["speed_rpm,max_torque_Nm"] + [f"{float(s)!r},{float(t)!r}" for s, t in
+                                               zip(m.max_torque_speed_rpm, m.max_torque_Nm)]
+        (folder / f"{stem}_max_torque.csv").write_text("\n".join(curve) + "\n", encoding="utf-8")
+    return p
+
+
+def by_hand_options(cal_path):
+    folder = Path(cal_path).parent
+    return ["--motor-map", folder / "motor.csv", "--generator-map", folder / "generator.csv",
+            "--set", "charger_efficiency=0.9", "--set", "aux_power_W=250.0"]
+
+
+def test_run_with_calibration_equals_by_hand(cal_file, capsys):
+    rc, out, err = run_cli(capsys, "run", "--cycle", "udds", "--json", "--calibration",
+                           cal_file, "--set", "mass_kg=1800")
+    assert rc == 0, err
+    got = json.loads(out)
+    p = Parameters(mass_kg=1800, charger_efficiency=0.9, aux_power_W=250.0)
+    want = simulate(p, load_cycle("udds"), by_hand_data(TRUTH_MAP), "cd").summary
+    assert got == json.loads(json.dumps(want))
+    rc, out2, _ = run_cli(capsys, "run", "--cycle", "udds", "--json", *by_hand_options(cal_file),
+                          "--set", "mass_kg=1800")
+    assert rc == 0 and json.loads(out2) == got
+    rc, out3, _ = run_cli(capsys, "run", "--cycle", "udds", "--json", "--set", "mass_kg=1800")
+    assert json.loads(out3)["ED_el_kWh_per_100km"] != got["ED_el_kWh_per_100km"]
+
+
+def test_set_wins_over_the_calibration(cal_file, capsys):
+    rc, out, _ = run_cli(capsys, "run", "--json", "--calibration", cal_file,
+                         "--set", "charger_efficiency=0.8")
+    rc2, out2, _ = run_cli(capsys, "run", "--json", *by_hand_options(cal_file),
+                           "--set", "charger_efficiency=0.8")
+    assert rc == rc2 == 0 and json.loads(out) == json.loads(out2)
+
+
+@pytest.mark.parametrize("command", [
+    ["erv", "--cycles", "udds,hwfet", "--modes", "cd", "--json"],
+    ["sweep", "--mass-range", "1400:1600:100", "--cycles", "udds", "--json"],
+])
+def test_analyses_with_calibration_equal_by_hand(cal_file, capsys, command):
+    rc, out, err = run_cli(capsys, *command, "--calibration", cal_file, "--no-progress")
+    assert rc == 0, err
+    rc2, out2, err2 = run_cli(capsys, *command, *by_hand_options(cal_file), "--no-progress")
+    assert rc2 == 0, err2
+    assert json.loads(out) == json.loads(out2)
+    rc3, out3, _ = run_cli(capsys, *command, "--no-progress")
+    assert json.loads(out3) != json.loads(out)
+
+
+def test_batch_with_calibration_equals_by_hand(cal_file, tmp_path, capsys):
+    from xlsim.batch import run_batch
+
+    params = tmp_path / "p.csv"
+    params.write_text("mass_kg,aux_power_W\n1400,\n1700,500\n", encoding="utf-8")
+    out = tmp_path / "out.csv"
+    rc, _, err = run_cli(capsys, "batch", params, "--cycles", "udds,hwfet", "-o", out,
+                         "--calibration", cal_file)
+    assert rc == 0, err
+    rows = list(csv.DictReader(out.open()))
+    table = {"mass_kg": [1400.0, 1700.0], "aux_power_W": [250.0, 500.0],
+             "charger_efficiency": [0.9, 0.9]}
+    want = run_batch(table, "udds,hwfet", data=by_hand_data(TRUTH_MAP), as_frame=False)
+    assert len(rows) == 4
+    for i, row in enumerate(rows):
+        assert float(row["ED_el_kWh_per_100km"]) == want["ED_el_kWh_per_100km"][i]
+    # and the batch equals single runs of the same vehicles
+    p = Parameters(mass_kg=1700, aux_power_W=500, charger_efficiency=0.9)
+    single = simulate(p, load_cycle("hwfet"), by_hand_data(TRUTH_MAP), "cd").summary
+    assert float(rows[3]["ED_el_kWh_per_100km"]) == pytest.approx(
+        single["ED_el_kWh_per_100km"], rel=1e-12)
+
+
+def test_new_and_compute_write_the_calibration_onto_the_workbook(cal_file, tmp_path, capsys):
+    from xlsim.workbook.reader import read_workbook
+
+    wb = tmp_path / "cal.xlsx"
+    rc, _, err = run_cli(capsys, "new", wb, "--calibration", cal_file, "--set", "mass_kg=1600")
+    assert rc == 0, err
+    model = read_workbook(wb)
+    assert model.params.charger_efficiency == 0.9 and model.params.aux_power_W == 250.0
+    assert model.params.mass_kg == 1600
+    want = by_hand_data(TRUTH_MAP)
+    # the sheets hold the maps to the 15-16 digits a workbook number keeps
+    np.testing.assert_allclose(model.data.motor.efficiency, want.motor.efficiency, rtol=1e-15)
+    np.testing.assert_allclose(model.data.generator.efficiency, want.generator.efficiency,
+                               rtol=1e-15)
+    assert "calibration t" in model.sources["motor_map_source"]
+    p = Parameters(mass_kg=1600, charger_efficiency=0.9, aux_power_W=250.0)
+    expected = simulate(p, load_cycle("udds"), want, "cd").summary
+
+    plain = tmp_path / "plain.xlsx"
+    assert run_cli(capsys, "new", plain, "--set", "mass_kg=1600")[0] == 0
+    out = tmp_path / "computed.xlsx"
+    rc, stdout, err = run_cli(capsys, "compute", plain, "-o", out, "--json", "--calibration",
+                              cal_file)
+    assert rc == 0, err
+    assert json.loads(stdout) == json.loads(json.dumps(expected))
+    model = read_workbook(out)
+    assert model.params.charger_efficiency == 0.9
+    np.testing.assert_allclose(model.data.motor.efficiency, want.motor.efficiency, rtol=1e-15)
+
+
+def test_icv_refuses_a_bev_calibration(cal_file, capsys, tmp_path):
+    one_line_error(*run_cli(capsys, "run", "--powertrain", "icv", "--calibration", cal_file),
+                   "--calibration")
+    one_line_error(*run_cli(capsys, "new", tmp_path / "i.xlsx", "--powertrain", "icv",
+                            "--calibration", cal_file), "--calibration")
+
+
+# -- the shipped calibration ----------------------------------------------------------------------
+
+def test_shipped_epa2022_is_plausible():
+    from xlsim.calibration.file import load_calibration, shipped_calibrations
+
+    assert "epa2022" in shipped_calibrations()
+    cal = load_calibration("epa2022")
+    c = cal.map_coefficients
+    assert set(c) == {"k_c", "k_i", "k_m", "P_0"} and all(v > 0 for v in c.values())
+    for f in cal.fitted:
+        assert f["low"] <= f["value"] <= f["high"], f
+        assert f["kind"] != "map" or f["low"] > 0
+    motor, gen = default_machine_maps(c["k_c"], c["k_i"], c["k_m"], c["P_0"], decimals=None)
+    assert motor.efficiency.max() < 0.99 and gen.efficiency.max() < 0.99
+    # the shape: along the torque axis, at each speed, efficiency rises to one maximum then falls
+    eta = motor.efficiency[1:, 1:]
+    d = np.diff(eta, axis=0)
+    for j in range(eta.shape[1]):
+        sign_changes = np.flatnonzero(np.diff(np.sign(d[:, j])) != 0)
+        assert sign_changes.size <= 1 and (sign_changes.size == 0 or d[0, j] > 0), j
+    # motor above generator, and both in [0, 1)
+    assert np.all(gen.efficiency <= motor.efficiency) and gen.efficiency.min() >= 0
+    p = cal.parameters
+    assert 0.75 <= p["charger_efficiency"] <= 1.0 and 0 <= p.get("aux_power_W", 0) <= 3000
+    # the data it was fitted to is the file in the repository
+    data = ROOT / "docs" / "data" / "epa2022_calibration.csv"
+    assert cal.data["sha256"] == hashlib.sha256(data.read_bytes()).hexdigest()
+    cv = cal.cross_validation
+    assert cv and cv["chosen_step_rule"] == cal.step_rule
+    for rule in cv["by_step_rule"].values():
+        assert set(rule["statistics"]) == {"udds", "hwfet"}
+
+
+def test_shipped_calibration_runs_from_the_package(capsys):
+    rc, out, err = run_cli(capsys, "run", "--cycle", "udds", "--calibration", "epa2022",
+                           "--set", "mass_kg=1800", "--json")
+    assert rc == 0, err
+    s = json.loads(out)
+    rc, plain, _ = run_cli(capsys, "run", "--cycle", "udds", "--set", "mass_kg=1800", "--json")
+    assert s["ED_el_kWh_per_100km"] > json.loads(plain)["ED_el_kWh_per_100km"]  # wall energy
+    assert all(v is None or isinstance(v, (int, float, str)) for v in s.values())
+
+
+def test_package_data_ships_the_calibrations():
+    text = (ROOT / "pyproject.toml").read_text(encoding="utf-8")
+    assert "data/calibrations/*.json" in text
+
+
+# -- help ----------------------------------------------------------------------------------------
+
+def test_help_texts(capsys):
+    with pytest.raises(SystemExit):
+        main(["calibrate", "--help"])
+    out = capsys.readouterr().out
+    for word in ("etw_lb", "kwh_per_mi", "--fit", "--step-rule", "--folds", "veh_id", "k_c"):
+        assert word in out, word
+    for command in ("run", "batch", "erv", "sweep", "new", "compute"):
+        with pytest.raises(SystemExit):
+            main([command, "--help"])
+        assert "--calibration" in capsys.readouterr().out, command
