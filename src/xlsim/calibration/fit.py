@@ -124,6 +124,7 @@ DEFAULT_BOUNDS: dict[str, tuple[float, float]] = {
     "rotational_inertia_factor": (0.0, 0.3),
     "differential_efficiency": (0.8, 1.0),
     "spin_loss_N_per_mps": (0.0, 50.0),
+    "regen_b": (0.2, 3.0),
 }
 """Default bounds of parameters that are often fitted; any other takes its valid range."""
 
@@ -446,9 +447,10 @@ def fit(problem: Problem, loss: str = "soft_l1", f_scale: float = 0.05,
 
     res = least_squares(fun, u0, bounds=(0.0, 1.0), loss=loss, f_scale=f_scale,
                         diff_step=1e-6, x_scale=1.0, max_nfev=max_nfev, method="trf")
-    values = _to_values(problem, res.x)
+    u = np.where(res.x < 1e-6, 0.0, np.where(res.x > 1 - 1e-6, 1.0, res.x))  # at a bound: on it
+    values = _to_values(problem, u)
     errors = problem.relative_errors(values)
-    at_bound = [f.name for f, x in zip(problem.fitted, res.x) if x < 1e-6 or x > 1 - 1e-6]
+    at_bound = [f.name for f, x in zip(problem.fitted, u) if x in (0.0, 1.0)]
     stderr = _standard_errors(problem, res)
     return FitResult(values, list(problem.fitted), errors, statistics_by_cycle(errors),
                      float(res.cost), int(res.nfev), int(res.status), str(res.message), at_bound,
