@@ -65,15 +65,9 @@ def _assignments(items, where: str) -> dict[str, str]:
 
 
 def _float(text: str, where: str) -> float:
-    import math
+    from .vehicles import parse_number
 
-    try:
-        x = float(text)
-    except ValueError:
-        raise ParameterError(f"expected a number, got {text!r}", where=where) from None
-    if not math.isfinite(x):
-        raise ParameterError(f"expected a finite number, got {text!r}", where=where)
-    return x
+    return parse_number(text, where, empty_ok=False)
 
 
 def parse_bounds(items) -> dict[str, tuple[float, float]]:

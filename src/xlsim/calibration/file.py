@@ -293,25 +293,15 @@ def shipped_calibrations() -> list[str]:
 
 def read_calibration(path) -> Calibration:
     """Read and check a calibration file (errors name the file and the key)."""
+    from .vehicles import read_bytes
+
     path = Path(path)
-    where = str(path)
-    try:
-        raw = path.read_bytes()
-    except FileNotFoundError:
-        raise CalibrationError("file not found", where=where) from None
-    except IsADirectoryError:
-        raise CalibrationError("is a folder, expected a calibration file (.json)",
-                               where=where) from None
-    except OSError as exc:
-        raise CalibrationError(f"cannot read the file: {exc.strerror or exc}",
-                               where=where) from None
-    return calibration_from_bytes(raw, where)
+    raw = read_bytes(path, MAX_CALIBRATION_BYTES, CalibrationError, "calibration file (.json)")
+    return calibration_from_bytes(raw, str(path))
 
 
 def calibration_from_bytes(raw: bytes, where: str) -> Calibration:
-    if len(raw) > MAX_CALIBRATION_BYTES:
-        raise CalibrationError(f"{len(raw)} bytes, more than a calibration file may have "
-                               f"({MAX_CALIBRATION_BYTES})", where=where)
+    """A calibration from the bytes of a JSON file, checked (errors name ``where``)."""
     try:
         obj = json.loads(raw.decode("utf-8-sig"),
                          parse_constant=lambda c: (_ for _ in ()).throw(ValueError(c)))

@@ -134,9 +134,11 @@ def _cycle_of(name: str, where: str) -> str:
     return name
 
 
-def _number(cell: str, where: str) -> float:
+def parse_number(cell: str, where: str, empty_ok: bool = True) -> float:
+    """A cell or option value as a finite float; an empty one is NaN (``empty_ok``) or an error.
+    Errors are ParameterError naming ``where``."""
     s = cell.strip()
-    if s == "":
+    if s == "" and empty_ok:
         return math.nan
     try:
         x = float(s)
@@ -147,27 +149,35 @@ def _number(cell: str, where: str) -> float:
     return x
 
 
+def read_bytes(path: Path, max_bytes: int, error=ParameterError, what: str = "file") -> bytes:
+    """The bytes of ``path`` (at most ``max_bytes``); ``error`` naming the path otherwise."""
+    where = str(path)
+    try:
+        raw = path.read_bytes()
+    except FileNotFoundError:
+        raise error("file not found", where=where) from None
+    except IsADirectoryError:
+        raise error(f"is a folder, expected a {what}", where=where) from None
+    except OSError as exc:
+        raise error(f"cannot read the file: {exc.strerror or exc}", where=where) from None
+    if len(raw) > max_bytes:
+        raise error(f"{len(raw)} bytes, more than a {what} may have ({max_bytes})", where=where)
+    return raw
+
+
 def read_vehicles(path: str | Path, specs=None) -> VehicleSet:
     """Read a vehicle CSV (module docstring) into a :class:`VehicleSet`, converting test units.
 
     Errors (:class:`ParameterError`) name ``file:line`` and the column. Rows with ``usable`` 0 are
     kept out and listed in ``excluded``; values are range-checked later, when the vehicle is built
-    (:func:`xlsim.calibration.fit.vehicle_table`).
+    (:func:`xlsim.calibration.fit.usable_vehicles`).
     """
     from ..params import SPECS
 
     specs = SPECS if specs is None else specs
     path = Path(path)
     where = str(path)
-    try:
-        raw = path.read_bytes()
-    except FileNotFoundError:
-        raise ParameterError("file not found", where=where) from None
-    except OSError as exc:
-        raise ParameterError(f"cannot read the file: {exc.strerror or exc}", where=where) from None
-    if len(raw) > MAX_VEHICLE_FILE_BYTES:
-        raise ParameterError(f"{len(raw)} bytes, more than a vehicle table may have "
-                             f"({MAX_VEHICLE_FILE_BYTES})", where=where)
+    raw = read_bytes(path, MAX_VEHICLE_FILE_BYTES, what="vehicle table")
     try:
         text = raw.decode("utf-8-sig")
     except UnicodeDecodeError as exc:
@@ -238,15 +248,15 @@ def read_vehicles(path: str | Path, specs=None) -> VehicleSet:
         if get("config"):
             label += f" [{get('config')}]"
         if usable_col is not None:
-            u = _number(r[usable_col], f"{where}:{lineno} (usable)")
+            u = parse_number(r[usable_col], f"{where}:{lineno} (usable)")
             if u == 0:
                 excluded.append({"line": lineno, "vehicle": label, "reason": "usable = 0"})
                 continue
         for t, (j, factor, h) in param_cols.items():
-            cols[t].append(_number(r[j], f"{where}:{lineno} ({h})") * factor)
+            cols[t].append(parse_number(r[j], f"{where}:{lineno} ({h})") * factor)
         values = {}
         for c, (j, factor, h) in measured.items():
-            x = _number(r[j], f"{where}:{lineno} ({h})")
+            x = parse_number(r[j], f"{where}:{lineno} ({h})")
             if not (math.isnan(x) or x > 0):
                 raise ParameterError(f"measured energy must be positive, got {x:g}",
                                      where=f"{where}:{lineno} ({h})")
