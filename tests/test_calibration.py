@@ -178,6 +178,7 @@ def test_bad_vehicle_tables_name_file_line_and_column(tmp_path, capsys, header, 
      "--bounds charger_efficiency"),
     (["--fit", "k_c", "--initial", "k_c=9"], "--initial k_c"),
     (["--fit", "mass_kg"], "--fit mass_kg"),
+    (["--fit", "step_rule"], "--fit step_rule"),
     (["--fit", "aux_power_W", "--set", "aux_power_W=10"], "--set aux_power_W"),
     (["--folds", "1"], "--folds"),
     (["--folds", "99"], "--folds"),
@@ -431,3 +432,28 @@ def test_help_texts(capsys):
         with pytest.raises(SystemExit):
             main([command, "--help"])
         assert "--calibration" in capsys.readouterr().out, command
+
+
+def test_the_calibrations_step_rule_is_applied(tmp_path, capsys):
+    p = tmp_path / "mid.json"
+    p.write_text(json.dumps(minimal_calibration(step_rule="midpoint")), encoding="utf-8")
+    rc, out, err = run_cli(capsys, "run", "--cycle", "udds", "--json", "--calibration", p)
+    assert rc == 0, err
+    want = simulate(Parameters(charger_efficiency=0.9, aux_power_W=250.0, step_rule="midpoint"),
+                    load_cycle("udds"), by_hand_data(TRUTH_MAP), "cd").summary
+    assert json.loads(out) == json.loads(json.dumps(want))
+    rc, paper, _ = run_cli(capsys, "run", "--cycle", "udds", "--json", "--calibration", p,
+                           "--set", "step_rule=paper")
+    assert json.loads(paper)["ED_T_MJ_per_100km"] != json.loads(out)["ED_T_MJ_per_100km"]
+
+
+def test_a_fit_under_midpoint_records_it(synthetic_csv):
+    from xlsim.calibration.driver import calibrate
+    from xlsim.calibration.vehicles import read_vehicles
+
+    run = calibrate(read_vehicles(synthetic_csv), ["charger_efficiency"], step_rules=("midpoint",),
+                    folds=0, cycles=["udds"])
+    assert run.calibration.step_rule == "midpoint"
+    assert run.problem.base.step_rule == "midpoint"
+    # measured with paper's rule, fitted with midpoint: the fit absorbs the difference in eta_chg
+    assert run.calibration.parameters["charger_efficiency"] != pytest.approx(0.87, rel=1e-6)

@@ -175,8 +175,10 @@ def fitted_spec(names, bounds: dict | None = None, initial: dict | None = None,
             if spec.optional:
                 raise ParameterError("an optional parameter (empty by default) cannot be fitted",
                                      where=f"--fit {name}")
-            if spec.default is not None and not isinstance(spec.default, (int, float)):
-                raise ParameterError("not a numeric parameter", where=f"--fit {name}")
+            if getattr(spec, "choices", ()):
+                raise ParameterError(f"a word ({spec.range_text()}), not a number: it cannot be "
+                                     f"fitted", where=f"--fit {name}",
+                                     hint="--step-rule both tries each step rule")
             lo, hi = DEFAULT_BOUNDS.get(name, (spec.low, spec.high))
             if name not in DEFAULT_BOUNDS:  # the valid range, less its open ends
                 lo += 1e-9 * (hi - lo) if spec.low_open else 0.0
@@ -274,7 +276,8 @@ class Problem:
             from ..batch import prepare_cycle
             from ..cycles import load_cycle
 
-            self._prepared[cycle] = prepare_cycle(load_cycle(cycle))
+            rule = getattr(self.base, "step_rule", "paper")
+            self._prepared[cycle] = prepare_cycle(load_cycle(cycle), rule)
         return self._prepared[cycle]
 
     def predict(self, values: dict, vehicles=None) -> dict[str, dict[str, np.ndarray]]:
