@@ -71,10 +71,12 @@ def cv_figure(path, run) -> None:
     ax.text(x[-1] + 0.45, 5.1, "goal 5 %", fontsize=7, ha="right")
     ax.set_xticks(x)
     ax.set_xticklabels([c.upper() for c in cycles])
+    top = max(s[c]["median_abs_pct"] for s in series.values() for c in cycles)
+    ax.set_ylim(0, top * 1.45)
     ax.set_ylabel("median |model / measured - 1| (%)")
     ax.set_title(f"epa2022: {run.problem.vehicles.n} vehicles, {FOLDS}-fold cross-validation "
                  "by test vehicle", fontsize=9)
-    ax.legend(fontsize=7)
+    ax.legend(fontsize=7, ncol=2, loc="upper center")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
