@@ -167,15 +167,19 @@ def register(sub) -> None:
     """Add ``xlsim calibrate`` to the command line."""
     from .driver import DEFAULT_FIT
 
+    import textwrap
+
     p = sub.add_parser(
         "calibrate", help="fit parameters and the motor's loss model to measured vehicles",
-        description="Fit chosen parameters (any numeric parameter of `xlsim params`) and the "
+        description=textwrap.fill(
+                    "Fit chosen parameters (any numeric parameter of `xlsim params`) and the "
                     "loss coefficients k_c, k_i, k_m, P_0 of the motor/generator maps (MODEL.md "
                     "8; the maps are regenerated inside the fit) to the measured plug energy "
                     "of real vehicles, with scipy.optimize.least_squares (bounded, robust "
                     "loss). Every vehicle is the preset with its own row's values. Writes a "
                     "calibration file (JSON) to apply with --calibration, and prints the "
                     "errors per cycle: uncalibrated, in-sample and k-fold cross-validated.",
+                    width=88),
         epilog=CALIBRATE_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("vehicles", help="CSV of measured vehicles (see below)")
     p.add_argument("-o", "--output", required=True, metavar="FILE.json",
