@@ -457,3 +457,23 @@ def test_a_fit_under_midpoint_records_it(synthetic_csv):
     assert run.problem.base.step_rule == "midpoint"
     # measured with paper's rule, fitted with midpoint: the fit absorbs the difference in eta_chg
     assert run.calibration.parameters["charger_efficiency"] != pytest.approx(0.87, rel=1e-6)
+
+
+def test_shipped_statistics_are_reproduced_from_its_values():
+    """The in-sample errors stored in epa2022.json follow from its values and the data file (the
+    calibration is what docs/make_validation.py makes, with this engine)."""
+    from xlsim.calibration import fit as F
+    from xlsim.calibration.driver import make_problem
+    from xlsim.calibration.file import load_calibration
+    from xlsim.calibration.vehicles import read_vehicles
+
+    cal = load_calibration("epa2022")
+    names = [f["name"] for f in cal.fitted]
+    prob = make_problem(read_vehicles(ROOT / "docs" / "data" / "epa2022_calibration.csv"), names,
+                        step_rule=cal.step_rule)
+    assert prob.vehicles.n == cal.data["rows_used"]
+    stats = F.statistics_by_cycle(prob.relative_errors({**cal.parameters,
+                                                        **cal.map_coefficients}))
+    for cycle, s in cal.fit["statistics"].items():
+        assert stats[cycle]["median_abs_pct"] == pytest.approx(s["median_abs_pct"], abs=1e-3)
+        assert stats[cycle]["bias_pct"] == pytest.approx(s["bias_pct"], abs=1e-3)
