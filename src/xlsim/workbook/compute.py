@@ -240,18 +240,23 @@ def backup_path_of(path: Path) -> Path:
 
 
 def compute_workbook(path: str | Path, out: str | Path | None = None, backup: bool = True,
-                     resize: bool = True) -> ComputeReport:
+                     resize: bool = True, calibration=None) -> ComputeReport:
     """``xlsim compute``: read the workbook's inputs, resize if asked, recompute, patch.
 
     The result is the workbook itself (or, with ``out``, a copy of it) with only xlsim's cells
     changed (:mod:`xlsim.workbook.package`): everything else the user added stays. The file that
     is replaced (the workbook itself, or an existing ``out``) is kept as ``<name>.backup.xlsx``
     unless ``backup`` is False; a file another program saved meanwhile is never replaced.
+    ``calibration`` (:class:`xlsim.calibration.file.Calibration`) is applied to the inputs read,
+    before resizing: its values are written onto Inputs and its maps onto MotorMap and
+    GeneratorMap (those cells become xlsim's for this compute).
     """
     path = Path(path)
     read, evaluate_model, _write = powertrain_functions(path)
     source = snapshot(path)
     model = read(path)
+    if calibration is not None:
+        model = calibration.apply_to_model(model, str(path))
     target = _check_output_path(Path(out)) if out is not None else path
     in_place = target.resolve() == path.resolve()
     warnings = list(model.notes) + _macro_warnings(path, target)  # notes: numeric text read
@@ -262,7 +267,8 @@ def compute_workbook(path: str | Path, out: str | Path | None = None, backup: bo
     warnings += stale_temp_files(target)
     model, result, resizing = evaluate_model(model, resize=resize)
     saved = backup_path_of(target) if backup and target.exists() else None
-    warnings += patch_into(path, target, model, result, resizing, before, saved)
+    warnings += patch_into(path, target, model, result, resizing, before, saved,
+                           calibrated=calibrated_cells(calibration))
     return ComputeReport(model, result, target, resizing, saved, warnings + list(result.warnings))
 
 
@@ -305,9 +311,24 @@ def generator_of(model):
                                                                    m.data.motor))
 
 
-def patch_spec(model, resizing: Resizing | None, target: Path, source: Path) -> PatchSpec:
+def calibrated_cells(calibration) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """(Inputs names, whole sheets) that applying ``calibration`` sets in a workbook: its
+    parameter values (and step rule), and with a map the two map sheets and their sources."""
+    if calibration is None:
+        return (), ()
+    from . import layout as L
+
+    names = tuple(calibration.overrides())
+    if calibration.map_model is None:
+        return names, ()
+    return names + ("motor_map_source", "generator_map_source"), (L.MOTOR, L.GENERATOR)
+
+
+def patch_spec(model, resizing: Resizing | None, target: Path, source: Path,
+               calibrated: tuple = ((), ())) -> PatchSpec:
     """What of the generated workbook is xlsim's (:class:`~xlsim.workbook.package.PatchSpec`):
-    the computed sheets, Inputs' formula cells, and the machine scale resizing set."""
+    the computed sheets, Inputs' formula cells, the machine scale resizing set, and what a
+    calibration set (``calibrated``: Inputs names, whole sheets; :func:`calibrated_cells`)."""
     if getattr(model, "mode", None) == "icv":
         from . import icv_layout as IL
 
@@ -317,7 +338,8 @@ def patch_spec(model, resizing: Resizing | None, target: Path, source: Path) -> 
 
         sheets, inputs = L.COMPUTED_SHEETS, L.INPUTS
     names = (model.SCALE, f"{model.SCALE}_before_resize") if resizing is not None else ()
-    return PatchSpec(tuple(sheets), inputs, names,
+    names += tuple(n for n in calibrated[0] if n not in names)
+    return PatchSpec(tuple(sheets) + tuple(calibrated[1]), inputs, names,
                      drop_macros=source.suffix.lower() == ".xlsm"
                      and target.suffix.lower() != ".xlsm")
 
@@ -342,7 +364,8 @@ def _uncompressed_xlsxwriter():
 
 
 def patch_into(source: Path, target: Path, model, result: Result, resizing: Resizing | None,
-               before: Snapshot | None, backup: Path | None) -> list[str]:
+               before: Snapshot | None, backup: Path | None,
+               calibrated: tuple = ((), ())) -> list[str]:
     """Replace ``target`` by ``source`` with xlsim's cells for ``model`` and ``result`` patched in.
 
     ``before``: the snapshot of ``target`` taken before reading (it is replaced only if still the
@@ -356,7 +379,7 @@ def patch_into(source: Path, target: Path, model, result: Result, resizing: Resi
         raise WorkbookError(f"the cycle {model.cycle_name!r} has {model.cycle.duration_s} points, "
                             f"more than a workbook holds ({MAX_WORKBOOK_CYCLE_S})",
                             where=str(target))
-    spec = patch_spec(model, resizing, target, source)
+    spec = patch_spec(model, resizing, target, source, calibrated)
     warnings: list[str] = []
     with atomic_path(target, suffix=target.suffix.lower(), expect=before) as tmp:
         # the generated workbook lies beside the target too (named like the temporary file,
