@@ -365,26 +365,27 @@ def _cell_xml(path: Path, sheet: str, ref: str) -> str:
 
 @pytest.mark.parametrize("payload", PAYLOADS)
 def test_formula_payloads_are_written_back_as_text(base, tmp_path, payload):
-    """Text that looks like a formula, in the *_source info cells (typed as text or as a formula)
-    and in a cycle's source row: read as text, written back as text, never as a formula."""
+    """Text that looks like a formula, in the *_source info cells and in a cycle's source row:
+    read as text and kept as text, never turned into a formula. A formula the user typed there
+    is the user's own cell: compute (which patches only xlsim's cells) leaves it as it was."""
     import openpyxl
 
     src, out = tmp_path / "p.xlsx", tmp_path / "p_out.xlsx"
     edit_cells(base, src, {(L.INPUTS, input_cell("motor_map_source")): "x" + payload,
-                           (L.CYCLES, "B3"): payload})
+                           (L.CYCLES, "B3"): "x" + payload})
     # the same payload as a *formula* cell: edit_cells writes "=..." as <f>
-    edit_cells(src, src.with_name("q.xlsx"),
-               {(L.INPUTS, input_cell("battery_table_source")): payload
-                if payload.startswith("=") else "=" + payload})
-    compute_workbook(src.with_name("q.xlsx"), out=out)
+    q = src.with_name("q.xlsx")
+    formula = payload if payload.startswith("=") else "=" + payload
+    edit_cells(src, q, {(L.INPUTS, input_cell("battery_table_source")): formula})
+    compute_workbook(q, out=out)
     wb = openpyxl.load_workbook(out, data_only=False)
     for sheet, ref, want in ((L.INPUTS, input_cell("motor_map_source"), "x" + payload),
-                             (L.CYCLES, "B3", payload),
-                             (L.INPUTS, input_cell("battery_table_source"),
-                              payload if payload.startswith("=") else "=" + payload)):
+                             (L.CYCLES, "B3", "x" + payload)):
         c = wb[sheet][ref]
         assert c.data_type == "s" and c.value == want, (ref, c.data_type, c.value)
         assert "<f>" not in _cell_xml(out, sheet, ref)
+    ref = input_cell("battery_table_source")
+    assert _cell_xml(out, L.INPUTS, ref) == _cell_xml(q, L.INPUTS, ref)  # the user's, untouched
     # and the model the output holds reads back with the text unchanged
     assert read_workbook(out).sources["motor_map_source"] == "x" + payload
 

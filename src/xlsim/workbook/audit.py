@@ -17,7 +17,7 @@ from ..errors import WorkbookError
 from ..simulate import acceleration_for
 from . import layout as L
 from .recalc import (Difference, compare_values, find_soffice, poison_cached_values,
-                     read_values, recalc_formulas)
+                     recalc_formulas)
 from .sheetxml import read_cells
 
 DEFAULT_REL_TOL = 1e-9
