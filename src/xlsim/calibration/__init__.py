@@ -8,3 +8,7 @@
 
 docs/validation.md describes the shipped calibration ``epa2022`` and how well it predicts.
 """
+
+DEFAULT_FIT = ("k_c", "k_i", "k_m", "P_0", "aux_power_W", "charger_efficiency")
+"""What ``xlsim calibrate`` fits unless ``--fit`` says otherwise (here, not in :mod:`.driver`,
+so that registering the command imports nothing heavy)."""

@@ -165,9 +165,9 @@ def cmd_calibrate(args) -> int:
 
 def register(sub) -> None:
     """Add ``xlsim calibrate`` to the command line."""
-    from .driver import DEFAULT_FIT
-
     import textwrap
+
+    from . import DEFAULT_FIT
 
     p = sub.add_parser(
         "calibrate", help="fit parameters and the motor's loss model to measured vehicles",

@@ -13,9 +13,7 @@ from . import fit as F
 from .file import STEP_RULES, Calibration
 from .vehicles import MEASURED_UNITS, UNIT_COLUMNS, VehicleSet
 
-DEFAULT_FIT = ("k_c", "k_i", "k_m", "P_0", "aux_power_W", "charger_efficiency")
-"""What ``xlsim calibrate`` fits unless told otherwise: the machine's loss model, the auxiliary
-load and the charger (the wall energy holds both)."""
+from . import DEFAULT_FIT  # noqa: F401 (re-exported): the loss model, aux load and charger
 
 
 @dataclass
