@@ -107,7 +107,11 @@ def test_bev_results_are_finite_or_refused_naming_a_parameter(case):
         if want is None:
             assert math.isnan(got), key
         else:  # SCL ~ (SOC_0 - SOC_end) cancels when the vehicle barely uses charge: abs 1e-9
-            assert math.isfinite(got) and got == pytest.approx(want, rel=1e-9, abs=1e-9), key
+            # a ratio of two energies that are themselves at rounding level (a subnormal mass
+            # with almost no drag: ED_T ~ 1e-9 MJ/100 km) agrees only to the rounding of its terms
+            tiny = abs(r.summary.get("ED_T_MJ_per_100km") or 0.0) < 1e-6
+            rel = 1e-6 if tiny and "efficiency" in key else 1e-9
+            assert math.isfinite(got) and got == pytest.approx(want, rel=rel, abs=1e-9), key
     # ... also where the single run refuses an input that still gives finite numbers there (a
     # subnormal battery capacity: the batch recharges every second, the single run refuses SOC
     # going to -inf); every number the batch gives is finite or NaN

@@ -216,7 +216,8 @@ def test_compute_in_place_keeps_every_addition(base, tmp_path):
     assert "my_total" in wb.defined_names
     assert wb.properties.creator == "an LCA practitioner"
     assert wb[L.RESULTS].protection.sheet
-    assert len(wb[L.RESULTS].conditional_formatting) == 1
+    # the user's rule on I4:I9 (apply_additions) beside xlsim's own red-check rules
+    assert "I4:I9" in {str(cf.sqref) for cf in wb[L.RESULTS].conditional_formatting}
     assert_engine_values(work, work)
 
 
@@ -270,6 +271,12 @@ def test_calc_chain_is_dropped_and_full_calc_set(base, tmp_path):
     assert b'fullCalcOnLoad="1"' in after["xl/workbook.xml"]
 
 
+def _without_cycle_column(col: str, seconds: int) -> dict:
+    """edit_cells edits that empty a cycle's column of the Cycles sheet (name, unit and source
+    rows, then one row per second)."""
+    return {(L.CYCLES, f"{col}{r}"): None for r in range(1, 3 + seconds + 1)}
+
+
 def test_shorter_calc_removes_old_rows_keeps_users_cells(base, tmp_path):
     """Choosing a shorter cycle (60 s -> ... ) lays Calc out again: xlsim's rows the new block
     lacks are gone, the user's cells beside and below stay."""
@@ -286,7 +293,10 @@ def test_shorter_calc_removes_old_rows_keeps_users_cells(base, tmp_path):
     mine = tmp_path / "mine.xlsx"
     openpyxl_edit(work, mine, add)
     long_rows = blocks_of(parts(mine))[L.CALC].r1
-    edit_cells(mine, work, {(L.INPUTS, input_cell("cycle_name")): "short60"})
+    # Calc has rows for the longest cycle on Cycles: choosing short60 alone keeps 766 rows, so
+    # the user also takes HWFET off the Cycles sheet (column C, 3 label rows + 766 seconds)
+    edit_cells(mine, work, {(L.INPUTS, input_cell("cycle_name")): "short60",
+                            **_without_cycle_column("C", 766)})
     compute_workbook(work, backup=False)
     p = parts(work)
     rect = blocks_of(p)[L.CALC]
@@ -415,7 +425,8 @@ def test_shorter_calc_without_block_names(tmp_path):
                                   extra_cycles=[short_cycle(60, "short60")]))
     assert not blocks_of(parts(long))
     work = tmp_path / "short.xlsx"
-    edit_cells(long, work, {(L.INPUTS, input_cell("cycle_name")): "short60"})
+    edit_cells(long, work, {(L.INPUTS, input_cell("cycle_name")): "short60",
+                            **_without_cycle_column("B", 766)})  # HWFET off the Cycles sheet
     compute_workbook(work, backup=False)
     rect = blocks_of(parts(work))[L.CALC]
     assert rect.r1 == L.CALC_FIRST_ROW + 60 - 1
