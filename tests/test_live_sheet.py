@@ -329,10 +329,14 @@ def test_every_input_has_its_check_validation_and_red_format(tmp_path):
         for spec in specs:
             ref = L.cell(lay.INPUT_ROW_OF[spec.name], L.INPUT_VALUE_COL)
             d = dv[ref]
-            assert d.type == "custom" and d.errorStyle in (None, "stop")  # stop: the default
+            want = "list" if spec.choices else "custom"  # a word (step_rule): its drop-down list
+            assert d.type == want and d.errorStyle in (None, "stop")  # stop: the default
             assert d.showErrorMessage and d.showInputMessage
             assert spec.unit in d.prompt or spec.unit == "-"
-            assert f"{ref}" in d.formula1.replace("$", "")
+            if spec.choices:
+                assert d.formula1 == '"' + ",".join(spec.choices) + '"'
+            else:
+                assert f"{ref}" in d.formula1.replace("$", "")
             row = lay.INPUT_ROW_OF[spec.name] + 1
             assert f"B{row}:H{row}" in cf
         for name in ("cycle_name",) + (("run_mode",) if powertrain == "bev" else ()):

@@ -267,8 +267,10 @@ def compute_workbook(path: str | Path, out: str | Path | None = None, backup: bo
     warnings += stale_temp_files(target)
     model, result, resizing = evaluate_model(model, resize=resize)
     saved = backup_path_of(target) if backup and target.exists() else None
+    names, sheets = calibrated_cells(calibration)
+    names += tuple(getattr(model, "text_numbers", ()))  # numbers typed as text: written as numbers
     warnings += patch_into(path, target, model, result, resizing, before, saved,
-                           calibrated=calibrated_cells(calibration))
+                           calibrated=(names, sheets))
     return ComputeReport(model, result, target, resizing, saved, warnings + list(result.warnings))
 
 

@@ -56,6 +56,7 @@ class ICVWorkbookModel(ResizingInputs):
     sources: dict[str, str] = field(default_factory=lambda: {"engine_map_source": "default"})
     foreign: list[str] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
+    text_numbers: list[str] = field(default_factory=list)  # Inputs names typed as text
     mode: str = MODE
     SCALE = "engine_torque_scale"
 
@@ -140,7 +141,8 @@ def read_icv_workbook(path: str | Path) -> ICVWorkbookModel:
                             target_t_0_60_s=resize["target_t_0_60_s"],
                             engine_torque_scale_before_resize=resize[
                                 "engine_torque_scale_before_resize"],
-                            sources=sources, foreign=foreign, notes=rd.notes)
+                            sources=sources, foreign=foreign, notes=rd.notes,
+                            text_numbers=rd.text_numbers)
 
 
 # -- writing ----------------------------------------------------------------------------------------

@@ -68,5 +68,7 @@ class WorkbookModel(ResizingInputs):
     foreign: list[str] = field(default_factory=list)
     """What the reader found that xlsim did not write (extra sheets, charts, macros, cells)."""
     notes: list[str] = field(default_factory=list)
+    text_numbers: list[str] = field(default_factory=list)
+    """Inputs names whose cell held a number typed as text: compute writes them as numbers."""
     """What the reader noted: an input cell holding numeric text, read as its number."""
 

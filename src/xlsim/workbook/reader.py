@@ -588,6 +588,8 @@ class SheetReader:
         self.wb, self.path, self.input_ref = wb, path, input_ref
         self.sheets: dict[str, dict] = {}
         self.notes: list[str] = []
+        self.text_numbers: list[str] = []
+        """Inputs names whose cell held a number typed as text (compute writes the number)."""
         """Numeric text read as a number (one line per cell)."""
 
     def cells_of(self, sheet: str) -> dict:
@@ -617,9 +619,12 @@ class SheetReader:
         for spec in specs:
             raw, where = self.value_of(spec.name)
             # a word parameter (step_rule) is text, checked by its spec; the rest are numbers
+            n_notes = len(self.notes)
             num = raw if spec.choices else _number_or_none(
                 raw, f"{where} ({spec.name})", f"a number in {spec.unit}", spec.optional,
                 self.notes)
+            if len(self.notes) > n_notes:
+                self.text_numbers.append(spec.name)
             try:
                 values[spec.name] = spec.check(num)
             except ParameterError as exc:
@@ -659,8 +664,11 @@ class SheetReader:
         out = {}
         for name, optional in names_optional:
             raw, where = self.value_of(name)
+            n_notes = len(self.notes)
             v = _number_or_none(raw, f"{where} ({name})", "a positive number", optional,
                                 self.notes)
+            if len(self.notes) > n_notes:
+                self.text_numbers.append(name)
             if v is not None and not v > 0:
                 raise WorkbookError(f"{v:g} is not positive", where=f"{where} ({name})")
             out[name] = v
@@ -731,7 +739,8 @@ def read_workbook(path: str | Path) -> WorkbookModel:
                          baseline_motor_torque_scale=resize["baseline_motor_torque_scale"],
                          target_t_0_60_s=resize["target_t_0_60_s"],
                          motor_torque_scale_before_resize=resize["motor_torque_scale_before_resize"],
-                         sources=sources, foreign=foreign, notes=rd.notes)
+                         sources=sources, foreign=foreign, notes=rd.notes,
+                         text_numbers=rd.text_numbers)
 
 
 # -- Cycles ---------------------------------------------------------------------------------------
