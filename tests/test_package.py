@@ -19,8 +19,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from lxml import etree
 
-from workbook_helpers import (add_everything, fast_cells, openpyxl_edit, short_cycle,
-                              small_model, write_small)
+from workbook_helpers import (add_everything, fast_cells, openpyxl_edit, short60_workbook,
+                              short_cycle, small_model, write_small)
 from xlsim.cli import main
 from xlsim.workbook import layout as L
 from xlsim.workbook.compute import backup_path_of, compute_workbook
@@ -34,11 +34,7 @@ PATCHED = ("xl/workbook.xml", "xl/styles.xml", "[Content_Types].xml",
 
 @pytest.fixture(scope="module")
 def base(tmp_path_factory) -> Path:
-    folder = tmp_path_factory.mktemp("package")
-    path = folder / "base.xlsx"
-    write_small(path, small_model("compact", "short60", "cd", keep=["hwfet"],
-                                  extra_cycles=[short_cycle(60, "short60")]))
-    return path
+    return short60_workbook(tmp_path_factory.mktemp("package"))
 
 
 # -- reading a package -----------------------------------------------------------------------------

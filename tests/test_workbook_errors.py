@@ -13,8 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from workbook_helpers import (edit_cells, input_cell, openpyxl_edit, short_cycle, small_model,
-                              write_small)
+from workbook_helpers import edit_cells, input_cell, openpyxl_edit, short60_workbook
 from xlsim.cli import main
 from xlsim.workbook import layout as L
 from xlsim.workbook.compute import backup_path_of, compute_workbook, write_model
@@ -24,11 +23,7 @@ from xlsim.workbook.recalc import read_values
 
 @pytest.fixture(scope="module")
 def base(tmp_path_factory) -> Path:
-    folder = tmp_path_factory.mktemp("errors")
-    path = folder / "base.xlsx"
-    write_small(path, small_model("compact", "short60", "cd", keep=["hwfet"],
-                                  extra_cycles=[short_cycle(60, "short60")]))
-    return path
+    return short60_workbook(tmp_path_factory.mktemp("errors"))
 
 
 def refused(path: Path, capsys, *args) -> str:

@@ -59,6 +59,15 @@ def small_model(preset="compact", cycle="udds", mode="cd", keep=None, extra_cycl
     return m
 
 
+def short60_workbook(folder: Path) -> Path:
+    """``base.xlsx`` in ``folder``: the compact BEV on a 60 s cycle, with HWFET beside it on Cycles
+    (the shared base workbook of the package and bad-input tests)."""
+    path = Path(folder) / "base.xlsx"
+    write_small(path, small_model("compact", "short60", "cd", keep=["hwfet"],
+                                  extra_cycles=[short_cycle(60, "short60")]))
+    return path
+
+
 def write_small(path: Path, model) -> tuple:
     """Evaluate (no resizing) and write; return (model, result, baseline)."""
     model, result, _ = evaluate(model, resize=False)
