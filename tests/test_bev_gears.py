@@ -15,7 +15,7 @@ import pytest
 
 from xlsim.analysis.erv import (DEFAULT_GEAR_STEP, GEARS_COLUMNS, erv_gears, one_gear,
                                 parse_gears, with_gears)
-from xlsim.batch import BatchParameterError, run_batch
+from xlsim.batch import run_batch
 from xlsim.cli import main
 from xlsim.cycles import load_cycle
 from xlsim.errors import ParameterError
@@ -219,11 +219,45 @@ def test_resizing_with_gears_restores_0_60():
     assert res.torque_scale < 1.0  # a lighter vehicle needs less torque
 
 
-def test_batch_refuses_multi_gear_bevs():
-    with pytest.raises(BatchParameterError) as exc:
-        run_batch({"mass_kg": [1400.0, 1500.0], "transmission_ratio_2": [None, 0.7]}, ["udds"])
-    assert exc.value.column == "transmission_ratio_2" and exc.value.row == 1
-    assert "one gear" in exc.value.message
+@pytest.mark.parametrize("mode", ["cd", "cs"])
+def test_batch_runs_multi_gear_bevs_as_single_runs(mode):
+    """Rows with one, two and three gears (and a road-load row) in one table: each row's summary
+    is its single run's, to 1e-12 (the batch computes them with the single run's functions)."""
+    rows = [{"mass_kg": 1400.0},
+            {"mass_kg": 1500.0, "transmission_ratio": 2.0, "transmission_ratio_2": 1.0},
+            {"mass_kg": 1800.0, "transmission_ratio": 2.2, "transmission_ratio_2": 1.3,
+             "transmission_efficiency_2": 0.96, "motor_torque_scale": 0.8},
+            {"mass_kg": 1600.0, "transmission_ratio": 2.5, "transmission_ratio_2": 1.5,
+             "transmission_ratio_3": 0.9, "transmission_efficiency_3": 0.95},
+            {"mass_kg": 1700.0, "transmission_ratio": 2.0, "transmission_ratio_2": 1.0,
+             "road_load_A_N": 150.0, "road_load_B_N_per_mps": 1.5,
+             "road_load_C_N_per_mps2": 0.45}]
+    cycles = ["udds", "us06"]
+    out = run_batch(rows, cycles, mode=mode, as_frame=False)
+    for i, row in enumerate(rows):
+        p = BASE.replace(**row)
+        for j, name in enumerate(cycles):
+            want = simulate(p, load_cycle(name), DATA, mode).summary
+            for key, a in want.items():
+                if key == "cycle":
+                    continue
+                b = out[key][i * len(cycles) + j]
+                if a is None:
+                    assert math.isnan(b), (i, name, key)
+                else:
+                    assert b == pytest.approx(a, rel=1e-12, abs=1e-300), (i, name, key, a, b)
+
+
+def test_batch_resizes_multi_gear_bevs_as_resize_motor():
+    from xlsim.batch import resize_batch
+
+    rows = [{"mass_kg": 1800.0},
+            {"mass_kg": 1800.0, "transmission_ratio": 2.0, "transmission_ratio_2": 1.0}]
+    out = resize_batch(rows, BASE, as_frame=False)
+    for i, row in enumerate(rows):
+        want = resize_motor(BASE.replace(**row), DATA.motor, baseline=BASE)
+        assert out["motor_torque_scale"][i] == pytest.approx(want.torque_scale, rel=1e-12)
+        assert out["t_0_60_before_s"][i] == pytest.approx(want.t_0_60_before_s, rel=1e-12)
 
 
 # -- erv --gears ----------------------------------------------------------------------------------

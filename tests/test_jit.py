@@ -13,11 +13,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from xlsim.batch import _bilinear_cells, parameter_table, prepare_cycle, summaries
+from xlsim.batch import parameter_table, prepare_cycle, summaries
 from xlsim.cycles import load_cycle
 from xlsim.params import Parameters
 from xlsim.physics import battery as bat
 from xlsim.physics import jit
+from xlsim.physics import maps
 from xlsim.physics.maps import axis_cell
 from xlsim.simulate import default_data, per_second, simulate
 
@@ -146,8 +147,7 @@ def test_second_process_loads_the_kernels_from_the_cache():
 
 @needs_numba
 def test_axis_cell_is_match_type_1_clamped():
-    jit._compile()
-    cell = jit._axis_cell  # the compiled helper (a numba dispatcher after _compile)
+    cell = jit.compiled(maps.cell_of)  # the physics function, compiled as it stands
     axis = np.array([0.0, 0.1, 0.25, 0.5, 0.9, 1.0])
     for x in [-1.0, 0.0, 0.05, 0.1, 0.25, 0.2499999, 0.5, 0.9, 0.95, 1.0, 1.0000001, 7.0]:
         assert cell(axis, x) == axis_cell(axis, x), x
@@ -217,17 +217,17 @@ def test_totals_2d_equal_the_1d_solver():
 
 
 @needs_numba
-def test_bilinear_cells_equal_numpy():
+def test_compiled_bilinear_value_equals_numpy_bilinear():
+    """The compiled voltage-drop lookup is maps.bilinear_value itself: the same bits as the
+    vectorised maps.bilinear, inside, on and outside the grid."""
     rng = np.random.default_rng(2)
-    flat = rng.random(2 * 7 * 9)
-    i = rng.integers(0, 6, (5, 40))
-    j = rng.integers(0, 8, (1, 40))
-    fr, fc = rng.random((5, 40)), rng.random((1, 40))
-    off = np.where(rng.random((5, 40)) < 0.5, 0, 63)
-    np.testing.assert_array_equal(jit.bilinear_cells(flat, 9, i, fr, j, fc, off),
-                                  _bilinear_cells(flat, 9, i, fr, j, fc, off))
-    np.testing.assert_array_equal(jit.bilinear_cells(flat, 9, i[0], fr[0], j[0], fc[0]),
-                                  _bilinear_cells(flat, 9, i[0], fr[0], j[0], fc[0]))
+    t = default_data().battery
+    value = jit.compiled(maps.bilinear_value)
+    p = np.concatenate([rng.uniform(-1e4, 1.2 * t.power_W[-1], 300), t.power_W])
+    s = np.concatenate([rng.uniform(-0.1, 1.1, 300), np.resize(t.soc, p.size - 300)])
+    want = maps.bilinear(t.power_W, t.soc, t.voltage_drop_V, p, s)
+    got = np.array([value(t.power_W, t.soc, t.voltage_drop_V, a, b) for a, b in zip(p, s)])
+    np.testing.assert_array_equal(got, want)
 
 
 @needs_numba
@@ -248,8 +248,8 @@ def test_batch_with_jit_equals_numpy_batch(mode):
 def test_batch_default_follows_the_policy(monkeypatch):
     pt = parameter_table({"mass_kg": [1400.0, 1600.0]})
     calls = []
-    real = jit.battery_totals
-    monkeypatch.setattr(jit, "battery_totals", lambda *a: calls.append(1) or real(*a))
+    real = jit.battery
+    monkeypatch.setattr(jit, "battery", lambda *a, **k: calls.append(1) or real(*a, **k))
     summaries(pt, "udds")
     assert bool(calls) == jit.available()
     calls.clear()

@@ -54,13 +54,14 @@ import numpy as np
 
 from .cycles import cycle_arrays
 from .errors import ParameterError, PerformanceError, XlsimError
-from .params import (EXTRA_GEAR_NAMES, GRAVITY_MPS2, MJ_PER_KWH, MPH_MPS, NAMES, ROAD_LOAD_NAMES,
-                     SPECS, Parameters)
+from .params import (EXTRA_GEAR_NAMES, GEAR_RATIO_NAMES, MJ_PER_KWH, NAMES, ROAD_LOAD_NAMES, SPECS,
+                     Parameters, RoadLoadMixin, _ParametersMethods)
 from .physics import battery as bat
 from .physics import jit as _jit
-from .physics.maps import RAD_PER_S_PER_RPM, MachineMap
-from .physics.performance import DEFAULT_RESIZE_TOLERANCE_S, MEAN_SPEED_MPS
+from .physics.maps import MachineMap
+from .physics.performance import DEFAULT_RESIZE_TOLERANCE_S, GoalSeekError, goal_seek_rows
 from .result import SUMMARY_KEYS
+from .simulate import VehicleData, acceleration_for, per_second
 
 RESULT_KEYS: tuple[str, ...] = tuple(k for k in SUMMARY_KEYS if k != "cycle")
 """Summary columns of a batch result (the keys of ``xlsim run --json`` less ``cycle``)."""
@@ -309,14 +310,6 @@ def parameter_table(table, preset: str = "compact", base: Parameters | None = No
         raise BatchParameterError(f"{cols['air_density_kg_per_m3'][r]:g} kg/m3 is too small to "
                                   f"convert road_load_C_N_per_mps2 into a drag area", r,
                                   "air_density_kg_per_m3")
-    geared = np.stack([~np.isnan(cols[k]) for k in EXTRA_GEAR_NAMES])
-    bad = np.flatnonzero(geared.any(axis=0))
-    if bad.size:
-        r = int(bad[0])
-        name = EXTRA_GEAR_NAMES[int(np.argmax(geared[:, r]))]
-        raise BatchParameterError(
-            "the batch engine models one gear: multi-gear BEVs (transmission_ratio_2 .. 4) run "
-            "in the single-run engine only (xlsim run, xlsim.simulate.simulate)", r, name)
     soc_min = 1.0 - cols["depth_of_discharge"]
     bad = np.flatnonzero(soc_min >= cols["soc_initial"])
     if bad.size:
@@ -328,102 +321,83 @@ def parameter_table(table, preset: str = "compact", base: Parameters | None = No
 
 
 # ------------------------------------------------------------------------------------------------
-# lookups
+# the kernel: one chunk of variants on one cycle, by the single run's own functions
 # ------------------------------------------------------------------------------------------------
 
-class _Axis:
-    """A strictly increasing grid axis; regular ones are looked up by arithmetic (no search)."""
-
-    def __init__(self, axis):
-        a = np.asarray(axis, dtype=float)
-        self.a = a
-        self.lo = float(a[0])
-        self.hi = float(a[-1])
-        self.n = a.size
-        d = np.diff(a)
-        self.regular = bool(a.size >= 2 and np.all(np.abs(d - d[0]) <= 1e-12 * abs(d[0])))
-        self.inv_step = 1.0 / float(d[0]) if a.size >= 2 else 0.0
-
-    def same(self, other: "_Axis") -> bool:
-        return self.n == other.n and bool(np.array_equal(self.a, other.a))
-
-    def cell(self, x):
-        """(i, f) as :func:`xlsim.physics.maps.axis_cell` (equal to rounding; f may be 1 - 1 ulp
-        in the lower cell where axis_cell gives f = 0 in the upper one: the same value)."""
-        xc = np.minimum(np.maximum(x, self.lo), self.hi)
-        if self.regular:
-            u = (xc - self.lo) * self.inv_step
-            i = u.astype(np.intp)
-            np.minimum(i, self.n - 2, out=i)
-            return i, u - i
-        i = np.searchsorted(self.a, xc, side="right") - 1
-        i = np.minimum(np.maximum(i, 0), self.n - 2)
-        x0 = self.a[i]
-        return i, (xc - x0) / (self.a[i + 1] - x0)
-
-
-def _bilinear_cells(flat_table, ncol, i, fr, j, fc, offset=None):
-    """Bilinear value at cells (i, j) with fractions (fr, fc) of a table flattened row-major."""
-    k = i * ncol + j
-    if offset is not None:
-        k += offset
-    z00 = flat_table.take(k)
-    z01 = flat_table.take(k + 1)
-    z10 = flat_table.take(k + ncol)
-    z11 = flat_table.take(k + (ncol + 1))
-    z0 = z00 + fc * (z01 - z00)
-    z1 = z10 + fc * (z11 - z10)
-    return z0 + fr * (z1 - z0)
-
-
 class _Machines:
-    """The motor and generator maps prepared for fast lookups (shared axes where possible)."""
+    """The motor and generator maps of a batch (their axes are prepared and cached by
+    :mod:`xlsim.physics.maps` on first use)."""
 
     def __init__(self, motor: MachineMap, generator: MachineMap):
         self.motor, self.generator = motor, generator
-        self.m_T, self.m_S = _Axis(motor.torque_Nm), _Axis(motor.speed_rpm)
-        self.g_T, self.g_S = _Axis(generator.torque_Nm), _Axis(generator.speed_rpm)
-        self.mc_S = _Axis(motor.max_torque_speed_rpm)
-        self.gc_S = _Axis(generator.max_torque_speed_rpm)
-        self.m_curve = np.asarray(motor.max_torque_Nm, dtype=float)
-        self.g_curve = np.asarray(generator.max_torque_Nm, dtype=float)
-        self.max_speed_rpm = motor.max_speed_rpm
-        self.shared_map = self.m_T.same(self.g_T) and self.m_S.same(self.g_S)
-        if self.shared_map:
-            self.stacked = np.concatenate([np.asarray(motor.efficiency, float).ravel(),
-                                           np.asarray(generator.efficiency, float).ravel()])
-            self.gen_offset = motor.efficiency.size
-        self.m_flat = np.ascontiguousarray(motor.efficiency, dtype=float).ravel()
-        self.g_flat = np.ascontiguousarray(generator.efficiency, dtype=float).ravel()
-
-    def curve(self, which, n_b, speed_cell_cache):
-        axis = self.mc_S if which == "m" else self.gc_S
-        values = self.m_curve if which == "m" else self.g_curve
-        i, f = speed_cell_cache(axis)
-        y0 = values.take(i)
-        return y0 + f * (values.take(i + 1) - y0)
 
 
-# ------------------------------------------------------------------------------------------------
-# the kernel: one chunk of variants on one cycle
-# ------------------------------------------------------------------------------------------------
+class _Variants(RoadLoadMixin):
+    """Rows of a parameter table that agree on the road-load rows (all given or none) and on the
+    number of gears, as a parameter set whose values are columns: what the single run's functions
+    (:func:`xlsim.simulate.per_second`, :func:`xlsim.simulate.acceleration_for`, the road-load
+    and gear properties of :class:`~xlsim.params.Parameters`) take for ``params``, so that they
+    compute all the rows at once, variants (n, 1) against seconds (1, N).
 
-def _compact(x: np.ndarray):
-    """A constant column as a scalar (broadcasts for free), otherwise an (n, 1) column."""
-    if x.size and np.all(x == x[0]):
-        return float(x[0])
-    return x.reshape(-1, 1)
+    ``shape`` (n, 1) or (n,) is the shape of each value; with ``compact`` a value that is the same
+    in every row is a float (it broadcasts for free: e.g. the motor speed is computed once per
+    cycle when no variant changes the tire or the gears). An optional row that is empty in the
+    group (road load, gears beyond ``n_gears``) is None, as in a single parameter set; an empty
+    ``transmission_efficiency_g`` is gear 1's.
+    """
+
+    n_gears = _ParametersMethods.n_gears
+    gear_ratios = _ParametersMethods.gear_ratios
+    gear_efficiencies = _ParametersMethods.gear_efficiencies
+    soc_min = _ParametersMethods.soc_min
+
+    def __init__(self, cols: Mapping[str, np.ndarray], step_rule: str = "paper",
+                 shape: str = "column", compact: bool = True):
+        n = np.asarray(cols["mass_kg"]).size
+        self.n = n
+        self.step_rule = step_rule
+        geared = any(not np.isnan(cols[k]).all() for k in EXTRA_GEAR_NAMES)
+        # gear arrays (n_gears, n, 1) need the rows' axis: keep the driveline's columns whole
+        whole = ("differential_ratio", "differential_efficiency") if geared else ()
+        for name in NAMES:
+            if SPECS[name].choices:
+                continue
+            x = np.asarray(cols[name], dtype=float)
+            if SPECS[name].optional:
+                if np.isnan(x).all():
+                    setattr(self, name, None)
+                    continue
+                if name.startswith("transmission_efficiency_"):
+                    x = np.where(np.isnan(x), cols["transmission_efficiency"], x)
+            if compact and name not in whole and x.size and np.all(x == x[0]):
+                setattr(self, name, float(x[0]))
+            else:
+                setattr(self, name, x.reshape(-1, 1) if shape == "column" else x)
+
+
+def _gear_count(cols: Mapping[str, np.ndarray]) -> np.ndarray:
+    """Gears of each row: 1 + the gear ratios 2 .. 4 given (validated without gaps)."""
+    return 1 + sum(~np.isnan(cols[name]) for name in GEAR_RATIO_NAMES[1:])
+
+
+def _groups(cols: Mapping[str, np.ndarray]):
+    """(rows, columns of those rows) of the rows alike in road-load use and gear count; rows is
+    ``slice(None)`` when all rows are alike."""
+    key = _gear_count(cols) * 2 + ~np.isnan(cols["road_load_A_N"])
+    if key.size == 0 or np.all(key == key[0]):
+        yield slice(None), cols
+        return
+    for k in np.unique(key):
+        rows = np.flatnonzero(key == k)
+        yield rows, {name: v[rows] for name, v in cols.items()}
 
 
 @dataclass(frozen=True)
 class _PreparedCycle:
     name: str
-    v: np.ndarray          # (1, N)
-    a: np.ndarray          # (1, N)
-    moving: np.ndarray     # (1, N) bool
-    cos_g: np.ndarray | None
-    sin_g: np.ndarray | None
-    v_mph1: np.ndarray     # v_mph + 1
+    speed_mps: np.ndarray  # (N,) the cycle's speeds
+    grade_rad: np.ndarray | None
+    v: np.ndarray          # (1, N) evaluation speeds
     distance_km: float
     N: int
     step_rule: str = "paper"
@@ -432,11 +406,10 @@ class _PreparedCycle:
 
 
 def prepare_cycle(cycle, step_rule: str = "paper") -> _PreparedCycle:
-    """Per-cycle work done once for all variants (acceleration, standstill mask, distance, grade).
+    """Per-cycle work done once for all variants (speeds, grade, distance, top speed).
 
     ``v`` holds the speeds at which the forces of each second are evaluated (MODEL.md 0: v_i for
-    ``step_rule`` paper, (v_{i-1} + v_i)/2 for midpoint); ``a`` is the backward difference of the
-    cycle's speeds either way.
+    ``step_rule`` paper, (v_{i-1} + v_i)/2 for midpoint).
     """
     from .physics import road_load
 
@@ -444,34 +417,17 @@ def prepare_cycle(cycle, step_rule: str = "paper") -> _PreparedCycle:
         if cycle.step_rule == step_rule:
             return cycle
         cycle = cycle.source
-    v, grade = cycle_arrays(cycle)
-    a = road_load.acceleration_mps2(v)
-    top = float(np.max(v)) if v.size else 0.0
-    v = road_load.evaluation_speed_mps(v, step_rule)
-    cos_g = sin_g = None
-    if grade is not None:
-        g = np.asarray(grade, dtype=float)
-        cos_g, sin_g = np.cos(g)[None, :], np.sin(g)[None, :]
-    return _PreparedCycle(getattr(cycle, "name", "cycle"), v[None, :], a[None, :],
-                          (v > 0)[None, :], cos_g, sin_g, (v / MPH_MPS + 1.0)[None, :],
+    speed, grade = cycle_arrays(cycle)
+    top = float(np.max(speed)) if speed.size else 0.0
+    v = road_load.evaluation_speed_mps(speed, step_rule)
+    return _PreparedCycle(getattr(cycle, "name", "cycle"), speed, grade, v[None, :],
                           float(road_load.cycle_distance_km(v)), v.size, step_rule, cycle, top)
 
 
 def _resolved(cols: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
-    """The quantities the model uses, per variant (road load A, B, C resolved like Parameters)."""
-    rl = ~np.isnan(cols["road_load_A_N"])
-    mass, rho = cols["mass_kg"], cols["air_density_kg_per_m3"]
-    out = dict(cols)
-    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-        out["f_R"] = np.where(rl, cols["road_load_A_N"] / (mass * GRAVITY_MPS2),
-                              cols["rolling_resistance"])
-        out["c_spin"] = np.where(rl, cols["road_load_B_N_per_mps"], cols["spin_loss_N_per_mps"])
-        out["cda"] = np.where(rl, cols["road_load_C_N_per_mps2"] / (0.5 * rho),
-                              cols["drag_coefficient"] * cols["frontal_area_m2"])
-    out["ratio"] = cols["differential_ratio"] * cols["transmission_ratio"]
-    out["eff"] = cols["differential_efficiency"] * cols["transmission_efficiency"]
-    out["soc_min"] = 1.0 - cols["depth_of_discharge"]
-    return out
+    """The parameter columns per variant, as the kernel takes them (:class:`_Variants` resolves
+    the road load and the gears with the properties of :class:`~xlsim.params.Parameters`)."""
+    return dict(cols)
 
 
 def _check_road_load_positive(r: Mapping[str, np.ndarray], top_speed_mps: float) -> None:
@@ -480,253 +436,83 @@ def _check_road_load_positive(r: Mapping[str, np.ndarray], top_speed_mps: float)
     from .params import NEGATIVE_ROAD_LOAD_HINT, negative_road_load_text
     from .physics.road_load import negative_road_load_speed_mps
 
-    a = r["mass_kg"] * GRAVITY_MPS2 * r["f_R"]
-    c = 0.5 * r["air_density_kg_per_m3"] * r["cda"]
-    v = negative_road_load_speed_mps(a, r["c_spin"], c, top_speed_mps)
-    bad = np.flatnonzero(~np.isnan(v))
-    if bad.size:
-        i = int(bad[0])
-        name = ("road_load_B_N_per_mps" if not np.isnan(r["road_load_A_N"][i])
-                else "spin_loss_N_per_mps")
-        raise BatchParameterError(negative_road_load_text(a[i], r["c_spin"][i], c[i], v[i],
-                                                          top_speed_mps), i, name,
-                                  NEGATIVE_ROAD_LOAD_HINT)
+    for rows, cols in _groups(r):
+        grp = _Variants(cols, shape="row", compact=False)
+        a, b, c = (np.broadcast_to(x, (grp.n,)) for x in grp.road_load_coefficients)
+        v = negative_road_load_speed_mps(a, b, c, top_speed_mps)
+        bad = np.flatnonzero(~np.isnan(v))
+        if bad.size:
+            i = int(bad[0])
+            row = i if isinstance(rows, slice) else int(rows[i])
+            name = "road_load_B_N_per_mps" if grp.uses_road_load else "spin_loss_N_per_mps"
+            raise BatchParameterError(negative_road_load_text(a[i], b[i], c[i], v[i],
+                                                              top_speed_mps), row, name,
+                                      NEGATIVE_ROAD_LOAD_HINT)
 
 
 def acceleration_batch(r: Mapping[str, np.ndarray], motor_map: MachineMap, torque_scale=None):
-    """0-60 mph runs of many variants (paper 2.6), as :func:`acceleration_run`, shape (n, 60).
+    """0-60 mph runs of many variants (paper 2.6): :func:`xlsim.simulate.acceleration_for` on the
+    rows' columns (gears included), arrays (n, 60).
 
-    ``r`` holds resolved columns (:func:`_resolved`). Returns (t_0_60 (n,) with NaN where 60 mph is
-    never reached, max force at this scale (n, 60), resisting force (n, 60), net force (n, 60)).
+    Returns (t_0_60 (n,) with NaN where 60 mph is never reached, max force at this scale (n, 60),
+    resisting force (n, 60), net force (n, 60)).
     """
-    col = lambda k: np.asarray(r[k], dtype=float).reshape(-1, 1)  # noqa: E731
-    k = col("motor_torque_scale") if torque_scale is None else np.asarray(
-        torque_scale, dtype=float).reshape(-1, 1)
-    v = MEAN_SPEED_MPS
-    ratio, eff, radius, mass = col("ratio"), col("eff"), col("tire_radius_m"), col("mass_kg")
-    rpm = v / radius * ratio / RAD_PER_S_PER_RPM
-    ax = _Axis(motor_map.max_torque_speed_rpm)
-    i, f = ax.cell(rpm)
-    curve = np.asarray(motor_map.max_torque_Nm, dtype=float)
-    y0 = curve.take(i)
-    t_max = k * (y0 + f * (curve.take(i + 1) - y0))
-    f_max = t_max * eff * ratio / radius
-    f_r = mass * GRAVITY_MPS2 * col("f_R")
-    f_d = 0.5 * col("air_density_kg_per_m3") * col("cda") * v * v
-    f_s = col("c_spin") * v
-    net = f_max - f_r - f_d - f_s
-    with np.errstate(divide="ignore", invalid="ignore"):
-        dt = np.where(net > 0, mass * (1.0 + col("rotational_inertia_factor")) * MPH_MPS / net,
-                      np.nan)
-    reached = np.all(net > 0, axis=1)
-    t = np.where(reached, np.sum(dt, axis=1), np.nan)
-    return t, f_max, f_r + f_d + f_s, net
-
-
-def _battery_batch(P, table, V, cap, soc0, soc_min):
-    """The battery of many variants (paper 2.5): dQ_total, recharges and SOC_end per variant.
-
-    ``P`` is (n, N); the other arguments scalars or (n, 1) columns. The fixed-point iteration of
-    :func:`~xlsim.physics.battery.simulate_battery` on all variants at once; a variant stops
-    iterating at its own convergence (so its numbers are those of the 1-D solver); variants with a
-    recharge inside the cycle, or without convergence, are solved one by one by the 1-D solver.
-    """
-    n, N = P.shape
-    bc = lambda x: np.broadcast_to(np.asarray(x, dtype=float), (n, 1))  # noqa: E731
-    V_all, cap_all, soc0_all, smin_all = bc(V), bc(cap), bc(soc0), bc(soc_min)
-    dq_total = np.empty(n)
-    soc_end = np.empty(n)
-    recharges = np.zeros(n, dtype=np.int64)
-    fallback = np.zeros(n, dtype=bool)
-
-    pax, sax = _Axis(table.power_W), _Axis(table.soc)
-    T = np.ascontiguousarray(table.voltage_drop_V, dtype=float).ravel()
-    soc_axis = sax.a
-    ns = sax.n
-    ip, fp = pax.cell(np.abs(P))
-    base = ip * ns
-    sign = np.sign(P)
-    # dV(|P_i|, SOC axis column j) for the columns the SOC trace visits, interpolated along the
-    # power axis once (the power cell does not change between iterations): the 1-D solver's `rows`
-    columns: dict[int, tuple[np.ndarray, np.ndarray]] = {}
-
-    def column(j, b, f):
-        if j not in columns:
-            k = b + j
-            t0 = T.take(k)
-            z0 = t0 + f * (T.take(k + ns) - t0)
-            t1 = T.take(k + 1)
-            z1 = t1 + f * (T.take(k + (ns + 1)) - t1)
-            columns[j] = (z0, z1 - z0)
-        return columns[j]
-
-    def drop(b, f, soc):
-        lo, hi = float(np.min(soc)), float(np.max(soc))
-        jl, jh = (int(x) for x in sax.cell(np.array([lo, hi]))[0])
-        if jl == jh and soc_axis[0] <= lo and hi <= soc_axis[-1]:
-            # one SOC cell for the whole chunk (the usual case): no gathers, axis_cell's fraction
-            z0, dz = column(jl, b, f)
-            x0 = soc_axis[jl]
-            return z0 + (soc - x0) / (soc_axis[jl + 1] - x0) * dz
-        j, fs = sax.cell(soc)
-        k = b + j
-        t0 = T.take(k)
-        z0 = t0 + f * (T.take(k + ns) - t0)
-        t1 = T.take(k + 1)
-        z1 = t1 + f * (T.take(k + (ns + 1)) - t1)
-        return z0 + fs * (z1 - z0)
-
-    def charge(P, sign, dV, Vc, q_full, capc, smc):
-        v = Vc - sign * dV
-        dQ = P / v / 3600.0
-        q_end = q_full - np.cumsum(dQ, axis=1)
-        # min(Q/Q0) < SOC_min  <=>  any(Q/Q0 < SOC_min): division by Q0 > 0 is monotone
-        rech = np.min(q_end, axis=1) / capc[:, 0] < smc[:, 0]
-        return dQ, q_end, rech
-
-    rows = np.arange(n)
-    Pa, sa, ba, fa = P, sign, base, fp
-    Vc, capc, s0c, smc = V_all, cap_all, soc0_all, smin_all
-    q_full = s0c * capc
-    soc = np.empty_like(P)
-    soc[:] = s0c
-    dV = drop(ba, fa, soc)
-    for _ in range(MAX_BATTERY_ITERATIONS):
-        dQ, q_end, rech = charge(Pa, sa, dV, Vc, q_full, capc, smc)
-        soc[:, 0] = q_full[:, 0] / capc[:, 0]
-        np.divide(q_end[:, :-1], capc, out=soc[:, 1:])
-        dV_new = drop(ba, fa, soc)
-        diff = np.abs(dV_new - dV)
-        conv = np.max(diff, axis=1, initial=0.0) <= 1e-13
-        done = conv & ~rech
-        if done.any():
-            d = np.flatnonzero(done)
-            dQf, q_endf, rechf = charge(Pa[d], sa[d], dV_new[d], Vc[d], q_full[d], capc[d],
-                                        smc[d])
-            ok = ~rechf
-            rid = rows[d]
-            dq_total[rid[ok]] = np.sum(dQf[ok], axis=1)
-            # SOC_end = (Q_start of the last second - dQ_last) / Q_0, as the 1-D solver has it
-            q_last = q_endf[:, -2] if N > 1 else q_full[d][:, 0]
-            soc_end[rid[ok]] = ((q_last - dQf[:, -1]) / capc[d][:, 0])[ok]
-            fallback[rid[~ok]] = True
-        fallback[rows[rech]] = True
-        keep = ~(conv | rech)
-        if not keep.any():
-            break
-        if not keep.all():
-            kk = np.flatnonzero(keep)
-            rows = rows[kk]
-            columns.clear()
-            Pa, sa, ba, fa, dV_new = Pa[kk], sa[kk], ba[kk], fa[kk], dV_new[kk]
-            Vc, capc, s0c, smc = Vc[kk], capc[kk], s0c[kk], smc[kk]
-            q_full, soc = q_full[kk], soc[kk]
-        dV = dV_new
-    else:
-        fallback[rows] = True
-    for r in np.flatnonzero(fallback):
-        tr = bat.simulate_battery(P[r], table, float(V_all[r, 0]), float(cap_all[r, 0]),
-                                  float(soc0_all[r, 0]), float(smin_all[r, 0]))
-        dq_total[r] = float(np.sum(tr.dQ_Ah))
-        recharges[r] = tr.recharges
-        soc_end[r] = tr.soc_end
-    return dq_total, recharges, soc_end
-
-
-def _bilinear_cells_jit(flat_table, ncol, i, fr, j, fc, offset=None):
-    """:func:`_bilinear_cells` compiled (:func:`xlsim.physics.jit.bilinear_cells`), the same
-    arithmetic in the same order; the numpy version if numba cannot be loaded."""
-    z = _jit.bilinear_cells(flat_table, ncol, i, fr, j, fc, offset)
-    return _bilinear_cells(flat_table, ncol, i, fr, j, fc, offset) if z is None else z
-
-
-def _battery_jit(P, table, V, cap, soc0, soc_min):
-    """:func:`_battery_batch` by the compiled sequential recursion (:mod:`xlsim.physics.jit`),
-    recharges included (no 1-D fallback needed); None if numba cannot be loaded."""
-    return _jit.battery_totals(P, table, V, cap, soc0, soc_min)
+    n = np.asarray(r["mass_kg"]).size
+    t = np.empty(n)
+    f_max, res, net = np.empty((n, 60)), np.empty((n, 60)), np.empty((n, 60))
+    k_all = None if torque_scale is None else np.broadcast_to(
+        np.asarray(torque_scale, dtype=float).reshape(-1), (n,))
+    for rows, cols in _groups(r):
+        grp = _Variants(cols, compact=False)
+        k = None if k_all is None else k_all[rows].reshape(-1, 1)
+        acc = acceleration_for(grp, motor_map, k)
+        m = grp.n
+        t[rows] = np.broadcast_to(acc.t_0_60_rows_s(), (m,))
+        f_max[rows] = np.broadcast_to(acc.max_force_N, (m, 60))
+        res[rows] = np.broadcast_to(acc.rolling_N + acc.drag_N + acc.spin_N, (m, 60))
+        net[rows] = np.broadcast_to(acc.net_force_N, (m, 60))
+    return t, f_max, res, net
 
 
 def _chunk_on_cycle(r: Mapping[str, np.ndarray], cyc: _PreparedCycle, machines: _Machines,
                     table, mode: str, t_0_60: np.ndarray, use_jit: bool = False
                     ) -> dict[str, np.ndarray]:
-    """The summary of every variant of one chunk on one cycle (as :func:`simulate.summarise`)."""
-    n = next(iter(r.values())).size
-    c = {k: _compact(np.asarray(r[k])) for k in (
-        "mass_kg", "f_R", "air_density_kg_per_m3", "cda", "c_spin", "rotational_inertia_factor",
-        "tire_radius_m", "ratio", "eff", "motor_torque_scale", "regen_max_fraction", "regen_a",
-        "regen_b", "aux_power_W", "battery_voltage_V", "battery_capacity_Ah", "soc_initial",
-        "soc_min")}
-    v, moving = cyc.v, cyc.moving
-    # 2.1 tire patch
-    if cyc.cos_g is None:
-        f_r = np.where(moving, c["mass_kg"] * GRAVITY_MPS2 * c["f_R"], 0.0)
-    else:
-        f_r = np.where(moving, c["mass_kg"] * GRAVITY_MPS2 * (c["f_R"] * cyc.cos_g + cyc.sin_g),
-                       0.0)
-    f_d = 0.5 * c["air_density_kg_per_m3"] * c["cda"] * v * v
-    f_s = c["c_spin"] * v
-    f_a = c["mass_kg"] * (1.0 + c["rotational_inertia_factor"]) * cyc.a
-    f_t = f_r + f_d + f_a + f_s
-    drive = f_t > 0
-    p_t_sum = np.sum(np.where(drive, f_t * v, 0.0), axis=-1)
-    t_t = c["tire_radius_m"] * f_t
-    w_t = v / c["tire_radius_m"]
-    # 2.2 driveline
-    ratio, eff, k = c["ratio"], c["eff"], c["motor_torque_scale"]
-    w_b = ratio * w_t
-    n_b = w_b / RAD_PER_S_PER_RPM
-    t_b = np.where(drive, t_t / (eff * ratio), t_t * eff / ratio)  # t_t > 0 <=> f_t > 0 (r > 0)
-    m = machines
-    cells: dict[int, tuple] = {}
+    """The summary of every variant of one chunk on one cycle (as :func:`simulate.summarise`):
+    paper 2.1-2.4 by :func:`xlsim.simulate.per_second` on the rows' columns, the battery of all
+    rows by :func:`xlsim.physics.battery.battery_totals` (compiled with ``use_jit``), then
+    :func:`_summary_columns`. Rows of another road-load use or gear count are a group each."""
+    data = VehicleData(machines.motor, machines.generator, table)
+    groups = list(_groups(r))
+    if len(groups) == 1:
+        return _group_on_cycle(r, cyc, data, mode, t_0_60, use_jit)
+    n = np.asarray(r["mass_kg"]).size
+    out: dict[str, np.ndarray] = {}
+    for rows, cols in groups:
+        res = _group_on_cycle(cols, cyc, data, mode, t_0_60[rows], use_jit)
+        for k, v in res.items():
+            if k not in out:
+                out[k] = np.empty(n, dtype=v.dtype)
+            out[k][rows] = v
+    return out
 
-    def speed_cell(axis: _Axis):
-        for key, (ax, val) in cells.items():
-            if ax.same(axis):
-                return val
-        val = axis.cell(n_b)
-        cells[id(axis)] = (axis, val)
-        return val
 
-    # 2.3 motor: T_max and over capability
-    t_max = k * m.curve("m", n_b, speed_cell)
-    over = (t_b > t_max) | (n_b > m.max_speed_rpm)
-    over_sum = np.sum(np.broadcast_to(over, (n, cyc.N)), axis=-1)
-    # 2.4 regeneration
-    sf = c["regen_max_fraction"] / (1.0 + c["regen_a"] * np.exp(-c["regen_b"] * cyc.v_mph1))
-    t_max_gen = k * m.curve("g", n_b, speed_cell)
-    braking = t_b < 0
-    demand = sf * np.where(braking, -t_b, 0.0)
-    t_reg = np.where(braking, np.minimum(demand, t_max_gen), 0.0)
-    j, fc = speed_cell(m.m_S)
-    lookup = _bilinear_cells_jit if use_jit else _bilinear_cells
-    if m.shared_map:
-        x = np.where(drive, t_b, t_reg) / k
-        i, fr = m.m_T.cell(x)
-        eta = lookup(m.stacked, m.m_S.n, i, fr, j, fc, np.where(drive, 0, m.gen_offset))
-        eta_m = eta_g = eta
-    else:
-        i, fr = m.m_T.cell(np.maximum(t_b, 0.0) / k)
-        eta_m = lookup(m.m_flat, m.m_S.n, i, fr, j, fc)
-        jg, fcg = speed_cell(m.g_S)
-        i, fr = m.g_T.cell(t_reg / k)
-        eta_g = lookup(m.g_flat, m.g_S.n, i, fr, jg, fcg)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        ed_m = np.where(t_b > 0, w_b * t_b / eta_m, 0.0)
-    e_regen = w_b * t_reg * eta_g
-    ed_m = np.broadcast_to(ed_m, (n, cyc.N))
-    ed_m_sum = np.sum(ed_m, axis=-1)
-    e_regen_sum = np.sum(np.broadcast_to(e_regen, (n, cyc.N)), axis=-1)
+def _group_on_cycle(r, cyc: _PreparedCycle, data: VehicleData, mode: str, t_0_60, use_jit):
+    """:func:`_chunk_on_cycle` of rows alike in road-load use and gear count."""
+    grp = _Variants(r, cyc.step_rule)
+    n, N = grp.n, cyc.N
+    cols = per_second(grp, cyc.speed_mps, cyc.grade_rad, data)  # 2.1-2.4
+    total = lambda key: np.broadcast_to(np.sum(cols[key], axis=-1), (n,))  # noqa: E731
     # 2.5 battery
-    power = np.ascontiguousarray(np.broadcast_to(ed_m - e_regen + c["aux_power_W"], (n, cyc.N)))
-    args = (power, table, c["battery_voltage_V"], c["battery_capacity_Ah"], c["soc_initial"],
-            c["soc_min"])
+    power = np.ascontiguousarray(np.broadcast_to(
+        bat.battery_power_W(cols["ED_m_W"], cols["E_regen_W"], grp.aux_power_W), (n, N)))
     with np.errstate(all="ignore"):
-        res = _battery_jit(*args) if use_jit else None
-        dq_total, recharges, soc_end = res if res is not None else _battery_batch(*args)
-    suspect = _voltage_may_collapse(power, table, c["battery_voltage_V"])
-    out = _summary_columns(r, cyc, table, mode, np.broadcast_to(p_t_sum, (n,)),
-                            np.broadcast_to(ed_m_sum, (n,)), np.broadcast_to(e_regen_sum, (n,)),
-                            dq_total, recharges, soc_end, over_sum, t_0_60)
+        dq_total, recharges, soc_end = bat.battery_totals(
+            power, data.battery, grp.battery_voltage_V, grp.battery_capacity_Ah,
+            grp.soc_initial, grp.soc_min, compiled=use_jit)
+    suspect = _voltage_may_collapse(power, data.battery, grp.battery_voltage_V)
+    out = _summary_columns(_Variants(r, shape="row", compact=False), cyc, data.battery, mode,
+                           total("P_T_W"), total("ED_m_W"), total("E_regen_W"), dq_total,
+                           recharges, soc_end, total("over_capability"), t_0_60)
     out["_suspect"] = suspect
     return out
 
@@ -785,12 +571,12 @@ def _summary_columns(r, cyc, table, mode, p_t_sum, ed_m_sum, e_regen_sum, dq_tot
     """The summary's columns (the same formulas as :func:`xlsim.simulate.summarise`)."""
     n = dq_total.size
     distance = cyc.distance_km
-    soc0, soc_min, cap = r["soc_initial"], r["soc_min"], r["battery_capacity_Ah"]
-    V = r["battery_voltage_V"]
+    soc0, soc_min, cap = r.soc_initial, r.soc_min, r.battery_capacity_Ah
+    V = r.battery_voltage_V
     nan = np.full(n, np.nan)
     if mode == "cd":
         scl = np.asarray(bat.stationary_charging_losses_kWh(
-            table, r["charging_power_W"], soc0, soc_min, soc_end, cap, recharges), dtype=float)
+            table, r.charging_power_W, soc0, soc_min, soc_end, cap, recharges), dtype=float)
     else:
         scl = np.zeros(n)
     if distance > 0:
@@ -798,13 +584,13 @@ def _summary_columns(r, cyc, table, mode, p_t_sum, ed_m_sum, e_regen_sum, dq_tot
         ed_t, ed_m, e_regen = per_100km(p_t_sum), per_100km(ed_m_sum), per_100km(e_regen_sum)
         if mode == "cd":
             ed_el_kwh = bat.plug_energy_kWh_per_100km(V, dq_total, scl, distance,
-                                                      r["charger_efficiency"])
+                                                      r.charger_efficiency)
             ed_f = np.zeros(n)
         else:
             ed_el_kwh = np.zeros(n)
             ed_f = MJ_PER_KWH * bat.fuel_energy_kWh_per_100km(
-                V, dq_total, distance, r["cs_generator_efficiency"], r["cs_gear_efficiency"],
-                r["engine_efficiency"])
+                V, dq_total, distance, r.cs_generator_efficiency, r.cs_gear_efficiency,
+                r.engine_efficiency)
     else:
         ed_t = ed_m = e_regen = ed_el_kwh = ed_f = nan
     ed_el = MJ_PER_KWH * ed_el_kwh
@@ -1184,7 +970,7 @@ def resize_batch(changed, baseline=None, *, target_t_0_60_s=None, preset: str = 
     tol = DEFAULT_RESIZE_TOLERANCE_S if tolerance_s is None else float(tolerance_s)
     pt = parameter_table(changed, preset)
     n = pt.n
-    r = _resolved(pt.columns)
+    r = pt.columns
     if target_t_0_60_s is None:
         if baseline is None:
             raise ValueError("give a baseline vehicle or target 0-60 mph times")
@@ -1195,7 +981,7 @@ def resize_batch(changed, baseline=None, *, target_t_0_60_s=None, preset: str = 
         if bt.n not in (1, n):
             raise ParameterError(f"the baseline table has {bt.n} rows, expected 1 or {n}",
                                  where="baseline")
-        target = acceleration_batch(_resolved(bt.columns), data.motor)[0]
+        target = acceleration_batch(bt.columns, data.motor)[0]
         bad = np.flatnonzero(np.isnan(target))
         if bad.size:
             raise PerformanceError("the baseline vehicle never reaches 60 mph: there is no 0-60 "
@@ -1210,7 +996,10 @@ def resize_batch(changed, baseline=None, *, target_t_0_60_s=None, preset: str = 
     before = acceleration_batch(r, data.motor)[0]
     _, f1, res, _ = acceleration_batch(r, data.motor, torque_scale=np.ones(n))
     inertial = (r["mass_kg"] * (1.0 + r["rotational_inertia_factor"]))[:, None]
-    k = _resize_scale_batch(target, f1, res, inertial, tol, max_iterations)
+    try:
+        k = goal_seek_rows(target, f1, res, inertial, tol, max_iterations)
+    except GoalSeekError as exc:
+        raise PerformanceError(str(exc), where=f"row {exc.row}") from None
     after = acceleration_batch(r, data.motor, torque_scale=k)[0]
     out = {"target_t_0_60_s": target, "t_0_60_before_s": before,
            "motor_torque_scale_before": pt.columns["motor_torque_scale"].copy(),
@@ -1220,52 +1009,3 @@ def resize_batch(changed, baseline=None, *, target_t_0_60_s=None, preset: str = 
     import pandas as pd
 
     return pd.DataFrame(out)
-
-
-def _times(k, f1, res, inertial):
-    net = k[:, None] * f1 - res
-    ok = np.all(net > 0, axis=1)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t = np.sum(inertial * MPH_MPS / net, axis=1)
-    return np.where(ok, t, np.inf), net, ok
-
-
-def _resize_scale_batch(target, f1, res, inertial, tol, max_iterations):
-    """:func:`xlsim.physics.performance.resize_torque_scale` for every row at once."""
-    n = target.size
-    lo = np.max(res / f1, axis=1)
-    hi = np.maximum(2.0 * lo, 1.0)
-    while True:  # bracket: double hi until t(hi) <= target
-        t, _, _ = _times(hi, f1, res, inertial)
-        up = t > target
-        if not up.any():
-            break
-        lo = np.where(up, hi, lo)
-        hi = np.where(up, 2.0 * hi, hi)
-        if np.any(hi > 1e12):
-            row = int(np.flatnonzero(hi > 1e12)[0])
-            raise PerformanceError("no torque scale reaches the target 0-60 mph time",
-                                   where=f"row {row}")
-    k = hi.copy()
-    active = np.ones(n, dtype=bool)
-    for _ in range(max_iterations):
-        idx = np.flatnonzero(active)
-        if idx.size == 0:
-            return k
-        ka, f1a, ra, ia = k[idx], f1[idx], res[idx], inertial[idx]
-        t, net, ok = _times(ka, f1a, ra, ia)
-        err = t - target[idx]
-        done = np.abs(err) <= tol
-        active[idx[done]] = False
-        lo[idx] = np.where(~done & (err > 0), ka, lo[idx])
-        hi[idx] = np.where(~done & (err <= 0), ka, hi[idx])
-        with np.errstate(divide="ignore", invalid="ignore"):
-            slope = -np.sum(ia * MPH_MPS * f1a / (net * net), axis=1)
-            k_new = np.where(np.isfinite(t), ka - err / slope, 0.5 * (lo[idx] + hi[idx]))
-        bad = ~((lo[idx] < k_new) & (k_new < hi[idx]))
-        k_new = np.where(bad, 0.5 * (lo[idx] + hi[idx]), k_new)
-        k[idx] = np.where(done, ka, k_new)
-    if active.any():
-        raise PerformanceError("the torque-scale goal seek did not converge",
-                               where=f"row {int(np.flatnonzero(active)[0])}")
-    return k

@@ -289,7 +289,9 @@ class RoadLoadMixin:
     def rolling_resistance_used(self) -> float:
         """f_R used by the model: ``A / (M g)`` when A is given, else ``rolling_resistance``."""
         if self.uses_road_load:
-            return self.road_load_A_N / (self.mass_kg * GRAVITY_MPS2)
+            from .physics.road_load import rolling_resistance_from_road_load
+
+            return rolling_resistance_from_road_load(self.road_load_A_N, self.mass_kg)
         return self.rolling_resistance
 
     @property
@@ -301,13 +303,26 @@ class RoadLoadMixin:
     def drag_area_m2(self) -> float:
         """c_D A_F used by the model, m2: ``C / (0.5 rho)`` when C is given."""
         if self.uses_road_load:
-            half_rho = 0.5 * self.air_density_kg_per_m3
-            if not half_rho > 0:  # a subnormal density: 0.5 rho underflows (MODEL.md 10)
-                raise ParameterError(f"{self.air_density_kg_per_m3:g} kg/m3 is too small to "
-                                     f"convert road_load_C_N_per_mps2 into a drag area",
-                                     where="air_density_kg_per_m3")
-            return self.road_load_C_N_per_mps2 / half_rho
+            import numpy as np
+
+            from .physics.road_load import drag_area_from_road_load_m2
+
+            if not np.all(0.5 * self.air_density_kg_per_m3 > 0):  # subnormal: 0.5 rho underflows
+                raise ParameterError(f"{np.min(self.air_density_kg_per_m3):g} kg/m3 is too small "
+                                     f"to convert road_load_C_N_per_mps2 into a drag area",
+                                     where="air_density_kg_per_m3")  # (MODEL.md 10)
+            return drag_area_from_road_load_m2(self.road_load_C_N_per_mps2,
+                                               self.air_density_kg_per_m3)
         return self.drag_coefficient * self.frontal_area_m2
+
+    @property
+    def road_load_coefficients(self):
+        """The road load A (N), B (N s/m), C (N s2/m2) of F = A + B v + C v^2: as given, or
+        ``M g f_R``, ``c_spin``, ``0.5 rho c_D A_F`` (MODEL.md 1)."""
+        if self.uses_road_load:
+            return self.road_load_A_N, self.road_load_B_N_per_mps, self.road_load_C_N_per_mps2
+        return (self.mass_kg * GRAVITY_MPS2 * self.rolling_resistance, self.spin_loss_N_per_mps,
+                0.5 * self.air_density_kg_per_m3 * self.drag_coefficient * self.frontal_area_m2)
 
     def check_road_load_positive(self, top_speed_mps: float) -> None:
         """Refuse a road load A + B v + C v^2 that is negative between 0 and ``top_speed_mps``
@@ -315,12 +330,7 @@ class RoadLoadMixin:
         the load stays non-negative on the cycle. ParameterError naming B and the speed."""
         from .physics.road_load import negative_road_load_speed_mps
 
-        if self.uses_road_load:
-            a, b, c = self.road_load_A_N, self.road_load_B_N_per_mps, self.road_load_C_N_per_mps2
-        else:
-            a = self.mass_kg * GRAVITY_MPS2 * self.rolling_resistance
-            b = self.spin_loss_N_per_mps
-            c = 0.5 * self.air_density_kg_per_m3 * self.drag_coefficient * self.frontal_area_m2
+        a, b, c = self.road_load_coefficients
         v = float(negative_road_load_speed_mps(a, b, c, top_speed_mps))
         if not math.isnan(v):
             name = "road_load_B_N_per_mps" if self.uses_road_load else "spin_loss_N_per_mps"

@@ -79,11 +79,24 @@ def acceleration_for(params: Parameters, motor_map: MachineMap, torque_scale: fl
 def gear_arrays(params: Parameters) -> tuple[np.ndarray, np.ndarray]:
     """Overall ratios R_D R_Gg and efficiencies eta_D eta_Gg of the gears present (paper 2.2),
     each of shape (n_gears, 1), gear 1 first."""
-    ratio = np.array([driveline.overall_ratio(params.differential_ratio, r)
-                      for r in params.gear_ratios], dtype=float)[:, None]
-    eff = np.array([driveline.overall_efficiency(params.differential_efficiency, e)
-                    for e in params.gear_efficiencies], dtype=float)[:, None]
+    ratio = _gear_axis([driveline.overall_ratio(params.differential_ratio, r)
+                        for r in params.gear_ratios])
+    eff = _gear_axis([driveline.overall_efficiency(params.differential_efficiency, e)
+                      for e in params.gear_efficiencies])
     return ratio, eff
+
+
+def _gear_axis(values) -> np.ndarray:
+    """Per-gear values stacked along a new first axis: (n_gears, 1) for one vehicle, (n_gears, n,
+    1) for the (n, 1) columns of n variants."""
+    a = np.stack(np.broadcast_arrays(*(np.asarray(x, dtype=float) for x in values)))
+    return a[:, None] if a.ndim == 1 else a
+
+
+def _in_gear(arr, index):
+    """The values of ``arr`` (n_gears, ...) in gear ``index`` (0-based, the shape of one gear)."""
+    arr = np.broadcast_to(arr, (arr.shape[0],) + np.shape(index))
+    return np.take_along_axis(arr, np.asarray(index)[None], axis=0)[0]
 
 
 def geared_acceleration_run(params: Parameters, motor_map: MachineMap,
@@ -103,21 +116,20 @@ def geared_acceleration_run(params: Parameters, motor_map: MachineMap,
     k = p.motor_torque_scale if torque_scale is None else torque_scale
     v = MEAN_SPEED_MPS
     ratio, eff = gear_arrays(p)
-    n_g = v[None, :] / p.tire_radius_m * ratio / RAD_PER_S_PER_RPM
+    n_g = v / p.tire_radius_m * ratio / RAD_PER_S_PER_RPM
     t_max = k * linear(motor_map.max_torque_speed_rpm, motor_map.max_torque_Nm, n_g)
     force = t_max * eff * ratio / p.tire_radius_m
     allowed = n_g <= motor_map.max_speed_rpm
-    allowed = np.where(allowed.any(axis=0)[None, :], allowed, True)
+    allowed = np.where(allowed.any(axis=0)[None], allowed, True)
     from .physics.driveline import tie_band
 
     usable = np.where(allowed, force, -np.inf)
     largest = np.max(usable, axis=0)
     best = np.argmax(usable >= largest - tie_band(largest), axis=0)  # ties: the lower gear
-    cols = np.arange(v.size)
-    f_max = force[best, cols]
+    f_max = _in_gear(force, best)
     f_r, f_d, f_s, net, dt = increment_forces(p, f_max)
-    return GearedAcceleration(INCREMENTS_MPH, v, n_g[best, cols], t_max[best, cols], f_max, f_r,
-                              f_d, f_s, net, dt, gear=(best + 1).astype(float))
+    return GearedAcceleration(INCREMENTS_MPH, v, _in_gear(n_g, best), _in_gear(t_max, best),
+                              f_max, f_r, f_d, f_s, net, dt, gear=(best + 1).astype(float))
 
 
 TIRE_PATCH_KEYS = ("t_s", "v_mps", "v_s_mps", "grade_rad", "a_mps2", "F_R_N", "F_D_N", "F_S_N", "F_A_N",
@@ -195,7 +207,8 @@ def _machine(p: Parameters, cols, data: VehicleData, ratio, eff) -> dict[str, np
     v, t_t, w_t = cols["v_s_mps"], cols["T_T_Nm"], cols["Omega_T_rad_per_s"]
     w_b = driveline.machine_speed_rad_per_s(w_t, ratio)
     n_b = rpm_from_rad_per_s(w_b)
-    t_b = driveline.machine_torque_Nm(np.broadcast_to(t_t, w_b.shape), ratio, eff)
+    t_b = driveline.machine_torque_Nm(
+        np.broadcast_to(t_t, np.broadcast_shapes(np.shape(t_t), np.shape(w_b))), ratio, eff)
     # 2.3 motor
     m = data.motor
     cell = m.speed_cell(n_b)  # one speed lookup serves every map on the same speed axis
@@ -255,12 +268,11 @@ def geared_per_second(p: Parameters, cols: dict[str, np.ndarray], data: VehicleD
     feasible = ~allg["over"]
     speed_ok = allg["n_B_rpm"] <= data.motor.max_speed_rpm
     idx, over = choose_gears(p_all, feasible, speed_ok, allg["T_max_Nm"] - allg["T_B_Nm"])
-    sec = np.arange(idx.size)
     for key, arr in allg.items():
         if key == "SF":
             cols[key] = arr
         elif key != "over":
-            cols[key] = np.ascontiguousarray(arr[idx, sec])
+            cols[key] = np.ascontiguousarray(_in_gear(arr, idx))
     cols["over_capability"] = over.astype(float)
     cols["gear"] = (idx + 1).astype(float)
     cols.update({"n_all_rpm": allg["n_B_rpm"], "T_all_Nm": allg["T_B_Nm"],

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import jit as _jit
-from .maps import axis_cell, bilinear
+from .maps import axis_cell, bilinear, bilinear_value, lerp
 
 
 @dataclass(frozen=True)
@@ -116,8 +116,79 @@ def _integrate_charge(dQ_Ah, capacity_Ah, soc_initial, soc_min):
     return q_start, recharge
 
 
+def _integrate_charge_rows(dQ_Ah, capacity_Ah, soc_initial, soc_min):
+    """:func:`_integrate_charge` of every row of ``dQ_Ah`` (n, N); the per-variant values are
+    (n, 1). Rows without a recharge in one cumulative sum, the others one by one."""
+    q_full = soc_initial * capacity_Ah
+    q_end = q_full - np.cumsum(dQ_Ah, axis=1)
+    q_start = np.empty_like(dQ_Ah)
+    q_start[:, :1] = q_full
+    q_start[:, 1:] = q_end[:, :-1]
+    recharge = np.zeros_like(dQ_Ah)
+    if dQ_Ah.shape[1]:
+        # any(Q_end / Q_0 < SOC_min) <=> min(Q_end) / Q_0 < SOC_min: division by Q_0 > 0 is monotone
+        for r in np.flatnonzero(np.min(q_end, axis=1) / capacity_Ah[:, 0] < soc_min[:, 0]):
+            q_start[r], recharge[r] = _integrate_charge(dQ_Ah[r], capacity_Ah[r, 0],
+                                                        soc_initial[r, 0], soc_min[r, 0])
+    return q_start, recharge
+
+
+class _DropLookup:
+    """dV(|P_i|, SOC) of :meth:`VoltageDropTable.drop_at` for fixed powers ``P`` (n, N) and
+    changing SOC traces: the power cell of every second is found once, and the table's columns
+    interpolated along the power axis once per SOC cell visited (every second of a chunk usually
+    stays in one SOC cell: then no gathers at all). The same arithmetic as the bilinear lookup."""
+
+    def __init__(self, table: VoltageDropTable, P):
+        self.soc_axis = np.asarray(table.soc, dtype=float)
+        self.ns = self.soc_axis.size
+        self.T = np.ascontiguousarray(table.voltage_drop_V, dtype=float).ravel()
+        ip, self.fp = axis_cell(table.power_W, np.abs(P))
+        self.base = ip * self.ns
+        self.columns: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+
+    def subset(self, rows) -> "_DropLookup":
+        out = object.__new__(_DropLookup)
+        out.soc_axis, out.ns, out.T = self.soc_axis, self.ns, self.T
+        out.fp, out.base, out.columns = self.fp[rows], self.base[rows], {}
+        return out
+
+    def _column(self, j):
+        """dV(|P_i|, SOC axis point j) and the step to point j + 1, for every second."""
+        if j not in self.columns:
+            T, k, ns, f = self.T, self.base + j, self.ns, self.fp
+            z0 = lerp(T.take(k), T.take(k + ns), f)
+            z1 = lerp(T.take(k + 1), T.take(k + (ns + 1)), f)
+            self.columns[j] = (z0, z1 - z0)
+        return self.columns[j]
+
+    def drop(self, soc):
+        ax = self.soc_axis
+        if soc.size:
+            lo, hi = float(np.min(soc)), float(np.max(soc))
+            jl, jh = (int(x) for x in axis_cell(ax, np.array([lo, hi]))[0])
+            if jl == jh and ax[0] <= lo and hi <= ax[-1]:
+                z0, dz = self._column(jl)  # one SOC cell, inside the axis: axis_cell's fraction
+                x0 = ax[jl]
+                return z0 + (soc - x0) / (ax[jl + 1] - x0) * dz
+        j, fs = axis_cell(ax, soc)
+        T, k, ns, f = self.T, self.base + j, self.ns, self.fp
+        z0 = lerp(T.take(k), T.take(k + ns), f)
+        z1 = lerp(T.take(k + 1), T.take(k + (ns + 1)), f)
+        return lerp(z0, z1, fs)
+
+
+def _rows(power_W, *values):
+    """Powers as (n, N) and the per-variant values (scalars, (n,) or (n, 1)) as (n, 1)."""
+    p = np.asarray(power_W, dtype=float)
+    P = p.reshape(1, -1) if p.ndim < 2 else p
+    n = P.shape[0]
+    return (P,) + tuple(np.broadcast_to(np.asarray(x, dtype=float).reshape(-1, 1), (n, 1))
+                        for x in values)
+
+
 def simulate_battery(power_W, table: VoltageDropTable, nominal_voltage_V, capacity_Ah,
-                     soc_initial, soc_min, max_iterations=60) -> BatteryTrace:
+                     soc_initial, soc_min, max_iterations=60, compiled=None) -> BatteryTrace:
     """The battery through the cycle, second by second (paper 2.5 steps 1-9; MODEL.md 5).
 
     The recursion SOC_{i+1} = SOC_i - dQ_i(P_i, dV(P_i, SOC_i)) / Q_0 is solved vectorised, by
@@ -126,71 +197,173 @@ def simulate_battery(power_W, table: VoltageDropTable, nominal_voltage_V, capaci
     and falls back to the explicit second-by-second loop (:func:`simulate_battery_sequential`) if
     that has not happened within ``max_iterations``. Both give the same numbers to rounding.
 
-    With the optional compiled path on (:func:`xlsim.physics.jit.enabled`), the recursion runs
-    instead as the compiled sequential loop (:mod:`xlsim.physics.jit`; ``iterations`` is then 0,
-    as for :func:`simulate_battery_sequential`).
+    Variants: ``power_W`` of shape (n, N) and per-variant values that are scalars, (n,) or (n, 1)
+    give a trace of (n, N) arrays, every row the numbers it gets alone (each stops iterating at
+    its own convergence); ``iterations`` is then the largest count.
+
+    ``compiled`` (None: :func:`xlsim.physics.jit.enabled`): the recursion runs instead as the
+    compiled second-by-second loop :func:`sequential_battery` (``iterations`` is then 0, as for
+    :func:`simulate_battery_sequential`).
     """
-    if _jit.enabled():
-        arrays = _jit.battery_trace(power_W, table, nominal_voltage_V, capacity_Ah, soc_initial,
-                                    soc_min)
+    if _jit.enabled() if compiled is None else compiled:
+        arrays = _jit.battery(power_W, table, nominal_voltage_V, capacity_Ah, soc_initial,
+                              soc_min, trace=True)
         if arrays is not None:
             return BatteryTrace(*arrays, 0)
-    p = np.asarray(power_W, dtype=float)
-    # The power axis cell is fixed across iterations: interpolate the table rows once.
-
-    ip, fp = axis_cell(table.power_W, np.abs(p))
-    t = table.voltage_drop_V
-    rows = t[ip] + fp[:, None] * (t[ip + 1] - t[ip])  # dV(|P_i|, SOC axis), shape (N, n_soc)
-    soc_axis = table.soc
-    idx = np.arange(p.size)
-    sign = np.sign(p)
-
-    def drop(soc):
-        j, fs = axis_cell(soc_axis, soc)
-        z0 = rows[idx, j]
-        return z0 + fs * (rows[idx, j + 1] - z0)
-
-    dV = drop(np.full(p.size, soc_initial))
+    shape = np.shape(power_W)
+    P, V, cap, soc0, smin = _rows(power_W, nominal_voltage_V, capacity_Ah, soc_initial, soc_min)
+    n, N = P.shape
+    out = {k: np.empty((n, N)) for k in ("soc", "q", "dV", "V", "dQ", "rc")}
+    iterations = np.zeros(n, dtype=np.int64)
+    lookup = _DropLookup(table, P)
+    rows = np.arange(n)
+    Pa, Va, capa, s0a, sma = P, V, cap, soc0, smin
+    dV = lookup.drop(np.broadcast_to(s0a, (n, N)).copy())
     for iteration in range(1, max_iterations + 1):
-        v = nominal_voltage_V - sign * dV
-        dQ = p / v / 3600.0
-        q_start, recharge = _integrate_charge(dQ, capacity_Ah, soc_initial, soc_min)
-        soc = q_start / capacity_Ah
-        dV_new = drop(soc)
-        if np.max(np.abs(dV_new - dV), initial=0.0) <= 1e-13:
-            # this pass's trace is consistent: dV_i = dV(P_i, SOC_i) to 1e-13 V
-            soc_eos = (q_start - dQ) / capacity_Ah
-            soc_next = np.where(recharge > 0, soc_initial, soc_eos)
-            return BatteryTrace(soc, q_start, dV, v, p / v, dQ, soc_eos, recharge, soc_next,
-                                iteration)
+        v = terminal_voltage_V(Pa, dV, Va)
+        dQ = charge_Ah(current_A(Pa, v))
+        q_start, recharge = _integrate_charge_rows(dQ, capa, s0a, sma)
+        soc = q_start / capa
+        dV_new = lookup.drop(soc)
+        # this pass's trace is consistent where dV_i = dV(P_i, SOC_i) to 1e-13 V
+        conv = np.max(np.abs(dV_new - dV), axis=1, initial=0.0) <= 1e-13
+        if conv.any():
+            c, rc = rows[conv], conv
+            for key, arr in (("soc", soc), ("q", q_start), ("dV", dV), ("V", v), ("dQ", dQ),
+                             ("rc", recharge)):
+                out[key][c] = arr[rc]
+            iterations[c] = iteration
+            keep = np.flatnonzero(~conv)
+            if keep.size == 0:
+                break
+            rows, lookup = rows[keep], lookup.subset(keep)
+            Pa, Va, capa, s0a, sma, dV_new = (x[keep] for x in (Pa, Va, capa, s0a, sma, dV_new))
         dV = dV_new
-    return simulate_battery_sequential(p, table, nominal_voltage_V, capacity_Ah, soc_initial,
-                                       soc_min)
+    else:
+        for r in rows:  # not converged: the explicit loop
+            tr = simulate_battery_sequential(P[r], table, float(V[r, 0]), float(cap[r, 0]),
+                                             float(soc0[r, 0]), float(smin[r, 0]))
+            for key, arr in (("soc", tr.soc), ("q", tr.charge_Ah), ("dV", tr.voltage_drop_V),
+                             ("V", tr.voltage_V), ("dQ", tr.dQ_Ah), ("rc", tr.recharge)):
+                out[key][r] = arr
+    soc_eos = (out["q"] - out["dQ"]) / cap
+    soc_next = np.where(out["rc"] > 0, soc0, soc_eos)
+    arrays = (out["soc"], out["q"], out["dV"], out["V"], current_A(P, out["V"]), out["dQ"],
+              soc_eos, out["rc"], soc_next)
+    return BatteryTrace(*(a.reshape(shape) for a in arrays), int(np.max(iterations, initial=0)))
+
+
+def battery_totals(power_W, table: VoltageDropTable, nominal_voltage_V, capacity_Ah, soc_initial,
+                   soc_min, compiled=None):
+    """dQ_total (Ah), the number of recharges and SOC at the end of the cycle of every variant
+    (paper 2.5 steps 1-10), each (n,): :func:`simulate_battery` of ``power_W`` (n, N) summed, or,
+    ``compiled`` (None: :func:`xlsim.physics.jit.enabled`), the compiled loop keeping totals only."""
+    if _jit.enabled() if compiled is None else compiled:
+        arrays = _jit.battery(power_W, table, nominal_voltage_V, capacity_Ah, soc_initial,
+                              soc_min, trace=False)
+        if arrays is not None:
+            return arrays
+    tr = simulate_battery(power_W, table, nominal_voltage_V, capacity_Ah, soc_initial, soc_min,
+                          compiled=False)
+    N = tr.dQ_Ah.shape[-1]
+    soc_end = tr.soc_next[:, -1] if N else np.full(tr.dQ_Ah.shape[0], np.nan)
+    return (np.sum(tr.dQ_Ah, axis=1), np.sum(tr.recharge, axis=1).astype(np.int64), soc_end)
 
 
 def simulate_battery_sequential(power_W, table: VoltageDropTable, nominal_voltage_V, capacity_Ah,
                                 soc_initial, soc_min) -> BatteryTrace:
-    """The paper's steps 1-9 literally, one second after the other (reference implementation)."""
-    p = np.asarray(power_W, dtype=float)
-    n = p.size
-    out = {k: np.empty(n) for k in ("soc", "q", "dV", "V", "I", "dQ", "eos", "rc", "next")}
-    q = soc_initial * capacity_Ah
-    for i in range(n):
-        soc = q / capacity_Ah
-        dV = float(table.drop_at(abs(p[i]), soc))
-        v = nominal_voltage_V - np.sign(p[i]) * dV
-        current = p[i] / v
-        dq = current / 3600.0
-        q_end = q - dq
-        soc_end = q_end / capacity_Ah
-        recharge = soc_end < soc_min
-        for key, val in (("soc", soc), ("q", q), ("dV", dV), ("V", v), ("I", current),
-                         ("dQ", dq), ("eos", soc_end), ("rc", float(recharge)),
-                         ("next", soc_initial if recharge else soc_end)):
-            out[key][i] = val
-        q = soc_initial * capacity_Ah if recharge else q_end
-    return BatteryTrace(out["soc"], out["q"], out["dV"], out["V"], out["I"], out["dQ"],
-                        out["eos"], out["rc"], out["next"], 0)
+    """The paper's steps 1-9 literally, one second after the other (reference implementation):
+    :func:`sequential_battery` run as plain Python (one variant, or (n, N) powers)."""
+    shape = np.shape(power_W)
+    P, V, cap, soc0, smin = _rows(power_W, nominal_voltage_V, capacity_Ah, soc_initial, soc_min)
+    n, N = P.shape
+    dq = np.empty((n, N))
+    trace = np.empty((8, n, N))
+    sequential_battery(P, np.asarray(table.power_W, dtype=float),
+                       np.asarray(table.soc, dtype=float),
+                       np.asarray(table.voltage_drop_V, dtype=float), V[:, 0], cap[:, 0],
+                       soc0[:, 0], smin[:, 0], dq, np.zeros(n, dtype=np.int64), np.empty(n),
+                       trace)
+    soc, q, dV, v, a, eos, rc, nxt = (x.reshape(shape) for x in trace)
+    return BatteryTrace(soc, q, dV, v, a, dq.reshape(shape), eos, rc, nxt, 0)
+
+
+INTERLEAVE = 8
+"""Variants advanced together, second by second, in :func:`sequential_battery`: their recursions
+are independent, so a CPU running it compiled overlaps them (one variant alone is bound by the
+latency of its chain of divisions; measured about x2 faster with 4 to 16)."""
+
+
+def sequential_battery(power_W, power_axis, soc_axis, drop_table, nominal_voltage_V, capacity_Ah,
+                       soc_initial, soc_min, dq_out, recharges_out, soc_end_out, trace_out):
+    """The battery of n variants, one second after the other (paper 2.5 steps 1-9), as a plain
+    loop: the reference, and what :mod:`xlsim.physics.jit` compiles as it stands.
+
+    ``power_W`` is (n, N), P_i of each variant in W (step 1: ED_m - E_regen + P_aux); the
+    voltage-drop table is given by its axes (|P| in W, SOC) and values (V); ``nominal_voltage_V``
+    (V), ``capacity_Ah`` (Ah), ``soc_initial`` and ``soc_min`` (fractions) are (n,). For each
+    second i, with Q = SOC_0 Q_0 at the start:
+
+    2. dV_i = dV(|P_i|, SOC_i), V (:func:`xlsim.physics.maps.bilinear_value`);
+    3. V_i = V_nominal - sign(P_i) dV_i (:func:`terminal_voltage_V`);
+    4. A_i = P_i / V_i (:func:`current_A`); 5. dQ_i = A_i / 3600 (:func:`charge_Ah`);
+    6. Q_end = Q_i - dQ_i; 7. SOC_end = Q_end / Q_0;
+    8. SOC_end < SOC_min: one stationary recharge, Q_{i+1} = SOC_0 Q_0 (else Q_{i+1} = Q_end);
+    9. SOC_{i+1} = Q_{i+1} / Q_0, next second.
+
+    Writes dQ_i (Ah) into ``dq_out`` (n, N), the number of recharges into ``recharges_out`` (n,),
+    SOC at the end of the cycle (after a recharge in its last second) into ``soc_end_out`` (n,)
+    and, when ``trace_out`` is (8, n, N) (not (8, 0, 0)), SOC_i, Q_i, dV_i, V_i, A_i, SOC_end,
+    recharge_i and SOC_{i+1} into it. :data:`INTERLEAVE` variants advance together (the same
+    operations per variant, so the same numbers as one after the other).
+    """
+    n, N = power_W.shape
+    full = trace_out.shape[1] > 0
+    B = INTERLEAVE
+    q = np.empty(B)
+    q_full = np.empty(B)
+    count = np.zeros(B, dtype=np.int64)
+    last = np.empty(B)
+    for r0 in range(0, n, B):
+        m = min(B, n - r0)
+        for k in range(m):
+            q_full[k] = soc_initial[r0 + k] * capacity_Ah[r0 + k]
+            q[k] = q_full[k]
+            count[k] = 0
+            last[k] = np.nan
+        for i in range(N):
+            for k in range(m):
+                r = r0 + k
+                cap = capacity_Ah[r]
+                p = power_W[r, i]                                                  # 1
+                soc = q[k] / cap
+                dv = bilinear_value(power_axis, soc_axis, drop_table, abs(p), soc)  # 2
+                v = terminal_voltage_V(p, dv, nominal_voltage_V[r])                # 3
+                current = current_A(p, v)                                          # 4
+                dq = charge_Ah(current)                                            # 5
+                q_end = q[k] - dq                                                  # 6
+                soc_end = q_end / cap                                              # 7
+                dq_out[r, i] = dq
+                if full:
+                    trace_out[0, r, i] = soc
+                    trace_out[1, r, i] = q[k]
+                    trace_out[2, r, i] = dv
+                    trace_out[3, r, i] = v
+                    trace_out[4, r, i] = current
+                    trace_out[5, r, i] = soc_end
+                if soc_end < soc_min[r]:                                           # 8
+                    count[k] += 1
+                    last[k] = soc_initial[r]
+                    q[k] = q_full[k]
+                else:
+                    last[k] = soc_end
+                    q[k] = q_end                                                   # 9
+                if full:
+                    trace_out[6, r, i] = 1.0 if soc_end < soc_min[r] else 0.0
+                    trace_out[7, r, i] = last[k]
+        for k in range(m):
+            recharges_out[r0 + k] = count[k]
+            soc_end_out[r0 + k] = last[k]
 
 
 def stationary_charging_losses_kWh(table: VoltageDropTable, charging_power_W, soc_initial,

@@ -28,26 +28,134 @@ def rpm_from_rad_per_s(omega_rad_per_s):
     return np.asarray(omega_rad_per_s) / RAD_PER_S_PER_RPM
 
 
+class Axis:
+    """A strictly increasing grid axis prepared for lookups (MATCH type 1, clamped: :func:`axis_cell`).
+
+    Regular axes (equal steps) are looked up by arithmetic: the cell is guessed from
+    ``(x - x_0) / step`` and corrected by one where rounding put it beside the cell MATCH gives, so
+    the cell and the fraction are exactly those of a binary search; irregular ones by
+    ``searchsorted``. Units those of the axis.
+    """
+
+    def __init__(self, axis):
+        a = np.asarray(axis, dtype=float)
+        self.a = a
+        self.lo = float(a[0])
+        self.hi = float(a[-1])
+        self.n = a.size
+        d = np.diff(a)
+        self.regular = bool(a.size >= 2 and np.all(np.abs(d - d[0]) <= 1e-12 * abs(d[0])))
+        self.inv_step = 1.0 / float(d[0]) if a.size >= 2 else 0.0
+
+    def same(self, other: "Axis") -> bool:
+        """The same points as ``other`` (then one cell lookup serves both)."""
+        return self is other or (self.n == other.n and bool(np.array_equal(self.a, other.a)))
+
+    def cell(self, x):
+        """Lower grid index ``i`` and fraction ``f`` of ``x``, clamped at the ends.
+
+        ``0 <= i <= n - 2`` and ``0 <= f <= 1`` with the clamped value
+        ``axis[i] + f (axis[i+1] - axis[i])``: Excel's ``MATCH(x, axis, 1)`` (1-based) limited to
+        ``n - 1``, minus one. NaN gives the last cell (numpy's searchsorted puts NaN after every
+        point) and a NaN fraction.
+        """
+        a = self.a
+        if np.ndim(x) == 0:  # scalar: plain floats (numpy's per-call overhead dominates here)
+            i, f = cell_of(a, float(x))
+            return int(i), float(f)
+        xc = np.minimum(np.maximum(x, self.lo), self.hi)
+        if self.regular:
+            with np.errstate(invalid="ignore"):
+                i = ((xc - self.lo) * self.inv_step).astype(np.intp)
+            nan = np.isnan(xc)
+            if nan.any():
+                i[nan] = self.n - 2
+            np.clip(i, 0, self.n - 2, out=i)
+            # the guess may sit one cell beside MATCH's where x is within rounding of a grid point
+            i -= a.take(i) > xc
+            i += (i < self.n - 2) & (a.take(i + 1) <= xc)
+        else:
+            i = np.searchsorted(a, xc, side="right") - 1
+            np.minimum(i, self.n - 2, out=i)
+        x0 = a.take(i)
+        return i, (xc - x0) / (a.take(i + 1) - x0)
+
+
+_AXES: dict[int, tuple[np.ndarray, Axis]] = {}
+
+
+def prepared_axis(axis) -> Axis:
+    """The :class:`Axis` of an axis array (cached while the array lives; an Axis is returned as is)."""
+    if isinstance(axis, Axis):
+        return axis
+    hit = _AXES.get(id(axis))
+    if hit is not None and hit[0] is axis:
+        return hit[1]
+    ax = Axis(axis)
+    if isinstance(axis, np.ndarray):
+        if len(_AXES) > 64:
+            _AXES.clear()
+        _AXES[id(axis)] = (axis, ax)
+    return ax
+
+
 def axis_cell(axis, x):
     """Lower grid index and fraction of ``x`` on a strictly increasing ``axis``, clamped at the ends.
 
     Returns ``(i, f)`` with ``0 <= i <= n - 2`` and ``0 <= f <= 1`` such that the clamped value is
     ``axis[i] + f (axis[i+1] - axis[i])``. This is Excel's ``MATCH(x, axis, 1)`` (1-based) limited to
-    ``n - 1``, minus one.
+    ``n - 1``, minus one (:meth:`Axis.cell`; ``axis`` an array or an :class:`Axis`).
     """
-    axis = np.asarray(axis, dtype=float)
-    lo, hi = float(axis[0]), float(axis[-1])
-    if np.ndim(x) == 0:  # scalar: plain floats (numpy's per-call overhead dominates here)
-        xc = min(max(float(x), lo), hi)
-        i = min(int(np.searchsorted(axis, xc, side="right")) - 1, axis.size - 2)
-        x0 = float(axis[i])
-        return i, (xc - x0) / (float(axis[i + 1]) - x0)
-    xc = np.minimum(np.maximum(x, lo), hi)
-    i = np.searchsorted(axis, xc, side="right") - 1
-    np.minimum(i, axis.size - 2, out=i)
+    return prepared_axis(axis).cell(x)
+
+
+def lerp(y0, y1, f):
+    """y0 + f (y1 - y0): the value at fraction ``f`` of a cell between ``y0`` and ``y1``."""
+    return y0 + f * (y1 - y0)
+
+
+def interpolate_cell(z00, z01, z10, z11, f_row, f_col):
+    """Bilinear value in a cell from its four corners: ``z0 = z00 + f_c (z01 - z00)``,
+    ``z1 = z10 + f_c (z11 - z10)``, ``z = z0 + f_r (z1 - z0)`` (two steps along the column axis,
+    one along the row axis, the order of the workbook's formulas)."""
+    return lerp(lerp(z00, z01, f_col), lerp(z10, z11, f_col), f_row)
+
+
+def cell_of(axis, x):
+    """:meth:`Axis.cell` of one value, written as a plain loop (a binary search; compiled as it
+    stands by :mod:`xlsim.physics.jit`): ``(i, f)`` with the same cell and fraction."""
+    n = axis.shape[0]
+    lo = axis[0]
+    hi = axis[n - 1]
+    xc = x
+    if xc < lo:
+        xc = lo
+    if xc > hi:
+        xc = hi
+    if xc != xc:  # NaN: numpy's searchsorted puts it after every point
+        i = n - 2
+    else:
+        a, b = 0, n  # upper bound: the first index with axis[k] > xc
+        while a < b:
+            m = (a + b) >> 1
+            if axis[m] <= xc:
+                a = m + 1
+            else:
+                b = m
+        i = a - 1
+        if i > n - 2:
+            i = n - 2
     x0 = axis[i]
-    f = (xc - x0) / (axis[i + 1] - x0)
-    return i, f
+    return i, (xc - x0) / (axis[i + 1] - x0)
+
+
+def bilinear_value(row_axis, col_axis, table, row_value, col_value):
+    """:func:`bilinear` of one point (scalars; a plain loop that :mod:`xlsim.physics.jit`
+    compiles as it stands)."""
+    i, fr = cell_of(row_axis, row_value)
+    j, fc = cell_of(col_axis, col_value)
+    return interpolate_cell(table[i, j], table[i, j + 1], table[i + 1, j], table[i + 1, j + 1],
+                            fr, fc)
 
 
 def linear(axis, values, x, cell=None):
@@ -57,27 +165,19 @@ def linear(axis, values, x, cell=None):
     """
     i, f = axis_cell(axis, x) if cell is None else cell
     values = np.asarray(values, dtype=float)
-    y0 = values.take(i)
-    return y0 + f * (values.take(i + 1) - y0)
+    return lerp(values.take(i), values.take(i + 1), f)
 
 
 def bilinear_at(table, row_cell, col_cell):
-    """Bilinear interpolation in ``table[row, col]`` at given cells ``(i, f_r)`` and ``(j, f_c)``::
-
-        z0 = z00 + f_c (z01 - z00);  z1 = z10 + f_c (z11 - z10);  z = z0 + f_r (z1 - z0)
-    """
+    """Bilinear interpolation in ``table[row, col]`` at given cells ``(i, f_r)`` and ``(j, f_c)``
+    (:func:`interpolate_cell`)."""
     table = np.asarray(table, dtype=float)
     (i, fr), (j, fc) = row_cell, col_cell
     n_col = table.shape[1]
     flat = table.ravel()
     k = i * n_col + j
-    z00 = flat.take(k)
-    z01 = flat.take(k + 1)
-    z10 = flat.take(k + n_col)
-    z11 = flat.take(k + n_col + 1)
-    z0 = z00 + fc * (z01 - z00)
-    z1 = z10 + fc * (z11 - z10)
-    return z0 + fr * (z1 - z0)
+    return interpolate_cell(flat.take(k), flat.take(k + 1), flat.take(k + n_col),
+                            flat.take(k + n_col + 1), fr, fc)
 
 
 def bilinear(row_axis, col_axis, table, row_value, col_value):

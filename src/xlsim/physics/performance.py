@@ -13,7 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..params import GRAVITY_MPS2, MPH_MPS
+from ..params import MPH_MPS
+from . import road_load
 from .maps import RAD_PER_S_PER_RPM, linear
 
 INCREMENTS_MPH = np.arange(60, dtype=float)
@@ -49,7 +50,13 @@ class Acceleration:
     @property
     def t_0_60_s(self) -> float | None:
         """Time from 0 to 60 mph, s, or None when 60 mph is never reached."""
-        return float(np.sum(self.dt_s)) if self.reached else None
+        t = float(self.t_0_60_rows_s())
+        return None if np.isnan(t) else t
+
+    def t_0_60_rows_s(self) -> np.ndarray:
+        """Time from 0 to 60 mph of each variant (the increments along the last axis), s; NaN
+        where 60 mph is never reached. A run of one vehicle gives a 0-d array."""
+        return np.where(np.all(self.net_force_N > 0, axis=-1), np.sum(self.dt_s, axis=-1), np.nan)
 
     @property
     def stall_speed_mph(self) -> float | None:
@@ -79,15 +86,24 @@ def increment_forces(p, max_force_N):
     """Resistances, net force and time of each one-mph increment for full wheel forces
     ``max_force_N`` (paper 2.6): ``(F_R, F_D, F_S, F_net, dt)`` in N and s, for a parameter set
     ``p`` (BEV or ICV: mass, rolling resistance, drag area and spin loss used, rotational inertia);
-    dt is NaN where the net force is not positive."""
+    dt is NaN where the net force is not positive. Broadcasts: parameters of shape (n, 1) give
+    (n, 60) arrays."""
+    return _increments(p.mass_kg, p.rotational_inertia_factor, p.rolling_resistance_used,
+                       p.air_density_kg_per_m3, p.drag_area_m2, p.spin_loss_used_N_per_mps,
+                       max_force_N)
+
+
+def _increments(mass_kg, rotational_inertia_factor, rolling_resistance, air_density_kg_per_m3,
+                drag_area_m2, spin_loss_N_per_mps, max_force_N):
+    """F_R, F_D, F_S (the forces of paper 2.1 at the increments' mean speeds, moving), the net
+    force F_max - F_R - F_D - F_S and dt = M (1 + k_rot) dv / F_net (NaN where F_net <= 0)."""
     v = MEAN_SPEED_MPS
-    f_r = np.full_like(v, p.mass_kg * GRAVITY_MPS2 * p.rolling_resistance_used)
-    f_d = 0.5 * p.air_density_kg_per_m3 * p.drag_area_m2 * v * v
-    f_s = p.spin_loss_used_N_per_mps * v
+    f_r = road_load.rolling_resistance_force_N(mass_kg, rolling_resistance, v)
+    f_d = road_load.aerodynamic_drag_force_N(air_density_kg_per_m3, drag_area_m2, v)
+    f_s = road_load.spin_loss_force_N(spin_loss_N_per_mps, v)
     net = max_force_N - f_r - f_d - f_s
     with np.errstate(divide="ignore", invalid="ignore"):
-        dt = np.where(net > 0, p.mass_kg * (1.0 + p.rotational_inertia_factor) * MPH_MPS / net,
-                      np.nan)
+        dt = np.where(net > 0, mass_kg * (1.0 + rotational_inertia_factor) * MPH_MPS / net, np.nan)
     return f_r, f_d, f_s, net, dt
 
 
@@ -98,18 +114,16 @@ def acceleration_run(mass_kg, rotational_inertia_factor, rolling_resistance, air
 
     ``max_torque_speed_rpm``/``max_torque_Nm`` is the motor's maximum-torque curve at scale 1,
     ``ratio`` = R_D R_G and ``efficiency`` = eta_D eta_G. Flat road; rolling resistance acts from the
-    first increment (the vehicle is moving).
+    first increment (the vehicle is moving). Broadcasts: vehicle values of shape (n, 1) give the
+    runs of n variants, arrays (n, 60).
     """
     v = MEAN_SPEED_MPS
     rpm = v / tire_radius_m * ratio / RAD_PER_S_PER_RPM
     t_max = torque_scale * linear(max_torque_speed_rpm, max_torque_Nm, rpm)
     f_max = t_max * efficiency * ratio / tire_radius_m
-    f_r = np.full_like(v, mass_kg * GRAVITY_MPS2 * rolling_resistance)
-    f_d = 0.5 * air_density_kg_per_m3 * drag_area_m2 * v * v
-    f_s = spin_loss_N_per_mps * v
-    net = f_max - f_r - f_d - f_s
-    with np.errstate(divide="ignore", invalid="ignore"):
-        dt = np.where(net > 0, mass_kg * (1.0 + rotational_inertia_factor) * MPH_MPS / net, np.nan)
+    f_r, f_d, f_s, net, dt = _increments(mass_kg, rotational_inertia_factor, rolling_resistance,
+                                         air_density_kg_per_m3, drag_area_m2,
+                                         spin_loss_N_per_mps, f_max)
     return Acceleration(INCREMENTS_MPH, v, rpm, t_max, f_max, f_r, f_d, f_s, net, dt)
 
 
@@ -118,14 +132,32 @@ def time_0_60_s(torque_scale, inertial_mass_kg, max_force_at_scale_1_N, resistin
 
     The fast form used by the goal seek: F_max at scale 1 and the resisting forces do not depend on k.
     """
-    net = torque_scale * max_force_at_scale_1_N - resisting_force_N
-    if np.any(net <= 0):
-        return float("inf")
-    return float(np.sum(inertial_mass_kg * MPH_MPS / net))
+    t, _, _ = _times(np.reshape(torque_scale, 1), np.reshape(max_force_at_scale_1_N, (1, -1)),
+                     np.reshape(resisting_force_N, (1, -1)),
+                     np.reshape(inertial_mass_kg, (1, 1)))
+    return float(t[0])
+
+
+def _times(k, f1, res, inertial):
+    """t_0-60 of each row at scale ``k`` (n,), from F_max at scale 1 and F_res (n, 60) and
+    M (1 + k_rot) (n, 1): (t (n,) with inf where not reached, F_net (n, 60), reached (n,))."""
+    net = k[:, None] * f1 - res
+    ok = np.all(net > 0, axis=1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.sum(inertial * MPH_MPS / net, axis=1)
+    return np.where(ok, t, np.inf), net, ok
+
+
+class GoalSeekError(ValueError):
+    """The goal seek failed for variant ``row`` (0-based; 0 for a single vehicle)."""
+
+    def __init__(self, message: str, row: int = 0):
+        super().__init__(message)
+        self.row = row
 
 
 def resize_torque_scale(target_t_0_60_s, run_at_scale_1: Acceleration, inertial_mass_kg,
-                        tolerance_s=DEFAULT_RESIZE_TOLERANCE_S, max_iterations=200) -> float:
+                        tolerance_s=DEFAULT_RESIZE_TOLERANCE_S, max_iterations=200):
     """The torque scale k with t_0-60(k) = target (paper 2.6's goal seek; MODEL.md 6).
 
     ``run_at_scale_1`` is the changed vehicle's 0-60 run at k = 1 and ``inertial_mass_kg`` its
@@ -133,34 +165,59 @@ def resize_torque_scale(target_t_0_60_s, run_at_scale_1: Acceleration, inertial_
     some increment reaches 0. The root is bracketed there and above and found by bisection safeguarded
     Newton steps until |t_0-60(k) - target| <= ``tolerance_s``. Raises ValueError when the target
     is not positive.
+
+    Variants: a run of n variants (arrays (n, 60)), ``inertial_mass_kg`` and the target of shape
+    (n,) or (n, 1) (or scalars) give the n scales, each row with the steps it would take alone;
+    :class:`GoalSeekError` (a ValueError) names the first row that fails. One vehicle: a float.
     """
-    if not target_t_0_60_s > 0:
-        raise ValueError("the target 0-60 mph time must be positive")
-    f1 = run_at_scale_1.max_force_N
-    res = run_at_scale_1.rolling_N + run_at_scale_1.drag_N + run_at_scale_1.spin_N
-    lo = float(np.max(res / f1))  # t is infinite at and below this k
-    hi = max(2.0 * lo, 1.0)
-    while time_0_60_s(hi, inertial_mass_kg, f1, res) > target_t_0_60_s:
-        lo, hi = hi, 2.0 * hi
-        if hi > 1e12:
-            raise ValueError("no torque scale reaches the target 0-60 mph time")
-    k = hi
+    f1 = np.atleast_2d(run_at_scale_1.max_force_N)
+    res = np.atleast_2d(run_at_scale_1.rolling_N + run_at_scale_1.drag_N + run_at_scale_1.spin_N)
+    n = f1.shape[0]
+    target = np.broadcast_to(np.asarray(target_t_0_60_s, dtype=float).reshape(-1), (n,))
+    inertial = np.broadcast_to(np.asarray(inertial_mass_kg, dtype=float).reshape(-1, 1), (n, 1))
+    bad = np.flatnonzero(~(target > 0))
+    if bad.size:
+        raise GoalSeekError("the target 0-60 mph time must be positive", int(bad[0]))
+    k = goal_seek_rows(target, f1, res, inertial, tolerance_s, max_iterations)
+    return float(k[0]) if np.ndim(run_at_scale_1.max_force_N) == 1 else k
+
+
+def goal_seek_rows(target, f1, res, inertial, tol=DEFAULT_RESIZE_TOLERANCE_S, max_iterations=200):
+    """The goal seek of :func:`resize_torque_scale` on every row at once: targets (n,) s, F_max
+    at scale 1 and F_res (n, 60) N, M (1 + k_rot) (n, 1) kg; the scales (n,)."""
+    n = target.size
+    lo = np.max(res / f1, axis=1)  # t is infinite at and below this k
+    hi = np.maximum(2.0 * lo, 1.0)
+    while True:  # bracket: double hi until t(hi) <= target
+        t, _, _ = _times(hi, f1, res, inertial)
+        up = t > target
+        if not up.any():
+            break
+        lo = np.where(up, hi, lo)
+        hi = np.where(up, 2.0 * hi, hi)
+        if np.any(hi > 1e12):
+            raise GoalSeekError("no torque scale reaches the target 0-60 mph time",
+                                int(np.flatnonzero(hi > 1e12)[0]))
+    k = hi.copy()
+    active = np.ones(n, dtype=bool)
     for _ in range(max_iterations):
-        net = k * f1 - res
-        t = float(np.sum(inertial_mass_kg * MPH_MPS / net)) if np.all(net > 0) else float("inf")
-        err = t - target_t_0_60_s
-        if abs(err) <= tolerance_s:
+        idx = np.flatnonzero(active)
+        if idx.size == 0:
             return k
-        if err > 0:
-            lo = k
-        else:
-            hi = k
-        if np.isfinite(t):
-            slope = -float(np.sum(inertial_mass_kg * MPH_MPS * f1 / (net * net)))
-            k_new = k - err / slope
-        else:
-            k_new = 0.5 * (lo + hi)
-        if not lo < k_new < hi:
-            k_new = 0.5 * (lo + hi)
-        k = k_new
-    raise ValueError("the torque-scale goal seek did not converge")
+        ka, f1a, ra, ia = k[idx], f1[idx], res[idx], inertial[idx]
+        t, net, ok = _times(ka, f1a, ra, ia)
+        err = t - target[idx]
+        done = np.abs(err) <= tol
+        active[idx[done]] = False
+        lo[idx] = np.where(~done & (err > 0), ka, lo[idx])
+        hi[idx] = np.where(~done & (err <= 0), ka, hi[idx])
+        with np.errstate(divide="ignore", invalid="ignore"):
+            slope = -np.sum(ia * MPH_MPS * f1a / (net * net), axis=1)
+            k_new = np.where(np.isfinite(t), ka - err / slope, 0.5 * (lo[idx] + hi[idx]))
+        bad = ~((lo[idx] < k_new) & (k_new < hi[idx]))
+        k_new = np.where(bad, 0.5 * (lo[idx] + hi[idx]), k_new)
+        k[idx] = np.where(done, ka, k_new)
+    if active.any():
+        raise GoalSeekError("the torque-scale goal seek did not converge",
+                            int(np.flatnonzero(active)[0]))
+    return k

@@ -62,6 +62,16 @@ def rolling_resistance_force_N(mass_kg, rolling_resistance, speed_mps, grade_rad
     return np.where(moving, force, 0.0)
 
 
+def rolling_resistance_from_road_load(A_N, mass_kg):
+    """f_R = A / (M g): the rolling resistance of a coast-down A (MODEL.md 1), dimensionless."""
+    return A_N / (mass_kg * GRAVITY_MPS2)
+
+
+def drag_area_from_road_load_m2(C_N_per_mps2, air_density_kg_per_m3):
+    """c_D A_F = C / (0.5 rho): the drag area of a coast-down C (MODEL.md 1), m2."""
+    return C_N_per_mps2 / (0.5 * air_density_kg_per_m3)
+
+
 def negative_road_load_speed_mps(A_N, B_N_per_mps, C_N_per_mps2, top_speed_mps):
     """The lowest speed in (0, top speed] at which the road load A + B v + C v^2 is negative, m/s;
     NaN where it is not negative there (MODEL.md 1).
