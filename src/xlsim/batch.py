@@ -61,7 +61,7 @@ from .physics import jit as _jit
 from .physics.maps import MachineMap
 from .physics.performance import DEFAULT_RESIZE_TOLERANCE_S, GoalSeekError, goal_seek_rows
 from .result import SUMMARY_KEYS
-from .simulate import VehicleData, acceleration_for, per_second
+from .simulate import VehicleData, acceleration_for, per_second, summary_columns
 
 RESULT_KEYS: tuple[str, ...] = tuple(k for k in SUMMARY_KEYS if k != "cycle")
 """Summary columns of a batch result (the keys of ``xlsim run --json`` less ``cycle``)."""
@@ -568,46 +568,16 @@ def _refuse_like_single_runs(pt: "ParameterTable", rows, cyc: _PreparedCycle, da
 
 def _summary_columns(r, cyc, table, mode, p_t_sum, ed_m_sum, e_regen_sum, dq_total, recharges,
                      soc_end, over_sum, t_0_60) -> dict[str, np.ndarray]:
-    """The summary's columns (the same formulas as :func:`xlsim.simulate.summarise`)."""
+    """The summary's columns: :func:`xlsim.simulate.summary_columns` (the single run's), NaN
+    where a single run gives None."""
     n = dq_total.size
-    distance = cyc.distance_km
-    soc0, soc_min, cap = r.soc_initial, r.soc_min, r.battery_capacity_Ah
-    V = r.battery_voltage_V
-    nan = np.full(n, np.nan)
-    if mode == "cd":
-        scl = np.asarray(bat.stationary_charging_losses_kWh(
-            table, r.charging_power_W, soc0, soc_min, soc_end, cap, recharges), dtype=float)
-    else:
-        scl = np.zeros(n)
-    if distance > 0:
-        per_100km = lambda total: total / (0.01 * distance) / 1e6  # noqa: E731
-        ed_t, ed_m, e_regen = per_100km(p_t_sum), per_100km(ed_m_sum), per_100km(e_regen_sum)
-        if mode == "cd":
-            ed_el_kwh = bat.plug_energy_kWh_per_100km(V, dq_total, scl, distance,
-                                                      r.charger_efficiency)
-            ed_f = np.zeros(n)
-        else:
-            ed_el_kwh = np.zeros(n)
-            ed_f = MJ_PER_KWH * bat.fuel_energy_kWh_per_100km(
-                V, dq_total, distance, r.cs_generator_efficiency, r.cs_gear_efficiency,
-                r.engine_efficiency)
-    else:
-        ed_t = ed_m = e_regen = ed_el_kwh = ed_f = nan
-    ed_el = MJ_PER_KWH * ed_el_kwh
-    ed = ed_el if mode == "cd" else ed_f
-    with np.errstate(divide="ignore", invalid="ignore"):
-        efficiency = np.where(ed != 0, ed_t / ed, np.nan)
-        traction = np.where(ed_m != 0, ed_t / ed_m, np.nan)
-        if mode == "cd" and distance > 0:
-            range_km = np.where(dq_total > 0, (soc0 - soc_min) * cap / dq_total * distance, np.nan)
-        else:
-            range_km = nan
-    vals = (np.full(n, distance), ed_t, ed_m, e_regen, dq_total, recharges, scl, ed_el, ed_el_kwh,
-            ed_f, efficiency, traction, range_km, over_sum, t_0_60)
+    values, defined = summary_columns(r, cyc.distance_km, p_t_sum, ed_m_sum, e_regen_sum,
+                                      dq_total, recharges, soc_end, over_sum, t_0_60, table, mode)
     out = {}
-    for key, val in zip(RESULT_KEYS, vals):
-        val = np.broadcast_to(np.asarray(val), (n,))
-        out[key] = val.astype(np.int64) if key in INT_KEYS else val.astype(float)
+    for key in RESULT_KEYS:
+        val = np.broadcast_to(np.asarray(values[key]), (n,))
+        out[key] = val.astype(np.int64) if key in INT_KEYS else np.where(
+            defined[key], val, np.nan).astype(float)
     return out
 
 

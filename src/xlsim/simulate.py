@@ -342,33 +342,14 @@ def summarise(p: Parameters, cycle, cols, trace, acc: Acceleration, data: Vehicl
         warnings.append(
             f"the vehicle never reaches 60 mph: the net force is not positive from "
             f"{acc.stall_speed_mph:g} mph on")
-    scl = float(bat.stationary_charging_losses_kWh(
-        data.battery, p.charging_power_W, p.soc_initial, p.soc_min, soc_end, p.battery_capacity_Ah,
-        n)) if mode == "cd" else 0.0
-
-    def per_100km(total_W_s):
-        return total_W_s / (0.01 * distance) / 1e6 if distance > 0 else None
-
-    ed_t = per_100km(float(np.sum(cols["P_T_W"])))
-    ed_m = per_100km(float(np.sum(cols["ED_m_W"])))
-    e_regen = per_100km(float(np.sum(cols["E_regen_W"])))
-    ed_el_kwh = ed_f = None
-    if distance > 0:
-        if mode == "cd":
-            ed_el_kwh = float(bat.plug_energy_kWh_per_100km(
-                p.battery_voltage_V, dq_total, scl, distance, p.charger_efficiency))
-            ed_f = 0.0
-        else:
-            ed_el_kwh = 0.0
-            ed_f = MJ_PER_KWH * float(bat.fuel_energy_kWh_per_100km(
-                p.battery_voltage_V, dq_total, distance, p.cs_generator_efficiency,
-                p.cs_gear_efficiency, p.engine_efficiency))
-    else:
+    values, defined = summary_columns(
+        p, distance, np.sum(cols["P_T_W"]), np.sum(cols["ED_m_W"]), np.sum(cols["E_regen_W"]),
+        dq_total, n, soc_end, over, acc.t_0_60_rows_s(), data.battery, mode)
+    vals = {k: (int(v) if k in ("recharges", "seconds_over_capability") else float(v))
+            if defined[k] else None for k, v in values.items()}
+    if distance <= 0:
         warnings.append("the cycle covers no distance: values per 100 km are undefined (null)")
-    ed_el = None if ed_el_kwh is None else MJ_PER_KWH * ed_el_kwh
-    ed = ed_el if mode == "cd" else ed_f
-    efficiency = ed_t / ed if (ed_t is not None and ed) else None
-    traction = ed_t / ed_m if (ed_t is not None and ed_m) else None
+    ed = vals["ED_el_MJ_per_100km" if mode == "cd" else "ED_f_MJ_per_100km"]
     if ed is not None and ed < 0:
         warnings.append(
             f"the energy demand is negative ({ed:.4g} MJ/100 km): the cycle recovers more than the "
@@ -379,13 +360,68 @@ def summarise(p: Parameters, cycle, cols, trace, acc: Acceleration, data: Vehicl
         warnings.append(
             f"the state of charge rises above 1 (to {soc_max:.4g}): regeneration puts in more "
             f"charge than the battery holds (MODEL.md 5 does not cap SOC)")
-    range_km = None
-    if mode == "cd" and dq_total > 0 and distance > 0:
-        range_km = (p.soc_initial - p.soc_min) * p.battery_capacity_Ah / dq_total * distance
-    summary = dict(zip(SUMMARY_KEYS, (
-        getattr(cycle, "name", "cycle"), distance, ed_t, ed_m, e_regen, dq_total, n, scl, ed_el,
-        ed_el_kwh, ed_f, efficiency, traction, range_km, over, acc.t_0_60_s)))
+    summary = {"cycle": getattr(cycle, "name", "cycle"), **vals}
     return summary, warnings
+
+
+def summary_columns(p, distance_km, traction_W_s, motor_W_s, regen_W_s, dQ_total_Ah, recharges,
+                    soc_end, seconds_over_capability, t_0_60_s, table: VoltageDropTable,
+                    mode: str):
+    """The summary's values (paper 2.3-2.6; MODEL.md 5-6) from a run's totals, and where each is
+    defined: ``(values, defined)``, two dicts keyed by :data:`xlsim.result.SUMMARY_KEYS` less
+    ``cycle``. Broadcasts: ``p`` a parameter set of scalars (one run) or of (n,) columns, the
+    totals scalars or (n,) (a batch of variants, :mod:`xlsim.batch`).
+
+    ``traction_W_s``, ``motor_W_s``, ``regen_W_s``: sum_i P_T,i, ED_m,i, E_regen,i (J);
+    ``t_0_60_s`` NaN where 60 mph is never reached. Undefined (None in a single run's summary,
+    NaN in a batch): per-100-km values of a cycle without distance, the efficiencies where their
+    denominator is 0, the range in charge-sustaining mode or without charge used, t_0_60_s.
+    """
+    traction_W_s, motor_W_s, regen_W_s, dQ_total_Ah = (
+        np.asarray(x, dtype=float) for x in (traction_W_s, motor_W_s, regen_W_s, dQ_total_Ah))
+    has_distance = distance_km > 0
+    scale = 0.01 * distance_km if distance_km > 0 else 1.0
+    zero = np.zeros(np.shape(dQ_total_Ah))
+
+    def per_100km(total_W_s):
+        return total_W_s / scale / 1e6
+
+    with np.errstate(all="ignore"):  # non-finite values are found and named by check_finite
+        if mode == "cd":
+            scl = bat.stationary_charging_losses_kWh(
+                table, p.charging_power_W, p.soc_initial, p.soc_min, soc_end,
+                p.battery_capacity_Ah, recharges)
+            ed_el_kwh = bat.plug_energy_kWh_per_100km(p.battery_voltage_V, dQ_total_Ah, scl,
+                                                      distance_km, p.charger_efficiency)
+            ed_f = zero
+        else:
+            scl = ed_el_kwh = zero
+            ed_f = MJ_PER_KWH * bat.fuel_energy_kWh_per_100km(
+                p.battery_voltage_V, dQ_total_Ah, distance_km, p.cs_generator_efficiency,
+                p.cs_gear_efficiency, p.engine_efficiency)
+        ed_t, ed_m = per_100km(traction_W_s), per_100km(motor_W_s)
+        ed_el = MJ_PER_KWH * ed_el_kwh
+        ed = ed_el if mode == "cd" else ed_f
+        efficiency = ed_t / ed
+        traction = ed_t / ed_m
+        range_km = (p.soc_initial - p.soc_min) * p.battery_capacity_Ah / dQ_total_Ah * distance_km
+        e_regen = per_100km(regen_W_s)
+    always = np.ones(np.shape(dQ_total_Ah), dtype=bool)
+    with_distance = always & has_distance
+    values = {"distance_km": zero + distance_km, "ED_T_MJ_per_100km": ed_t,
+              "ED_m_MJ_per_100km": ed_m, "E_regen_MJ_per_100km": e_regen,
+              "dQ_total_Ah": dQ_total_Ah, "recharges": recharges, "SCL_kWh": scl,
+              "ED_el_MJ_per_100km": ed_el, "ED_el_kWh_per_100km": ed_el_kwh,
+              "ED_f_MJ_per_100km": ed_f, "efficiency": efficiency, "traction_efficiency": traction,
+              "range_km": range_km, "seconds_over_capability": seconds_over_capability,
+              "t_0_60_s": t_0_60_s}
+    defined = {k: with_distance if k.endswith("per_100km") else always for k in values}
+    defined.update(efficiency=with_distance & (ed != 0),
+                   traction_efficiency=with_distance & (ed_m != 0),
+                   range_km=with_distance & (mode == "cd") & (dQ_total_Ah > 0),
+                   t_0_60_s=always & ~np.isnan(t_0_60_s))
+    assert tuple(values) == SUMMARY_KEYS[1:]
+    return values, defined
 
 
 # -- finite results (MODEL.md 10) ----------------------------------------------------------------

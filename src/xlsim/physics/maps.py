@@ -65,15 +65,12 @@ class Axis:
             return int(i), float(f)
         xc = np.minimum(np.maximum(x, self.lo), self.hi)
         if self.regular:
-            with np.errstate(invalid="ignore"):
-                i = ((xc - self.lo) * self.inv_step).astype(np.intp)
-            nan = np.isnan(xc)
-            if nan.any():
-                i[nan] = self.n - 2
-            np.clip(i, 0, self.n - 2, out=i)
-            # the guess may sit one cell beside MATCH's where x is within rounding of a grid point
+            # the guess (NaN: the last cell, as searchsorted) may sit one cell beside MATCH's
+            # where x is within rounding of a grid point: corrected both ways
+            i = np.fmin((xc - self.lo) * self.inv_step, self.n - 2).astype(np.intp)
             i -= a.take(i) > xc
-            i += (i < self.n - 2) & (a.take(i + 1) <= xc)
+            i += a.take(i + 1) <= xc
+            np.minimum(i, self.n - 2, out=i)
         else:
             i = np.searchsorted(a, xc, side="right") - 1
             np.minimum(i, self.n - 2, out=i)
