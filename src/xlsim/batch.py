@@ -500,7 +500,7 @@ def _group_on_cycle(r, cyc: _PreparedCycle, data: VehicleData, mode: str, t_0_60
     """:func:`_chunk_on_cycle` of rows alike in road-load use and gear count."""
     grp = _Variants(r, cyc.step_rule)
     n, N = grp.n, cyc.N
-    cols = per_second(grp, cyc.speed_mps, cyc.grade_rad, data)  # 2.1-2.4
+    cols = per_second(grp, cyc.speed_mps, cyc.grade_rad, data, lean=True)  # 2.1-2.4
     total = lambda key: np.broadcast_to(np.sum(cols[key], axis=-1), (n,))  # noqa: E731
     # 2.5 battery
     power = np.ascontiguousarray(np.broadcast_to(

@@ -165,23 +165,26 @@ def tire_patch(params, speed_mps, grade_rad=None) -> dict[str, np.ndarray]:
             "Omega_T_rad_per_s": road_load.wheel_speed_rad_per_s(v_s, p.tire_radius_m)}
 
 
-def per_second(params: Parameters, speed_mps, grade_rad=None, data: VehicleData | None = None
-               ) -> dict[str, np.ndarray]:
+def per_second(params: Parameters, speed_mps, grade_rad=None, data: VehicleData | None = None,
+               lean: bool = False) -> dict[str, np.ndarray]:
     """Paper 2.1-2.4 for every second: forces, torques, speeds, motor and regeneration (no battery).
 
     One gear (the paper): the chain below. ``params.n_gears > 1``: :func:`geared_per_second`
     (docs/gears.md), which also returns the per-gear arrays of :data:`GEAR_ARRAY_KEYS`.
+    ``params`` may hold (n, 1) columns of variants (:mod:`xlsim.batch`): arrays (n, N). ``lean``
+    (the batch): ``eta_m`` and ``eta_gen`` hold the efficiency each second uses (the motor's
+    where T_B > 0, the generator's elsewhere), not both maps everywhere (see :func:`_machine`).
     """
     p = params
     data = data or default_data()
     # 2.1 tire patch
     cols = tire_patch(p, speed_mps, grade_rad)
     if p.n_gears > 1:
-        return geared_per_second(p, cols, data)
+        return geared_per_second(p, cols, data, lean)
     # 2.2 driveline
     ratio = driveline.overall_ratio(p.differential_ratio, p.transmission_ratio)
     eff = driveline.overall_efficiency(p.differential_efficiency, p.transmission_efficiency)
-    machine = _machine(p, cols, data, ratio, eff)  # 2.2-2.4
+    machine = _machine(p, cols, data, ratio, eff, lean)  # 2.2-2.4
     cols.update({("over_capability" if key == "over" else key):
                  (arr.astype(float) if key == "over" else arr) for key, arr in machine.items()})
     cols["gear"] = np.ones(cols["v_mps"].size)
@@ -193,7 +196,8 @@ GEAR_ARRAY_KEYS = ("n_all_rpm", "T_all_Nm", "T_max_all_Nm", "ED_m_all_W", "E_reg
 """Per-gear arrays (shape (n_gears, N)) of a multi-gear run, in ``Result.extras["gears"]``."""
 
 
-def _machine(p: Parameters, cols, data: VehicleData, ratio, eff) -> dict[str, np.ndarray]:
+def _machine(p: Parameters, cols, data: VehicleData, ratio, eff, lean: bool = False
+             ) -> dict[str, np.ndarray]:
     """Paper 2.2-2.4 after 2.1's ``cols``: motor speed and torque (2.2), T_max, efficiency,
     over capability and electricity of the motor (2.3), speed factor, generator capacity,
     regenerative torque, efficiency and electricity (2.4).
@@ -202,6 +206,11 @@ def _machine(p: Parameters, cols, data: VehicleData, ratio, eff) -> dict[str, np
     of shape (n_gears, 1) (every gear at once: arrays of shape (n_gears, N)); the operations are
     elementwise, so a gear's values are the same floats either way. ``SF`` depends on the speed
     only and stays of shape (N,); ``over`` is boolean.
+
+    ``lean``: ED_m uses eta_m only where T_B > 0 and E_regen eta_gen only where T_reg > 0 (then
+    T_B < 0), so when the two maps share their axes one lookup in both tables
+    (:meth:`~xlsim.physics.maps.MachineMap.efficiency_with`) gives each second the efficiency it
+    uses, the same numbers; ``eta_m`` and ``eta_gen`` are then that one array.
     """
     k = p.motor_torque_scale
     v, t_t, w_t = cols["v_s_mps"], cols["T_T_Nm"], cols["Omega_T_rad_per_s"]
@@ -213,16 +222,20 @@ def _machine(p: Parameters, cols, data: VehicleData, ratio, eff) -> dict[str, np
     m = data.motor
     cell = m.speed_cell(n_b)  # one speed lookup serves every map on the same speed axis
     t_max = m.max_torque_at(n_b, k, m.curve_cell(n_b, cell))
-    eta_m = m.efficiency_at(np.maximum(t_b, 0.0), n_b, k, cell)
     over = motor.over_capability(t_b, t_max, n_b, m.max_speed_rpm)
-    ed_m = motor.motor_power_W(w_b, t_b, eta_m)
     # 2.4 regeneration
     g = data.generator
     gcell = cell if shares_axis(g.speed_rpm, m.speed_rpm) else g.speed_cell(n_b)
     sf = regen.speed_factor(v, p.regen_max_fraction, p.regen_a, p.regen_b)
     t_max_gen = g.max_torque_at(n_b, k, g.curve_cell(n_b, gcell))
     t_reg = regen.regen_torque_Nm(t_b, sf, t_max_gen)
-    eta_gen = g.efficiency_at(t_reg, n_b, k, gcell)
+    if lean and m.shares_axes(g):
+        drive = t_b > 0
+        eta_m = eta_gen = m.efficiency_with(g, drive, np.where(drive, t_b, t_reg), n_b, k, cell)
+    else:
+        eta_m = m.efficiency_at(np.maximum(t_b, 0.0), n_b, k, cell)
+        eta_gen = g.efficiency_at(t_reg, n_b, k, gcell)
+    ed_m = motor.motor_power_W(w_b, t_b, eta_m)
     e_regen = regen.regen_power_W(w_b, t_reg, eta_gen)
     return {"Omega_B_rad_per_s": w_b, "n_B_rpm": n_b, "T_B_Nm": t_b, "T_max_Nm": t_max,
             "over": over, "eta_m": eta_m, "ED_m_W": ed_m, "SF": sf,
@@ -253,8 +266,8 @@ def choose_gears(p_all_W, feasible, speed_ok, torque_margin_Nm) -> tuple[np.ndar
     return np.where(any_feasible, best, fallback), ~any_feasible
 
 
-def geared_per_second(p: Parameters, cols: dict[str, np.ndarray], data: VehicleData
-                      ) -> dict[str, np.ndarray]:
+def geared_per_second(p: Parameters, cols: dict[str, np.ndarray], data: VehicleData,
+                      lean: bool = False) -> dict[str, np.ndarray]:
     """Paper 2.2-2.4 for a BEV with ``p.n_gears > 1`` gears (docs/gears.md), after 2.1's ``cols``.
 
     Every gear's motor speed, torque, T_max, ED_m and E_regen is computed
@@ -263,7 +276,7 @@ def geared_per_second(p: Parameters, cols: dict[str, np.ndarray], data: VehicleD
     returned under the keys of :data:`GEAR_ARRAY_KEYS` as well (popped into ``Result.extras``).
     """
     ratio, eff = gear_arrays(p)
-    allg = _machine(p, cols, data, ratio, eff)
+    allg = _machine(p, cols, data, ratio, eff, lean)
     p_all = bat.battery_power_W(allg["ED_m_W"], allg["E_regen_W"], p.aux_power_W)
     feasible = ~allg["over"]
     speed_ok = allg["n_B_rpm"] <= data.motor.max_speed_rpm

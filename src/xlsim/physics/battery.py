@@ -145,7 +145,7 @@ class _DropLookup:
         self.T = np.ascontiguousarray(table.voltage_drop_V, dtype=float).ravel()
         ip, self.fp = axis_cell(table.power_W, np.abs(P))
         self.base = ip * self.ns
-        self.columns: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        self.columns: dict = {}  # SOC cell j, or (jl, jh): (dV at point j, step to j + 1)
 
     def subset(self, rows) -> "_DropLookup":
         out = object.__new__(_DropLookup)
@@ -171,11 +171,24 @@ class _DropLookup:
                 z0, dz = self._column(jl)  # one SOC cell, inside the axis: axis_cell's fraction
                 x0 = ax[jl]
                 return z0 + (soc - x0) / (ax[jl + 1] - x0) * dz
+            if jh - jl < 4:  # a few SOC cells: their columns, gathered (no table lookups)
+                j, fs = axis_cell(ax, soc)
+                z0, dz = self._stack(jl, jh)
+                at = (j - jl) * soc.size + np.arange(soc.size).reshape(soc.shape)
+                return z0.take(at) + fs * dz.take(at)
         j, fs = axis_cell(ax, soc)
         T, k, ns, f = self.T, self.base + j, self.ns, self.fp
         z0 = lerp(T.take(k), T.take(k + ns), f)
         z1 = lerp(T.take(k + 1), T.take(k + (ns + 1)), f)
         return lerp(z0, z1, fs)
+
+    def _stack(self, jl, jh):
+        """The columns of SOC cells jl .. jh stacked, (m, n, N) each."""
+        key = (jl, jh)
+        if key not in self.columns:
+            cols = [self._column(j) for j in range(jl, jh + 1)]
+            self.columns[key] = (np.stack([c[0] for c in cols]), np.stack([c[1] for c in cols]))
+        return self.columns[key]
 
 
 def _rows(power_W, *values):
@@ -212,8 +225,37 @@ def simulate_battery(power_W, table: VoltageDropTable, nominal_voltage_V, capaci
             return BatteryTrace(*arrays, 0)
     shape = np.shape(power_W)
     P, V, cap, soc0, smin = _rows(power_W, nominal_voltage_V, capacity_Ah, soc_initial, soc_min)
+    out, iterations = _fixed_point(P, table, V, cap, soc0, smin, max_iterations, True)
+    soc_eos = (out["q"] - out["dQ"]) / cap
+    soc_next = np.where(out["rc"] > 0, soc0, soc_eos)
+    arrays = (out["soc"], out["q"], out["dV"], out["V"], current_A(P, out["V"]), out["dQ"],
+              soc_eos, out["rc"], soc_next)
+    return BatteryTrace(*(a.reshape(shape) for a in arrays), iterations)
+
+
+def _fixed_point(P, table, V, cap, soc0, smin, max_iterations, trace):
+    """The fixed-point iteration of :func:`simulate_battery` on powers ``P`` (n, N), per-variant
+    values (n, 1). ``trace``: ({soc, q, dV, V, dQ, rc}: (n, N) arrays, iterations); otherwise
+    ({dQ, rc, soc_end}: per-variant totals (n,), iterations), without keeping the traces."""
     n, N = P.shape
-    out = {k: np.empty((n, N)) for k in ("soc", "q", "dV", "V", "dQ", "rc")}
+    if trace:
+        out = {k: np.empty((n, N)) for k in ("soc", "q", "dV", "V", "dQ", "rc")}
+    else:
+        out = {"dQ": np.empty(n), "rc": np.zeros(n, dtype=np.int64), "soc_end": np.full(n, np.nan)}
+
+    def store(c, soc, q_start, dV, v, dQ, recharge, s0, capc):
+        """Keep the converged rows ``c`` (their values: the arrays given, rows aligned with c)."""
+        if trace:
+            for key, arr in (("soc", soc), ("q", q_start), ("dV", dV), ("V", v), ("dQ", dQ),
+                             ("rc", recharge)):
+                out[key][c] = arr
+            return
+        out["dQ"][c] = np.sum(dQ, axis=1)
+        out["rc"][c] = np.sum(recharge, axis=1)
+        if N:  # SOC_{N}: after a recharge in the last second, SOC_0
+            out["soc_end"][c] = np.where(recharge[:, -1] > 0, s0[:, 0],
+                                         (q_start[:, -1] - dQ[:, -1]) / capc[:, 0])
+
     iterations = np.zeros(n, dtype=np.int64)
     lookup = _DropLookup(table, P)
     rows = np.arange(n)
@@ -228,14 +270,14 @@ def simulate_battery(power_W, table: VoltageDropTable, nominal_voltage_V, capaci
         # this pass's trace is consistent where dV_i = dV(P_i, SOC_i) to 1e-13 V
         conv = np.max(np.abs(dV_new - dV), axis=1, initial=0.0) <= 1e-13
         if conv.any():
-            c, rc = rows[conv], conv
-            for key, arr in (("soc", soc), ("q", q_start), ("dV", dV), ("V", v), ("dQ", dQ),
-                             ("rc", recharge)):
-                out[key][c] = arr[rc]
-            iterations[c] = iteration
-            keep = np.flatnonzero(~conv)
-            if keep.size == 0:
+            all_rows = conv.all()
+            pick = (lambda x: x) if all_rows else (lambda x: x[conv])  # noqa: E731
+            store(rows[conv], *(pick(x) for x in (soc, q_start, dV, v, dQ, recharge, s0a,
+                                                    capa)))
+            iterations[rows[conv]] = iteration
+            if all_rows:
                 break
+            keep = np.flatnonzero(~conv)
             rows, lookup = rows[keep], lookup.subset(keep)
             Pa, Va, capa, s0a, sma, dV_new = (x[keep] for x in (Pa, Va, capa, s0a, sma, dV_new))
         dV = dV_new
@@ -243,14 +285,9 @@ def simulate_battery(power_W, table: VoltageDropTable, nominal_voltage_V, capaci
         for r in rows:  # not converged: the explicit loop
             tr = simulate_battery_sequential(P[r], table, float(V[r, 0]), float(cap[r, 0]),
                                              float(soc0[r, 0]), float(smin[r, 0]))
-            for key, arr in (("soc", tr.soc), ("q", tr.charge_Ah), ("dV", tr.voltage_drop_V),
-                             ("V", tr.voltage_V), ("dQ", tr.dQ_Ah), ("rc", tr.recharge)):
-                out[key][r] = arr
-    soc_eos = (out["q"] - out["dQ"]) / cap
-    soc_next = np.where(out["rc"] > 0, soc0, soc_eos)
-    arrays = (out["soc"], out["q"], out["dV"], out["V"], current_A(P, out["V"]), out["dQ"],
-              soc_eos, out["rc"], soc_next)
-    return BatteryTrace(*(a.reshape(shape) for a in arrays), int(np.max(iterations, initial=0)))
+            store([r], *(x[None] for x in (tr.soc, tr.charge_Ah, tr.voltage_drop_V, tr.voltage_V,
+                                           tr.dQ_Ah, tr.recharge, soc0[r], cap[r])))
+    return out, int(np.max(iterations, initial=0))
 
 
 def battery_totals(power_W, table: VoltageDropTable, nominal_voltage_V, capacity_Ah, soc_initial,
@@ -263,11 +300,9 @@ def battery_totals(power_W, table: VoltageDropTable, nominal_voltage_V, capacity
                               soc_min, trace=False)
         if arrays is not None:
             return arrays
-    tr = simulate_battery(power_W, table, nominal_voltage_V, capacity_Ah, soc_initial, soc_min,
-                          compiled=False)
-    N = tr.dQ_Ah.shape[-1]
-    soc_end = tr.soc_next[:, -1] if N else np.full(tr.dQ_Ah.shape[0], np.nan)
-    return (np.sum(tr.dQ_Ah, axis=1), np.sum(tr.recharge, axis=1).astype(np.int64), soc_end)
+    P, V, cap, soc0, smin = _rows(power_W, nominal_voltage_V, capacity_Ah, soc_initial, soc_min)
+    out, _ = _fixed_point(P, table, V, cap, soc0, smin, 60, False)
+    return out["dQ"], out["rc"], out["soc_end"]
 
 
 def simulate_battery_sequential(power_W, table: VoltageDropTable, nominal_voltage_V, capacity_Ah,

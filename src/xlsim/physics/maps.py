@@ -31,11 +31,15 @@ def rpm_from_rad_per_s(omega_rad_per_s):
 class Axis:
     """A strictly increasing grid axis prepared for lookups (MATCH type 1, clamped: :func:`axis_cell`).
 
-    Regular axes (equal steps) are looked up by arithmetic: the cell is guessed from
-    ``(x - x_0) / step`` and corrected by one where rounding put it beside the cell MATCH gives, so
-    the cell and the fraction are exactly those of a binary search; irregular ones by
-    ``searchsorted``. Units those of the axis.
+    Looked up by arithmetic, without a search: the axis range is cut into equal bins no wider than
+    half the narrowest cell (a regular axis: its cells), each bin knows the cell of its left edge,
+    and the cell of ``x`` is that of its bin, corrected by one where ``x`` lies beyond a grid
+    point inside the bin or rounding put it into the bin beside; so the cell and the fraction are
+    exactly those of a binary search. An axis that would need more than :attr:`MAX_BINS` bins is
+    searched (``searchsorted``). Units those of the axis.
     """
+
+    MAX_BINS = 4096
 
     def __init__(self, axis):
         a = np.asarray(axis, dtype=float)
@@ -45,7 +49,22 @@ class Axis:
         self.n = a.size
         d = np.diff(a)
         self.regular = bool(a.size >= 2 and np.all(np.abs(d - d[0]) <= 1e-12 * abs(d[0])))
-        self.inv_step = 1.0 / float(d[0]) if a.size >= 2 else 0.0
+        self.bins = None  # cell of each bin's left edge; None: cells are the bins (regular)
+        if a.size < 2:
+            self.inv_step = 0.0
+        elif self.regular:
+            self.inv_step = 1.0 / float(d[0])
+            self.top = self.n - 2
+        else:
+            width = 0.5 * float(np.min(d))
+            count = int(np.ceil((self.hi - self.lo) / width)) if width > 0 else self.MAX_BINS + 1
+            if count <= self.MAX_BINS:
+                self.inv_step = 1.0 / width
+                edges = self.lo + np.arange(count + 1) * width
+                self.bins = np.minimum(np.searchsorted(a, edges, side="right") - 1, self.n - 2)
+                self.top = count
+            else:
+                self.inv_step = None
 
     def same(self, other: "Axis") -> bool:
         """The same points as ``other`` (then one cell lookup serves both)."""
@@ -64,10 +83,12 @@ class Axis:
             i, f = cell_of(a, float(x))
             return int(i), float(f)
         xc = np.minimum(np.maximum(x, self.lo), self.hi)
-        if self.regular:
+        if self.inv_step is not None:
             # the guess (NaN: the last cell, as searchsorted) may sit one cell beside MATCH's
             # where x is within rounding of a grid point: corrected both ways
-            i = np.fmin((xc - self.lo) * self.inv_step, self.n - 2).astype(np.intp)
+            i = np.fmin((xc - self.lo) * self.inv_step, self.top).astype(np.intp)
+            if self.bins is not None:
+                i = self.bins.take(i)
             i -= a.take(i) > xc
             i += a.take(i + 1) <= xc
             np.minimum(i, self.n - 2, out=i)
@@ -235,10 +256,41 @@ class MachineMap:
         row = axis_cell(self.torque_Nm, np.asarray(torque_Nm) / torque_scale)
         return bilinear_at(self.efficiency, row, col)
 
+    def shares_axes(self, other: "MachineMap") -> bool:
+        """The same torque and speed axes as ``other`` (one lookup can serve both maps)."""
+        return shares_axis(self.torque_Nm, other.torque_Nm) and shares_axis(self.speed_rpm,
+                                                                          other.speed_rpm)
+
+    def efficiency_with(self, other: "MachineMap", use_self, torque_Nm, speed_rpm,
+                        torque_scale=1.0, speed_cell=None):
+        """:meth:`efficiency_at` of this map where ``use_self``, of ``other`` (a map on the same
+        axes, :meth:`shares_axes`) elsewhere: one bilinear lookup in the two tables stacked, so
+        the same numbers as each map's own lookup at half the cost."""
+        col = self.speed_cell(speed_rpm) if speed_cell is None else speed_cell
+        i, fr = axis_cell(self.torque_Nm, np.asarray(torque_Nm) / torque_scale)
+        rows = self.efficiency.shape[0]
+        return bilinear_at(_stacked(self, other), (np.where(use_self, i, i + rows), fr), col)
+
     def max_torque_at(self, speed_rpm, torque_scale=1.0, curve_cell=None):
         """k T_max(n): maximum torque (N m) at speed ``n`` (rpm) for torque scale k (paper 2.6)."""
         return torque_scale * linear(self.max_torque_speed_rpm, self.max_torque_Nm, speed_rpm,
                                      curve_cell)
+
+
+_STACKED: dict[tuple[int, int], tuple[MachineMap, MachineMap, np.ndarray]] = {}
+
+
+def _stacked(first: MachineMap, second: MachineMap) -> np.ndarray:
+    """The efficiency tables of two maps on the same axes, one above the other (cached)."""
+    key = (id(first), id(second))
+    hit = _STACKED.get(key)
+    if hit is None or hit[0] is not first or hit[1] is not second:
+        if len(_STACKED) > 16:
+            _STACKED.clear()
+        hit = (first, second, np.concatenate([np.asarray(first.efficiency, dtype=float),
+                                              np.asarray(second.efficiency, dtype=float)]))
+        _STACKED[key] = hit
+    return hit[2]
 
 
 def shares_axis(a, b) -> bool:
