@@ -8,26 +8,25 @@ cycle in the order given, then variant 1, ...), with the variant's parameter col
 column and the summary columns named exactly like the keys of ``xlsim run --json``
 (:data:`xlsim.result.SUMMARY_KEYS`).
 
-How it is computed (the same model as :func:`xlsim.simulate.simulate`, MODEL.md 1-6):
+How it is computed: by the single run's own functions, on columns of variants (issue 13, one
+kernel; MODEL.md 1-6). The batch writes no equation of the model:
 
-* every per-second quantity of paper 2.1-2.4 is one numpy expression over an array of shape
-  (variants, seconds); a parameter that is the same for the whole chunk stays a scalar, so e.g. the
-  motor speed is computed once per cycle when no variant changes the tire or the gears;
-* the motor and generator maps share their axes in the default data, so one bilinear lookup serves
-  both (motor where T_B > 0, generator where T_B < 0); the regular grids are looked up by
-  arithmetic instead of a binary search;
-* the battery (paper 2.5) is sequential in time, not across variants: the fixed-point iteration on
-  the state-of-charge trace of :func:`xlsim.physics.battery.simulate_battery` runs on all variants
-  at once (a cumulative sum along time), each variant stopping at its own convergence; a variant
-  whose battery is recharged inside the cycle (or does not converge) is recomputed alone by the
-  1-D :func:`~xlsim.physics.battery.simulate_battery`;
-* with numba installed (the ``xlsim[fast]`` extra; not turned off by ``XLSIM_JIT=0`` or
-  ``xlsim.physics.jit.enable(False)``), the battery runs instead as the compiled second-by-second
-  recursion of :mod:`xlsim.physics.jit` on all variants (recharges included, no 1-D fallback),
-  and the machine-map lookups at known cells are compiled too; the rest stays numpy;
+* a chunk of rows alike in road-load use and gear count is a parameter set whose values are
+  (n, 1) columns (:class:`_Variants`; a value the same in every row stays a float, so e.g. the
+  motor speed is computed once per cycle when no variant changes the tire or the gears);
+  :func:`xlsim.simulate.per_second` computes paper 2.1-2.4 of all its rows against the cycle's
+  seconds (1, N), gears included (:func:`xlsim.simulate.choose_gears` on (n_gears, n, N));
+* the battery (paper 2.5) of all rows: :func:`xlsim.physics.battery.battery_totals`, the
+  fixed-point iteration of :func:`~xlsim.physics.battery.simulate_battery` with each row stopping
+  at its own convergence, or, with numba installed (the ``xlsim[fast]`` extra; not turned off by
+  ``XLSIM_JIT=0`` or ``xlsim.physics.jit.enable(False)``), the compiled second-by-second loop
+  :func:`~xlsim.physics.battery.sequential_battery`;
+* the summary: :func:`xlsim.simulate.summary_columns`; the 0-60 runs:
+  :func:`xlsim.simulate.acceleration_for`; resizing:
+  :func:`xlsim.physics.performance.goal_seek_rows`;
 * variants are processed in chunks bounding the memory (:data:`DEFAULT_CHUNK_ELEMENTS`).
 
-The results equal single runs to about 1e-14 relative (tests/test_batch.py checks 1e-12 on random
+The results equal single runs to about 1e-15 relative (tests/test_batch.py checks 1e-12 on random
 variants). Values that ``simulate`` reports as None (range in charge sustaining mode, t_0_60_s when
 60 mph is never reached, per-100-km values of a cycle without distance) are NaN in the table and
 empty cells in CSV output. The per-second traces and the user warnings of single runs are not kept.
@@ -39,9 +38,8 @@ Missing values (None, NaN or an empty string) in a table cell mean "the preset's
 cycle's speeds for that rule. Rows whose results would not be finite (MODEL.md 10) are run by the
 single-run engine, which refuses them naming the row and the parameter.
 
-One gear only: a variant with gears 2 .. 4 (``transmission_ratio_2`` ..., docs/gears.md) is
-refused with a :class:`BatchParameterError` naming its row and column; run multi-gear BEVs one by
-one with :func:`xlsim.simulate.simulate`.
+Gears: rows with gears 2 .. 4 (``transmission_ratio_2`` ..., docs/gears.md) run like single
+runs; a table may mix rows with different numbers of gears.
 """
 
 from __future__ import annotations
@@ -100,7 +98,7 @@ class ParameterTable:
     """A validated table of variants: every parameter as a float array (NaN = None, road load)."""
 
     columns: dict[str, np.ndarray]
-    """All parameters, shape (n,) each (the optional gears 2 .. 4 always NaN: one gear only)."""
+    """All parameters, shape (n,) each (NaN: an optional value not given)."""
     given: tuple[str, ...]
     """The columns the input had, in its order."""
     n: int
