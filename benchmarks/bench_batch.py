@@ -25,7 +25,8 @@ from xlsim.params import Parameters  # noqa: E402
 from xlsim.physics import jit  # noqa: E402
 from xlsim.simulate import default_data, simulate  # noqa: E402
 
-TARGET_VEH_S_PER_S = 2e7
+TARGET_VEH_S_PER_S = {"numpy": 6e6, "jit": 2e7}
+"""Issue 13: batch of 10,000 x UDDS on one core, vehicle-seconds per second, per path."""
 
 
 def variants(n, seed=0, capacity=None):
@@ -88,10 +89,10 @@ def main():
     for name in paths:
         t = statistics.median(ts[name])
         rate = rates[name] = n * udds.N / t
+        target = TARGET_VEH_S_PER_S[name]
         print(f"batch [{name:5s}]: {n} variants x UDDS ({udds.N} s), one core: median {t:.3f} s = "
-              f"{rate:.3g} vehicle-seconds/s (target >= {TARGET_VEH_S_PER_S:.0e}: "
-              f"{'met' if rate >= TARGET_VEH_S_PER_S else 'MISSED'}, "
-              f"x{rate / TARGET_VEH_S_PER_S:.2f})")
+              f"{rate:.3g} vehicle-seconds/s (target >= {target:.0e}: "
+              f"{'met' if rate >= target else 'MISSED'}, x{rate / target:.2f})")
     if "jit" in paths:
         print(f"ratio jit / numpy throughput: x{rates['jit'] / rates['numpy']:.2f}")
     t = n * udds.N / rates[default_path]

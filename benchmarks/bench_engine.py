@@ -24,7 +24,8 @@ from xlsim.params import Parameters  # noqa: E402
 from xlsim.physics import jit  # noqa: E402
 from xlsim.simulate import default_data, resize_motor, simulate  # noqa: E402
 
-TARGET_RUN_MS = 0.3
+TARGET_RUN_MS = {"numpy": 0.3, "jit": 0.1}
+"""Issue 13: one compact UDDS run, ms, per path."""
 TARGET_RESIZE_MS = 10.0
 
 
@@ -82,9 +83,10 @@ def paired_ms(fns: dict, rounds=3, repeat=200, warmup=20):
     return {k: statistics.median(v) for k, v in per.items()}
 
 
-def verdict(ms):
-    return (f"target <= {TARGET_RUN_MS} ms: {'met' if ms <= TARGET_RUN_MS else 'MISSED'}, "
-            f"x{ms / TARGET_RUN_MS:.2f} of target")
+def verdict(ms, path):
+    target = TARGET_RUN_MS[path]
+    return (f"target <= {target} ms: {'met' if ms <= target else 'MISSED'}, "
+            f"x{ms / target:.2f} of target")
 
 
 def main():
@@ -118,7 +120,7 @@ def main():
     for name in paths:
         t_udds, t_wltc = t[(name, "udds")], t[(name, "wltc")]
         print(f"simulate [{name:5s}], compact BEV, UDDS ({udds.duration_s} s):    median "
-              f"{t_udds:8.3f} ms  ({verdict(t_udds)})")
+              f"{t_udds:8.3f} ms  ({verdict(t_udds, name)})")
         print(f"simulate [{name:5s}], compact BEV, WLTC 3b ({wltc.duration_s} s): median "
               f"{t_wltc:8.3f} ms")
     if "jit" in paths:
