@@ -55,7 +55,7 @@ def test_gear_properties_and_efficiency_default_is_gear_1s():
 @pytest.mark.parametrize("changes, where", [
     ({"transmission_ratio_3": 0.8}, "transmission_ratio_3"),                       # gap
     ({"transmission_ratio_2": 0.8, "transmission_ratio_4": 0.5}, "transmission_ratio_4"),
-    ({"transmission_ratio_2": 1.0}, "transmission_ratio_2"),                       # not falling
+    ({"transmission_ratio_2": 2.5}, "transmission_ratio_2"),                       # not falling
     ({"transmission_ratio_2": 1.5}, "transmission_ratio_2"),
     ({"transmission_ratio_2": 0.8, "transmission_ratio_3": 0.9}, "transmission_ratio_3"),
     ({"transmission_efficiency_2": 0.9}, "transmission_efficiency_2"),            # no gear 2
@@ -246,6 +246,25 @@ def test_batch_runs_multi_gear_bevs_as_single_runs(mode):
                     assert math.isnan(b), (i, name, key)
                 else:
                     assert b == pytest.approx(a, rel=1e-12, abs=1e-300), (i, name, key, a, b)
+
+
+@pytest.mark.parametrize("changes, where", [
+    ({"transmission_ratio_3": 0.8}, "transmission_ratio_3"),                       # gap
+    ({"transmission_ratio_2": 2.5}, "transmission_ratio_2"),                       # not falling
+    ({"transmission_efficiency_2": 0.9}, "transmission_efficiency_2"),             # no gear 2
+])
+def test_batch_refuses_bad_gears_naming_row_and_column(changes, where):
+    from xlsim.batch import BatchParameterError
+
+    rows = [{"mass_kg": 1400.0},
+            {"transmission_ratio": 2.0, "transmission_ratio_2": 1.0},
+            {"transmission_ratio": 2.0, **changes}]
+    with pytest.raises(BatchParameterError) as exc:
+        run_batch(rows, ["udds"])
+    assert exc.value.row == 2 and exc.value.column == where
+    with pytest.raises(ParameterError) as single_exc:  # the single run's own refusal
+        BASE.replace(transmission_ratio=2.0, **changes)
+    assert exc.value.message == single_exc.value.message
 
 
 def test_batch_resizes_multi_gear_bevs_as_resize_motor():

@@ -46,14 +46,16 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from types import SimpleNamespace
 from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
 from .cycles import cycle_arrays
 from .errors import ParameterError, PerformanceError, XlsimError
-from .params import (EXTRA_GEAR_NAMES, GEAR_RATIO_NAMES, MJ_PER_KWH, NAMES, ROAD_LOAD_NAMES, SPECS,
-                     Parameters, RoadLoadMixin, _ParametersMethods)
+from .params import (EXTRA_GEAR_NAMES, GEAR_EFFICIENCY_NAMES, GEAR_RATIO_NAMES, MJ_PER_KWH, NAMES,
+                     ROAD_LOAD_NAMES, SPECS, Parameters, RoadLoadMixin, _ParametersMethods,
+                     check_bev_gears)
 from .physics import battery as bat
 from .physics import jit as _jit
 from .physics.maps import MachineMap
@@ -308,6 +310,7 @@ def parameter_table(table, preset: str = "compact", base: Parameters | None = No
         raise BatchParameterError(f"{cols['air_density_kg_per_m3'][r]:g} kg/m3 is too small to "
                                   f"convert road_load_C_N_per_mps2 into a drag area", r,
                                   "air_density_kg_per_m3")
+    _check_gears(cols)
     soc_min = 1.0 - cols["depth_of_discharge"]
     bad = np.flatnonzero(soc_min >= cols["soc_initial"])
     if bad.size:
@@ -316,6 +319,27 @@ def parameter_table(table, preset: str = "compact", base: Parameters | None = No
             f"SOC_min = 1 - depth_of_discharge = {soc_min[r]:g} must be below "
             f"soc_initial = {cols['soc_initial'][r]:g}", r, "depth_of_discharge")
     return ParameterTable(cols, tuple(raw), n)
+
+
+def _check_gears(cols: Mapping[str, np.ndarray]) -> None:
+    """Every row's gears as :class:`Parameters` checks them (:func:`xlsim.params.check_bev_gears`,
+    once per distinct combination of the gear columns); BatchParameterError naming the first row
+    refused and the column."""
+    names = GEAR_RATIO_NAMES + GEAR_EFFICIENCY_NAMES
+    rows = np.flatnonzero(np.any([~np.isnan(cols[k]) for k in EXTRA_GEAR_NAMES], axis=0))
+    if rows.size == 0:
+        return
+    values = np.stack([cols[k][rows] for k in names], axis=1)
+    absent = np.isnan(values)
+    key = np.where(absent, -1.0, values)  # ratios and efficiencies are positive
+    _, first = np.unique(np.concatenate([key, absent], axis=1), axis=0, return_index=True)
+    for i in np.sort(first):
+        gears = SimpleNamespace(**{k: None if absent[i, c] else float(values[i, c])
+                                   for c, k in enumerate(names)})
+        try:
+            check_bev_gears(gears)
+        except ParameterError as exc:
+            raise BatchParameterError(exc.message, int(rows[i]), exc.where, exc.hint) from None
 
 
 # ------------------------------------------------------------------------------------------------
