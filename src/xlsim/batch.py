@@ -46,6 +46,7 @@ one with :func:`xlsim.simulate.simulate`.
 
 from __future__ import annotations
 
+import contextlib
 import math
 from dataclasses import dataclass
 from typing import Any, Callable, Mapping, Sequence
@@ -982,6 +983,114 @@ def run_batch(table, cycles, *, preset: str = "compact", mode: str = "cd", data=
     return _frame(pt, [getattr(c, "name", "cycle") for c in cyc_objs], per_cycle, as_frame)
 
 
+def _shifted(exc: BatchParameterError, offset: int) -> BatchParameterError:
+    """``exc`` with its row counted from the start of the whole table, not of its chunk."""
+    if exc.row is None or offset == 0:
+        return exc
+    return BatchParameterError(exc.message, exc.row + offset, exc.column, exc.hint)
+
+
+def _table_chunks(table, size: int):
+    """``table`` (as :func:`parameter_table` takes it, or an iterator of such tables) as
+    consecutive raw chunks of at most ``size`` rows, each with the column names of the whole
+    table; validation is left to :func:`parameter_table`, chunk by chunk."""
+    if isinstance(table, ParameterTable):
+        for s in range(0, table.n, size) if table.n else (0,):
+            yield table.subset(slice(s, s + size)), table.given
+        return
+    if hasattr(table, "columns") and hasattr(table, "iloc"):  # pandas DataFrame
+        given = tuple(str(c) for c in table.columns)
+        for s in range(0, len(table), size) if len(table) else (0,):
+            yield table.iloc[s:s + size], given
+        return
+    if isinstance(table, Mapping):
+        cols, n, _ = _raw_columns(table)  # one length for all columns, checked once
+        for s in range(0, n, size) if n else (0,):
+            yield {k: v[s:s + size] for k, v in cols.items()}, tuple(cols)
+        return
+    if isinstance(table, Sequence) and not isinstance(table, (str, bytes)):
+        names: dict[str, None] = {}  # the columns in order of first appearance
+        for row in table:
+            if isinstance(row, Mapping):
+                names.update((str(k), None) for k in row if str(k) in SPECS)
+        for s in range(0, len(table), size) if len(table) else (0,):
+            yield table[s:s + size], tuple(names)  # an unknown name: refused in its chunk
+        return
+    if hasattr(table, "__iter__") and not isinstance(table, (str, bytes)):
+        for part in table:  # already chunks: taken as they come
+            yield part, None
+        return
+    _raw_columns(table)  # the error that names what was expected
+    raise AssertionError("unreachable")  # pragma: no cover
+
+
+def iter_batch(table, cycles, *, preset: str = "compact", mode: str = "cd", data=None,
+               chunk_size: int | None = None, chunk_elements: int | None = None,
+               progress: Callable[[int], None] | None = None, jit: bool | None = None,
+               base: Parameters | None = None):
+    """:func:`run_batch`, streamed: yields the result chunk by chunk, for tables too large to
+    hold, or to write as they come (:func:`run_batch_to`).
+
+    ``table`` is any table :func:`run_batch` takes, or an iterable of such tables (e.g. chunks read
+    from a file), taken as they come. Each item yielded is a dict of numpy arrays like
+    ``run_batch(..., as_frame=False)`` for ``chunk_size`` consecutive variants (default
+    :data:`xlsim.batch_stream.DEFAULT_CHUNK_VARIANTS`; the last chunk may be shorter; an empty
+    table yields one empty chunk), variant-major; concatenated they are exactly
+    ``run_batch``'s columns. Each chunk is validated (:func:`parameter_table`, with ``base``
+    instead of the preset's values if given) just before it is computed: a bad value raises
+    :class:`BatchParameterError` with the row counted from the start of the whole table, after
+    the earlier chunks were yielded. Memory is bounded by the chunk, not by the table.
+    """
+    from .batch_stream import DEFAULT_CHUNK_VARIANTS
+
+    size = int(chunk_size or DEFAULT_CHUNK_VARIANTS)
+    if size < 1:
+        raise XlsimError(f"expected a positive number of variants, got {chunk_size}",
+                         where="chunk_size")
+    from .simulate import MODES
+
+    if mode not in MODES:
+        raise XlsimError(f"unknown mode {mode!r}: expected 'cd' (charge depleting) or 'cs' "
+                         f"(charge sustaining)", where="mode")
+    cyc_objs = _cycles(cycles)
+    data = _data_for(preset, data)
+    prepared = [prepare_cycle(c) for c in cyc_objs]
+    names = [getattr(c, "name", "cycle") for c in cyc_objs]
+    start, given = 0, None
+    for raw, raw_given in _table_chunks(table, size):
+        try:
+            pt = parameter_table(raw, preset, base=base)
+        except BatchParameterError as exc:
+            raise _shifted(exc, start) from None
+        if raw_given is not None:  # the whole table's columns, even those a chunk lacks
+            pt = ParameterTable(pt.columns, tuple(raw_given), pt.n)
+        if given is None:
+            given = pt.given
+        elif set(pt.given) != set(given):
+            raise BatchParameterError(f"this chunk has the columns {', '.join(pt.given)}, the "
+                                      f"first had {', '.join(given)}", start, None)
+        pt = ParameterTable(pt.columns, given, pt.n)
+        try:
+            per_cycle = [summaries(pt, c, preset=preset, mode=mode, data=data,
+                                   chunk_elements=chunk_elements, progress=progress, jit=jit)
+                         for c in prepared]
+        except BatchParameterError as exc:
+            raise _shifted(exc, start) from None
+        yield _frame(pt, names, per_cycle, False)
+        start += pt.n
+
+
+def run_batch_to(path, table, cycles, **options) -> int:
+    """:func:`iter_batch` written to ``path`` (``.csv`` or ``.parquet``) as the chunks come,
+    atomically (:func:`xlsim.batch_stream.write_chunks`: no file at ``path``, or the old one
+    untouched, if any chunk fails); returns the number of rows written. ``options`` are those of
+    :func:`iter_batch`. The columns are :func:`run_batch`'s."""
+    from .batch_stream import check_result_target, write_chunks
+
+    check_result_target(path, where="path")
+    return write_chunks(path, iter_batch(table, cycles, **options), where="path")
+
+
 def _dask_chunk(cols: dict, cycles: list, preset: str, mode: str, data, chunk_elements):
     """One chunk of variants on a dask worker: {cycle index: summary columns}."""
     pt = ParameterTable(cols, (), next(iter(cols.values())).size)
@@ -1023,6 +1132,33 @@ def run_batch_dask(table, cycles, *, preset: str = "compact", mode: str = "cd", 
     or a lost scheduler connection is a :class:`~xlsim.errors.ClusterError` (exit status 3)
     naming the cause. Nothing is returned (or written) for a failed run.
     """
+    pt = parameter_table(table, preset)
+    cyc_objs = _cycles(cycles)
+    data = _data_for(preset, data)
+    with _dask_session(address, client, workers) as (client, where, wait, KilledWorker):
+        parts = _run_dask_chunks(client, pt, cyc_objs, preset, mode, data, chunk_size,
+                                 chunk_elements, progress, where, wait, KilledWorker)
+    return _frame(pt, [getattr(c, "name", "cycle") for c in cyc_objs],
+                  _dask_per_cycle(parts, len(cyc_objs)), as_frame)
+
+
+def _dask_per_cycle(parts: dict, n_cycles: int) -> list[dict]:
+    """The chunks' results ({first row: [per cycle: columns]}) in row order, per cycle."""
+    per_cycle = []
+    starts = sorted(parts)
+    for ci in range(n_cycles):
+        per_cycle.append({k: np.concatenate([parts[s][ci][k] for s in starts]) if starts else
+                          np.empty(0, dtype=np.int64 if k in INT_KEYS else float)
+                          for k in RESULT_KEYS})
+    return per_cycle
+
+
+@contextlib.contextmanager
+def _dask_session(address: str | None, client, workers: int | None):
+    """``(client, where, wait, KilledWorker)`` for a distributed run (see
+    :func:`run_batch_dask`): the given client, or one connected to ``address``, or a LocalCluster
+    of ``workers`` processes, closed at the end; a lost connection inside becomes a
+    :class:`~xlsim.errors.ClusterError`."""
     try:
         from dask.distributed import Client, LocalCluster, wait
         from distributed.scheduler import KilledWorker
@@ -1033,9 +1169,6 @@ def run_batch_dask(table, cycles, *, preset: str = "compact", mode: str = "cd", 
 
     from .errors import ClusterError
 
-    pt = parameter_table(table, preset)
-    cyc_objs = _cycles(cycles)
-    data = _data_for(preset, data)
     where = "--dask" if address else "--workers"
     own_cluster = own_client = None
     try:
@@ -1060,8 +1193,7 @@ def run_batch_dask(table, cycles, *, preset: str = "compact", mode: str = "cd", 
                     raise ClusterError(f"could not start a local dask cluster of {workers or 1} "
                                        f"worker(s) ({_dask_fault(exc)})", where=where) from None
         try:
-            parts = _run_dask_chunks(client, pt, cyc_objs, preset, mode, data, chunk_size,
-                                     chunk_elements, progress, where, wait, KilledWorker)
+            yield client, where, wait, KilledWorker
         except XlsimError:
             raise
         except (OSError, TimeoutError) as exc:  # CommClosedError is an OSError
@@ -1074,13 +1206,67 @@ def run_batch_dask(table, cycles, *, preset: str = "compact", mode: str = "cd", 
                     closing.close()
                 except Exception:  # noqa: BLE001 - closing a broken cluster must not hide why
                     pass
-    per_cycle = []
-    starts = sorted(parts)
-    for ci in range(len(cyc_objs)):
-        per_cycle.append({k: np.concatenate([parts[s][ci][k] for s in starts]) if starts else
-                          np.empty(0, dtype=np.int64 if k in INT_KEYS else float)
-                          for k in RESULT_KEYS})
-    return _frame(pt, [getattr(c, "name", "cycle") for c in cyc_objs], per_cycle, as_frame)
+
+
+def iter_batch_dask(table, cycles, *, preset: str = "compact", mode: str = "cd", data=None,
+                    address: str | None = None, client=None, workers: int | None = None,
+                    chunk_size: int | None = None, chunk_elements: int | None = None,
+                    progress: Callable[[int], None] | None = None, base: Parameters | None = None):
+    """:func:`run_batch_dask`, streamed like :func:`iter_batch`: yields the result in row order,
+    a group of chunks at a time, holding only that group.
+
+    The table (or iterable of tables) is read in groups of four tasks per worker; each group is
+    validated (rows counted from the start of the whole table), split into tasks of
+    ``chunk_size`` rows (default: four tasks per worker, at most
+    :data:`xlsim.batch_stream.DEFAULT_CHUNK_VARIANTS` rows each), run on the cluster as
+    :func:`run_batch_dask` runs its chunks (a task whose worker died is run once more), and
+    yielded. A small table is thus one group, split exactly as :func:`run_batch_dask` splits it.
+    """
+    from .batch_stream import DEFAULT_CHUNK_VARIANTS
+
+    cyc_objs = _cycles(cycles)
+    data = _data_for(preset, data)
+    names = [getattr(c, "name", "cycle") for c in cyc_objs]
+
+    def groups(group_rows: int):
+        """Validated tables of about ``group_rows`` rows (parts of an iterable are joined)."""
+        start, buf = 0, []
+        for raw, raw_given in _table_chunks(table, group_rows):
+            try:
+                pt = parameter_table(raw, preset, base=base)
+            except BatchParameterError as exc:
+                raise _shifted(exc, start) from None
+            if raw_given is not None:
+                pt = ParameterTable(pt.columns, tuple(raw_given), pt.n)
+            start += pt.n
+            buf.append(pt)
+            if sum(p.n for p in buf) >= group_rows:
+                yield _joined(buf)
+                buf = []
+        if buf:
+            yield _joined(buf)
+
+    with _dask_session(address, client, workers) as (client, where, wait, KilledWorker):
+        nworkers = max(1, len(client.scheduler_info().get("workers", {})))
+        tasks = 4 * nworkers
+        start = 0
+        for pt in groups(tasks * int(chunk_size or DEFAULT_CHUNK_VARIANTS)):
+            size = chunk_size or max(1, math.ceil(pt.n / tasks))
+            try:
+                parts = _run_dask_chunks(client, pt, cyc_objs, preset, mode, data, size,
+                                         chunk_elements, progress, where, wait, KilledWorker)
+            except BatchParameterError as exc:
+                raise _shifted(exc, start) from None
+            yield _frame(pt, names, _dask_per_cycle(parts, len(cyc_objs)), False)
+            start += pt.n
+
+
+def _joined(tables: list[ParameterTable]) -> ParameterTable:
+    """Consecutive validated tables (the same columns) as one."""
+    if len(tables) == 1:
+        return tables[0]
+    cols = {k: np.concatenate([t.columns[k] for t in tables]) for k in tables[0].columns}
+    return ParameterTable(cols, tables[0].given, sum(t.n for t in tables))
 
 
 def _run_dask_chunks(client, pt, cyc_objs, preset, mode, data, chunk_size, chunk_elements,
@@ -1132,6 +1318,8 @@ def _run_dask_chunks(client, pt, cyc_objs, preset, mode, data, chunk_size, chunk
                 if f.status in ("cancelled", "lost"):
                     raise CancelledError(f"the task {f.key} was cancelled")
                 parts[s] = f.result()
+            except BatchParameterError as exc:  # a row the chunk refused, counted in the table
+                raise _shifted(exc, s) from None
             except (KilledWorker, CancelledError) as exc:
                 last = min(s + chunk_size, pt.n)
                 rows = f"variant {s + 1}" if last == s + 1 else f"variants {s + 1} to {last}"

@@ -4,73 +4,21 @@ cycle (registered by :mod:`xlsim.cli`)."""
 from __future__ import annotations
 
 import csv
-import math
-import re
 import sys
 import time
 
 from .errors import ParameterError, XlsimError
 
 
-MAX_PARAMETER_CSV_BYTES = 64 * 1024 * 1024
-"""Largest batch parameter table xlsim reads (about a million variants of a few columns; its cells
-are held as text while they are validated)."""
-
-
-def read_parameter_csv(path: str):
-    """A parameter CSV as (dict of column -> list of str, line number of each data row).
-
-    The header names parameters; ``#`` lines and blank lines are skipped. Errors are one-line
-    :class:`ParameterError` naming ``file:line``.
-    """
-    import os
-
-    try:
-        size = os.stat(path).st_size
-    except OSError:
-        size = 0  # reported below, when the file is opened
-    if size > MAX_PARAMETER_CSV_BYTES:
-        raise ParameterError(f"the file is {size / 2**20:.0f} MiB, more than xlsim reads as a "
-                             f"parameter table ({MAX_PARAMETER_CSV_BYTES // 2**20} MiB)",
-                             where=path)
-    try:
-        with open(path, newline="", encoding="utf-8-sig") as fh:
-            lines = list(csv.reader(fh))
-    except FileNotFoundError:
-        raise ParameterError("file not found", where=path) from None
-    except (OSError, UnicodeDecodeError, csv.Error) as exc:
-        raise ParameterError(f"cannot read the file: {exc}", where=path) from None
-    rows = [(i + 1, r) for i, r in enumerate(lines)
-            if r and any(c.strip() for c in r) and not r[0].lstrip().startswith("#")]
-    if not rows:
-        raise ParameterError("no header row: expected parameter names, e.g. mass_kg,frontal_area_m2",
-                             where=path)
-    header_line, header = rows[0]
-    header = [h.strip() for h in header]
-    if any(h == "" for h in header):
-        raise ParameterError("empty column name in the header", where=f"{path}:{header_line}")
-    dup = {h for h in header if header.count(h) > 1}
-    if dup:
-        raise ParameterError(f"column {sorted(dup)[0]!r} appears twice", where=f"{path}:{header_line}")
-    cols: dict[str, list[str]] = {h: [] for h in header}
-    linenos = []
-    for lineno, r in rows[1:]:
-        if len(r) != len(header):
-            raise ParameterError(f"{len(r)} cells, expected {len(header)} (one per header column)",
-                                 where=f"{path}:{lineno}")
-        for h, cell in zip(header, r):
-            cols[h].append(cell)
-        linenos.append(lineno)
-    return cols, header_line, linenos
+MAX_PARAMETER_CSV_BYTES = 1024 * 1024 * 1024
+"""Largest batch parameter table xlsim reads (1 GiB: some 40 million variants of a few columns).
+The table is read and run chunk by chunk (:mod:`xlsim.batch_stream`), so memory does not grow
+with it; the bound is on the time a mistaken file name can cost."""
 
 
 LABEL_NAMES = ("name", "id", "label", "variant", "case", "scenario", "group", "tag",
                "description", "note", "notes", "comment", "source")
 """Column names always read as labels (case-insensitive), whatever their cells hold."""
-
-_NUMBER = re.compile(r"^[+-]?(\d+([.,]\d*)?|[.,]\d+)([eE][+-]?\d+)?$")
-"""A cell that looks like a number (decimal point or comma): such a column is not a label."""
-
 
 def split_label_columns(cols: dict, labels=(), where: str = "params.csv") -> tuple[dict, list]:
     """The parameter columns of a batch table and the names of its label columns.
@@ -85,6 +33,7 @@ def split_label_columns(cols: dict, labels=(), where: str = "params.csv") -> tup
     import difflib
 
     from .batch import RESULT_KEYS
+    from .batch_stream import looks_numeric
     from .params import SPECS
 
     forced = {str(x).strip() for x in labels}
@@ -104,7 +53,7 @@ def split_label_columns(cols: dict, labels=(), where: str = "params.csv") -> tup
                                  where=where, hint="rename it, e.g. to name or id")
         near = difflib.get_close_matches(name, list(SPECS), n=1)
         filled = [c.strip() for c in cells if c.strip()]
-        numeric = bool(filled) and all(_NUMBER.match(c) for c in filled)
+        numeric = bool(filled) and all(looks_numeric(c) for c in filled)
         is_label = name in forced or name.lower() in LABEL_NAMES or not (
             numeric or difflib.get_close_matches(name, list(SPECS), n=1, cutoff=0.85))
         if not is_label:
@@ -137,7 +86,8 @@ def with_labels(out: dict, cols: dict, order: list, label_names: list, n_cycles:
 
 class _Progress:
     """The batch's progress (:mod:`xlsim.progress`: a bar only on a terminal), then one final
-    line on stderr with the number of runs and the time."""
+    line on stderr with the number of runs and the time (none for a run that failed before its
+    first chunk was done: the error is then the only line)."""
 
     def __init__(self, total: int, desc: str, enabled: bool | None = None):
         from .progress import progress_bar
@@ -150,41 +100,85 @@ class _Progress:
         self.done += k
         self.bar.update(k)
 
-    def close(self, extra: str = "") -> None:
+    def close(self, extra: str = "", quiet: bool = False) -> None:
         self._cm.__exit__(None, None, None)
+        if quiet:
+            return
         dt = time.perf_counter() - self.t0
         print(f"xlsim: {self.done} runs in {dt:.2f} s{extra}", file=sys.stderr)
 
 
-def _fmt(v) -> str:
-    from .plaintext import csv_safe_text
-
-    if v is None:
-        return ""
-    if isinstance(v, float):
-        return "" if math.isnan(v) else repr(v)
-    if isinstance(v, (int, bool)):
-        return str(v)
-    return csv_safe_text(str(v))  # text (cycle names, labels) never reads as a formula
-
-
 def write_csv_atomic(path: str, columns: dict) -> None:
-    """Write columns to ``path`` atomically (:func:`xlsim.files.atomic_write`)."""
-    from .files import atomic_path
+    """Write columns to ``path`` atomically (:func:`xlsim.batch_stream.write_chunks`, one chunk)."""
+    from .batch_stream import write_chunks
 
-    names = list(columns)
-    n = len(next(iter(columns.values()))) if columns else 0
-    with atomic_path(path) as tmp, open(tmp, "w", newline="", encoding="utf-8") as fh:
-        w = csv.writer(fh, lineterminator="\n")
-        w.writerow([_fmt(name) for name in names])
-        cols = [columns[k].tolist() if hasattr(columns[k], "tolist") else list(columns[k])
-                for k in names]
-        for i in range(n):
-            w.writerow([_fmt(c[i]) for c in cols])
+    write_chunks(path, [columns])
+
+
+def _label_decision_columns(reader, first: dict, complete: bool, labels) -> dict:
+    """The columns :func:`split_label_columns` decides on: the first chunk's cells, and for a
+    column whose kind the first chunk leaves open (an unknown name whose cells there are numbers or
+    empty: a label only if a text cell comes later) a summary of the whole column
+    (:meth:`~xlsim.batch_stream.ParameterCsv.column_summary`), so that the decision is the one the
+    whole table gives."""
+    import difflib
+
+    from .batch import RESULT_KEYS
+    from .batch_stream import looks_numeric
+    from .params import SPECS
+
+    if complete:
+        return first
+    forced = {str(x).strip() for x in labels}
+    open_ = [name for name, cells in first.items()
+             if name not in SPECS and name not in forced and name.lower() not in LABEL_NAMES
+             and name != "cycle" and name not in RESULT_KEYS
+             and not difflib.get_close_matches(name, list(SPECS), n=1, cutoff=0.85)
+             and all(looks_numeric(c.strip()) for c in cells if c.strip())]
+    if not open_:
+        return first
+    return {**first, **reader.column_summary(open_)}
+
+
+class _Rows:
+    """The chunks read so far and not yet written: their first row, cells and line numbers, to put
+    the label columns back beside their results and to name the line of a row an error names."""
+
+    def __init__(self):
+        from collections import deque
+
+        self.pending = deque()  # (first row, columns, line numbers)
+        self.next_row = 0
+
+    def add(self, cols: dict, linenos: list) -> None:
+        self.pending.append((self.next_row, cols, linenos))
+        self.next_row += len(linenos)
+
+    def take(self, n: int) -> dict:
+        """The cells of the next ``n`` rows (whole chunks), dropped from the pending ones."""
+        parts = []
+        while self.pending and (n > 0 or not self.pending[0][2]):
+            _, cols, linenos = self.pending.popleft()
+            parts.append(cols)
+            n -= len(linenos)
+        if len(parts) == 1:
+            return parts[0]
+        return {k: [c for p in parts for c in p[k]] for k in parts[0]}
+
+    def line_of(self, row: int | None) -> int | None:
+        for first, _, linenos in self.pending:
+            if row is not None and first <= row < first + len(linenos):
+                return linenos[row - first]
+        return None
+
 
 def cmd_batch(args) -> int:
-    from .batch import BatchParameterError, parameter_table, run_batch, run_batch_dask
+    from .batch import BatchParameterError, iter_batch, iter_batch_dask
+    from .batch_stream import DEFAULT_CHUNK_VARIANTS, ParameterCsv, check_result_target, \
+        write_chunks
     from .presets import get_preset
+
+    import numpy as np
 
     get_preset(args.preset)
     if args.chunk_size is not None and args.chunk_size < 1:
@@ -193,79 +187,115 @@ def cmd_batch(args) -> int:
     if args.workers is not None and args.workers < 1:
         raise XlsimError(f"expected a positive number of workers, got {args.workers}",
                          where="--workers")
-    from .files import check_output_file
+    check_result_target(args.output)
+    chunk = args.chunk_size or DEFAULT_CHUNK_VARIANTS
+    with ParameterCsv(args.params, chunk_rows=chunk, max_bytes=MAX_PARAMETER_CSV_BYTES) as reader:
+        header_where = f"{args.params}:{reader.header_line}"
+        chunks = reader.chunks()
+        first = next(chunks, None)
+        first_cols = first[0] if first else {h: [] for h in reader.header}
+        complete = first is None or len(first[1]) < chunk
+        labels = getattr(args, "labels", ()) or ()
+        params, label_names = split_label_columns(
+            _label_decision_columns(reader, first_cols, complete, labels), labels,
+            where=header_where)
+        param_names = list(params)
+        order = list(reader.header)
+        from .calibration.commands import calibration_of
+        from .simulate import default_data
 
-    check_output_file(args.output, (".csv",))
-    cols, header_line, linenos = read_parameter_csv(args.params)
-    import numpy as np
+        cal = calibration_of(args)
+        base = get_preset(args.preset).parameters(**cal.overrides()) if cal else None
+        data = cal.apply_to(default_data(get_preset(args.preset).battery_table)) if cal else None
+        names = [c.strip() for c in args.cycles.split(",") if c.strip()]
+        if not names:
+            raise XlsimError("no cycle given", where="--cycles")
+        from .cycles import load_cycle
 
-    params, label_names = split_label_columns(cols, getattr(args, "labels", ()) or (),
-                                              where=f"{args.params}:{header_line}")
-    n_rows = len(linenos)
-    placeholder = not params  # labels only: every parameter is the preset's
-    table = {k: np.array(v, dtype=object) for k, v in params.items()} if params else \
-        {"mass_kg": np.array([""] * n_rows, dtype=object)}
-    from .calibration.commands import calibration_of
-    from .simulate import default_data
+        cycles = [load_cycle(c) for c in names]
+        rows = _Rows()
+        flags = _Flags()
 
-    cal = calibration_of(args)
-    base = get_preset(args.preset).parameters(**cal.overrides()) if cal else None
-    data = cal.apply_to(default_data(get_preset(args.preset).battery_table)) if cal else None
-    try:
-        pt = parameter_table(table, args.preset, base=base)
-    except BatchParameterError as exc:
-        line = header_line if exc.row is None or not linenos else linenos[exc.row]
-        col = f" ({exc.column})" if exc.column else ""
-        raise ParameterError(exc.message, where=f"{args.params}:{line}{col}",
-                             hint=exc.hint) from None
-    names = [c.strip() for c in args.cycles.split(",") if c.strip()]
-    if not names:
-        raise XlsimError("no cycle given", where="--cycles")
-    from .cycles import load_cycle
+        def tables():
+            import itertools
 
-    cycles = [load_cycle(c) for c in names]
-    chunk_elements = args.chunk_size * max(c.duration_s for c in cycles) if args.chunk_size \
-        else None
-    bar = _Progress(pt.n * len(cycles), "xlsim batch",
-                    False if getattr(args, "no_progress", False) else None)
-    finished = False
-    try:
-        if args.dask or args.workers:
-            out = run_batch_dask(pt, cycles, preset=args.preset, mode=args.mode,
-                                 address=args.dask, workers=args.workers,
-                                 chunk_size=args.chunk_size, progress=bar, as_frame=False,
-                                 data=data)
-        else:
-            out = run_batch(pt, cycles, preset=args.preset, mode=args.mode,
-                            chunk_elements=chunk_elements, progress=bar, as_frame=False,
-                            data=data)
-        finished = True
-    finally:  # the output is named only once it is written: never for a failed run
-        bar.close(f", {pt.n} variants x {len(cycles)} cycles" if finished else " (failed)")
-    if placeholder:
-        out.pop("mass_kg", None)
-    out = with_labels(out, cols, list(cols), label_names, len(cycles))
-    write_csv_atomic(args.output, out)
+            for cols, linenos in itertools.chain([first] if first else [], chunks):
+                rows.add(cols, linenos)
+                if param_names:
+                    yield {k: np.array(cols[k], dtype=object) for k in param_names}
+                else:  # labels only: every parameter is the preset's
+                    yield {"mass_kg": np.array([""] * len(linenos), dtype=object)}
+            if first is None:  # a header only: no rows, the columns all the same
+                rows.add(first_cols, [])
+                yield {k: np.array([], dtype=object) for k in param_names or ["mass_kg"]}
+
+        def outputs(results):
+            for out in results:
+                n_variants = len(out["cycle"]) // max(len(cycles), 1)
+                cols = rows.take(n_variants)
+                if not param_names:
+                    out.pop("mass_kg", None)
+                out = with_labels(out, cols, order, label_names, len(cycles))
+                flags.add(out)
+                yield out
+
+        from .progress import wanted
+
+        show = wanted(False if getattr(args, "no_progress", False) else None)
+        total = reader.count_rows() * len(cycles) if show else 0
+        bar = _Progress(total, "xlsim batch", None if show else False)
+        finished = False
+        try:
+            if args.dask or args.workers:
+                results = iter_batch_dask(tables(), cycles, preset=args.preset, mode=args.mode,
+                                          address=args.dask, workers=args.workers,
+                                          chunk_size=args.chunk_size, progress=bar, data=data,
+                                          base=base)
+            else:
+                results = iter_batch(tables(), cycles, preset=args.preset, mode=args.mode,
+                                     progress=bar, data=data, base=base)
+            try:
+                written = write_chunks(args.output, outputs(results))
+            except BatchParameterError as exc:
+                line = rows.line_of(exc.row) or reader.header_line
+                col = f" ({exc.column})" if exc.column else ""
+                raise ParameterError(exc.message, where=f"{args.params}:{line}{col}",
+                                     hint=exc.hint) from None
+            finished = True
+        finally:  # the output is named only once it is written: never for a failed run
+            n_variants = written // max(len(cycles), 1) if finished else 0
+            bar.close(f", {n_variants} variants x {len(cycles)} cycles" if finished
+                      else " (failed)", quiet=not finished and bar.done == 0)
     print(f"xlsim: wrote {args.output}", file=sys.stderr)
-    _warn_flagged(out)
+    flags.warn()
     return 0
 
 
-def _warn_flagged(out: dict) -> None:
-    """One stderr line per kind of run the user must see (MODEL.md 3 and 6)."""
-    import numpy as np
+class _Flags:
+    """Counts of the runs the user must see (MODEL.md 3 and 6), over all chunks."""
 
-    from .cli import warn
+    def __init__(self):
+        self.over = self.never_60 = 0
 
-    over = np.asarray(out.get("seconds_over_capability", []), dtype=float)
-    t060 = np.asarray(out.get("t_0_60_s", []), dtype=float)
-    lines = []
-    if np.any(over > 0):
-        lines.append(f"{int(np.sum(over > 0))} run(s) cannot follow their cycle "
-                     f"(seconds_over_capability > 0)")
-    if np.any(np.isnan(t060)):
-        lines.append(f"{int(np.sum(np.isnan(t060)))} run(s) never reach 60 mph (t_0_60_s empty)")
-    warn(lines)
+    def add(self, out: dict) -> None:
+        import numpy as np
+
+        over = np.asarray(out.get("seconds_over_capability", []), dtype=float)
+        t060 = np.asarray(out.get("t_0_60_s", []), dtype=float)
+        self.over += int(np.sum(over > 0))
+        self.never_60 += int(np.sum(np.isnan(t060)))
+
+    def warn(self) -> None:
+        """One stderr line per kind of flagged run."""
+        from .cli import warn
+
+        lines = []
+        if self.over:
+            lines.append(f"{self.over} run(s) cannot follow their cycle "
+                         f"(seconds_over_capability > 0)")
+        if self.never_60:
+            lines.append(f"{self.never_60} run(s) never reach 60 mph (t_0_60_s empty)")
+        warn(lines)
 
 
 def register(subparsers) -> None:
@@ -280,13 +310,18 @@ def register(subparsers) -> None:
                     f"unchanged as text: a column named {', '.join(LABEL_NAMES)}; any other "
                     "column of text whose name is not close to a parameter's; and any column "
                     "given with --label. An unknown column of numbers is an error with a "
-                    "did-you-mean.")
+                    "did-you-mean. The table is streamed: it is read, checked, run and written "
+                    "--chunk-size variants at a time, so memory stays flat however many rows it "
+                    "has (a million variants x UDDS in well under 1 GB); an error in any row "
+                    "names its file:line, and the output (CSV, or Parquet by its suffix) "
+                    "appears only when every chunk is written: after an error or Ctrl-C there "
+                    "is no half-written file.")
     p.add_argument("params", help="CSV of parameter sets, header = parameter names (and label "
                                   "columns)")
     p.add_argument("--label", dest="labels", action="append", default=[], metavar="COLUMN",
                    help="keep this column as a label, passed through as text (repeatable; "
                         "needed only for a column of numbers, e.g. a numeric run number)")
-    p.add_argument("--cycles", default="udds",
+    p.add_argument("--cycles", "--cycle", default="udds",
                    help="comma-separated bundled cycle names or CSV paths (default: udds)")
     p.add_argument("--preset", default="compact",
                    help="preset for the missing values and the battery table (default: compact)")
@@ -295,7 +330,10 @@ def register(subparsers) -> None:
     from .calibration.commands import add_calibration_option
 
     add_calibration_option(p)
-    p.add_argument("-o", "--output", required=True, help="output CSV (written atomically)")
+    p.add_argument("-o", "--output", "--out", required=True, metavar="FILE",
+                   help="output file: .csv (empty cell where a value is undefined) or .parquet "
+                        "(needs pyarrow, xlsim[parquet]; null where undefined); written chunk by "
+                        "chunk to a temporary file beside it, renamed at the end")
     p.add_argument("--dask", metavar="SCHEDULER_ADDRESS", default=None,
                    help="run on a dask.distributed scheduler (needs xlsim[dask])")
     p.add_argument("--workers", type=int, default=None, metavar="N",
@@ -304,6 +342,8 @@ def register(subparsers) -> None:
                    help="never show a progress bar (by default one appears on a terminal, not in "
                         "a pipe, after 1 s; XLSIM_PROGRESS=0 or 1 switches it everywhere)")
     p.add_argument("--chunk-size", type=int, default=None, metavar="K",
-                   help="variants per chunk (default: about 256k variant-seconds per chunk; with "
-                        "dask: about four chunks per worker)")
+                   help="variants read, run and written together (default 10000: a few MB; "
+                        "memory grows with K, not with the table; inside a chunk the arithmetic "
+                        "runs on about 256k variant-seconds at a time); with dask: variants per "
+                        "task (default: four tasks per worker for each group read)")
     p.set_defaults(func=cmd_batch)
