@@ -199,9 +199,13 @@ def _float_column(name: str, raw) -> tuple[np.ndarray, np.ndarray]:
         return x, np.isnan(x)
     if arr.dtype.kind == "b":
         raise BatchParameterError(f"expected a number in {spec.unit}, got a boolean", 0, name)
+    values = arr.tolist()
+    fast = _plain_numbers(values)
+    if fast is not None:  # every cell plain decimal text (a CSV column without empty cells)
+        return fast, np.zeros(arr.size, dtype=bool)
     x = np.empty(arr.size)
     missing = np.zeros(arr.size, dtype=bool)
-    for r, value in enumerate(arr.tolist()):
+    for r, value in enumerate(values):
         if value is None or (isinstance(value, str) and value.strip() == "") or (
                 isinstance(value, float) and math.isnan(value)):
             missing[r] = True
@@ -224,6 +228,23 @@ def _float_column(name: str, raw) -> tuple[np.ndarray, np.ndarray]:
             raise BatchParameterError(f"expected a number in {spec.unit}, got {value!r}", r,
                                       name) from None
     return x, missing
+
+
+def _plain_numbers(values: list) -> np.ndarray | None:
+    """The floats of a list of texts that are all plain decimal numbers (what
+    :func:`xlsim.plaintext.parse_decimal` reads, found as its fast path finds them: ``float``
+    reads them, they are ASCII without ``_``, the values are finite), else None (the cells are
+    then read one by one, naming the first bad one)."""
+    try:
+        x = np.fromiter(map(float, values), dtype=float, count=len(values))
+    except (TypeError, ValueError):  # None, a number that is not text, an empty or bad cell
+        return None
+    if not all(type(v) is str for v in values):
+        return None
+    text = "".join(values)
+    if not (text.isascii() and "_" not in text and np.isfinite(x).all()):
+        return None
+    return x
 
 
 def _check_range(name: str, x: np.ndarray) -> None:

@@ -74,12 +74,19 @@ def _text_cell(v) -> str:
 def csv_cells(values) -> list[str]:
     """The CSV cells of one column: floats as ``repr`` (NaN empty), integers as digits, text safe
     from formula injection (:func:`xlsim.plaintext.csv_safe_text`), None empty."""
+    from .plaintext import FORMULA_PREFIXES
+
     arr = values if isinstance(values, np.ndarray) else None
-    if arr is not None and arr.dtype.kind == "f":
-        return ["" if x != x else repr(x) for x in arr.tolist()]
-    if arr is not None and arr.dtype.kind in "iu":
-        return [str(x) for x in arr.tolist()]
+    if arr is not None and arr.dtype.kind in "fiu" and arr.size:
+        # the repr of a list writes each float as repr(float) (ints as str): one call in C
+        cells = repr(arr.tolist())[1:-1].split(", ")
+        if arr.dtype.kind == "f" and np.isnan(arr).any():
+            cells = ["" if c == "nan" else c for c in cells]
+        return cells
     seq = values.tolist() if hasattr(values, "tolist") else list(values)
+    if all(type(v) is str for v in seq):  # text: only what a spreadsheet could misread changes
+        return [_text_cell(v) if v.startswith(FORMULA_PREFIXES) or "\r" in v else v
+                for v in seq]
     return [_text_cell(v) for v in seq]
 
 
@@ -249,24 +256,21 @@ class ParameterCsv:
 
     def chunks(self) -> Iterator[tuple[dict[str, list[str]], list[int]]]:
         """``(columns, line_numbers)`` of up to ``chunk_rows`` data rows at a time, in order."""
+        import itertools
+
         n_cols = len(self.header)
         while True:
-            cols: dict[str, list[str]] = {h: [] for h in self.header}
-            lists = list(cols.values())
-            linenos: list[int] = []
-            for lineno, r in self._records:
-                if len(r) != n_cols:
-                    raise ParameterError(f"{len(r)} cells, expected {n_cols} (one per header "
-                                         f"column)", where=f"{self.path}:{lineno}")
-                for cells, cell in zip(lists, r):
-                    cells.append(cell)
-                linenos.append(lineno)
-                if len(linenos) == self.chunk_rows:
-                    break
-            if not linenos:
+            records = list(itertools.islice(self._records, self.chunk_rows))
+            if not records:
                 return
-            yield cols, linenos
-            if len(linenos) < self.chunk_rows:
+            linenos = [lineno for lineno, _ in records]
+            rows = [r for _, r in records]
+            if any(len(r) != n_cols for r in rows):
+                lineno, r = next((ln, r) for ln, r in records if len(r) != n_cols)
+                raise ParameterError(f"{len(r)} cells, expected {n_cols} (one per header "
+                                     f"column)", where=f"{self.path}:{lineno}")
+            yield dict(zip(self.header, map(list, zip(*rows)))), linenos
+            if len(records) < self.chunk_rows:
                 return
 
     def column_summary(self, names: Iterable[str]) -> dict[str, list[str]]:
