@@ -25,7 +25,9 @@ How it is computed (the same model as :func:`xlsim.simulate.simulate`, MODEL.md 
   ``xlsim.physics.jit.enable(False)``), the battery runs instead as the compiled second-by-second
   recursion of :mod:`xlsim.physics.jit` on all variants (recharges included, no 1-D fallback),
   and the machine-map lookups at known cells are compiled too; the rest stays numpy;
-* variants are processed in chunks bounding the memory (:data:`DEFAULT_CHUNK_ELEMENTS`).
+* variants are processed in chunks bounding the memory (:data:`DEFAULT_CHUNK_ELEMENTS`);
+  :func:`iter_batch`, :func:`run_batch_to` and :func:`iter_batch_dask` stream a table of any size
+  (read, checked, run and written chunk by chunk, docs/batch.md).
 
 The results equal single runs to about 1e-14 relative (tests/test_batch.py checks 1e-12 on random
 variants). Values that ``simulate`` reports as None (range in charge sustaining mode, t_0_60_s when

@@ -320,5 +320,5 @@ class ParameterCsv:
         self.close()
 
 
-__all__ = ["DEFAULT_CHUNK_VARIANTS", "ParameterCsv", "looks_numeric", "RESULT_SUFFIXES", "check_result_target",
-           "csv_cells", "write_chunks"]
+__all__ = ["DEFAULT_CHUNK_VARIANTS", "ParameterCsv", "RESULT_SUFFIXES", "check_result_target",
+           "csv_cells", "looks_numeric", "write_chunks"]
