@@ -73,14 +73,7 @@ def _search(axis, x):
     """Cell and fraction of ``x`` on an increasing axis (clamped; binary search)."""
     n = axis.shape[0]
     xc = min(max(x, axis[0]), axis[n - 1])
-    a, b = 0, n
-    while a < b:
-        m = (a + b) >> 1
-        if axis[m] <= xc:
-            a = m + 1
-        else:
-            b = m
-    i = min(a - 1, n - 2)
+    i = min(np.searchsorted(axis, xc, side="right") - 1, n - 2)
     return i, (xc - axis[i]) / (axis[i + 1] - axis[i])
 
 
