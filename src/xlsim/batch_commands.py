@@ -3,7 +3,6 @@ cycle (registered by :mod:`xlsim.cli`)."""
 
 from __future__ import annotations
 
-import csv
 import sys
 import time
 
