@@ -25,7 +25,7 @@ from xlsim.simulate import acceleration_for
 from xlsim.workbook import layout as L
 from xlsim.workbook.audit import drop_equivalent_lookups
 from xlsim.workbook.compute import build_model, evaluate, write_model
-from xlsim.workbook.recalc import (_sheet_parts, compare_values, poison_cached_values,
+from xlsim.workbook.recalc import (sheet_parts, compare_values, poison_cached_values,
                                    recalc_libreoffice)
 from xlsim.workbook.writer import expected_cells
 
@@ -116,7 +116,7 @@ def edit_cells(src: Path, dst: Path, edits: dict[tuple[str, str], object],
     """
     replace_formula = replace_formula or {}
     with zipfile.ZipFile(src) as zin:
-        parts = _sheet_parts(zin)
+        parts = sheet_parts(zin)
         by_part: dict[str, list] = {}
         for (sheet, ref), v in edits.items():
             by_part.setdefault(parts[sheet], []).append(("set", ref, v))
@@ -242,7 +242,7 @@ def fast_cells(path: Path, sheets, formulas_only: bool = False) -> dict:
     ``read_values``."""
     out: dict = {}
     with zipfile.ZipFile(path) as zf:
-        parts = _sheet_parts(zf)
+        parts = sheet_parts(zf)
         strings = None if formulas_only else _shared_strings(zf)
         for sheet in sheets:
             text = zf.read(parts[sheet]).decode("utf-8")

@@ -830,13 +830,9 @@ def _summary_columns(r, cyc, table, mode, p_t_sum, ed_m_sum, e_regen_sum, dq_tot
 # ------------------------------------------------------------------------------------------------
 
 def _cycles(cycles) -> list:
-    from .cycles import load_cycle
+    from .cycles import load_cycles
 
-    if isinstance(cycles, str):
-        cycles = [c for c in cycles.split(",") if c.strip()]
-    elif not isinstance(cycles, (list, tuple)):
-        cycles = [cycles]
-    return [load_cycle(c.strip()) if isinstance(c, str) else c for c in cycles]
+    return load_cycles(cycles)
 
 
 def _data_for(preset: str, data):

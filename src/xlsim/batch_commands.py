@@ -183,9 +183,11 @@ def write_csv_atomic(path: str, columns: dict) -> None:
             w.writerow([_fmt(c[i]) for c in cols])
 
 def cmd_batch(args) -> int:
+    from . import powertrain
     from .batch import BatchParameterError, parameter_table, run_batch, run_batch_dask
     from .presets import get_preset
 
+    powertrain.require("batch", args.preset)  # an ICV preset: refused, naming the powertrain
     get_preset(args.preset)
     if args.chunk_size is not None and args.chunk_size < 1:
         raise XlsimError(f"expected a positive number of variants, got {args.chunk_size}",
@@ -255,7 +257,7 @@ def _warn_flagged(out: dict) -> None:
     """One stderr line per kind of run the user must see (MODEL.md 3 and 6)."""
     import numpy as np
 
-    from .cli import warn
+    from .cli_shared import warn
 
     over = np.asarray(out.get("seconds_over_capability", []), dtype=float)
     t060 = np.asarray(out.get("t_0_60_s", []), dtype=float)

@@ -23,6 +23,11 @@ import os
 import sys
 from typing import Callable
 
+# the helpers every command module shares live in cli_shared (no import circle between command
+# modules); their names stay importable from here
+from .cli_options import add_vehicle_options, vehicle_from_args
+from .cli_shared import (fmt, print_parameters, print_table, warn,  # noqa: F401
+                         write_per_second_file)
 from .errors import XlsimError
 
 EPILOG = """\
@@ -41,127 +46,40 @@ examples:
 """
 
 
-def fmt(value, digits: int = 6) -> str:
-    if value is None:
-        return "n/a"
-    if isinstance(value, bool):
-        return str(value)
-    if isinstance(value, int):
-        return str(value)
-    if isinstance(value, float):
-        if not math.isfinite(value):
-            return str(value)
-        return f"{value:.{digits}g}"
-    return str(value)
-
-
-def print_table(rows: list[tuple], headers: tuple[str, ...], out=None) -> None:
-    out = out or sys.stdout
-    cells = [tuple(headers)] + [tuple(fmt(c) for c in r) for r in rows]
-    widths = [max(len(r[i]) for r in cells) for i in range(len(headers))]
-    for n, r in enumerate(cells):
-        print("  ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip(), file=out)
-        if n == 0:
-            print("  ".join("-" * w for w in widths), file=out)
-
-
-def warn(lines) -> None:
-    for line in lines:
-        print(f"xlsim: warning: {line}", file=sys.stderr)
-
-
-# -- shared options ------------------------------------------------------------------------------
-def add_vehicle_options(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--preset", default="compact",
-                   help="vehicle preset: compact (the paper's reference BEV) or midsize "
-                        "(default: compact)")
-    p.add_argument("--set", dest="sets", action="append", default=[], metavar="NAME=VALUE",
-                   help="override a parameter, e.g. --set mass_kg=1400 (repeatable; "
-                        "`xlsim params` lists the names)")
-    p.add_argument("--motor-map", metavar="CSV", default=None,
-                   help="motor efficiency map CSV (torque_Nm rows x speed_rpm columns); its "
-                        "maximum-torque curve is read from <stem>_max_torque.csv")
-    p.add_argument("--generator-map", metavar="CSV", default=None,
-                   help="generator efficiency map CSV (same format as --motor-map)")
-    p.add_argument("--battery-table", metavar="CSV|NAME", default=None,
-                   help="battery voltage-drop table: compact, midsize or a CSV "
-                        "(power_W rows x soc columns); default: the preset's")
-    from .calibration.commands import add_calibration_option
-
-    add_calibration_option(p)
-
-
-def vehicle_from_args(args):
-    """(preset, parameters, data) of the vehicle options: the preset, then a --calibration's
-    values and maps, then the --set values."""
-    from .calibration.commands import calibration_of
-    from .params import parse_assignments
-    from .presets import get_preset
-    from .simulate import VehicleData
-
-    preset = get_preset(args.preset)
-    cal = calibration_of(args)
-    params = preset.parameters(**{**(cal.overrides() if cal else {}),
-                                  **parse_assignments(args.sets)})
-    data = VehicleData.load(args.motor_map, args.generator_map,
-                            args.battery_table or preset.battery_table)
-    return preset, params, cal.apply_to(data) if cal else data
-
-
 # -- commands -------------------------------------------------------------------------------------
 def cmd_run(args) -> int:
-    from .cycles import load_cycle
-    from .result import SUMMARY
-    from .simulate import simulate
+    from . import powertrain
 
-    if getattr(args, "powertrain", "bev") == "icv":
-        from .icv.commands import cmd_run_icv
-
-        if getattr(args, "calibration", None) is not None:
-            from .calibration.commands import calibration_of
-
-            cal = calibration_of(args)
-            raise XlsimError(f"the calibration {cal.name!r} is for a {cal.powertrain.upper()}, "
-                             f"not for --powertrain icv", where="--calibration")
-
-        return cmd_run_icv(args)
+    pt = powertrain.get(getattr(args, "powertrain", "bev"))
+    powertrain.refuse_inapplicable(pt, powertrain.given_options(args), "run")
+    mode = powertrain.check_mode(pt, getattr(args, "mode", None))
     per_second = getattr(args, "per_second", None)
     if per_second:
         from .export import check_per_second_target
 
         check_per_second_target(per_second)
-    _, params, data = vehicle_from_args(args)
+    from .cycles import load_cycle
+
+    preset, params, data = vehicle_from_args(args, pt)
     cycle = load_cycle(args.cycle, speed_unit=args.speed_unit)
-    result = simulate(params, cycle, data, args.mode)
+    result = pt.simulate(params, cycle, data, mode)
     warn(result.warnings)
     if per_second:
         write_per_second_file(result, per_second)
     from .physics import jit
 
-    compiled = jit.in_use() and ("compiled battery path in use (numba, XLSIM_JIT=1; "
-                                 "docs/performance.md)")
+    compiled = pt.has_battery and jit.in_use() and (
+        "compiled battery path in use (numba, XLSIM_JIT=1; docs/performance.md)")
     if args.json:
         if compiled:
             print(f"xlsim: note: {compiled}", file=sys.stderr)
         print(result.to_json())
         return 0
-    print(f"xlsim: {args.preset} vehicle on {cycle.name}, "
-          f"{'charge depleting' if args.mode == 'cd' else 'charge sustaining'} mode")
-    rows = [(q.symbol or q.key, fmt(result.summary[q.key]), q.unit, q.description)
-            for q in SUMMARY if q.key != "cycle"]
-    print_table(rows, ("quantity", "value", "unit", "meaning"))
+    print(f"xlsim: {pt.describe_run(preset, params, data, cycle, mode)}")
+    print_table(pt.summary_rows(result), ("quantity", "value", "unit", "meaning"))
     if compiled:
         print(compiled)
     return 0
-
-
-def write_per_second_file(result, path) -> None:
-    """``--per-second FILE`` of ``run``: the per-second table, then one line on stderr."""
-    from .export import write_per_second
-
-    write_per_second(result, path)
-    print(f"xlsim: wrote the per-second table ({result.per_second['t_s'].size} s x "
-          f"{len(result.per_second_quantities)} columns) to {path}", file=sys.stderr)
 
 
 def cmd_cycles(args) -> int:
@@ -181,33 +99,19 @@ def cmd_cycles(args) -> int:
     return 0
 
 
-def print_parameters(specs, as_json: bool = False) -> int:
-    """Print a parameter table (BEV or ICV specs) as a readable table or JSON."""
-    if as_json:
-        print(json.dumps([{"name": s.name, "unit": s.unit, "default": s.default,
-                           "range": s.range_text(), "symbol": s.symbol, "section": s.section,
-                           "description": s.description} for s in specs]))
-        return 0
-    print_table([(s.name, s.unit, "(none)" if s.default is None else s.default, s.range_text(),
-                   s.symbol, s.section, s.description) for s in specs],
-                ("name", "unit", "default", "valid", "symbol", "paper", "description"))
-    return 0
-
-
 def cmd_params(args) -> int:
-    if getattr(args, "powertrain", "bev") == "icv":
-        from .icv.params import ICV_PARAMETERS
+    from . import powertrain
 
-        return print_parameters(ICV_PARAMETERS, args.json)
-    from .params import PARAMETERS
-
-    return print_parameters(PARAMETERS, args.json)
+    return print_parameters(powertrain.get(getattr(args, "powertrain", "bev")).parameter_spec(),
+                            args.json)
 
 
 def cmd_resize(args) -> int:
+    from . import powertrain
     from .params import parse_assignments
     from .simulate import resize_motor
 
+    powertrain.require("resize", args.preset)
     preset, changed, data = vehicle_from_args(args)
     baseline = preset.parameters(**parse_assignments(args.baseline_sets)).resolve_road_load()
     changed = changed.resolve_road_load()
@@ -296,6 +200,7 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
 
 def _build_parser(command: str | None):
     from . import __version__
+    from .powertrain import names as powertrain_names
 
     parser = argparse.ArgumentParser(
         prog="xlsim",
@@ -316,18 +221,24 @@ def _build_parser(command: str | None):
                         "columns (default: udds)")
     p.add_argument("--speed-unit", choices=["m/s", "km/h", "mph"], default=None,
                    help="unit of a CSV's speed column when its header does not name it")
-    p.add_argument("--mode", choices=["cd", "cs"], default="cd",
+    p.add_argument("--mode", choices=["cd", "cs"], default=None,
                    help="cd: charge depleting, plug electricity (default); cs: charge sustaining "
-                        "(series PHEV), fuel")
+                        "(series PHEV), fuel; BEV only (an ICV has no mode: refused)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     p.add_argument("--per-second", metavar="FILE", default=None,
                    help="also write the per-second table (one row per second, headers with the "
                         "paper's symbol and unit, e.g. 'F_T (N)'): .csv, .parquet (needs "
                         "pyarrow) or .xlsx by the suffix; BEV and ICV")
-    p.add_argument("--powertrain", choices=["bev", "icv"], default="bev",
+    p.add_argument("--powertrain", choices=powertrain_names(), default="bev",
                    help="bev: battery electric / series PHEV (default); icv: combustion engine "
-                        "with gears (presets compact-icv, midsize-icv; docs/icv.md)")
+                        "with gears (presets compact-icv, midsize-icv; a BEV preset means its "
+                        "pair; docs/icv.md). An option the powertrain does not take (--mode, "
+                        "--motor-map, --generator-map, --battery-table, --calibration for the "
+                        "ICV; --engine-map for the BEV) is refused")
     add_vehicle_options(p)
+    p.add_argument("--engine-map", metavar="CSV", default=None,
+                   help="ICV only: engine efficiency map CSV (torque_Nm rows x speed_rpm "
+                        "columns); full-load curve in <stem>_max_torque.csv")
     p.set_defaults(func=cmd_run)
 
     p = sub.add_parser("cycles", help="list the bundled driving cycles")
@@ -336,7 +247,7 @@ def _build_parser(command: str | None):
 
     p = sub.add_parser("params", help="list every parameter with its unit, default and range")
     p.add_argument("--json", action="store_true", help="print JSON")
-    p.add_argument("--powertrain", choices=["bev", "icv"], default="bev",
+    p.add_argument("--powertrain", choices=powertrain_names(), default="bev",
                    help="bev: the BEV / series PHEV parameters (default); icv: the combustion "
                         "vehicle's (`run --powertrain icv --set`, docs/icv.md)")
     p.set_defaults(func=cmd_params)

@@ -753,6 +753,16 @@ def load_cycle(spec: str | os.PathLike, speed_unit: str | None = None) -> Cycle:
     return with_unit_plausibility(cycle, _declared_unit(text, speed_unit))
 
 
+def load_cycles(cycles) -> list[Cycle]:
+    """Cycles from a comma-separated string of names or paths, a list of names, paths or
+    :class:`Cycle` objects, or one Cycle (each loaded by :func:`load_cycle`)."""
+    if isinstance(cycles, str):
+        cycles = [c for c in cycles.split(",") if c.strip()]
+    elif not isinstance(cycles, (list, tuple)):
+        cycles = [cycles]
+    return [load_cycle(c.strip()) if isinstance(c, str) else c for c in cycles]
+
+
 def describe(cycle: Cycle) -> str:
     """One line about a cycle: name, points, km, top speed, and the notes of its import."""
     text = (f"{cycle.name}: {cycle.duration_s} s, {cycle.distance_km:.3f} km, "

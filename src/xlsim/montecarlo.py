@@ -154,10 +154,10 @@ def monte_carlo(distributions: Mapping[str, tuple], n: int, cycles="udds", *,
         cols[name] = np.full(n, value, dtype=object if value is None else float)
     check_names(cols)
     draws = pd.DataFrame(cols)
-    from .batch import _cycles
+    from .cycles import load_cycles
     from .progress import progress_bar
 
-    cycles = _cycles(cycles)
+    cycles = load_cycles(cycles)
     with progress_bar(n * len(cycles), "monte carlo", progress) as bar:
         if dask:
             results = run_batch_dask(draws, cycles, preset=preset, mode=mode, data=data,

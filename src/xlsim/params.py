@@ -110,8 +110,12 @@ class ParamSpec:
         return self.choices.index(self.check_choice(word))
 
 
-def _p(name, unit, default, low, high, symbol, section, description, **kw) -> ParamSpec:
+def param_spec(name, unit, default, low, high, symbol, section, description, **kw) -> ParamSpec:
+    """One row of a parameter table (the BEV's below, the ICV's in :mod:`xlsim.icv.params`)."""
     return ParamSpec(name, unit, default, low, high, symbol, section, description, **kw)
+
+
+_p = param_spec  # the short name of the tables below
 
 
 STEP_RULES = ("paper", "midpoint")

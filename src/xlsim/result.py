@@ -126,6 +126,9 @@ class Result:
         The 60 increments of the 0-60 mph run.
     warnings : list[str]
         Things the user must see: seconds over capability, 60 mph never reached, resampling ...
+    quantities : tuple of Quantity
+        The declarations of the per-second columns when they are not :data:`PER_SECOND` (the
+        ICV's run gives :data:`xlsim.icv.simulate.ICV_PER_SECOND`); empty: :data:`PER_SECOND`.
     """
 
     per_second: dict[str, np.ndarray]
@@ -135,6 +138,7 @@ class Result:
     parameters: Any
     warnings: list[str] = field(default_factory=list)
     extras: dict[str, Any] = field(default_factory=dict)
+    quantities: tuple = ()
 
     def to_dict(self) -> dict[str, Any]:
         """The summary as a plain dict (JSON-ready: numbers, strings and None; a non-finite
@@ -149,12 +153,9 @@ class Result:
     @property
     def per_second_quantities(self) -> tuple[Quantity, ...]:
         """The declarations of this run's per-second columns, in order: :data:`PER_SECOND` for a
-        BEV / PHEV, :data:`xlsim.icv.simulate.ICV_PER_SECOND` for an ICV run."""
-        if self.mode == "icv":
-            from .icv.simulate import ICV_PER_SECOND
-
-            return ICV_PER_SECOND
-        return PER_SECOND
+        BEV / PHEV, :data:`xlsim.icv.simulate.ICV_PER_SECOND` for an ICV run (the run that made
+        the result says: :attr:`quantities`)."""
+        return self.quantities or PER_SECOND
 
     def to_frame(self):
         """The per-second table as a pandas DataFrame (requires pandas); columns are the keys of

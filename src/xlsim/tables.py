@@ -337,7 +337,7 @@ def voltage_drop_table_from_arrays(power_W, soc, voltage_drop_V, name: str = "ta
 
 # --- CSV readers -------------------------------------------------------------------------------
 
-def _machine_map_from_texts(map_text, map_source, curve_text, curve_source, name, kind):
+def machine_map_from_texts(map_text, map_source, curve_text, curve_source, name, kind):
     torque, speed, eta, mw = _parse_matrix(map_text, map_source, "torque_Nm", "speed_rpm")
     mt_speed, mt_torque, cw = _parse_curve(curve_text, curve_source, "speed_rpm", "max_torque_Nm")
     return machine_map_from_arrays(torque, speed, eta, mt_speed, mt_torque, name=name,
@@ -366,17 +366,17 @@ def load_machine_map(map_csv, max_torque_csv=None, name: str | None = None,
                         hint="put the curve beside the map as <stem>_max_torque.csv or pass it "
                              "explicitly")
     curve_text, curve_source = _open_text(curve_path)
-    return _machine_map_from_texts(map_text, map_source, curve_text, curve_source,
+    return machine_map_from_texts(map_text, map_source, curve_text, curve_source,
                                    name or Path(map_csv).name, kind)
 
 
 def load_voltage_drop_table(csv_path, name: str | None = None) -> VoltageDropTable:
     """Read a battery voltage-drop table CSV (format: module docstring)."""
     text, source = _open_text(csv_path)
-    return _voltage_drop_table_from_text(text, source, name or Path(csv_path).name)
+    return voltage_drop_table_from_text(text, source, name or Path(csv_path).name)
 
 
-def _voltage_drop_table_from_text(text, source, name):
+def voltage_drop_table_from_text(text, source, name):
     power, soc, dv, tw = _parse_matrix(text, source, "power_W", "soc")
     return voltage_drop_table_from_arrays(power, soc, dv, name=name, where_prefix=source,
                                           table_where=tw)

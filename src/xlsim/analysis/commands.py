@@ -8,12 +8,14 @@ and optionally to ``--csv [FILE]``, ``--json [FILE]`` (stdout without FILE, inst
 from __future__ import annotations
 
 import argparse
-import os
 import re
 import sys
 import textwrap
 
-from ..errors import ParameterError, XlsimError
+from .. import powertrain
+from ..cli_options import add_vehicle_options, vehicle_from_args
+from ..cli_shared import check_outputs, split_list, warn
+from ..errors import ParameterError
 
 ERV_EPILOG = """\
 examples:
@@ -71,15 +73,6 @@ def _add_parser(sub, name: str, **kw):
         sub._parser_class = old
 
 
-def _split(text: str | None) -> list[str] | None:
-    if text is None:
-        return None
-    items = [t.strip() for t in str(text).split(",") if t.strip()]
-    if not items:
-        raise XlsimError("expected a comma-separated list", where=str(text))
-    return items
-
-
 def _add_outputs(p) -> None:
     p.add_argument("--csv", nargs="?", const="-", default=None, metavar="FILE",
                    help="write the table as CSV to FILE (stdout without FILE, instead of the table)")
@@ -96,8 +89,6 @@ def _add_outputs(p) -> None:
 
 def register(subparsers) -> None:
     """Add ``erv`` and ``sweep`` to the ``xlsim`` command line."""
-    from ..cli import add_vehicle_options
-
     p = _add_parser(
         subparsers, "erv",
         help="energy reduction values for a mass reduction (paper Tables 1 and 2)",
@@ -163,23 +154,6 @@ def register(subparsers) -> None:
     p.set_defaults(func=cmd_sweep)
 
 
-def _check_outputs(args) -> None:
-    if args.csv == "-" and args.json == "-":
-        raise XlsimError("--csv and --json cannot both go to stdout: give one a FILE",
-                         where="--csv/--json")
-    suffixes = {"--csv": (".csv", ".txt"), "--json": (".json", ".txt"), "--xlsx": (".xlsx",),
-                "--plot": (".png", ".pdf", ".svg")}
-    for flag, path in (("--csv", args.csv), ("--json", args.json), ("--xlsx", args.xlsx),
-                       ("--plot", args.plot)):
-        if path not in (None, "-"):
-            from .output import _check_target
-
-            _check_target(path, flag)
-            if os.path.splitext(str(path))[1].lower() not in suffixes[flag]:
-                raise XlsimError(f"expected a file name ending in {' or '.join(suffixes[flag])}",
-                                 where=f"{flag} {path}")
-
-
 def _quiet(args) -> bool:
     return args.csv == "-" or args.json == "-"
 
@@ -188,26 +162,20 @@ def _progress(args):
     return False if args.no_progress else None
 
 
-def warn(lines) -> None:
-    from ..cli import warn as cli_warn
-
-    cli_warn(lines)
-
-
 # -- erv ------------------------------------------------------------------------------------------
 def cmd_erv(args) -> int:
-    from ..cli import vehicle_from_args
     from .erv import ERV_UNIT, erv, table1, table2
     from .output import csv_text, format_table, json_text, write_text
 
-    _check_outputs(args)
+    check_outputs(args)
+    powertrain.require("erv", args.preset)
     if args.gears is not None:
         return cmd_erv_gears(args)
     if args.gear_efficiency is not None:
         raise ParameterError("--gear-efficiency needs --gears", where="--gear-efficiency")
     preset, params, data = vehicle_from_args(args)
     a = erv(preset, params=params, data=data, delta_mass_kg=args.delta_mass_kg,
-            cycles=_split(args.cycles), modes=_split(args.modes), progress=_progress(args))
+            cycles=split_list(args.cycles), modes=split_list(args.modes), progress=_progress(args))
     warn(a.warnings)
     t1, t2 = table1(a.rows), table2(a.rows)
     if args.csv is not None:
@@ -261,7 +229,6 @@ GEARS_SHORT = {
 
 def cmd_erv_gears(args) -> int:
     """``xlsim erv --gears SPEC``: one gear vs a gearbox (docs/gears.md)."""
-    from ..cli import vehicle_from_args
     from .erv import ERV_UNIT, erv_gears, parse_gear_efficiency, parse_gears
     from .output import Sheet, csv_text, format_table, json_text, write_text, write_xlsx
 
@@ -274,8 +241,8 @@ def cmd_erv_gears(args) -> int:
     n = len(parse_gears(args.gears, base.transmission_ratio))
     parse_gear_efficiency(args.gear_efficiency, n, base.transmission_efficiency)
     a = erv_gears(preset, args.gears, gear_efficiency=args.gear_efficiency, params=params,
-                  data=data, delta_mass_kg=args.delta_mass_kg, cycles=_split(args.cycles),
-                  modes=_split(args.modes), progress=_progress(args))
+                  data=data, delta_mass_kg=args.delta_mass_kg, cycles=split_list(args.cycles),
+                  modes=split_list(args.modes), progress=_progress(args))
     warn(a.warnings)
     c = a.comparison
     if args.csv is not None:
@@ -352,15 +319,15 @@ def _erv_xlsx(path, a, t1, t2, decompose: bool) -> None:
 
 # -- sweep ----------------------------------------------------------------------------------------
 def cmd_sweep(args) -> int:
-    from ..cli import vehicle_from_args
     from ..plots import STEP_WORDING
     from . import sweep as sw
     from .output import csv_text, format_table, json_text, write_text
     from .erv import records
 
-    _check_outputs(args)
+    check_outputs(args)
+    powertrain.require("sweep", args.preset)
     preset, params, data = vehicle_from_args(args)
-    modes = _split(args.modes)
+    modes = split_list(args.modes)
     ranges: list[tuple[str, list[float]]] = []
     if args.mass_range is not None:
         ranges.append(("mass_kg", sw.parse_range(args.mass_range, where="--mass-range")))
@@ -372,7 +339,7 @@ def cmd_sweep(args) -> int:
     progress = _progress(args)
     if ranges:
         kind = "range"
-        cycles = _split(args.cycles) or list(sw.FIG5_CYCLES)
+        cycles = split_list(args.cycles) or list(sw.FIG5_CYCLES)
         import pandas as pd
 
         frames = [sw.parameter_sweep(preset, parameter=name, values=vals, cycles=cycles,
@@ -381,9 +348,9 @@ def cmd_sweep(args) -> int:
         frame = pd.concat(frames, ignore_index=True)
     else:
         kind = "percent"
-        vary = _split(args.vary) or list(sw.DEFAULT_VARY)
+        vary = split_list(args.vary) or list(sw.DEFAULT_VARY)
         steps = sw.parse_steps(args.steps) if args.steps is not None else sw.DEFAULT_STEPS_PCT
-        cycles = _split(args.cycles) or list(sw.FIG4_CYCLES)
+        cycles = split_list(args.cycles) or list(sw.FIG4_CYCLES)
         frame = sw.sensitivity(preset, vary=vary, steps_pct=steps, cycles=cycles, modes=modes,
                                params=params, data=data, progress=progress)
     over = frame[frame["seconds_over_capability"] > 0]

@@ -64,7 +64,7 @@ ROW_COLUMNS = (
 """Columns of :attr:`ErvAnalysis.rows`, one row per mode x resizing x cycle."""
 
 
-def _pd():
+def require_pandas():
     try:
         import pandas as pd
     except ImportError as exc:  # pragma: no cover - depends on the environment
@@ -186,7 +186,7 @@ def energy_key(mode: str) -> str:
     return "ED_el_MJ_per_100km" if mode == "cd" else "ED_f_MJ_per_100km"
 
 
-def _vehicle(preset, params, data):
+def resolve_vehicle(preset, params, data):
     from ..presets import get_preset
 
     pre = get_preset(preset) if isinstance(preset, str) else preset
@@ -231,7 +231,7 @@ def erv(preset="compact", *, params: Parameters | None = None, data: VehicleData
     ErvAnalysis
         ``.rows`` (long DataFrame), ``.table1``, ``.table2``, ``.vehicle``, ``.resizing``.
     """
-    pre, p1, d = _vehicle(preset, params, data)
+    pre, p1, d = resolve_vehicle(preset, params, data)
     p1 = p1.resolve_road_load()
     modes = check_modes(modes)
     try:
@@ -289,7 +289,7 @@ def erv(preset="compact", *, params: Parameters | None = None, data: VehicleData
                     torque_scale_2=variants[v2].motor_torque_scale, t_0_60_1_s=t1,
                     t_0_60_2_s=res.t_0_60_after_s if resized else t2,
                     seconds_over_capability_1=a["over"], seconds_over_capability_2=b["over"]))
-    pd = _pd()
+    pd = require_pandas()
     frame = pd.DataFrame(rows, columns=list(ROW_COLUMNS))
     udds_range = runs.get(("cd", "1", "udds"), {}).get("range") if "cd" in modes else None
     vehicle = vehicle_characteristics(p1, d, delta, res, udds_range, t2)
@@ -323,7 +323,7 @@ def erv_row(ed_1, ed_2, ed_t1, ed_t2, m_1, m_2, **labels) -> dict:
 def vehicle_characteristics(p1: Parameters, data: VehicleData, delta: float, res: Resizing,
                             udds_range_km=None, t_0_60_2_s=None):
     """Basic characteristics of vehicles 1 and 2 (paper Table 1's header block) as a DataFrame."""
-    pd = _pd()
+    pd = require_pandas()
     t_peak = float(np.max(data.motor.max_torque_Nm))
     k1, k2 = p1.motor_torque_scale, res.torque_scale
     rows = [
@@ -357,7 +357,7 @@ def column_label(mode: str, resized: bool) -> str:
 def table1(rows):
     """Paper Table 1 from :attr:`ErvAnalysis.rows`: cycles as rows, "<mode> <resizing>" columns,
     ERV in MJ/(100 km 100 kg)."""
-    pd = _pd()
+    pd = require_pandas()
     cycles = list(dict.fromkeys(rows["cycle"]))
     out = pd.DataFrame(index=pd.Index(cycles, name="cycle"))
     for (mode, resized), g in rows.groupby(["mode", "resized"], sort=False):
@@ -555,7 +555,7 @@ def erv_gears(preset="compact", gears="2", *, gear_efficiency=None,
     from ..params import MJ_PER_KWH
     from ..cycles import load_cycle
 
-    pre, p, d = _vehicle(preset, params, data)
+    pre, p, d = resolve_vehicle(preset, params, data)
     p = p.resolve_road_load()
     warnings: list[str] = []
     if p.n_gears > 1:
@@ -621,7 +621,7 @@ def erv_gears(preset="compact", gears="2", *, gear_efficiency=None,
             for gi in range(len(ratios)):
                 row[f"seconds_in_gear_{gi + 1}"] = use[cname][gi] if cname in use else None
             rows.append(row)
-    pd = _pd()
+    pd = require_pandas()
     cols = list(GEARS_COLUMNS) + [f"seconds_in_gear_{g}" for g in range(1, len(ratios) + 1)]
     frame = pd.DataFrame(rows, columns=cols)
     return GearsAnalysis(frame, a1, ag, tuple(ratios), tuple(effs), p1.transmission_ratio,

@@ -100,7 +100,8 @@ def _has_named_index(frame) -> bool:
 
 
 # -- files ---------------------------------------------------------------------------------------
-def _check_target(path: str | os.PathLike, where: str) -> str:
+def check_target(path: str | os.PathLike, where: str) -> str:
+    """``path`` as a string if it can be written: its folder exists and it is not a folder."""
     path = os.fspath(path)
     folder = os.path.dirname(os.path.abspath(path)) or "."
     if not os.path.isdir(folder):
@@ -116,7 +117,7 @@ def atomic_path(path: str | os.PathLike, where: str = "output") -> Iterator[str]
     (:func:`xlsim.files.atomic_path`)."""
     from ..files import atomic_path as _atomic_path
 
-    path = _check_target(path, where)
+    path = check_target(path, where)
     try:
         with _atomic_path(path) as tmp:
             yield str(tmp)

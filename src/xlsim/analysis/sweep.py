@@ -21,7 +21,7 @@ import numpy as np
 from ..errors import ParameterError, XlsimError
 from ..params import SPECS, Parameters, check_names
 from ..simulate import VehicleData, simulate
-from .erv import _pd, _vehicle, check_modes, energy_key, resolve_cycles, US_COMBINED
+from .erv import require_pandas, resolve_vehicle, check_modes, energy_key, resolve_cycles, US_COMBINED
 from .output import progress_bar
 
 SHORT_NAMES = {
@@ -131,7 +131,7 @@ def _baseline(p: Parameters, name: str) -> float:
 
 def _run_points(pre, p: Parameters, d: VehicleData, points, cycles, modes, progress, desc):
     """``points``: list of (parameter, step_pct or nan, value). Returns the long DataFrame."""
-    pd = _pd()
+    pd = require_pandas()
     names, loaded = resolve_cycles(cycles, ())
     if US_COMBINED in names:
         raise XlsimError("us_combined is a weighting of ERVs, not a cycle to sweep; give udds and "
@@ -179,7 +179,7 @@ def sensitivity(preset="compact", *, vary: Iterable[str] = DEFAULT_VARY,
     Returns the long DataFrame (:data:`SWEEP_COLUMNS`); ``value = baseline (1 + step/100)``. Only
     the varied parameter changes (the motor is not resized).
     """
-    pre, p, d = _vehicle(preset, params, data)
+    pre, p, d = resolve_vehicle(preset, params, data)
     p = p.resolve_road_load()
     steps = [float(s) for s in steps_pct]
     if not steps:
@@ -206,7 +206,7 @@ def parameter_sweep(preset="compact", *, parameter: str = "mass_kg",
 
     ``step_pct`` is the value in percent off the baseline (NaN when the baseline is 0 or empty).
     """
-    pre, p, d = _vehicle(preset, params, data)
+    pre, p, d = resolve_vehicle(preset, params, data)
     p = p.resolve_road_load()
     name = parameter_name(parameter)
     if values is None:
@@ -235,7 +235,7 @@ def wide(frame, x: str = "step_pct"):
     """A sweep's long table as one row per parameter and point: ``ED <cycle>`` columns (with the
     mode when there are several), then ``t_0_60_s``. ``x`` is the point's key ("step_pct" or
     "value"); both are kept as columns."""
-    pd = _pd()
+    pd = require_pandas()
     modes = list(dict.fromkeys(frame["mode"]))
     several = len(modes) > 1
     out = []
@@ -257,7 +257,7 @@ def wide(frame, x: str = "step_pct"):
 def slopes(frame):
     """Least-squares slope of ED against the point (per % of baseline and per unit) for each
     parameter, cycle and mode; used to compare sensitivities (paper 3.1)."""
-    pd = _pd()
+    pd = require_pandas()
     rows = []
     for (name, cname, mode), g in frame.groupby(["parameter", "cycle", "mode"], sort=False):
         x_pct, x, y = g["step_pct"].to_numpy(float), g["value"].to_numpy(float), \

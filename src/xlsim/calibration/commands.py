@@ -83,7 +83,7 @@ def parse_bounds(items) -> dict[str, tuple[float, float]]:
 def cmd_calibrate(args) -> int:
     import json
 
-    from ..cli import fmt, print_table, warn
+    from ..cli_shared import fmt, print_table, warn
     from ..files import atomic_path, check_output_file
     from ..params import parse_assignments
     from ..presets import get_preset

@@ -123,11 +123,11 @@ def cycle_csvs(name: str) -> tuple[str]:
 
 def parse_machine_csv(kind: str, data_dir: Path | None = None):
     """The machine map of ``kind`` parsed and validated from its two CSVs (the slow path)."""
-    from ..tables import _machine_map_from_texts
+    from ..tables import machine_map_from_texts
 
     data_dir = DATA_DIR if data_dir is None else Path(data_dir)
     m, c = machine_csvs(kind)
-    return _machine_map_from_texts(
+    return machine_map_from_texts(
         (data_dir / m).read_text(encoding="utf-8-sig"), f"xlsim/data/{m}",
         (data_dir / c).read_text(encoding="utf-8-sig"), f"xlsim/data/{c}",
         f"default {kind}", "generator" if kind == "generator" else "motor")
@@ -135,11 +135,11 @@ def parse_machine_csv(kind: str, data_dir: Path | None = None):
 
 def parse_battery_csv(name: str, data_dir: Path | None = None):
     """The voltage-drop table ``name`` parsed and validated from its CSV (the slow path)."""
-    from ..tables import _voltage_drop_table_from_text
+    from ..tables import voltage_drop_table_from_text
 
     data_dir = DATA_DIR if data_dir is None else Path(data_dir)
     (rel,) = battery_csvs(name)
-    return _voltage_drop_table_from_text((data_dir / rel).read_text(encoding="utf-8-sig"),
+    return voltage_drop_table_from_text((data_dir / rel).read_text(encoding="utf-8-sig"),
                                          f"xlsim/data/{rel}", f"default {name}")
 
 

@@ -1,8 +1,10 @@
 """``xlsim run-icv`` and ``xlsim compare``: the ICV model and Table 3 on the command line.
 
 Loaded by :mod:`xlsim.cli` through ``EXTRA_COMMAND_MODULES`` (``register(subparsers)``).
-:func:`cmd_run_icv` also serves ``xlsim run --powertrain icv``: it reads only ``cycle``,
-``speed_unit``, ``preset``, ``sets``, ``json`` (and ``engine_map`` when present) from ``args``.
+:func:`cmd_run_icv` reads only ``cycle``, ``speed_unit``, ``preset``, ``sets``, ``json`` (and
+``engine_map``, ``per_second`` when present) from ``args``; ``xlsim run --powertrain icv`` runs
+through :mod:`xlsim.powertrain` instead. The shared helpers come from :mod:`xlsim.cli_shared`
+(never from another command module: no import circle).
 """
 
 from __future__ import annotations
@@ -10,6 +12,8 @@ from __future__ import annotations
 import argparse
 import sys
 
+from ..cli_shared import (check_outputs, fmt, print_parameters, print_table, split_list, warn,
+                          write_per_second_file)
 from ..errors import XlsimError
 
 RUN_EPILOG = """\
@@ -29,34 +33,15 @@ examples:
 """
 
 
-def warn(lines) -> None:
-    for line in lines:
-        print(f"xlsim: warning: {line}", file=sys.stderr)
-
-
-def _fmt(v, digits=6):
-    from ..cli import fmt
-
-    return fmt(v, digits)
-
-
 def icv_vehicle(preset_name: str, sets, engine_map=None):
     """(preset, ICVParameters, engine map) from a preset name (a BEV name means its ICV pair),
-    ``--set`` strings and an optional engine map CSV."""
-    from .engine import engine_map_from
-    from .params import parse_assignments
-    from .presets import ICV_PRESETS, PAIRS, get_icv_preset
+    ``--set`` strings and an optional engine map CSV (through :mod:`xlsim.powertrain`)."""
+    from .. import powertrain
 
-    name = preset_name
-    if name not in ICV_PRESETS:
-        pair = {b: i for i, b in PAIRS.items()}.get(name)
-        if pair is None:
-            get_icv_preset(name)  # raises, listing the ICV presets
-        name = pair
-    preset = get_icv_preset(name)
-    params = preset.parameters(**parse_assignments(sets or []))
-    engine = engine_map_from(engine_map if engine_map else preset.engine_map)
-    return preset, params, engine
+    pt = powertrain.get("icv")
+    preset = pt.preset(preset_name)
+    params = preset.parameters(**pt.parse_assignments(sets or []))
+    return preset, params, pt.data(preset.name, {"engine_map": engine_map})
 
 
 def cmd_run_icv(args) -> int:
@@ -76,24 +61,19 @@ def cmd_run_icv(args) -> int:
     result = simulate(params, cycle, engine)
     warn(result.warnings)
     if per_second:
-        from ..cli import write_per_second_file
-
         write_per_second_file(result, per_second)
     if args.json:
         print(result.to_json())
         return 0
     print(f"xlsim: {preset.name} (ICV) on {cycle.name}, {params.n_gears}-speed gearbox, engine "
           f"map {engine.name}")
-    rows = [(q.symbol or q.key, _fmt(result.summary[q.key]), q.unit, q.description)
+    rows = [(q.symbol or q.key, fmt(result.summary[q.key]), q.unit, q.description)
             for q in ICV_SUMMARY if q.key != "cycle" and result.summary[q.key] is not None]
-    from ..cli import print_table
-
     print_table(rows, ("quantity", "value", "unit", "meaning"))
     return 0
 
 
 def _list_params(args) -> int:
-    from ..cli import print_parameters
     from .params import ICV_PARAMETERS
 
     return print_parameters(ICV_PARAMETERS, args.json)
@@ -115,7 +95,7 @@ TABLE3_HEADERS = {
 
 def cmd_compare(args) -> int:
     """Table 3 (paper 3.4): BEV against ICV, per cycle."""
-    from ..analysis.commands import _check_outputs, _split
+    from .. import powertrain
     from ..analysis.erv import ERV_UNIT
     from ..analysis.output import csv_text, format_table, json_text, write_text
     from ..params import parse_assignments
@@ -125,7 +105,9 @@ def cmd_compare(args) -> int:
 
     args.xlsx = getattr(args, "xlsx", None)
     args.plot = getattr(args, "plot", None)
-    _check_outputs(args)
+    check_outputs(args)
+    powertrain.require("compare", args.bev, where="--bev",
+                       what="--bev of xlsim compare takes")
     bev_pre = get_preset(args.bev)
     bev_params = bev_pre.parameters(**parse_assignments(args.bev_sets))
     bev_data = VehicleData.load(None, None, bev_pre.battery_table)
@@ -140,7 +122,7 @@ def cmd_compare(args) -> int:
     icv_pre, icv_params, engine = icv_vehicle(icv_name, args.icv_sets, args.engine_map)
     c = compare(bev_pre, icv_pre.name, bev_params=bev_params, bev_data=bev_data,
                 icv_params=icv_params, icv_engine=engine, delta_mass_kg=args.delta_mass_kg,
-                cycles=_split(args.cycles))
+                cycles=split_list(args.cycles))
     warn(c.warnings)
     if args.csv is not None:
         write_text(csv_text(c.table3), args.csv, "--csv")

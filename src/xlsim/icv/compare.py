@@ -25,7 +25,7 @@ from typing import Iterable
 import numpy as np
 
 from ..analysis.erv import (DEFAULT_DELTA_MASS_KG, DEFAULT_ERV_CYCLES, ERV_UNIT, US_COMBINED,
-                            US_COMBINED_WEIGHTS, _pd, erv as bev_erv, erv_row, records,
+                            US_COMBINED_WEIGHTS, require_pandas, erv as bev_erv, erv_row, records,
                             resolve_cycles)
 from ..errors import ParameterError
 from ..physics.maps import MachineMap
@@ -149,7 +149,7 @@ def icv_erv(preset="compact-icv", *, params: ICVParameters | None = None,
             rows.append(row)
     from ..analysis.erv import ROW_COLUMNS
 
-    pd = _pd()
+    pd = require_pandas()
     frame = pd.DataFrame(rows, columns=list(ROW_COLUMNS) + list(ICV_ROW_EXTRA))
     vehicle = pd.DataFrame([
         ("M_1", "vehicle 1 mass", p1.mass_kg, "kg"),
@@ -215,7 +215,7 @@ def compare(bev="compact", icv: str | None = None, *, bev_params=None, bev_data=
                 cycles=cycles)
     _, loaded = resolve_cycles(cycles, DEFAULT_ERV_CYCLES)
     bev_base = _bev_traction_efficiency(bev, bev_params, bev_data, b.cycles, loaded)
-    pd = _pd()
+    pd = require_pandas()
     rows = []
     br, ir = b.rows, i.rows
     for cname in i.cycles:
@@ -252,10 +252,10 @@ def compare(bev="compact", icv: str | None = None, *, bev_params=None, bev_data=
 
 def _bev_traction_efficiency(bev, params, data, names, loaded) -> dict[str, float]:
     """The BEV vehicle 1's traction efficiency ED_T / ED_m per cycle (US combined by weights)."""
-    from ..analysis.erv import _vehicle
+    from ..analysis.erv import resolve_vehicle
     from ..simulate import simulate as bev_simulate
 
-    _, p, d = _vehicle(bev, params, data)
+    _, p, d = resolve_vehicle(bev, params, data)
     p = p.resolve_road_load()
     runs = {}
     for cname, cyc in loaded.items():

@@ -19,7 +19,8 @@ from .. import params as _bev
 from ..errors import ParameterError
 from ..plaintext import exact
 from ..params import SPECS as BEV_SPECS
-from ..params import ParamSpec, RoadLoadMixin, _p, check_road_load
+from ..params import ParamSpec, RoadLoadMixin, check_road_load
+from ..params import param_spec as _p
 
 MAX_GEARS = 8
 """Most gears a gearbox may have."""

@@ -178,7 +178,8 @@ def simulate(params: ICVParameters, cycle, engine: MachineMap | None = None) -> 
     check_finite(cols, summary, p)
     extras = {k: sh[k] for k in ("n_all_rpm", "T_all_Nm", "T_max_all_Nm", "speed_ok_all",
                                  "fuel_all_W", "feasible_all")}
-    return Result(cols, summary, acc, MODE, p, warnings, extras=extras)
+    return Result(cols, summary, acc, MODE, p, warnings, extras=extras,
+                  quantities=ICV_PER_SECOND)
 
 
 def summarise(p: ICVParameters, cycle, cols, acc: Acceleration):

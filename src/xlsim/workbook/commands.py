@@ -110,52 +110,44 @@ def register(sub) -> None:
     p.set_defaults(func=cmd_audit)
 
 
-def _powertrain_of(args) -> str:
+def _powertrain_of(args):
+    """The powertrain of ``xlsim new`` (:mod:`xlsim.powertrain`): --powertrain, else the
+    preset's, else the BEV; a preset of another powertrain and an option it does not take are
+    refused."""
+    from .. import powertrain
     from ..errors import ParameterError
-    from ..icv.presets import ICV_PRESETS
 
-    powertrain = args.powertrain or ("icv" if args.preset in ICV_PRESETS else "bev")
+    by_preset = powertrain.of_preset(args.preset) if args.preset is not None else None
+    pt = powertrain.get(args.powertrain) if args.powertrain else (by_preset or
+                                                                  powertrain.get("bev"))
     if args.preset is None:
-        args.preset = "compact-icv" if powertrain == "icv" else "compact"
-    if powertrain == "icv" and args.preset not in ICV_PRESETS:
-        raise ParameterError(f"{args.preset!r} is not an ICV preset: expected one of "
-                             f"{', '.join(ICV_PRESETS)}", where="--preset")
-    if powertrain == "bev" and args.preset in ICV_PRESETS:
-        raise ParameterError(f"{args.preset!r} is an ICV preset, but --powertrain is bev",
-                             where="--preset")
-    if powertrain == "icv" and args.mode is not None:
-        raise ParameterError("an ICV has no charge-depleting or charge-sustaining mode",
-                             where="--mode", hint="leave --mode out for --powertrain icv")
-    return powertrain
+        args.preset = pt.default_preset
+    elif args.preset not in pt.preset_names():
+        if by_preset is not None:
+            raise ParameterError(f"{args.preset!r} is a preset of the {by_preset.title}, but "
+                                 f"--powertrain is {pt.name}", where="--preset")
+        raise ParameterError(f"{args.preset!r} is not a preset of the {pt.title}: expected one "
+                             f"of {', '.join(pt.preset_names())}", where="--preset")
+    powertrain.refuse_inapplicable(pt, powertrain.given_options(args), "new")
+    return pt
 
 
 def cmd_new(args) -> int:
-    from ..cli import warn
-    from ..errors import ParameterError
+    from ..cli_shared import warn
     from .compute import new_workbook
     from .writer import calc_rows
 
-    powertrain = _powertrain_of(args)
-    if powertrain == "icv":
-        from ..icv.params import parse_assignments
-    else:
-        from ..params import parse_assignments
+    pt = _powertrain_of(args)
     from ..calibration.commands import calibration_of
 
-    overrides = parse_assignments(args.sets)
+    overrides = pt.parse_assignments(args.sets)
     kw = {}
-    cal = calibration_of(args)
+    cal = calibration_of(args)  # a BEV's only: --calibration is refused for another powertrain
     if cal is not None:
-        if powertrain != "bev":
-            raise ParameterError(f"the calibration {cal.name!r} is for a BEV, not for "
-                                 f"--powertrain {powertrain}", where="--calibration")
-        from ..presets import get_preset
-        from ..simulate import default_data
-
         overrides = {**cal.overrides(), **overrides}
-        kw["data"] = cal.apply_to(default_data(get_preset(args.preset).battery_table))
-    report = new_workbook(args.path, args.preset, _cycle_arg(args), args.mode or "cd",
-                          force=args.force, powertrain=powertrain, overrides=overrides, **kw)
+        kw["data"] = cal.apply_to(pt.data(args.preset))
+    report = new_workbook(args.path, args.preset, _cycle_arg(args), args.mode,
+                          force=args.force, powertrain=pt.name, overrides=overrides, **kw)
     warn(report.warnings)
     s = report.result.summary
     print(f"wrote {report.output}: {args.preset} on {report.model.cycle_name} "
@@ -191,12 +183,17 @@ def _f(x, digits=4):
 
 
 def cmd_compute(args) -> int:
-    from ..cli import warn
+    from ..cli_shared import warn
     from .compute import compute_workbook
     from .writer import calc_rows
 
+    from .. import powertrain
     from ..calibration.commands import calibration_of
+    from .reader import workbook_powertrain
 
+    pt = powertrain.get(workbook_powertrain(args.path))
+    powertrain.refuse_inapplicable(pt, powertrain.given_options(args), "compute",
+                                   subject=f"xlsim compute of an {pt.name.upper()} workbook")
     report = compute_workbook(args.path, args.output, backup=not args.no_backup,
                               resize=not args.no_resize, calibration=calibration_of(args))
     warn(report.warnings)

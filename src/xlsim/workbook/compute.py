@@ -14,17 +14,18 @@ import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from ..cycles import Cycle, bundled_cycles, load_cycle
-from ..errors import PerformanceError, WorkbookError
+from .. import powertrain as powertrain_registry
+from ..cycles import Cycle
+from ..errors import WorkbookError
 from ..files import (Snapshot, atomic_path, atomic_write, check_unchanged, snapshot,
                      writable_target)
-from ..presets import get_preset
 from ..result import Result
-from ..simulate import Resizing, VehicleData, acceleration_for, resize_motor, simulate
+from ..simulate import Resizing
+from .bev_book import build_model, evaluate, write_model  # noqa: F401 - part of compute's API
+from .building import apply_resizing, workbook_cycles  # noqa: F401 - part of compute's API
 from .model import WorkbookModel
 from .package import PatchSpec, patch_package
-from .reader import MAX_WORKBOOK_CYCLE_S, check_cycle_name, lock_file_of, read_workbook
-from .writer import write_workbook
+from .reader import MAX_WORKBOOK_CYCLE_S, lock_file_of
 
 WORKBOOK_SUFFIXES = (".xlsx", ".xlsm")
 MACROS = "macros (VBA project)"
@@ -52,119 +53,6 @@ def _check_output_path(out: Path) -> Path:
     return out
 
 
-def build_model(preset: str = "compact", cycle: "str | Cycle" = "udds", mode: str = "cd",
-                extra_cycles: list[Cycle] | None = None,
-                data: VehicleData | None = None, overrides: dict | None = None) -> WorkbookModel:
-    """A new model: a preset, all bundled cycles (and ``extra_cycles``), the chosen cycle
-    (a bundled name, a CSV path, or a loaded :class:`~xlsim.cycles.Cycle`)."""
-    from .reader import check_one_gear
-
-    pre = get_preset(preset)
-    params = pre.parameters(**(overrides or {}))
-    check_one_gear(params, "--set transmission_ratio_2")
-    cycles, cycle = workbook_cycles(cycle, extra_cycles)
-    if data is None:
-        data = VehicleData.load(None, None, pre.battery_table)
-    sources = {"motor_map_source": data.motor.name, "generator_map_source": data.generator.name,
-               "battery_table_source": data.battery.name}
-    return WorkbookModel(params, cycle, mode, cycles, data, sources=sources)
-
-
-def workbook_cycles(cycle: "str | Cycle", extra_cycles: list[Cycle] | None = None
-                    ) -> tuple[dict[str, Cycle], str]:
-    """The Cycles sheet of a new workbook: every bundled cycle, ``extra_cycles`` and the chosen
-    one (a bundled name, a CSV path or a Cycle), each checked to fit a workbook; and the chosen
-    cycle's name."""
-    cycles = {name: load_cycle(name) for name in bundled_cycles()}
-    for c in extra_cycles or []:
-        cycles[c.name] = c
-    if isinstance(cycle, Cycle):
-        cycles[cycle.name] = cycle
-        cycle = cycle.name
-    if cycle not in cycles:
-        chosen = load_cycle(cycle)
-        cycles[chosen.name] = chosen
-        cycle = chosen.name
-    for c in cycles.values():
-        _check_workbook_cycle(c)
-    return cycles, cycle
-
-
-def _check_workbook_cycle(c: Cycle) -> None:
-    """A cycle must fit a workbook: a name the reader accepts back, at most MAX_WORKBOOK_CYCLE_S
-    points (so that `xlsim new` never writes a workbook `xlsim compute` refuses)."""
-    where = c.source or c.name
-    check_cycle_name(c.name, where, hint="the cycle is named after its file: rename the file "
-                                         "(letters, digits, spaces, _ . -, at most 64)")
-    if c.duration_s > MAX_WORKBOOK_CYCLE_S:
-        raise WorkbookError(f"the cycle {c.name!r} has {c.duration_s} points, more than a "
-                            f"workbook holds ({MAX_WORKBOOK_CYCLE_S}: one Calc row per second)",
-                            where=where,
-                            hint="run it with the engine: xlsim run --cycle FILE.csv")
-
-
-def apply_resizing(model, resize, row_of: dict, value_col: int) -> Resizing:
-    """Resize the machine as Inputs asks (paper 2.6) and set it in ``model`` (BEV or ICV).
-
-    ``resize(params, baseline=, target_t_0_60_s=)`` is the powertrain's goal seek; the scale it
-    sets is ``model.SCALE`` (motor_torque_scale or engine_torque_scale), and the scale before it is
-    recorded in ``<SCALE>_before_resize`` when it changed. Errors name the resizing input that
-    asked (``row_of[name]``, 0-based, column ``value_col`` of Inputs), never the scale, which the
-    user never typed.
-    """
-    from ..errors import ParameterError
-    from . import layout as L
-
-    name = "target_t_0_60_s" if model.target_t_0_60_s is not None else "baseline_mass_kg"
-    where = f"{L.INPUTS}!{L.cell(row_of[name], value_col)} ({name})"
-    hint = "change or empty the resizing inputs, or run compute with --no-resize"
-    try:
-        resizing = resize(model.params, baseline=model.baseline_params(),
-                          target_t_0_60_s=model.target_t_0_60_s)
-    except PerformanceError as exc:
-        raise PerformanceError(exc.message, where=where, hint=hint) from None
-    old = getattr(model.params, model.SCALE)
-    if abs(resizing.torque_scale - old) > 1e-12 * max(1.0, abs(old)):
-        setattr(model, f"{model.SCALE}_before_resize", old)
-    try:
-        model.params = model.params.replace(**{model.SCALE: resizing.torque_scale})
-    except ParameterError as exc:
-        raise PerformanceError(
-            f"restoring a 0-60 mph time of {resizing.target_t_0_60_s:.6g} s needs "
-            f"{model.SCALE} = {resizing.torque_scale:.6g}: {exc.message}", where=where,
-            hint=hint) from None
-    return resizing
-
-
-def evaluate(model: WorkbookModel, resize: bool = True) -> tuple[WorkbookModel, Result,
-                                                                   Resizing | None]:
-    """Resize the motor if the model asks for it, then run the engine on the chosen cycle."""
-    from . import layout as L
-
-    resizing = None
-    if resize and model.wants_resizing:
-        resizing = apply_resizing(
-            model, lambda p, **kw: resize_motor(p, model.data.motor, **kw), L.INPUT_ROW_OF,
-            L.INPUT_VALUE_COL)
-    result = simulate(model.params, model.cycle, model.data, model.mode)
-    return model, result, resizing
-
-
-def write_model(model: WorkbookModel, result: Result, target: Path,
-                vba_project: bytes | None = None) -> None:
-    """Write ``model`` and its ``result`` to ``target`` atomically (with macros, for an .xlsm)."""
-    if model.cycle.duration_s > MAX_WORKBOOK_CYCLE_S:  # the reader and new refuse it earlier
-        raise WorkbookError(f"the cycle {model.cycle_name!r} has {model.cycle.duration_s} points, "
-                            f"more than a workbook holds ({MAX_WORKBOOK_CYCLE_S})",
-                            where=str(target))
-    baseline = acceleration_for(model.baseline_params(), model.data.motor)
-    target = Path(target)
-    if target.suffix.lower() != ".xlsm":
-        vba_project = None
-    atomic_write(target, lambda tmp: write_workbook(tmp, model, result, baseline, vba_project),
-                 suffix=target.suffix.lower())
-
-
 def _vba_project(path: Path) -> bytes | None:
     import zipfile
 
@@ -189,16 +77,12 @@ def new_workbook(path: str | Path, preset: str = "compact", cycle: "str | Cycle"
     if path.exists() and not force:
         raise WorkbookError("exists already: xlsim new does not overwrite a workbook",
                             where=str(path), hint="choose another name, or pass --force")
-    if powertrain == "icv":
-        from .icv_book import build_icv_model, evaluate_icv, write_icv_model
-
-        model = build_icv_model(preset, cycle, **kw)
-        model, result, _ = evaluate_icv(model, resize=False)
-        write_icv_model(model, result, path)
-        return ComputeReport(model, result, path, warnings=list(result.warnings))
-    model = build_model(preset, cycle, mode, **kw)
-    model, result, _ = evaluate(model, resize=False)
-    write_model(model, result, path)
+    pt = powertrain_registry.get(powertrain)
+    book = pt.workbook()
+    model = book.build(preset, cycle, powertrain_registry.check_mode(pt, mode) if pt.modes
+                       else None, **kw)
+    model, result, _ = book.evaluate(model, resize=False)
+    book.write(model, result, path)
     return ComputeReport(model, result, path, warnings=list(result.warnings))
 
 
@@ -206,11 +90,8 @@ def powertrain_functions(path: Path):
     """(read, evaluate, write) of the workbook's powertrain (BEV, or ICV with an EngineMap)."""
     from .reader import workbook_powertrain
 
-    if workbook_powertrain(path) == "icv":
-        from .icv_book import evaluate_icv, read_icv_workbook, write_icv_model
-
-        return read_icv_workbook, evaluate_icv, write_icv_model
-    return read_workbook, evaluate, write_model
+    book = powertrain_registry.get(workbook_powertrain(path)).workbook()
+    return book.read, book.evaluate, book.write
 
 
 STALE_TEMP_S = 3600.0
@@ -302,15 +183,9 @@ def _refuse_locked(target: Path) -> None:
 
 def generator_of(model):
     """``generate(model, result, path)``: write the whole workbook xlsim would write for
-    ``model`` (BEV or ICV) to a new file ``path`` (XlsxWriter)."""
-    if getattr(model, "mode", None) == "icv":
-        from ..icv.simulate import acceleration_for as icv_acceleration_for
-        from .icv_book import write_icv_workbook
-
-        return lambda m, r, p: write_icv_workbook(
-            p, m, r, icv_acceleration_for(m.baseline_params(), m.engine))
-    return lambda m, r, p: write_workbook(p, m, r, acceleration_for(m.baseline_params(),
-                                                                   m.data.motor))
+    ``model`` (BEV or ICV: its powertrain's, :mod:`xlsim.powertrain`) to a new file ``path``
+    (XlsxWriter)."""
+    return powertrain_registry.of_mode(model.mode).workbook().generate
 
 
 def calibrated_cells(calibration) -> tuple[tuple[str, ...], tuple[str, ...]]:
@@ -331,14 +206,8 @@ def patch_spec(model, resizing: Resizing | None, target: Path, source: Path,
     """What of the generated workbook is xlsim's (:class:`~xlsim.workbook.package.PatchSpec`):
     the computed sheets, Inputs' formula cells, the machine scale resizing set, and what a
     calibration set (``calibrated``: Inputs names, whole sheets; :func:`calibrated_cells`)."""
-    if getattr(model, "mode", None) == "icv":
-        from . import icv_layout as IL
-
-        sheets, inputs = IL.COMPUTED_SHEETS, IL.INPUTS
-    else:
-        from . import layout as L
-
-        sheets, inputs = L.COMPUTED_SHEETS, L.INPUTS
+    book = powertrain_registry.of_mode(model.mode).workbook()
+    sheets, inputs = book.computed_sheets, book.inputs_sheet
     names = (model.SCALE, f"{model.SCALE}_before_resize") if resizing is not None else ()
     names += tuple(n for n in calibrated[0] if n not in names)
     return PatchSpec(tuple(sheets) + tuple(calibrated[1]), inputs, names,

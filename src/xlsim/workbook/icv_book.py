@@ -30,7 +30,7 @@ from ..simulate import Resizing
 from . import icv_layout as IL
 from . import layout as B
 from .model import ResizingInputs
-from .compute import apply_resizing
+from .building import apply_resizing, workbook_cycles
 from .reader import (SheetReader, check_workbook_file, foreign_content, open_workbook,
                      read_map_sheet, require_sheets)
 from .writer import (CHECKS_PASSED, calc_rows, column_values, cycle_columns,
@@ -66,8 +66,6 @@ def build_icv_model(preset: str = "compact-icv", cycle: "str | Cycle" = "udds",
                     extra_cycles: list[Cycle] | None = None, overrides: dict | None = None
                     ) -> ICVWorkbookModel:
     """A new ICV model: an ICV preset, all bundled cycles (and ``extra_cycles``), the chosen one."""
-    from .compute import workbook_cycles
-
     pre = get_icv_preset(preset)
     params = pre.parameters(**(overrides or {}))
     cycles, cycle = workbook_cycles(cycle, extra_cycles)

@@ -37,8 +37,8 @@ from ..physics.driveline import TIE_ABS, TIE_REL, tie_band
 from ..icv.params import ICV_PARAMETERS, MAX_GEARS
 from ..icv.params import SPECS as ICV_SPECS
 from . import layout as B
-from .layout import (Column, InputRow, MapSheet, ResultRow, _bilinear, _cell_value, _curve,
-                     _frac_col, _frac_row, _idx_col_f, _idx_row, cell, column_range)
+from .layout import (Column, InputRow, MapSheet, ResultRow, bilinear_formula, helper_cell_value, curve_formula,
+                     frac_col_formula, frac_row_formula, idx_col_formula, idx_row_formula, cell, column_range)
 
 INPUTS, CYCLES, ENGINE, CALC, ACCEL, RESULTS = (B.INPUTS, B.CYCLES, "EngineMap", B.CALC, B.ACCEL,
                                                 B.RESULTS)
@@ -203,14 +203,14 @@ def _full_load_blocks(gears, section: str, speed_key: str, speed_array: str, tor
     C = Column
     axis = lambda d: d.engine.max_torque_speed_rpm  # noqa: E731
     cols = [C(f"cj{g}", f"j_c,{g}", "-", section, f"full-load curve: speed index (gear {g})",
-              _idx_col_f("engine_tmax_speed", f"{{{speed_key}{g}}}"),
-              value=_cell_value(0, axis, lambda c, d, g=g: c[speed_array][g - 1])) for g in gears]
+              idx_col_formula("engine_tmax_speed", f"{{{speed_key}{g}}}"),
+              value=helper_cell_value(0, axis, lambda c, d, g=g: c[speed_array][g - 1])) for g in gears]
     cols += [C(f"cf{g}", f"f_c,{g}", "-", section, f"full-load curve: fraction (gear {g})",
-               _frac_col("engine_tmax_speed", f"{{{speed_key}{g}}}", f"{{cj{g}}}"),
-               value=_cell_value(1, axis, lambda c, d, g=g: c[speed_array][g - 1]))
+               frac_col_formula("engine_tmax_speed", f"{{{speed_key}{g}}}", f"{{cj{g}}}"),
+               value=helper_cell_value(1, axis, lambda c, d, g=g: c[speed_array][g - 1]))
              for g in gears]
     cols += [C(f"{torque_key}{g}", f"T_max,{g}", "N m", section, torque_text.format(g=g),
-               _curve("engine_tmax_torque", f"{{cj{g}}}", f"{{cf{g}}}", scale), None,
+               curve_formula("engine_tmax_torque", f"{{cj{g}}}", f"{{cf{g}}}", scale), None,
                value=_per_gear("T_max_all_Nm", g)) for g in gears]
     return cols
 
@@ -264,26 +264,26 @@ def _calc_columns(n: int) -> tuple[Column, ...]:
                f"=IF(AND({{ok{g}}}=1,{{T{g}}}<={{Tmax{g}}}),1,0)", None,
                value=_per_gear("feasible_all", g)) for g in gears]
     cols += [C(f"j{g}", f"j_n,{g}", "-", "part 1", f"engine map: speed column index (gear {g})",
-               _idx_row("engine_speed_axis", f"{{n{g}}}"),
-               value=_cell_value(0, lambda d: d.engine.speed_rpm,
+               idx_row_formula("engine_speed_axis", f"{{n{g}}}"),
+               value=helper_cell_value(0, lambda d: d.engine.speed_rpm,
                                  lambda c, d, g=g: c["n_all_rpm"][g - 1])) for g in gears]
     cols += [C(f"fn{g}", f"f_n,{g}", "-", "part 1", f"engine map: fraction between speed columns "
-               f"(gear {g})", _frac_row("engine_speed_axis", f"{{n{g}}}", f"{{j{g}}}"),
-               value=_cell_value(1, lambda d: d.engine.speed_rpm,
+               f"(gear {g})", frac_row_formula("engine_speed_axis", f"{{n{g}}}", f"{{j{g}}}"),
+               value=helper_cell_value(1, lambda d: d.engine.speed_rpm,
                                  lambda c, d, g=g: c["n_all_rpm"][g - 1])) for g in gears]
     cols += [C(f"i{g}", f"i_T,{g}", "-", "part 1", f"engine map: torque row index of "
-               f"max(T_E,{g}, k T_1)/k", _idx_col_f("engine_torque_axis", _map_torque(f"{{T{g}}}")),
-               value=_cell_value(0, lambda d: d.engine.torque_Nm,
+               f"max(T_E,{g}, k T_1)/k", idx_col_formula("engine_torque_axis", _map_torque(f"{{T{g}}}")),
+               value=helper_cell_value(0, lambda d: d.engine.torque_Nm,
                                  lambda c, d, g=g: _map_torque_value(c["T_all_Nm"][g - 1], d)))
              for g in gears]
     cols += [C(f"fT{g}", f"f_T,{g}", "-", "part 1", f"engine map: fraction between torque rows "
-               f"(gear {g})", _frac_col("engine_torque_axis", _map_torque(f"{{T{g}}}"), f"{{i{g}}}"),
-               value=_cell_value(1, lambda d: d.engine.torque_Nm,
+               f"(gear {g})", frac_col_formula("engine_torque_axis", _map_torque(f"{{T{g}}}"), f"{{i{g}}}"),
+               value=helper_cell_value(1, lambda d: d.engine.torque_Nm,
                                  lambda c, d, g=g: _map_torque_value(c["T_all_Nm"][g - 1], d)))
              for g in gears]
     cols += [C(f"eta{g}", f"eta_E,{g}", "-", "part 1", f"brake efficiency from the map at "
                f"max(T_E,{g}, k T_1) (bilinear)",
-               _bilinear("engine_eff", f"{{i{g}}}", f"{{fT{g}}}", f"{{j{g}}}", f"{{fn{g}}}"),
+               bilinear_formula("engine_eff", f"{{i{g}}}", f"{{fT{g}}}", f"{{j{g}}}", f"{{fn{g}}}"),
                value=lambda c, d, g=g: d.engine.efficiency_at(
                    np.maximum(np.maximum(c["T_all_Nm"][g - 1], 0), d.k * d.t1), c["n_all_rpm"][g - 1],
                    d.k)) for g in gears]
@@ -337,31 +337,31 @@ def _calc_columns(n: int) -> tuple[Column, ...]:
           f"{slip_torque},IF({{state}}=5,IF({{n_E}}>0,aux_power_W/({{n_E}}*{W}),0),0)))", None,
           "T_E_Nm"),
         C("cj", "j_c", "-", "part 1", "full-load curve: speed index at n_E",
-          _idx_col_f("engine_tmax_speed", "{n_E}"),
-          value=_cell_value(0, lambda d: d.engine.max_torque_speed_rpm,
+          idx_col_formula("engine_tmax_speed", "{n_E}"),
+          value=helper_cell_value(0, lambda d: d.engine.max_torque_speed_rpm,
                             lambda c, d: c["n_E_rpm"])),
         C("cf", "f_c", "-", "part 1", "full-load curve: fraction",
-          _frac_col("engine_tmax_speed", "{n_E}", "{cj}"),
-          value=_cell_value(1, lambda d: d.engine.max_torque_speed_rpm,
+          frac_col_formula("engine_tmax_speed", "{n_E}", "{cj}"),
+          value=helper_cell_value(1, lambda d: d.engine.max_torque_speed_rpm,
                             lambda c, d: c["n_E_rpm"])),
         C("T_max", "T_max", "N m", "part 1", "full-load torque at n_E, times k",
-          _curve("engine_tmax_torque", "{cj}", "{cf}", K), None, "T_max_E_Nm"),
+          curve_formula("engine_tmax_torque", "{cj}", "{cf}", K), None, "T_max_E_Nm"),
         C("j", "j_n", "-", "part 1", "engine map: speed column index at n_E",
-          _idx_row("engine_speed_axis", "{n_E}"),
-          value=_cell_value(0, lambda d: d.engine.speed_rpm, lambda c, d: c["n_E_rpm"])),
+          idx_row_formula("engine_speed_axis", "{n_E}"),
+          value=helper_cell_value(0, lambda d: d.engine.speed_rpm, lambda c, d: c["n_E_rpm"])),
         C("fn", "f_n", "-", "part 1", "engine map: fraction between speed columns",
-          _frac_row("engine_speed_axis", "{n_E}", "{j}"),
-          value=_cell_value(1, lambda d: d.engine.speed_rpm, lambda c, d: c["n_E_rpm"])),
+          frac_row_formula("engine_speed_axis", "{n_E}", "{j}"),
+          value=helper_cell_value(1, lambda d: d.engine.speed_rpm, lambda c, d: c["n_E_rpm"])),
         C("i", "i_T", "-", "part 1", "engine map: torque row index of max(T_E, k T_1)/k",
-          _idx_col_f("engine_torque_axis", _map_torque("{T_E}")),
-          value=_cell_value(0, lambda d: d.engine.torque_Nm,
+          idx_col_formula("engine_torque_axis", _map_torque("{T_E}")),
+          value=helper_cell_value(0, lambda d: d.engine.torque_Nm,
                             lambda c, d: _map_torque_value(c["T_E_Nm"], d))),
         C("fT", "f_T", "-", "part 1", "engine map: fraction between torque rows",
-          _frac_col("engine_torque_axis", _map_torque("{T_E}"), "{i}"),
-          value=_cell_value(1, lambda d: d.engine.torque_Nm,
+          frac_col_formula("engine_torque_axis", _map_torque("{T_E}"), "{i}"),
+          value=helper_cell_value(1, lambda d: d.engine.torque_Nm,
                             lambda c, d: _map_torque_value(c["T_E_Nm"], d))),
         C("eta_map", "eta_E,map", "-", "part 1", "brake efficiency from the map at "
-          "max(T_E, k T_1) (bilinear)", _bilinear("engine_eff", "{i}", "{fT}", "{j}", "{fn}"),
+          "max(T_E, k T_1) (bilinear)", bilinear_formula("engine_eff", "{i}", "{fT}", "{j}", "{fn}"),
           value=lambda c, d: d.engine.efficiency_at(
               np.maximum(np.maximum(c["T_E_Nm"], 0), d.k * d.t1), c["n_E_rpm"], d.k)),
         C("P0", "P_0", "W", "part 1", "no-load fuel power at n_E",
@@ -406,7 +406,7 @@ def _map_torque_value(t, d):
 
 
 # -- Accel ---------------------------------------------------------------------------------------
-def _accel_columns(n: int, mass: str, scale: str) -> tuple[Column, ...]:
+def accel_columns(n: int, mass: str, scale: str) -> tuple[Column, ...]:
     """Accel's columns with gears for a vehicle of ``mass`` and engine torque ``scale`` (names)."""
     C = Column
     gears = range(1, n + 1)
@@ -451,7 +451,7 @@ def _accel_columns(n: int, mass: str, scale: str) -> tuple[Column, ...]:
         C("F_max", "F_max", "N", "2.6", "the largest wheel force", f"=MAX({rng('F')})", None,
           "max_force_N"),
     ]
-    bev = {c.key: c for c in B._accel_columns(mass, scale)}
+    bev = {c.key: c for c in B.accel_columns(mass, scale)}
     cols += [bev[k] for k in ("F_R", "F_D", "F_S", "F_net", "dt")]
     return tuple(cols)
 
@@ -515,19 +515,19 @@ def _result_rows(n: int):
     tk = "MAX(MAX(r_idle_T_aux_Nm,0),engine_torque_scale*engine_T1_Nm)/engine_torque_scale"
     idle_rows = [
         R("idle_j", "j_n(n_idle)", "-", "part 1", "engine map: speed column index at idle speed",
-          _idx_row("engine_speed_axis", "idle_speed_rpm"), value="idle_j"),
+          idx_row_formula("engine_speed_axis", "idle_speed_rpm"), value="idle_j"),
         R("idle_fn", "f_n(n_idle)", "-", "part 1", "fraction between speed columns",
-          _frac_row("engine_speed_axis", "idle_speed_rpm", "r_idle_j"), value="idle_fn"),
+          frac_row_formula("engine_speed_axis", "idle_speed_rpm", "r_idle_j"), value="idle_fn"),
         R("idle_P0_W", "P_0(n_idle)", "W", "part 1", "no-load fuel power at idle speed",
           _no_load("idle_speed_rpm", "r_idle_j", "r_idle_fn"), value="idle_P0_W"),
         R("idle_T_aux_Nm", "P_aux/w_idle", "N m", "part 1", "accessory torque at idle speed",
           f"=aux_power_W/(idle_speed_rpm*{W})", value="idle_T_aux_Nm"),
         R("idle_i", "i_T(aux)", "-", "part 1", "engine map: torque row index of "
-          "max(P_aux/w_idle, k T_1)/k", _idx_col_f("engine_torque_axis", tk), value="idle_i"),
+          "max(P_aux/w_idle, k T_1)/k", idx_col_formula("engine_torque_axis", tk), value="idle_i"),
         R("idle_fT", "f_T(aux)", "-", "part 1", "fraction between torque rows",
-          _frac_col("engine_torque_axis", tk, "r_idle_i"), value="idle_fT"),
+          frac_col_formula("engine_torque_axis", tk, "r_idle_i"), value="idle_fT"),
         R("idle_eta", "eta_E(aux)", "-", "part 1", "brake efficiency from the map there",
-          _bilinear("engine_eff", "r_idle_i", "r_idle_fT", "r_idle_j", "r_idle_fn"),
+          bilinear_formula("engine_eff", "r_idle_i", "r_idle_fT", "r_idle_j", "r_idle_fn"),
           value="idle_eta"),
         R("idle_P_aux_W", "P_fuel(P_aux/w_idle)", "W", "part 1", "fuel power at idle speed with "
           "the accessory torque", _fuel("r_idle_T_aux_Nm", "idle_speed_rpm", "r_idle_eta",
@@ -651,8 +651,8 @@ def icv_layout(n_gears: int) -> ICVLayout:
         raise ValueError(f"n_gears must be 1 .. {MAX_GEARS}, got {n_gears}")
     main, blocks = _result_rows(n_gears)
     return ICVLayout(n_gears, _calc_columns(n_gears),
-                     _accel_columns(n_gears, "mass_kg", K),
-                     _accel_columns(n_gears, "baseline_mass_used", "baseline_engine_torque_scale"),
+                     accel_columns(n_gears, "mass_kg", K),
+                     accel_columns(n_gears, "baseline_mass_used", "baseline_engine_torque_scale"),
                      main, blocks)
 
 

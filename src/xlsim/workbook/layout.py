@@ -346,33 +346,33 @@ class Column:
         return f"{self.symbol} ({self.unit})" if self.unit else self.symbol
 
 
-def _idx_row(axis: str, x: str) -> str:
+def idx_row_formula(axis: str, x: str) -> str:
     """1-based lower index of x on a one-row axis range, clamped (MATCH type 1)."""
     return f"=MIN(MATCH(MIN(MAX({x},MIN({axis})),MAX({axis})),{axis},1),COUNT({axis})-1)"
 
 
-def _frac_row(axis: str, x: str, j: str) -> str:
+def frac_row_formula(axis: str, x: str, j: str) -> str:
     return (f"=(MIN(MAX({x},MIN({axis})),MAX({axis}))-INDEX({axis},1,{j}))/"
             f"(INDEX({axis},1,{j}+1)-INDEX({axis},1,{j}))")
 
 
-def _frac_col(axis: str, x: str, i: str) -> str:
+def frac_col_formula(axis: str, x: str, i: str) -> str:
     return (f"=(MIN(MAX({x},MIN({axis})),MAX({axis}))-INDEX({axis},{i}))/"
             f"(INDEX({axis},{i}+1)-INDEX({axis},{i}))")
 
 
-def _bilinear(table: str, i: str, fi: str, j: str, fj: str) -> str:
+def bilinear_formula(table: str, i: str, fi: str, j: str, fj: str) -> str:
     z0 = f"(INDEX({table},{i},{j})+{fj}*(INDEX({table},{i},{j}+1)-INDEX({table},{i},{j})))"
     z1 = (f"(INDEX({table},{i}+1,{j})+{fj}*(INDEX({table},{i}+1,{j}+1)-"
           f"INDEX({table},{i}+1,{j})))")
     return f"={z0}+{fi}*({z1}-{z0})"
 
 
-def _curve(curve: str, j: str, f: str, scale: str) -> str:
+def curve_formula(curve: str, j: str, f: str, scale: str) -> str:
     return f"={scale}*(INDEX({curve},{j})+{f}*(INDEX({curve},{j}+1)-INDEX({curve},{j})))"
 
 
-def _cell_value(which: int, axis_of, x_of):
+def helper_cell_value(which: int, axis_of, x_of):
     """Helper-column value: 1-based index (which=0) or fraction (which=1) of x on an axis."""
 
     def value(cols, data):
@@ -430,31 +430,31 @@ def _calc_columns() -> tuple[Column, ...]:
           None, "T_B_Nm"),
         # 2.3 motor map lookup
         C("m_j", "j_n", "-", "2.3", "motor map: speed column index (MATCH, clamped)",
-          _idx_row("motor_speed_axis", "{n_B}"),
-          value=_cell_value(0, lambda d: d.motor.speed_rpm, lambda c, d: c["n_B_rpm"])),
+          idx_row_formula("motor_speed_axis", "{n_B}"),
+          value=helper_cell_value(0, lambda d: d.motor.speed_rpm, lambda c, d: c["n_B_rpm"])),
         C("m_fn", "f_n", "-", "2.3", "motor map: fraction between speed columns",
-          _frac_row("motor_speed_axis", "{n_B}", "{m_j}"),
-          value=_cell_value(1, lambda d: d.motor.speed_rpm, lambda c, d: c["n_B_rpm"])),
+          frac_row_formula("motor_speed_axis", "{n_B}", "{m_j}"),
+          value=helper_cell_value(1, lambda d: d.motor.speed_rpm, lambda c, d: c["n_B_rpm"])),
         C("m_i", "i_T", "-", "2.3", "motor map: torque row index of max(T_B, 0)/k",
-          _idx_col_f("motor_torque_axis", f"MAX({{T_B}},0)/{k}"),
-          value=_cell_value(0, lambda d: d.motor.torque_Nm,
+          idx_col_formula("motor_torque_axis", f"MAX({{T_B}},0)/{k}"),
+          value=helper_cell_value(0, lambda d: d.motor.torque_Nm,
                             lambda c, d: np.maximum(c["T_B_Nm"], 0) / d.k)),
         C("m_fT", "f_T", "-", "2.3", "motor map: fraction between torque rows",
-          _frac_col("motor_torque_axis", f"MAX({{T_B}},0)/{k}", "{m_i}"),
-          value=_cell_value(1, lambda d: d.motor.torque_Nm,
+          frac_col_formula("motor_torque_axis", f"MAX({{T_B}},0)/{k}", "{m_i}"),
+          value=helper_cell_value(1, lambda d: d.motor.torque_Nm,
                             lambda c, d: np.maximum(c["T_B_Nm"], 0) / d.k)),
         C("eta_m", "eta_motor", "-", "2.3", "motor efficiency, bilinear in the map",
-          _bilinear("motor_eff", "{m_i}", "{m_fT}", "{m_j}", "{m_fn}"), None, "eta_m"),
+          bilinear_formula("motor_eff", "{m_i}", "{m_fT}", "{m_j}", "{m_fn}"), None, "eta_m"),
         C("m_cj", "j_c", "-", "2.3", "max-torque curve: speed index",
-          _idx_col_f("motor_tmax_speed", "{n_B}"),
-          value=_cell_value(0, lambda d: d.motor.max_torque_speed_rpm,
+          idx_col_formula("motor_tmax_speed", "{n_B}"),
+          value=helper_cell_value(0, lambda d: d.motor.max_torque_speed_rpm,
                             lambda c, d: c["n_B_rpm"])),
         C("m_cf", "f_c", "-", "2.3", "max-torque curve: fraction",
-          _frac_col("motor_tmax_speed", "{n_B}", "{m_cj}"),
-          value=_cell_value(1, lambda d: d.motor.max_torque_speed_rpm,
+          frac_col_formula("motor_tmax_speed", "{n_B}", "{m_cj}"),
+          value=helper_cell_value(1, lambda d: d.motor.max_torque_speed_rpm,
                             lambda c, d: c["n_B_rpm"])),
         C("T_max", "T_max", "N m", "2.3", "maximum motor torque at n_B, times k",
-          _curve("motor_tmax_torque", "{m_cj}", "{m_cf}", k), None, "T_max_Nm"),
+          curve_formula("motor_tmax_torque", "{m_cj}", "{m_cf}", k), None, "T_max_Nm"),
         C("over", "over", "1/0", "2.3", "1 where T_B > T_max or n_B beyond the map: the vehicle "
           "cannot follow the cycle", "=IF(OR({T_B}>{T_max},{n_B}>motor_speed_limit_rpm),1,0)",
           None, "over_capability"),
@@ -464,33 +464,33 @@ def _calc_columns() -> tuple[Column, ...]:
         C("SF", "SF", "-", "2.4", "speed factor SF_max/(1 + a exp(-b (v_mph + 1)))",
           "=regen_max_fraction/(1+regen_a*EXP(-regen_b*({v_s}/mph_mps+1)))", None, "SF"),
         C("g_cj", "j_c,gen", "-", "2.4", "generator max-torque curve: speed index",
-          _idx_col_f("generator_tmax_speed", "{n_B}"),
-          value=_cell_value(0, lambda d: d.generator.max_torque_speed_rpm,
+          idx_col_formula("generator_tmax_speed", "{n_B}"),
+          value=helper_cell_value(0, lambda d: d.generator.max_torque_speed_rpm,
                             lambda c, d: c["n_B_rpm"])),
         C("g_cf", "f_c,gen", "-", "2.4", "generator max-torque curve: fraction",
-          _frac_col("generator_tmax_speed", "{n_B}", "{g_cj}"),
-          value=_cell_value(1, lambda d: d.generator.max_torque_speed_rpm,
+          frac_col_formula("generator_tmax_speed", "{n_B}", "{g_cj}"),
+          value=helper_cell_value(1, lambda d: d.generator.max_torque_speed_rpm,
                             lambda c, d: c["n_B_rpm"])),
         C("T_max_gen", "T_Max-Gen", "N m", "2.4", "generator capacity at n_B, times k",
-          _curve("generator_tmax_torque", "{g_cj}", "{g_cf}", k), None, "T_max_gen_Nm"),
+          curve_formula("generator_tmax_torque", "{g_cj}", "{g_cf}", k), None, "T_max_gen_Nm"),
         C("T_reg", "|T_Reg-B|", "N m", "2.4", "regenerative torque min(SF |T_B|, T_Max-Gen) "
           "where T_B < 0", "=IF({T_B}<0,MIN({SF}*(-{T_B}),{T_max_gen}),0)", None, "T_reg_Nm"),
         C("g_j", "j_n,gen", "-", "2.4", "generator map: speed column index",
-          _idx_row("generator_speed_axis", "{n_B}"),
-          value=_cell_value(0, lambda d: d.generator.speed_rpm, lambda c, d: c["n_B_rpm"])),
+          idx_row_formula("generator_speed_axis", "{n_B}"),
+          value=helper_cell_value(0, lambda d: d.generator.speed_rpm, lambda c, d: c["n_B_rpm"])),
         C("g_fn", "f_n,gen", "-", "2.4", "generator map: fraction between speed columns",
-          _frac_row("generator_speed_axis", "{n_B}", "{g_j}"),
-          value=_cell_value(1, lambda d: d.generator.speed_rpm, lambda c, d: c["n_B_rpm"])),
+          frac_row_formula("generator_speed_axis", "{n_B}", "{g_j}"),
+          value=helper_cell_value(1, lambda d: d.generator.speed_rpm, lambda c, d: c["n_B_rpm"])),
         C("g_i", "i_T,gen", "-", "2.4", "generator map: torque row index of |T_reg|/k",
-          _idx_col_f("generator_torque_axis", f"{{T_reg}}/{k}"),
-          value=_cell_value(0, lambda d: d.generator.torque_Nm,
+          idx_col_formula("generator_torque_axis", f"{{T_reg}}/{k}"),
+          value=helper_cell_value(0, lambda d: d.generator.torque_Nm,
                             lambda c, d: c["T_reg_Nm"] / d.k)),
         C("g_fT", "f_T,gen", "-", "2.4", "generator map: fraction between torque rows",
-          _frac_col("generator_torque_axis", f"{{T_reg}}/{k}", "{g_i}"),
-          value=_cell_value(1, lambda d: d.generator.torque_Nm,
+          frac_col_formula("generator_torque_axis", f"{{T_reg}}/{k}", "{g_i}"),
+          value=helper_cell_value(1, lambda d: d.generator.torque_Nm,
                             lambda c, d: c["T_reg_Nm"] / d.k)),
         C("eta_gen", "eta_gen", "-", "2.4", "generator efficiency, bilinear in the map",
-          _bilinear("generator_eff", "{g_i}", "{g_fT}", "{g_j}", "{g_fn}"), None, "eta_gen"),
+          bilinear_formula("generator_eff", "{g_i}", "{g_fT}", "{g_j}", "{g_fn}"), None, "eta_gen"),
         C("E_regen", "E_regen,i", "W", "2.4", "recovered electricity Omega_B |T_reg| eta_gen",
           "={Omega_B}*{T_reg}*{eta_gen}", None, "E_regen_W"),
         # 2.5 battery
@@ -502,19 +502,19 @@ def _calc_columns() -> tuple[Column, ...]:
         C("SOC", "SOC_i", "-", "2.5", "state of charge at the start of the second Q_i / Q_0",
           "={Q}/battery_capacity_Ah", None, "SOC"),
         C("b_i", "i_P", "-", "2.5", "voltage-drop table: power row index of |P_i|",
-          _idx_col_f("battery_power_axis", "ABS({P})"),
-          value=_cell_value(0, lambda d: d.battery.power_W, lambda c, d: np.abs(c["P_W"]))),
+          idx_col_formula("battery_power_axis", "ABS({P})"),
+          value=helper_cell_value(0, lambda d: d.battery.power_W, lambda c, d: np.abs(c["P_W"]))),
         C("b_fP", "f_P", "-", "2.5", "voltage-drop table: fraction between power rows",
-          _frac_col("battery_power_axis", "ABS({P})", "{b_i}"),
-          value=_cell_value(1, lambda d: d.battery.power_W, lambda c, d: np.abs(c["P_W"]))),
+          frac_col_formula("battery_power_axis", "ABS({P})", "{b_i}"),
+          value=helper_cell_value(1, lambda d: d.battery.power_W, lambda c, d: np.abs(c["P_W"]))),
         C("b_j", "j_SOC", "-", "2.5", "voltage-drop table: SOC column index",
-          _idx_row("battery_soc_axis", "{SOC}"),
-          value=_cell_value(0, lambda d: d.battery.soc, lambda c, d: c["SOC"])),
+          idx_row_formula("battery_soc_axis", "{SOC}"),
+          value=helper_cell_value(0, lambda d: d.battery.soc, lambda c, d: c["SOC"])),
         C("b_fS", "f_SOC", "-", "2.5", "voltage-drop table: fraction between SOC columns",
-          _frac_row("battery_soc_axis", "{SOC}", "{b_j}"),
-          value=_cell_value(1, lambda d: d.battery.soc, lambda c, d: c["SOC"])),
+          frac_row_formula("battery_soc_axis", "{SOC}", "{b_j}"),
+          value=helper_cell_value(1, lambda d: d.battery.soc, lambda c, d: c["SOC"])),
         C("dV", "dV_i", "V", "2.5", "voltage drop / over-potential f(|P_i|, SOC_i) (step 2)",
-          _bilinear("battery_dV", "{b_i}", "{b_fP}", "{b_j}", "{b_fS}"), None, "dV_V"),
+          bilinear_formula("battery_dV", "{b_i}", "{b_fP}", "{b_j}", "{b_fS}"), None, "dV_V"),
         C("V", "V_i", "V", "2.5", "terminal voltage V_nominal - sign(P_i) dV_i (step 3)",
           "=battery_voltage_V-SIGN({P})*{dV}", None, "V_V"),
         C("A", "A_i", "A", "2.5", "current P_i / V_i (step 4)", "={P}/{V}", None, "A_A"),
@@ -532,7 +532,7 @@ def _calc_columns() -> tuple[Column, ...]:
     return tuple(cols)
 
 
-def _idx_col_f(axis: str, x: str) -> str:
+def idx_col_formula(axis: str, x: str) -> str:
     """1-based lower index of x on a one-column axis range, clamped."""
     return f"=MIN(MATCH(MIN(MAX({x},MIN({axis})),MAX({axis})),{axis},1),COUNT({axis})-1)"
 
@@ -543,7 +543,7 @@ CALC_COLUMNS = _calc_columns()
 CALC_COL_OF = {c.key: i for i, c in enumerate(CALC_COLUMNS)}
 
 
-def _accel_columns(mass: str, scale: str) -> tuple[Column, ...]:
+def accel_columns(mass: str, scale: str) -> tuple[Column, ...]:
     """Accel's columns for a vehicle of mass ``mass`` and motor torque scale ``scale`` (names)."""
     C = Column
     return (
@@ -553,15 +553,15 @@ def _accel_columns(mass: str, scale: str) -> tuple[Column, ...]:
         C("n", "n_B", "rpm", "2.6", "motor speed", "={v}/tire_radius_m*drive_ratio*30/PI()", None,
           "machine_speed_rpm"),
         C("cj", "j_c", "-", "2.6", "max-torque curve: speed index",
-          _idx_col_f("motor_tmax_speed", "{n}"),
-          value=_cell_value(0, lambda d: d.motor.max_torque_speed_rpm,
+          idx_col_formula("motor_tmax_speed", "{n}"),
+          value=helper_cell_value(0, lambda d: d.motor.max_torque_speed_rpm,
                             lambda c, d: c["machine_speed_rpm"])),
         C("cf", "f_c", "-", "2.6", "max-torque curve: fraction",
-          _frac_col("motor_tmax_speed", "{n}", "{cj}"),
-          value=_cell_value(1, lambda d: d.motor.max_torque_speed_rpm,
+          frac_col_formula("motor_tmax_speed", "{n}", "{cj}"),
+          value=helper_cell_value(1, lambda d: d.motor.max_torque_speed_rpm,
                             lambda c, d: c["machine_speed_rpm"])),
         C("T_max", "T_max", "N m", "2.6", f"maximum torque at n_B times {scale}",
-          _curve("motor_tmax_torque", "{cj}", "{cf}", scale), None, "max_torque_Nm"),
+          curve_formula("motor_tmax_torque", "{cj}", "{cf}", scale), None, "max_torque_Nm"),
         C("F_max", "F_max", "N", "2.6", "force of full torque at the tire patch T_max eta R / r",
           "={T_max}*drive_efficiency*drive_ratio/tire_radius_m", None, "max_force_N"),
         C("F_R", "F_R", "N", "2.6", f"rolling resistance {mass} g f_R",
@@ -581,8 +581,8 @@ def _accel_columns(mass: str, scale: str) -> tuple[Column, ...]:
 ACCEL_HEADER_ROWS = 3  # row 1: block title; row 2: symbol (unit); row 3: description
 ACCEL_FIRST_ROW = ACCEL_HEADER_ROWS
 ACCEL_ROWS = 60
-ACCEL_COLUMNS = _accel_columns("mass_kg", "motor_torque_scale")
-BASE_COLUMNS = _accel_columns("baseline_mass_used", "baseline_motor_torque_scale")
+ACCEL_COLUMNS = accel_columns("mass_kg", "motor_torque_scale")
+BASE_COLUMNS = accel_columns("baseline_mass_used", "baseline_motor_torque_scale")
 ACCEL_GAP = 1
 BASE_FIRST_COL = len(ACCEL_COLUMNS) + ACCEL_GAP
 
@@ -671,12 +671,12 @@ def _soc_lookup(tag: str, soc_expr: str) -> list[ResultRow]:
     R = ResultRow
     return [
         R(f"scl_j_{tag}", f"j_SOC({tag})", "-", "2.5", f"SOC column index of {soc_expr}",
-          _idx_row("battery_soc_axis", soc_expr), value=("soc_index", tag)),
+          idx_row_formula("battery_soc_axis", soc_expr), value=("soc_index", tag)),
         R(f"scl_f_{tag}", f"f_SOC({tag})", "-", "2.5", "fraction between SOC columns",
-          _frac_row("battery_soc_axis", soc_expr, f"r_scl_j_{tag}"), value=("soc_frac", tag)),
+          frac_row_formula("battery_soc_axis", soc_expr, f"r_scl_j_{tag}"), value=("soc_frac", tag)),
         R(f"scl_dV_{tag}", f"dV(P_chg, {tag})", "V", "2.5",
           f"over-potential at the charging power and {soc_expr}",
-          _bilinear("battery_dV", "r_scl_i", "r_scl_fP", f"r_scl_j_{tag}", f"r_scl_f_{tag}"),
+          bilinear_formula("battery_dV", "r_scl_i", "r_scl_fP", f"r_scl_j_{tag}", f"r_scl_f_{tag}"),
           value=("dV", tag)),
     ]
 
@@ -736,9 +736,9 @@ def _result_rows() -> tuple[list[ResultRow], list[tuple[str, list[ResultRow]]]]:
         R("soc_end", "SOC_end", "-", "2.5", "SOC at the end of the cycle, before the final "
           "recharge", "=INDEX({calc:SOC_next},cycle_length_s)", value=("soc_end", None)),
         R("scl_i", "i_P(P_chg)", "-", "2.5", "power row index of the charging power",
-          _idx_col_f("battery_power_axis", "charging_power_W"), value=("power_index", None)),
+          idx_col_formula("battery_power_axis", "charging_power_W"), value=("power_index", None)),
         R("scl_fP", "f_P(P_chg)", "-", "2.5", "fraction between power rows",
-          _frac_col("battery_power_axis", "charging_power_W", "r_scl_i"),
+          frac_col_formula("battery_power_axis", "charging_power_W", "r_scl_i"),
           value=("power_frac", None)),
         *_soc_lookup("SOC_0", "soc_initial"),
         *_soc_lookup("SOC_min", "soc_min"),

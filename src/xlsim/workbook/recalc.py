@@ -90,7 +90,7 @@ def find_soffice() -> str | None:
     return None
 
 
-def _check_is_xlsx(src: Path) -> None:
+def check_is_xlsx(src: Path) -> None:
     """Raise WorkbookError unless *src* is an existing .xlsx-like zip with ``xl/workbook.xml``."""
     if not src.is_file():
         raise WorkbookError("file not found", where=str(src))
@@ -209,7 +209,7 @@ class LibreOfficeRun:
         import time
 
         self.src, self.out_dir, self.timeout_s = Path(src), Path(out_dir), timeout_s
-        _check_is_xlsx(self.src)
+        check_is_xlsx(self.src)
         soffice = find_soffice()
         if soffice is None:
             raise WorkbookError(
@@ -340,7 +340,7 @@ def recalc_libreoffice(src: Path, out_dir: Path, timeout_s: float = 300) -> Path
 _FORMULAS_KEY = re.compile(r"^'\[(?P<book>.*?)\](?P<sheet>.*)'!(?P<cell>\$?[A-Z]{1,3}\$?[0-9]+)$")
 
 
-def _sheet_lookup(names: Iterable[str]) -> dict[str, str]:
+def sheet_lookup(names: Iterable[str]) -> dict[str, str]:
     """Map upper-cased sheet name -> the workbook's real sheet name."""
     return {name.upper(): name for name in names}
 
@@ -393,7 +393,7 @@ def recalc_formulas(src: Path, sheets: Iterable[str] | None = None) -> CellMap:
         If ``formulas`` is not installed or cannot load the workbook.
     """
     src = Path(src)
-    _check_is_xlsx(src)
+    check_is_xlsx(src)
     try:
         import formulas
     except ImportError as exc:
@@ -403,7 +403,7 @@ def recalc_formulas(src: Path, sheets: Iterable[str] | None = None) -> CellMap:
 
     wb = openpyxl.load_workbook(src, read_only=True)
     try:
-        real_names = _sheet_lookup(wb.sheetnames)
+        real_names = sheet_lookup(wb.sheetnames)
     finally:
         wb.close()
     try:
@@ -434,11 +434,11 @@ def _read_cells(path: Path, sheets: Iterable[str] | None, data_only: bool) -> Ce
     import openpyxl
 
     path = Path(path)
-    _check_is_xlsx(path)
+    check_is_xlsx(path)
     wb = openpyxl.load_workbook(path, read_only=True, data_only=data_only)
     try:
         wanted = list(wb.sheetnames) if sheets is None else list(sheets)
-        lookup = _sheet_lookup(wb.sheetnames)
+        lookup = sheet_lookup(wb.sheetnames)
         result: CellMap = {}
         for name in wanted:
             real = lookup.get(name.upper())
@@ -488,7 +488,7 @@ _VALUE = re.compile(r"<v\b[^>]*?(?:/>|>(?P<text>.*?)</v>)", re.DOTALL)
 _TYPE = re.compile(r"""\bt\s*=\s*(["'])(?P<t>[^"']*)\1""")
 
 
-def _sheet_parts(zf: zipfile.ZipFile) -> dict[str, str]:
+def sheet_parts(zf: zipfile.ZipFile) -> dict[str, str]:
     """Map each sheet name of the workbook to its part name in the zip (``xl/worksheets/...``)."""
     workbook = ET.fromstring(zf.read("xl/workbook.xml"))
     rels = ET.fromstring(zf.read("xl/_rels/workbook.xml.rels"))
@@ -513,8 +513,8 @@ def _sheet_parts(zf: zipfile.ZipFile) -> dict[str, str]:
     return parts
 
 
-sheet_parts = _sheet_parts
-"""Public name of :func:`_sheet_parts` (the reader's up-front scan names sheets with it)."""
+sheet_parts = sheet_parts
+"""Public name of :func:`sheet_parts` (the reader's up-front scan names sheets with it)."""
 
 
 def _poison_cell(match: re.Match, value: float, mode: str) -> str:
@@ -584,12 +584,12 @@ def poison_cached_values(src: Path, dst: Path, sheets: Iterable[str], value: flo
     if mode not in ("poison", "remove"):
         raise ValueError(f"mode must be 'poison' or 'remove', not {mode!r}")
     src, dst = Path(src), Path(dst)
-    _check_is_xlsx(src)
+    check_is_xlsx(src)
     if src.resolve() == dst.resolve():
         raise WorkbookError("refusing to poison a workbook in place", where=str(src))
     changed = 0
     with zipfile.ZipFile(src) as zin:
-        parts = _sheet_parts(zin)
+        parts = sheet_parts(zin)
         lookup = {name.upper(): part for name, part in parts.items()}
         targets: set[str] = set()
         for name in sheets:

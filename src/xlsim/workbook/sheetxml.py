@@ -152,16 +152,16 @@ def read_cells(path: str | Path, sheets: Iterable[str] | None = None, values: bo
     """``(values, formulas)`` of the named sheets (case-insensitive; all when None), one pass
     over each sheet's XML. ``values`` holds every cell with a cached value, ``formulas`` the
     formula text of every formula cell (see the module docstring)."""
-    from .recalc import _check_is_xlsx, _sheet_lookup, _sheet_parts
+    from .recalc import check_is_xlsx, sheet_lookup, sheet_parts
 
     path = Path(path)
-    _check_is_xlsx(path)
+    check_is_xlsx(path)
     out_values: CellMap = {}
     out_formulas: dict[tuple[str, str], str] = {}
     try:
         with zipfile.ZipFile(path) as zf:
-            parts = _sheet_parts(zf)
-            lookup = _sheet_lookup(parts)
+            parts = sheet_parts(zf)
+            lookup = sheet_lookup(parts)
             wanted = list(parts) if sheets is None else list(sheets)
             strings = _shared_strings(zf) if values else []
             for name in wanted:

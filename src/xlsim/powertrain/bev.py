@@ -1,0 +1,115 @@
+"""The battery electric vehicle / series PHEV behind the powertrain protocol (paper 2.1-2.6).
+
+Wraps the engine as it is: :mod:`xlsim.params` (the parameter table), :mod:`xlsim.presets`,
+:mod:`xlsim.simulate` (one run, 0-60 mph, motor resizing) and :mod:`xlsim.result`. Modes: ``cd``
+(charge depleting, plug electricity) and ``cs`` (charge sustaining, the series PHEV's fuel).
+The engine modules are imported when a method runs (numpy; issue 16).
+"""
+
+from __future__ import annotations
+
+from typing import Any, Iterable, Mapping
+
+from .base import WorkbookSide, check_mode
+
+
+class BEV:
+    """The BEV / series PHEV (:class:`xlsim.powertrain.base.Powertrain`)."""
+
+    name = "bev"
+    title = "BEV / series PHEV (battery electric)"
+    modes = ("cd", "cs")
+    default_mode = "cd"
+    options = frozenset({"--mode", "--modes", "--motor-map", "--generator-map", "--battery-table",
+                         "--calibration", "--gears", "--gear-efficiency"})
+    scale_name = "motor_torque_scale"
+    default_preset = "compact"
+    has_battery = True
+
+    def __repr__(self) -> str:
+        return "<powertrain bev>"
+
+    def parameter_spec(self) -> tuple:
+        from ..params import PARAMETERS
+
+        return PARAMETERS
+
+    def preset_names(self) -> tuple[str, ...]:
+        from ..presets import PRESETS
+
+        return tuple(PRESETS)
+
+    def preset(self, name: str):
+        from ..presets import get_preset
+
+        return get_preset(name)
+
+    def parse_assignments(self, items: Iterable[str]) -> dict:
+        from ..params import parse_assignments
+
+        return parse_assignments(items)
+
+    def parameters(self, preset: str, overrides: Mapping[str, Any] | None = None):
+        return self.preset(preset).parameters(**dict(overrides or {}))
+
+    def data(self, preset: str, files: Mapping[str, Any] | None = None):
+        """:class:`xlsim.simulate.VehicleData`: the motor and generator maps of ``files``
+        (``motor_map``, ``generator_map``: CSV paths; default the bundled ones) and its
+        ``battery_table`` (default: the preset's)."""
+        from ..simulate import VehicleData
+
+        files = dict(files or {})
+        return VehicleData.load(files.get("motor_map"), files.get("generator_map"),
+                                files.get("battery_table") or self.preset(preset).battery_table)
+
+    def simulate(self, params, cycle, data=None, mode: str | None = None):
+        """:func:`xlsim.simulate.simulate` in ``mode`` (cd or cs; default cd)."""
+        from ..simulate import simulate
+
+        return simulate(params, cycle, data, check_mode(self, mode))
+
+    def acceleration(self, params, data, torque_scale: float | None = None):
+        """:func:`xlsim.simulate.acceleration_for` with the motor map of ``data``."""
+        from ..simulate import acceleration_for, default_data
+
+        data = data if data is not None else default_data()
+        return acceleration_for(params, data.motor, torque_scale)
+
+    def resize(self, changed, data, *, baseline=None, target_t_0_60_s: float | None = None):
+        """:func:`xlsim.simulate.resize_motor`: motor_torque_scale restoring the 0-60 time."""
+        from ..simulate import default_data, resize_motor
+
+        data = data if data is not None else default_data()
+        return resize_motor(changed, data.motor, baseline=baseline,
+                            target_t_0_60_s=target_t_0_60_s)
+
+    def describe_run(self, preset, params, data, cycle, mode: str) -> str:
+        return (f"{preset.name} vehicle on {cycle.name}, "
+                f"{'charge depleting' if mode == 'cd' else 'charge sustaining'} mode")
+
+    def summary_rows(self, result) -> list[tuple]:
+        """Every quantity of :data:`xlsim.result.SUMMARY` (n/a where undefined)."""
+        from ..result import SUMMARY
+
+        return [(q.symbol or q.key, result.summary[q.key], q.unit, q.description)
+                for q in SUMMARY if q.key != "cycle"]
+
+    def workbook(self) -> WorkbookSide:
+        """Inputs, Cycles, MotorMap, GeneratorMap, Battery; Calc, Accel, Results computed
+        (:mod:`xlsim.workbook.compute`, :mod:`xlsim.workbook.layout`)."""
+        from ..workbook import bev_book, layout as L
+        from ..workbook.reader import read_workbook
+
+        return WorkbookSide(build=bev_book.build_model, read=read_workbook,
+                            evaluate=bev_book.evaluate, write=bev_book.write_model,
+                            generate=_generate, sheets=tuple(L.SHEETS),
+                            computed_sheets=tuple(L.COMPUTED_SHEETS), inputs_sheet=L.INPUTS)
+
+
+def _generate(model, result, path) -> None:
+    """The whole BEV workbook of ``model`` and ``result`` written to the new file ``path``."""
+    from ..simulate import acceleration_for
+    from ..workbook.writer import write_workbook
+
+    write_workbook(path, model, result, acceleration_for(model.baseline_params(),
+                                                         model.data.motor))

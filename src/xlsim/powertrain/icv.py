@@ -1,0 +1,127 @@
+"""The combustion-engine vehicle behind the powertrain protocol (part 1 of the paper series).
+
+Wraps :mod:`xlsim.icv` as it is: :mod:`xlsim.icv.params`, :mod:`xlsim.icv.presets`,
+:mod:`xlsim.icv.engine` (the engine map), :mod:`xlsim.icv.simulate` (one run, 0-60 mph with
+gears, engine resizing). No operating mode: a run's :class:`xlsim.result.Result` has mode
+``"icv"``. A BEV preset's name means its ICV pair (``compact`` -> ``compact-icv``).
+"""
+
+from __future__ import annotations
+
+from typing import Any, Iterable, Mapping
+
+from .base import WorkbookSide, check_mode
+
+
+class ICV:
+    """The ICV (:class:`xlsim.powertrain.base.Powertrain`)."""
+
+    name = "icv"
+    title = "ICV (combustion-engine vehicle)"
+    modes: tuple[str, ...] = ()
+    default_mode = "icv"
+    options = frozenset({"--engine-map"})
+    scale_name = "engine_torque_scale"
+    default_preset = "compact-icv"
+    has_battery = False
+
+    def __repr__(self) -> str:
+        return "<powertrain icv>"
+
+    def parameter_spec(self) -> tuple:
+        from ..icv.params import ICV_PARAMETERS
+
+        return ICV_PARAMETERS
+
+    def preset_names(self) -> tuple[str, ...]:
+        from ..icv.presets import ICV_PRESETS
+
+        return tuple(ICV_PRESETS)
+
+    def preset(self, name: str):
+        """The ICV preset ``name``; a BEV preset's name gives its pair (compact -> compact-icv)."""
+        from ..icv.presets import ICV_PRESETS, PAIRS, get_icv_preset
+
+        if name not in ICV_PRESETS:
+            name = {b: i for i, b in PAIRS.items()}.get(name, name)
+        return get_icv_preset(name)
+
+    def parse_assignments(self, items: Iterable[str]) -> dict:
+        from ..icv.params import parse_assignments
+
+        return parse_assignments(items)
+
+    def parameters(self, preset: str, overrides: Mapping[str, Any] | None = None):
+        return self.preset(preset).parameters(**dict(overrides or {}))
+
+    def data(self, preset: str, files: Mapping[str, Any] | None = None):
+        """The engine map (:class:`xlsim.physics.maps.MachineMap`): ``files["engine_map"]`` (a
+        CSV) or the preset's."""
+        from ..icv.engine import engine_map_from
+
+        engine_map = dict(files or {}).get("engine_map")
+        return engine_map_from(engine_map if engine_map else self.preset(preset).engine_map)
+
+    def simulate(self, params, cycle, data=None, mode: str | None = None):
+        """:func:`xlsim.icv.simulate.simulate` (``mode`` must be None or ``"icv"``)."""
+        from ..icv.simulate import simulate
+
+        if mode != self.default_mode:
+            check_mode(self, mode)
+        return simulate(params, cycle, data)
+
+    def acceleration(self, params, data, torque_scale: float | None = None):
+        """:func:`xlsim.icv.simulate.acceleration_for` (with gears) on the engine map ``data``."""
+        from ..icv.engine import engine_map_from
+        from ..icv.simulate import acceleration_for
+
+        return acceleration_for(params, data if data is not None else engine_map_from(None),
+                                torque_scale)
+
+    def resize(self, changed, data, *, baseline=None, target_t_0_60_s: float | None = None):
+        """:func:`xlsim.icv.simulate.resize_engine`: engine_torque_scale restoring the 0-60."""
+        from ..icv.engine import engine_map_from
+        from ..icv.simulate import resize_engine
+
+        return resize_engine(changed, data if data is not None else engine_map_from(None),
+                             baseline=baseline, target_t_0_60_s=target_t_0_60_s)
+
+    def describe_run(self, preset, params, data, cycle, mode: str) -> str:
+        return (f"{preset.name} (ICV) on {cycle.name}, {params.n_gears}-speed gearbox, engine "
+                f"map {data.name}")
+
+    def summary_rows(self, result) -> list[tuple]:
+        """The quantities of :data:`xlsim.icv.simulate.ICV_SUMMARY` that apply to an ICV."""
+        from ..icv.simulate import ICV_SUMMARY
+
+        return [(q.symbol or q.key, result.summary[q.key], q.unit, q.description)
+                for q in ICV_SUMMARY if q.key != "cycle" and result.summary[q.key] is not None]
+
+    def workbook(self) -> WorkbookSide:
+        """Inputs, Cycles, EngineMap; Calc (a block per gear), Accel, Results computed
+        (:mod:`xlsim.workbook.icv_book`, :mod:`xlsim.workbook.icv_layout`)."""
+        from ..workbook import icv_book, icv_layout as IL
+
+        return WorkbookSide(build=_build, read=icv_book.read_icv_workbook,
+                            evaluate=icv_book.evaluate_icv, write=icv_book.write_icv_model,
+                            generate=_generate, sheets=tuple(IL.SHEETS),
+                            computed_sheets=tuple(IL.COMPUTED_SHEETS), inputs_sheet=IL.INPUTS)
+
+
+def _build(preset, cycle, mode=None, **kw):
+    """A new ICV workbook model (:func:`xlsim.workbook.icv_book.build_icv_model`); ``mode`` must
+    be None (an ICV has none)."""
+    from ..workbook.icv_book import build_icv_model
+
+    if mode not in (None, ICV.default_mode):
+        check_mode(ICV(), mode)
+    return build_icv_model(preset, cycle, **kw)
+
+
+def _generate(model, result, path) -> None:
+    """The whole ICV workbook of ``model`` and ``result`` written to the new file ``path``."""
+    from ..icv.simulate import acceleration_for
+    from ..workbook.icv_book import write_icv_workbook
+
+    write_icv_workbook(path, model, result, acceleration_for(model.baseline_params(),
+                                                             model.engine))

@@ -1,0 +1,68 @@
+"""The BEV workbook's own steps: a new model from a preset, its evaluation (resizing the motor
+when Inputs asks), and writing it as a new file. The ICV's counterpart is
+:mod:`xlsim.workbook.icv_book`; :mod:`xlsim.workbook.compute` (``new``, ``compute``) reaches
+either through the powertrain protocol (:meth:`xlsim.powertrain.BEV.workbook`), and neither
+imports compute (tests/test_architecture.py).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from ..cycles import Cycle
+from ..errors import WorkbookError
+from ..files import atomic_write
+from ..presets import get_preset
+from ..result import Result
+from ..simulate import Resizing, VehicleData, acceleration_for, resize_motor, simulate
+from .building import apply_resizing, workbook_cycles
+from .model import WorkbookModel
+from .reader import MAX_WORKBOOK_CYCLE_S
+from .writer import write_workbook
+
+
+def build_model(preset: str = "compact", cycle: "str | Cycle" = "udds", mode: str = "cd",
+                extra_cycles: list[Cycle] | None = None,
+                data: VehicleData | None = None, overrides: dict | None = None) -> WorkbookModel:
+    """A new model: a preset, all bundled cycles (and ``extra_cycles``), the chosen cycle
+    (a bundled name, a CSV path, or a loaded :class:`~xlsim.cycles.Cycle`)."""
+    from .reader import check_one_gear
+
+    pre = get_preset(preset)
+    params = pre.parameters(**(overrides or {}))
+    check_one_gear(params, "--set transmission_ratio_2")
+    cycles, cycle = workbook_cycles(cycle, extra_cycles)
+    if data is None:
+        data = VehicleData.load(None, None, pre.battery_table)
+    sources = {"motor_map_source": data.motor.name, "generator_map_source": data.generator.name,
+               "battery_table_source": data.battery.name}
+    return WorkbookModel(params, cycle, mode, cycles, data, sources=sources)
+
+
+def evaluate(model: WorkbookModel, resize: bool = True) -> tuple[WorkbookModel, Result,
+                                                                   Resizing | None]:
+    """Resize the motor if the model asks for it, then run the engine on the chosen cycle."""
+    from . import layout as L
+
+    resizing = None
+    if resize and model.wants_resizing:
+        resizing = apply_resizing(
+            model, lambda p, **kw: resize_motor(p, model.data.motor, **kw), L.INPUT_ROW_OF,
+            L.INPUT_VALUE_COL)
+    result = simulate(model.params, model.cycle, model.data, model.mode)
+    return model, result, resizing
+
+
+def write_model(model: WorkbookModel, result: Result, target: Path,
+                vba_project: bytes | None = None) -> None:
+    """Write ``model`` and its ``result`` to ``target`` atomically (with macros, for an .xlsm)."""
+    if model.cycle.duration_s > MAX_WORKBOOK_CYCLE_S:  # the reader and new refuse it earlier
+        raise WorkbookError(f"the cycle {model.cycle_name!r} has {model.cycle.duration_s} points, "
+                            f"more than a workbook holds ({MAX_WORKBOOK_CYCLE_S})",
+                            where=str(target))
+    baseline = acceleration_for(model.baseline_params(), model.data.motor)
+    target = Path(target)
+    if target.suffix.lower() != ".xlsm":
+        vba_project = None
+    atomic_write(target, lambda tmp: write_workbook(tmp, model, result, baseline, vba_project),
+                 suffix=target.suffix.lower())
