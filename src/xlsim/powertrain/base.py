@@ -140,7 +140,9 @@ class WorkbookSide:
     ``evaluate(model, resize)`` -> (model, result, resizing); ``write(model, result, path)``
     writes a new workbook atomically; ``generate(model, result, path)`` writes the whole workbook
     to a new file (what ``compute`` patches from). ``sheets``: every sheet xlsim reads;
-    ``computed_sheets``: those it rewrites; ``inputs_sheet``: the sheet of the inputs.
+    ``computed_sheets``: those it rewrites; ``inputs_sheet``: the sheet of the inputs;
+    ``audit_cells(path)`` -> :class:`xlsim.workbook.building.AuditCells` (the engine's side of
+    ``xlsim audit``).
     """
 
     build: Any
@@ -151,6 +153,7 @@ class WorkbookSide:
     sheets: tuple[str, ...]
     computed_sheets: tuple[str, ...]
     inputs_sheet: str
+    audit_cells: Any
 
 
 def check_mode(pt: Powertrain, mode: str | None, where: str = "--mode") -> str:

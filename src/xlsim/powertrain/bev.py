@@ -103,7 +103,8 @@ class BEV:
         return WorkbookSide(build=bev_book.build_model, read=read_workbook,
                             evaluate=bev_book.evaluate, write=bev_book.write_model,
                             generate=_generate, sheets=tuple(L.SHEETS),
-                            computed_sheets=tuple(L.COMPUTED_SHEETS), inputs_sheet=L.INPUTS)
+                            computed_sheets=tuple(L.COMPUTED_SHEETS), inputs_sheet=L.INPUTS,
+                            audit_cells=bev_book.audit_cells)
 
 
 def _generate(model, result, path) -> None:

@@ -105,7 +105,8 @@ class ICV:
         return WorkbookSide(build=_build, read=icv_book.read_icv_workbook,
                             evaluate=icv_book.evaluate_icv, write=icv_book.write_icv_model,
                             generate=_generate, sheets=tuple(IL.SHEETS),
-                            computed_sheets=tuple(IL.COMPUTED_SHEETS), inputs_sheet=IL.INPUTS)
+                            computed_sheets=tuple(IL.COMPUTED_SHEETS), inputs_sheet=IL.INPUTS,
+                            audit_cells=icv_book.audit_cells)
 
 
 def _build(preset, cycle, mode=None, **kw):

@@ -13,8 +13,8 @@ import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from .. import powertrain
 from ..errors import WorkbookError
-from ..simulate import acceleration_for
 from . import layout as L
 from .recalc import (Difference, compare_values, find_soffice, poison_cached_values,
                      recalc_formulas)
@@ -186,48 +186,6 @@ class _Recalculation:
         self._tmp.cleanup()
 
 
-@dataclass
-class _Powertrain:
-    """What the audit needs of a workbook's powertrain: its sheets, its inputs and engine run,
-    the cells the engine says it must hold, and its lookup pairs."""
-
-    sheets: tuple
-    expected: dict
-    n_rows: int
-    pairs: list | None = None
-    result_pairs: list | None = None
-    calc_columns: int | None = None
-    """Calc columns the layout declares (the ICV's depend on the gear count); None: not checked."""
-    notes: list = field(default_factory=list)
-    """What the reader noted (numeric text read as a number)."""
-
-
-def _bev(path: Path) -> _Powertrain:
-    from ..simulate import simulate
-    from .reader import read_workbook
-    from .writer import calc_rows, expected_cells
-
-    model = read_workbook(path)
-    result = simulate(model.params, model.cycle, model.data, model.mode)
-    baseline = acceleration_for(model.baseline_params(), model.data.motor)
-    return _Powertrain(L.SHEETS, expected_cells(model, result, baseline), calc_rows(model),
-                       notes=list(model.notes))
-
-
-def _icv(path: Path) -> _Powertrain:
-    from . import icv_book as IB
-    from .icv_layout import SHEETS, icv_layout
-    from .writer import calc_rows
-
-    model = IB.read_icv_workbook(path)
-    result = IB.simulate(model.params, model.cycle, model.engine)
-    baseline = IB.acceleration_for(model.baseline_params(), model.engine)
-    lay = icv_layout(model.params.n_gears)
-    return _Powertrain(SHEETS, IB.expected_cells(model, result, baseline),
-                       calc_rows(model), lay.lookup_pairs(), lay.result_lookup_pairs(),
-                       len(lay.calc_columns), notes=list(model.notes))
-
-
 def audit_model(path: str | Path, evaluator: str = "auto", rel_tol: float = DEFAULT_REL_TOL,
                 abs_floor: float = DEFAULT_ABS_FLOOR, progress: bool | None = None
                 ) -> AuditReport:
@@ -239,16 +197,13 @@ def audit_model(path: str | Path, evaluator: str = "auto", rel_tol: float = DEFA
     from .reader import workbook_powertrain
 
     path = Path(path)
-    icv = workbook_powertrain(path) == "icv"
-    if icv:
-        from .icv_layout import SHEETS as sheets
-    else:
-        sheets = L.SHEETS
+    book = powertrain.get(workbook_powertrain(path)).workbook()
+    sheets = book.sheets
     # LibreOffice recalculates in the background while this process reads the workbook (each
     # sheet once: values and formulas in one pass) and runs the engine on its inputs
     with progress_bar(3, "audit: engine", progress, unit="step") as bar, \
             contextlib.closing(_Recalculation(path, evaluator, None, sheets)) as job:
-        pt = (_icv if icv else _bev)(path)
+        pt = book.audit_cells(path)
         bar.set_description_str("audit: reading the workbook")
         bar.update(1)
         values, formulas = read_cells(path, pt.sheets)

@@ -15,10 +15,11 @@ from ..files import atomic_write
 from ..presets import get_preset
 from ..result import Result
 from ..simulate import Resizing, VehicleData, acceleration_for, resize_motor, simulate
-from .building import apply_resizing, workbook_cycles
+from .building import AuditCells, apply_resizing, workbook_cycles
 from .model import WorkbookModel
-from .reader import MAX_WORKBOOK_CYCLE_S
-from .writer import write_workbook
+from . import layout as L
+from .reader import MAX_WORKBOOK_CYCLE_S, read_workbook
+from .writer import calc_rows, expected_cells, write_workbook
 
 
 def build_model(preset: str = "compact", cycle: "str | Cycle" = "udds", mode: str = "cd",
@@ -66,3 +67,13 @@ def write_model(model: WorkbookModel, result: Result, target: Path,
         vba_project = None
     atomic_write(target, lambda tmp: write_workbook(tmp, model, result, baseline, vba_project),
                  suffix=target.suffix.lower())
+
+
+def audit_cells(path: Path) -> AuditCells:
+    """The engine's side of ``xlsim audit`` for a BEV workbook: its inputs read, the engine run
+    on them, and the cells that run says the workbook must hold."""
+    model = read_workbook(path)
+    result = simulate(model.params, model.cycle, model.data, model.mode)
+    baseline = acceleration_for(model.baseline_params(), model.data.motor)
+    return AuditCells(L.SHEETS, expected_cells(model, result, baseline), calc_rows(model),
+                      notes=list(model.notes))

@@ -1,6 +1,6 @@
-"""What the workbook of every powertrain shares when it is built and evaluated: the cycles of a
-new workbook's Cycles sheet (each checked to fit a workbook), and the resizing Inputs asks for
-(paper 2.6).
+"""What the workbook of every powertrain shares when it is built, evaluated and audited: the
+cycles of a new workbook's Cycles sheet (each checked to fit a workbook), the resizing Inputs asks
+for (paper 2.6), and what the audit needs of a workbook's engine run (:class:`AuditCells`).
 
 Below :mod:`xlsim.workbook.compute` (the BEV's build, evaluate, write and the generic compute) and
 :mod:`xlsim.workbook.icv_book` (the ICV's), so that neither imports the other
@@ -8,6 +8,8 @@ Below :mod:`xlsim.workbook.compute` (the BEV's build, evaluate, write and the ge
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass, field
 
 from ..cycles import Cycle, bundled_cycles, load_cycle
 from ..errors import ParameterError, PerformanceError, WorkbookError
@@ -77,3 +79,19 @@ def apply_resizing(model, resize, row_of: dict, value_col: int) -> Resizing:
             f"{model.SCALE} = {resizing.torque_scale:.6g}: {exc.message}", where=where,
             hint=hint) from None
     return resizing
+
+
+@dataclass
+class AuditCells:
+    """What the audit needs of a workbook's powertrain (``audit_cells(path)`` of its book): its
+    sheets, the cells the engine run on its inputs says it must hold, and its lookup pairs."""
+
+    sheets: tuple
+    expected: dict
+    n_rows: int
+    pairs: list | None = None
+    result_pairs: list | None = None
+    calc_columns: int | None = None
+    """Calc columns the layout declares (the ICV's depend on the gear count); None: not checked."""
+    notes: list = field(default_factory=list)
+    """What the reader noted (numeric text read as a number)."""

@@ -30,7 +30,7 @@ from ..simulate import Resizing
 from . import icv_layout as IL
 from . import layout as B
 from .model import ResizingInputs
-from .building import apply_resizing, workbook_cycles
+from .building import AuditCells, apply_resizing, workbook_cycles
 from .reader import (SheetReader, check_workbook_file, foreign_content, open_workbook,
                      read_map_sheet, require_sheets)
 from .writer import (CHECKS_PASSED, calc_rows, column_values, cycle_columns,
@@ -304,3 +304,15 @@ def expected_cells(model: ICVWorkbookModel, result: Result, baseline
         out[(IL.RESULTS, B.cell(row0, IL.RESULT_VALUE_COL))] = _result_value(rows[key], result,
                                                                              helpers)
     return out
+
+
+def audit_cells(path: Path) -> AuditCells:
+    """The engine's side of ``xlsim audit`` for an ICV workbook: its inputs read, the engine run
+    on them, the cells that run says the workbook must hold, and the layout's lookup pairs."""
+    model = read_icv_workbook(path)
+    result = simulate(model.params, model.cycle, model.engine)
+    baseline = acceleration_for(model.baseline_params(), model.engine)
+    lay = IL.icv_layout(model.params.n_gears)
+    return AuditCells(IL.SHEETS, expected_cells(model, result, baseline), calc_rows(model),
+                      lay.lookup_pairs(), lay.result_lookup_pairs(), len(lay.calc_columns),
+                      notes=list(model.notes))
