@@ -6,8 +6,8 @@ types produces a traceback (set XLSIM_DEBUG=1 to see one for an internal error).
 The import rule (issue 16; tests/test_lazy_imports.py checks it): registering commands costs
 nothing. At module level, this file and every command module (EXTRA_COMMAND_MODULES, each with
 ``register(subparsers)``) import only the standard library and xlsim modules that import nothing
-heavy (errors, params, presets). numpy, pandas, matplotlib, dask, openpyxl, XlsxWriter, scipy,
-numba, lxml and the engine modules (simulate, cycles, tables, analysis.erv, ...) are imported
+heavy (errors, params, presets, powertrain, cli_shared, cli_options). numpy, pandas, matplotlib,
+dask, openpyxl, XlsxWriter, scipy, numba, lxml and the engine modules (simulate, cycles, tables, analysis.erv, ...) are imported
 inside the ``cmd_*`` function that needs them, when the command runs. A new command: add its
 parser in ``register`` and put its imports in its function. ``main`` builds only the subparser of
 the command it runs (``build_parser(command)``; the parsers of the other commands are absorbed by a
