@@ -135,7 +135,7 @@ def test_compute_of_an_icv_workbook_refuses_a_calibration(capsys, tmp_path):
     before = book.read_bytes()
     line = one_line_refusal(*run_cli(capsys, "compute", str(book), "--calibration", "epa2022"),
                             "--calibration", "icv")
-    assert "xlsim compute of an ICV workbook" in line
+    assert "xlsim compute of this ICV workbook" in line
     assert book.read_bytes() == before  # the workbook is untouched, no backup written
     assert not (tmp_path / "icv.backup.xlsx").exists()
 

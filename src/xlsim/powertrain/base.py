@@ -126,6 +126,13 @@ class Powertrain(Protocol):
     def summary_rows(self, result: Any) -> list[tuple]:
         """(symbol, value, unit, meaning) of each summary quantity that applies to it."""
 
+    def headline(self, summary: Mapping[str, Any], mode: str, digits: int = 4) -> str:
+        """A run's main figures in one line (energy, 0-60 mph, range where it has one), as
+        ``new`` and ``compute`` print them."""
+
+    def mode_label(self, mode: str) -> str:
+        """How ``compute`` names a run's mode (``mode cd``; ``combustion vehicle``)."""
+
     def workbook(self) -> Any:
         """The workbook side of this powertrain (:class:`xlsim.powertrain.WorkbookSide`)."""
 
@@ -154,6 +161,11 @@ class WorkbookSide:
     computed_sheets: tuple[str, ...]
     inputs_sheet: str
     audit_cells: Any
+
+
+def figure(x, digits: int = 4) -> str:
+    """A number to ``digits`` significant digits, ``n/a`` for None (the headline's figures)."""
+    return "n/a" if x is None else f"{x:.{digits}g}"
 
 
 def check_mode(pt: Powertrain, mode: str | None, where: str = "--mode") -> str:

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from typing import Any, Iterable, Mapping
 
-from .base import WorkbookSide, check_mode
+from .base import WorkbookSide, check_mode, figure
 
 
 class BEV:
@@ -93,6 +93,17 @@ class BEV:
 
         return [(q.symbol or q.key, result.summary[q.key], q.unit, q.description)
                 for q in SUMMARY if q.key != "cycle"]
+
+    def headline(self, summary, mode: str, digits: int = 4) -> str:
+        """CD: plug electricity, 0-60 mph, range; CS: fuel energy, 0-60 mph."""
+        t = f"t_0-60 = {figure(summary['t_0_60_s'], digits)} s"
+        if mode == "cs":
+            return f"ED_f = {figure(summary['ED_f_MJ_per_100km'], digits)} MJ/100 km, {t}"
+        return (f"ED_el = {figure(summary['ED_el_kWh_per_100km'], digits)} kWh/100 km, {t}, "
+                f"range = {figure(summary['range_km'], digits + 1)} km")
+
+    def mode_label(self, mode: str) -> str:
+        return f"mode {mode}"
 
     def workbook(self) -> WorkbookSide:
         """Inputs, Cycles, MotorMap, GeneratorMap, Battery; Calc, Accel, Results computed

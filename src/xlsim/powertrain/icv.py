@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from typing import Any, Iterable, Mapping
 
-from .base import WorkbookSide, check_mode
+from .base import WorkbookSide, check_mode, figure
 
 
 class ICV:
@@ -96,6 +96,15 @@ class ICV:
 
         return [(q.symbol or q.key, result.summary[q.key], q.unit, q.description)
                 for q in ICV_SUMMARY if q.key != "cycle" and result.summary[q.key] is not None]
+
+    def headline(self, summary, mode: str | None = None, digits: int = 4) -> str:
+        """Fuel energy and volume, 0-60 mph."""
+        return (f"ED_f = {figure(summary['ED_f_MJ_per_100km'], digits)} MJ/100 km "
+                f"({figure(summary['fuel_L_per_100km'], digits)} L/100 km), t_0-60 = "
+                f"{figure(summary['t_0_60_s'], digits)} s")
+
+    def mode_label(self, mode: str | None = None) -> str:
+        return "combustion vehicle"
 
     def workbook(self) -> WorkbookSide:
         """Inputs, Cycles, EngineMap; Calc (a block per gear), Accel, Results computed

@@ -34,6 +34,8 @@ exit status: 0 no differences, 1 differences found, 2 bad input
 
 
 def register(sub) -> None:
+    from ..powertrain import names as powertrain_names
+
     p = sub.add_parser(
         "new", help="write a ready model workbook (live formulas with cached values)",
         description="Write a model workbook: Inputs, Cycles, MotorMap, GeneratorMap, Battery, and "
@@ -43,7 +45,7 @@ def register(sub) -> None:
     p.add_argument("--preset", default=None,
                    help="compact or midsize (BEV, default compact); compact-icv or midsize-icv "
                         "(ICV, default compact-icv)")
-    p.add_argument("--powertrain", choices=["bev", "icv"], default=None,
+    p.add_argument("--powertrain", choices=powertrain_names(), default=None,
                    help="bev (Inputs, MotorMap, GeneratorMap, Battery) or icv (Inputs, EngineMap; "
                         "Calc with one block of columns per gear); default: from --preset, else "
                         "bev")
@@ -167,19 +169,11 @@ def _cycle_arg(args):
 
 
 def _headline(mode: str, s: dict, digits: int = 4) -> str:
-    """The run's main figures in one line: electricity (CD), fuel (CS, ICV), 0-60, range."""
-    t = f"t_0-60 = {_f(s['t_0_60_s'], digits)} s"
-    if mode == "icv":
-        return (f"ED_f = {_f(s['ED_f_MJ_per_100km'], digits)} MJ/100 km "
-                f"({_f(s['fuel_L_per_100km'], digits)} L/100 km), {t}")
-    if mode == "cs":
-        return f"ED_f = {_f(s['ED_f_MJ_per_100km'], digits)} MJ/100 km, {t}"
-    return (f"ED_el = {_f(s['ED_el_kWh_per_100km'], digits)} kWh/100 km, {t}, range = "
-            f"{_f(s['range_km'], digits + 1)} km")
+    """The run's main figures in one line, as its powertrain gives them (:mod:`xlsim.powertrain`):
+    electricity (CD), fuel (CS, ICV), 0-60, range."""
+    from .. import powertrain
 
-
-def _f(x, digits=4):
-    return "n/a" if x is None else f"{x:.{digits}g}"
+    return powertrain.of_mode(mode).headline(s, mode, digits)
 
 
 def cmd_compute(args) -> int:
@@ -189,11 +183,12 @@ def cmd_compute(args) -> int:
 
     from .. import powertrain
     from ..calibration.commands import calibration_of
+    from ..powertrain.base import figure
     from .reader import workbook_powertrain
 
     pt = powertrain.get(workbook_powertrain(args.path))
     powertrain.refuse_inapplicable(pt, powertrain.given_options(args), "compute",
-                                   subject=f"xlsim compute of an {pt.name.upper()} workbook")
+                                   subject=f"xlsim compute of this {pt.name.upper()} workbook")
     report = compute_workbook(args.path, args.output, backup=not args.no_backup,
                               resize=not args.no_resize, calibration=calibration_of(args))
     warn(report.warnings)
@@ -208,15 +203,15 @@ def cmd_compute(args) -> int:
     s = report.result.summary
     mode = report.model.mode
     print(f"computed {report.output}: {report.model.cycle_name}, "
-          f"{'combustion vehicle' if mode == 'icv' else 'mode ' + mode}, "
+          f"{pt.mode_label(mode)}, "
           f"{report.model.cycle.duration_s} s ({calc_rows(report.model)} rows in Calc)")
     print(f"  {_headline(mode, s, 6)}")
     r = report.resizing
     if r:
         what = "engine" if r.scale_name == "engine_torque_scale" else "motor"
         print(f"  {what} resized: {r.scale_name} {r.torque_scale_before:.8g} -> "
-              f"{r.torque_scale:.8g}; t_0-60 {_f(r.t_0_60_before_s, 6)} s -> "
-              f"{_f(r.t_0_60_after_s, 6)} s (target {r.target_t_0_60_s:.6g} s, tolerance "
+              f"{r.torque_scale:.8g}; t_0-60 {figure(r.t_0_60_before_s, 6)} s -> "
+              f"{figure(r.t_0_60_after_s, 6)} s (target {r.target_t_0_60_s:.6g} s, tolerance "
               f"{r.tolerance_s:g} s)")
     if report.backup:
         print(f"  previous version kept as {report.backup} (to restore it: "
