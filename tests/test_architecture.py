@@ -175,3 +175,11 @@ def test_no_private_name_imported_from_another_module():
                 bad.append(f"{path.name}:{node.lineno}: {node.value.id}.{node.attr} "
                            f"({aliases[node.value.id]})")
     assert not bad, "private names used across modules:\n" + "\n".join(bad)
+
+
+def test_every_listed_circle_still_exists():
+    """A listed circle that was removed must leave the list (so that it cannot come back)."""
+    graph = _graph(module_level_only=False)
+    found = [set(c) for c in _cycles(graph)]
+    stale = [k for k in KNOWN_LAZY_CYCLES if not any(set(k) <= c for c in found)]
+    assert not stale, f"no longer circles, remove them from KNOWN_LAZY_CYCLES: {stale}"
