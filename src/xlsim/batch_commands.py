@@ -172,13 +172,15 @@ class _Rows:
 
 
 def cmd_batch(args) -> int:
+    import numpy as np
+
+    from . import powertrain
     from .batch import BatchParameterError, iter_batch, iter_batch_dask
     from .batch_stream import DEFAULT_CHUNK_VARIANTS, ParameterCsv, check_result_target, \
         write_chunks
     from .presets import get_preset
 
-    import numpy as np
-
+    powertrain.require("batch", args.preset)  # an ICV preset: refused, naming the powertrain
     get_preset(args.preset)
     if args.chunk_size is not None and args.chunk_size < 1:
         raise XlsimError(f"expected a positive number of variants, got {args.chunk_size}",
@@ -286,7 +288,7 @@ class _Flags:
 
     def warn(self) -> None:
         """One stderr line per kind of flagged run."""
-        from .cli import warn
+        from .cli_shared import warn
 
         lines = []
         if self.over:
