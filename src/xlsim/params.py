@@ -110,8 +110,12 @@ class ParamSpec:
         return self.choices.index(self.check_choice(word))
 
 
-def _p(name, unit, default, low, high, symbol, section, description, **kw) -> ParamSpec:
+def param_spec(name, unit, default, low, high, symbol, section, description, **kw) -> ParamSpec:
+    """One row of a parameter table (the BEV's below, the ICV's in :mod:`xlsim.icv.params`)."""
     return ParamSpec(name, unit, default, low, high, symbol, section, description, **kw)
+
+
+_p = param_spec  # the short name of the tables below
 
 
 STEP_RULES = ("paper", "midpoint")
@@ -350,7 +354,7 @@ class RoadLoadMixin:
             road_load_A_N=None, road_load_B_N_per_mps=None, road_load_C_N_per_mps2=None)
 
 
-class _ParametersMethods(RoadLoadMixin):
+class ParameterMethods(RoadLoadMixin):
     """Methods of :class:`Parameters` (the fields come from :data:`PARAMETERS`)."""
 
     def __post_init__(self):
@@ -413,7 +417,7 @@ Parameters = dataclasses.make_dataclass(
     "Parameters",
     [(s.name, str if s.choices else float | None, dataclasses.field(default=s.default))
      for s in PARAMETERS],
-    bases=(_ParametersMethods,), frozen=True,
+    bases=(ParameterMethods,), frozen=True,
 )
 Parameters.__module__ = __name__
 Parameters.__doc__ = (

@@ -219,8 +219,8 @@ def simulate_battery(power_W, table: VoltageDropTable, nominal_voltage_V, capaci
     :func:`simulate_battery_sequential`).
     """
     if _jit.enabled() if compiled is None else compiled:
-        arrays = _jit.battery(power_W, table, nominal_voltage_V, capacity_Ah, soc_initial,
-                              soc_min, trace=True)
+        arrays = _compiled(power_W, table, nominal_voltage_V, capacity_Ah, soc_initial,
+                           soc_min, trace=True)
         if arrays is not None:
             return BatteryTrace(*arrays, 0)
     shape = np.shape(power_W)
@@ -296,13 +296,38 @@ def battery_totals(power_W, table: VoltageDropTable, nominal_voltage_V, capacity
     (paper 2.5 steps 1-10), each (n,): :func:`simulate_battery` of ``power_W`` (n, N) summed, or,
     ``compiled`` (None: :func:`xlsim.physics.jit.enabled`), the compiled loop keeping totals only."""
     if _jit.enabled() if compiled is None else compiled:
-        arrays = _jit.battery(power_W, table, nominal_voltage_V, capacity_Ah, soc_initial,
-                              soc_min, trace=False)
+        arrays = _compiled(power_W, table, nominal_voltage_V, capacity_Ah, soc_initial,
+                           soc_min, trace=False)
         if arrays is not None:
             return arrays
     P, V, cap, soc0, smin = _rows(power_W, nominal_voltage_V, capacity_Ah, soc_initial, soc_min)
     out, _ = _fixed_point(P, table, V, cap, soc0, smin, 60, False)
     return out["dQ"], out["rc"], out["soc_end"]
+
+
+def _compiled(power_W, table: VoltageDropTable, nominal_voltage_V, capacity_Ah, soc_initial,
+              soc_min, trace=True):
+    """:func:`sequential_battery` compiled (:func:`xlsim.physics.jit.compiled`); None if numba
+    cannot be loaded. ``trace``: the nine arrays of a :class:`BatteryTrace` shaped like
+    ``power_W``; otherwise (dQ_total (n,) Ah, summed by numpy along time, recharges (n,), SOC_end
+    (n,))."""
+    loop = _jit.compiled(sequential_battery)
+    if loop is None:
+        return None
+    shape = np.shape(power_W)
+    ro = _jit.readonly
+    P, V, cap, soc0, smin = _rows(power_W, nominal_voltage_V, capacity_Ah, soc_initial, soc_min)
+    n, N = P.shape
+    dq = np.empty((n, N))
+    recharges = np.zeros(n, dtype=np.int64)
+    soc_end = np.empty(n)
+    out = np.empty((8, n, N) if trace else (8, 0, 0))
+    loop(ro(P), ro(table.power_W), ro(table.soc), ro(table.voltage_drop_V), ro(V[:, 0]),
+         ro(cap[:, 0]), ro(soc0[:, 0]), ro(smin[:, 0]), dq, recharges, soc_end, out)
+    if not trace:
+        return np.sum(dq, axis=1), recharges, soc_end
+    soc, q, dV, v, a, eos, rc, nxt = (x.reshape(shape) for x in out)
+    return soc, q, dV, v, a, dq.reshape(shape), eos, rc, nxt
 
 
 def simulate_battery_sequential(power_W, table: VoltageDropTable, nominal_voltage_V, capacity_Ah,

@@ -42,7 +42,7 @@ ENV = "XLSIM_JIT"
 _state: bool | None = None          # None: the default policy; True/False: enable() was called
 _found: bool | None = None          # numba importable (find_spec, cached)
 _broken: str | None = None          # why importing or compiling numba failed, once it did
-_kernels = None                     # (sequential_battery,) once compiled
+_kernels = None                     # the numba module once imported
 _compiled: dict = {}                # plain-Python function -> its numba dispatcher
 
 
@@ -118,7 +118,7 @@ def _njit(numba, fn):
 
 
 def _compile():
-    """Import numba and wrap the kernels (lazily, once; ``cache=True``). None if that fails."""
+    """Import numba (lazily, once). The numba module, or None if that fails."""
     global _kernels, _broken
     if _kernels is not None or _broken is not None:
         return _kernels
@@ -128,23 +128,21 @@ def _compile():
         _broken = f"numba could not be imported: {exc}"
         warnings.warn(f"xlsim: {_broken}; using the numpy path", RuntimeWarning, stacklevel=3)
         return None
-    from . import battery
-
-    _kernels = (_njit(numba, battery.sequential_battery),)
+    _kernels = numba
     return _kernels
 
 
 def compiled(fn):
-    """The numba dispatcher of a physics function (e.g. :func:`xlsim.physics.maps.cell_of`),
-    compiled with what it calls; None if numba cannot be loaded."""
-    if _compile() is None:
+    """The numba dispatcher of a physics function (``cache=True``), compiled with the functions
+    it calls, e.g. :func:`xlsim.physics.battery.sequential_battery`; None if numba cannot be
+    loaded."""
+    numba = _compile()
+    if numba is None:
         return None
-    import numba
-
     return _njit(numba, fn)
 
 
-def _ro(x, dtype=np.float64):
+def readonly(x, dtype=np.float64):
     """A C-contiguous, read-only view (so that every call has the same numba signature: one
     compilation, one cache entry, whether the caller's array was writable or not)."""
     x = np.ascontiguousarray(x, dtype=dtype).view()
@@ -152,46 +150,7 @@ def _ro(x, dtype=np.float64):
     return x
 
 
-def battery(power_W, table, nominal_voltage_V, capacity_Ah, soc_initial, soc_min, trace=True):
-    """The compiled :func:`xlsim.physics.battery.sequential_battery`; None if numba cannot be
-    loaded. ``power_W`` is (N,) or (n, N); the per-variant values scalars, (n,) or (n, 1).
-
-    ``trace``: the nine arrays of a ``BatteryTrace`` (without its iteration count), shaped like
-    ``power_W``; otherwise (dQ_total (n,) Ah, summed by numpy along time, recharges (n,) int64,
-    SOC_end (n,)).
-    """
-    k = _compile()
-    if k is None:
-        return None
-    shape = np.shape(power_W)
-    p = _ro(np.reshape(power_W, (-1, shape[-1]) if shape else (1, 1)))
-    n, N = p.shape
-    col = lambda x: _ro(np.broadcast_to(np.asarray(x, dtype=np.float64).reshape(-1), (n,)))  # noqa
-    dq = np.empty((n, N))
-    recharges = np.zeros(n, dtype=np.int64)
-    soc_end = np.empty(n)
-    out = np.empty((8, n, N) if trace else (8, 0, 0))
-    k[0](p, _ro(table.power_W), _ro(table.soc), _ro(table.voltage_drop_V),
-         col(nominal_voltage_V), col(capacity_Ah), col(soc_initial), col(soc_min), dq,
-         recharges, soc_end, out)
-    if not trace:
-        return np.sum(dq, axis=1), recharges, soc_end
-    soc, q, dV, v, a, eos, rc, nxt = (x.reshape(shape) for x in out)
-    return soc, q, dV, v, a, dq.reshape(shape), eos, rc, nxt
-
-
-def battery_trace(power_W, table, nominal_voltage_V, capacity_Ah, soc_initial, soc_min):
-    """:func:`battery` of one trace (``trace=True``)."""
-    return battery(power_W, table, nominal_voltage_V, capacity_Ah, soc_initial, soc_min)
-
-
-def battery_totals(power_W, table, nominal_voltage_V, capacity_Ah, soc_initial, soc_min):
-    """:func:`battery` of (n, N) powers, totals only (``trace=False``)."""
-    return battery(power_W, table, nominal_voltage_V, capacity_Ah, soc_initial, soc_min,
-                   trace=False)
-
-
 def in_use() -> bool:
-    """Single runs of this process use the compiled battery: enabled and its kernels loaded (the
+    """Single runs of this process use the compiled battery: enabled and numba loaded (the
     CLI's note "compiled battery path in use"). Does not import numba."""
     return _kernels is not None and enabled()
