@@ -96,7 +96,6 @@ def test_run_bev_refuses_the_engine_map(capsys, tmp_path):
 
 
 @pytest.mark.parametrize("command", [
-    ["batch", "params.csv", "-o", "out.csv"],
     ["erv"],
     ["sweep"],
     ["resize"],
@@ -106,6 +105,17 @@ def test_bev_only_commands_refuse_an_icv_preset(capsys, tmp_path, monkeypatch, c
     line = one_line_refusal(*run_cli(capsys, *command, "--preset", "compact-icv"),
                             "--preset compact-icv", "icv")
     assert f"xlsim {command[0]} models the BEV" in line
+    assert not (tmp_path / "out.csv").exists()
+
+
+def test_batch_bev_refuses_an_icv_preset(capsys, tmp_path, monkeypatch):
+    """`batch --preset compact-icv` runs the ICV batch (tests/test_batch_icv.py); with
+    `--powertrain bev` the ICV preset is refused, naming the powertrain."""
+    monkeypatch.chdir(tmp_path)
+    line = one_line_refusal(*run_cli(capsys, "batch", "params.csv", "-o", "out.csv",
+                                     "--powertrain", "bev", "--preset", "compact-icv"),
+                            "--preset compact-icv", "icv")
+    assert "xlsim batch --powertrain bev models the BEV" in line
     assert not (tmp_path / "out.csv").exists()
 
 

@@ -787,10 +787,11 @@ def _shifted(exc: BatchParameterError, offset: int) -> BatchParameterError:
     return BatchParameterError(exc.message, exc.row + offset, exc.column, exc.hint)
 
 
-def _table_chunks(table, size: int):
+def _table_chunks(table, size: int, names: Mapping | None = None):
     """``table`` (as :func:`parameter_table` takes it, or an iterator of such tables) as
     consecutive raw chunks of at most ``size`` rows, each with the column names of the whole
-    table; validation is left to :func:`parameter_table`, chunk by chunk."""
+    table (of a list of dicts: the keys that are in ``names``, default the BEV parameters);
+    validation is left to :func:`parameter_table`, chunk by chunk."""
     if isinstance(table, ParameterTable):
         for s in range(0, table.n, size) if table.n else (0,):
             yield table.subset(slice(s, s + size)), table.given
@@ -806,10 +807,11 @@ def _table_chunks(table, size: int):
             yield {k: v[s:s + size] for k, v in cols.items()}, tuple(cols)
         return
     if isinstance(table, Sequence) and not isinstance(table, (str, bytes)):
+        known = SPECS if names is None else names
         names: dict[str, None] = {}  # the columns in order of first appearance
         for row in table:
             if isinstance(row, Mapping):
-                names.update((str(k), None) for k in row if str(k) in SPECS)
+                names.update((str(k), None) for k in row if str(k) in known)
         for s in range(0, len(table), size) if len(table) else (0,):
             yield table[s:s + size], tuple(names)  # an unknown name: refused in its chunk
         return
@@ -819,6 +821,16 @@ def _table_chunks(table, size: int):
         return
     _raw_columns(table)  # the error that names what was expected
     raise AssertionError("unreachable")  # pragma: no cover
+
+
+raw_columns = _raw_columns
+"""The columns of a table as :func:`parameter_table` reads it (DataFrame, dict of array-likes,
+list of dicts), its row count, and the first row of each column: for other powertrains' batches
+(:mod:`xlsim.batch_icv`)."""
+table_chunks = _table_chunks
+"""A table as consecutive raw chunks (see :func:`iter_batch`): for :mod:`xlsim.batch_icv`."""
+shifted = _shifted
+"""A :class:`BatchParameterError` with its row counted from the start of the whole table."""
 
 
 def iter_batch(table, cycles, *, preset: str = "compact", mode: str = "cd", data=None,

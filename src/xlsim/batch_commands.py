@@ -19,7 +19,8 @@ LABEL_NAMES = ("name", "id", "label", "variant", "case", "scenario", "group", "t
                "description", "note", "notes", "comment", "source")
 """Column names always read as labels (case-insensitive), whatever their cells hold."""
 
-def split_label_columns(cols: dict, labels=(), where: str = "params.csv") -> tuple[dict, list]:
+def split_label_columns(cols: dict, labels=(), where: str = "params.csv", specs=None,
+                        result_keys=None) -> tuple[dict, list]:
     """The parameter columns of a batch table and the names of its label columns.
 
     A column named like a parameter (`xlsim params`) is a parameter. Any other column is a
@@ -27,13 +28,15 @@ def split_label_columns(cols: dict, labels=(), where: str = "params.csv") -> tup
     :data:`LABEL_NAMES` or in ``labels`` (``--label``), or when its cells are text (not every
     non-empty cell looks like a number) and its name is not a near miss of a parameter name.
     An unknown column of numbers, or a near miss, is a :class:`ParameterError` with a
-    did-you-mean (difflib), naming ``where`` (``file:line`` of the header).
+    did-you-mean (difflib), naming ``where`` (``file:line`` of the header). ``specs`` and
+    ``result_keys`` are the powertrain's parameter names and result columns (default the BEV's:
+    :data:`xlsim.params.SPECS`, :data:`xlsim.batch.RESULT_KEYS`).
     """
     import difflib
 
-    from .batch import RESULT_KEYS
     from .batch_stream import looks_numeric
-    from .params import SPECS
+
+    SPECS, RESULT_KEYS = _names_of(specs, result_keys)
 
     forced = {str(x).strip() for x in labels}
     unknown_forced = forced - set(cols)
@@ -63,6 +66,15 @@ def split_label_columns(cols: dict, labels=(), where: str = "params.csv") -> tup
                 + f"to keep it as a label column, pass --label {name}")
         label_names.append(name)
     return params, label_names
+
+
+def _names_of(specs, result_keys):
+    """The parameter names and result columns of a batch (default: the BEV's)."""
+    if specs is None:
+        from .params import SPECS as specs
+    if result_keys is None:
+        from .batch import RESULT_KEYS as result_keys
+    return specs, result_keys
 
 
 def with_labels(out: dict, cols: dict, order: list, label_names: list, n_cycles: int) -> dict:
@@ -114,7 +126,8 @@ def write_csv_atomic(path: str, columns: dict) -> None:
     write_chunks(path, [columns])
 
 
-def _label_decision_columns(reader, first: dict, complete: bool, labels) -> dict:
+def _label_decision_columns(reader, first: dict, complete: bool, labels, specs=None,
+                            result_keys=None) -> dict:
     """The columns :func:`split_label_columns` decides on: the first chunk's cells, and for a
     column whose kind the first chunk leaves open (an unknown name whose cells there are numbers or
     empty: a label only if a text cell comes later) a summary of the whole column
@@ -122,10 +135,9 @@ def _label_decision_columns(reader, first: dict, complete: bool, labels) -> dict
     whole table gives."""
     import difflib
 
-    from .batch import RESULT_KEYS
     from .batch_stream import looks_numeric
-    from .params import SPECS
 
+    SPECS, RESULT_KEYS = _names_of(specs, result_keys)
     if complete:
         return first
     forced = {str(x).strip() for x in labels}
@@ -174,14 +186,19 @@ class _Rows:
 def cmd_batch(args) -> int:
     import numpy as np
 
-    from . import powertrain
-    from .batch import BatchParameterError, iter_batch, iter_batch_dask
+    from .batch import BatchParameterError
     from .batch_stream import DEFAULT_CHUNK_VARIANTS, ParameterCsv, check_result_target, \
         write_chunks
-    from .presets import get_preset
 
-    powertrain.require("batch", args.preset)  # an ICV preset: refused, naming the powertrain
-    get_preset(args.preset)
+    pt = _powertrain_of(args)
+    runner, keys = _RUNNERS[pt.name]
+    if runner is _icv_results and (args.dask or args.workers):
+        raise XlsimError(f"the {pt.title} batch runs in this process (one single run per row); "
+                         f"distributed runs are for --powertrain bev",
+                         where="--dask" if args.dask else "--workers",
+                         hint="leave --dask / --workers out, or split the table")
+    specs = {spec.name: spec for spec in pt.parameter_spec()}
+    result_keys = keys()
     if args.chunk_size is not None and args.chunk_size < 1:
         raise XlsimError(f"expected a positive number of variants, got {args.chunk_size}",
                          where="--chunk-size")
@@ -198,16 +215,10 @@ def cmd_batch(args) -> int:
         complete = first is None or len(first[1]) < chunk
         labels = getattr(args, "labels", ()) or ()
         params, label_names = split_label_columns(
-            _label_decision_columns(reader, first_cols, complete, labels), labels,
-            where=header_where)
+            _label_decision_columns(reader, first_cols, complete, labels, specs, result_keys),
+            labels, where=header_where, specs=specs, result_keys=result_keys)
         param_names = list(params)
         order = list(reader.header)
-        from .calibration.commands import calibration_of
-        from .simulate import default_data
-
-        cal = calibration_of(args)
-        base = get_preset(args.preset).parameters(**cal.overrides()) if cal else None
-        data = cal.apply_to(default_data(get_preset(args.preset).battery_table)) if cal else None
         names = [c.strip() for c in args.cycles.split(",") if c.strip()]
         if not names:
             raise XlsimError("no cycle given", where="--cycles")
@@ -247,14 +258,7 @@ def cmd_batch(args) -> int:
         bar = _Progress(total, "xlsim batch", None if show else False)
         finished = False
         try:
-            if args.dask or args.workers:
-                results = iter_batch_dask(tables(), cycles, preset=args.preset, mode=args.mode,
-                                          address=args.dask, workers=args.workers,
-                                          chunk_size=args.chunk_size, progress=bar, data=data,
-                                          base=base)
-            else:
-                results = iter_batch(tables(), cycles, preset=args.preset, mode=args.mode,
-                                     progress=bar, data=data, base=base)
+            results = runner(args, pt, tables(), cycles, bar)
             try:
                 written = write_chunks(args.output, outputs(results))
             except BatchParameterError as exc:
@@ -270,6 +274,69 @@ def cmd_batch(args) -> int:
     print(f"xlsim: wrote {args.output}", file=sys.stderr)
     flags.warn()
     return 0
+
+
+def _powertrain_of(args):
+    """The powertrain of a batch: ``--powertrain``, else the preset's (default the BEV); its
+    preset checked and the options it does not take refused (:mod:`xlsim.powertrain`)."""
+    from . import powertrain
+
+    pt = (powertrain.get(args.powertrain) if args.powertrain else
+          powertrain.of_preset(args.preset) or powertrain.get("bev"))
+    powertrain.refuse_inapplicable(pt, powertrain.given_options(args), "batch")
+    try:
+        pt.preset(args.preset)
+    except ParameterError:  # a preset of another powertrain says so; an unknown one is unknown
+        powertrain.require("batch", args.preset, accepted=(pt.name,),
+                           what=f"xlsim batch --powertrain {pt.name} models")
+        raise
+    return pt
+
+
+def _bev_results(args, pt, tables, cycles, progress):
+    """The BEV batch (:func:`xlsim.batch.iter_batch`, or on dask
+    :func:`xlsim.batch.iter_batch_dask`), with ``--mode`` and ``--calibration``."""
+    from .batch import iter_batch, iter_batch_dask
+    from .calibration.commands import calibration_of
+    from .presets import get_preset
+    from .simulate import default_data
+
+    cal = calibration_of(args)
+    base = get_preset(args.preset).parameters(**cal.overrides()) if cal else None
+    data = cal.apply_to(default_data(get_preset(args.preset).battery_table)) if cal else None
+    mode = args.mode or pt.default_mode
+    if args.dask or args.workers:
+        return iter_batch_dask(tables, cycles, preset=args.preset, mode=mode, address=args.dask,
+                               workers=args.workers, chunk_size=args.chunk_size,
+                               progress=progress, data=data, base=base)
+    return iter_batch(tables, cycles, preset=args.preset, mode=mode, progress=progress,
+                      data=data, base=base)
+
+
+def _bev_result_keys():
+    from .batch import RESULT_KEYS
+
+    return RESULT_KEYS
+
+
+def _icv_results(args, pt, tables, cycles, progress):
+    """The ICV batch (:func:`xlsim.batch_icv.iter_batch_icv`: one single run per row), on the
+    preset's engine map or ``--engine-map``."""
+    from .batch_icv import iter_batch_icv
+
+    engine = pt.data(args.preset, {"engine_map": args.engine_map})
+    return iter_batch_icv(tables, cycles, preset=args.preset, engine=engine, progress=progress)
+
+
+def _icv_result_keys():
+    from .batch_icv import ICV_RESULT_KEYS
+
+    return ICV_RESULT_KEYS
+
+
+_RUNNERS = {"bev": (_bev_results, _bev_result_keys), "icv": (_icv_results, _icv_result_keys)}
+"""The batch of each powertrain (by :attr:`~xlsim.powertrain.Powertrain.name`): the function
+that runs it and the one that names its result columns."""
 
 
 class _Flags:
@@ -324,10 +391,20 @@ def register(subparsers) -> None:
                         "needed only for a column of numbers, e.g. a numeric run number)")
     p.add_argument("--cycles", "--cycle", default="udds",
                    help="comma-separated bundled cycle names or CSV paths (default: udds)")
+    from .powertrain import names as powertrain_names
+
+    p.add_argument("--powertrain", choices=powertrain_names(), default=None,
+                   help="bev (default; the BEV / series PHEV) or icv (the combustion-engine "
+                        "vehicle: the columns are the ICV parameters, `xlsim params --powertrain "
+                        "icv`, and the results a single ICV run's); default: the preset's")
     p.add_argument("--preset", default="compact",
-                   help="preset for the missing values and the battery table (default: compact)")
-    p.add_argument("--mode", choices=["cd", "cs"], default="cd",
-                   help="cd: charge depleting (default); cs: charge sustaining")
+                   help="preset for the missing values and the battery table (default: compact; "
+                        "with --powertrain icv a BEV preset means its ICV pair, compact -> "
+                        "compact-icv)")
+    p.add_argument("--mode", choices=["cd", "cs"], default=None,
+                   help="BEV only: cd charge depleting (default), cs charge sustaining")
+    p.add_argument("--engine-map", default=None, metavar="CSV",
+                   help="ICV only: engine map CSV instead of the preset's")
     from .calibration.commands import add_calibration_option
 
     add_calibration_option(p)
