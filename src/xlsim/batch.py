@@ -282,14 +282,7 @@ def parameter_table(table, preset: str = "compact", base: Parameters | None = No
 
         base = get_preset(preset).parameters()
     raw, n, first_row = _raw_columns(table)
-    import difflib
-
-    for name in raw:
-        if name not in SPECS:
-            near = difflib.get_close_matches(name, NAMES, n=1)
-            raise BatchParameterError(
-                f"unknown parameter column {name!r}", first_row(name), name,
-                hint=f"did you mean {near[0]}?" if near else "`xlsim params` lists the names")
+    refuse_unknown_columns(raw, first_row, NAMES)
     cols: dict[str, np.ndarray] = {}
     for name in NAMES:
         default = getattr(base, name)
@@ -343,6 +336,20 @@ def parameter_table(table, preset: str = "compact", base: Parameters | None = No
             f"SOC_min = 1 - depth_of_discharge = {soc_min[r]:g} must be below "
             f"soc_initial = {cols['soc_initial'][r]:g}", r, "depth_of_discharge")
     return ParameterTable(cols, tuple(raw), n)
+
+
+def refuse_unknown_columns(raw, first_row, names, what: str = "parameter",
+                           listing: str = "`xlsim params`") -> None:
+    """A :class:`BatchParameterError` naming the first column of ``raw`` that is not in
+    ``names`` (and its first row, ``first_row(name)``), with a did-you-mean."""
+    import difflib
+
+    for name in raw:
+        if name not in names:
+            near = difflib.get_close_matches(name, list(names), n=1)
+            raise BatchParameterError(
+                f"unknown {what} column {name!r}", first_row(name), name,
+                hint=f"did you mean {near[0]}?" if near else f"{listing} lists the names")
 
 
 def _check_gears(cols: Mapping[str, np.ndarray]) -> None:
@@ -829,8 +836,6 @@ list of dicts), its row count, and the first row of each column: for other power
 (:mod:`xlsim.batch_icv`)."""
 table_chunks = _table_chunks
 """A table as consecutive raw chunks (see :func:`iter_batch`): for :mod:`xlsim.batch_icv`."""
-shifted = _shifted
-"""A :class:`BatchParameterError` with its row counted from the start of the whole table."""
 
 
 def iter_batch(table, cycles, *, preset: str = "compact", mode: str = "cd", data=None,
@@ -865,27 +870,43 @@ def iter_batch(table, cycles, *, preset: str = "compact", mode: str = "cd", data
     data = _data_for(preset, data)
     prepared = [prepare_cycle(c) for c in cyc_objs]
     names = [getattr(c, "name", "cycle") for c in cyc_objs]
+
+    def run(pt):
+        return _frame(pt, names, [summaries(pt, c, preset=preset, mode=mode, data=data,
+                                            chunk_elements=chunk_elements, progress=progress,
+                                            jit=jit) for c in prepared], False)
+
+    yield from stream_tables(_table_chunks(table, size),
+                             lambda raw: parameter_table(raw, preset, base=base),
+                             lambda pt, given: ParameterTable(pt.columns, given, pt.n), run)
+
+
+def stream_tables(parts, vet, with_given, run):
+    """The loop of a streamed batch (:func:`iter_batch`, :func:`xlsim.batch_icv.iter_batch_icv`):
+    for each raw chunk of ``parts`` (``(raw, column names of the whole table or None)``, as
+    :func:`table_chunks` yields them), ``vet(raw)`` -> a table with ``.given`` and ``.n``,
+    ``with_given(table, names)`` -> the table with those column names, ``run(table)`` -> the
+    chunk's result, yielded. A :class:`BatchParameterError` is raised with its row counted from
+    the start of the whole table; a chunk with other columns than the first is refused."""
     start, given = 0, None
-    for raw, raw_given in _table_chunks(table, size):
+    for raw, raw_given in parts:
         try:
-            pt = parameter_table(raw, preset, base=base)
+            pt = vet(raw)
         except BatchParameterError as exc:
             raise _shifted(exc, start) from None
         if raw_given is not None:  # the whole table's columns, even those a chunk lacks
-            pt = ParameterTable(pt.columns, tuple(raw_given), pt.n)
+            pt = with_given(pt, tuple(raw_given))
         if given is None:
             given = pt.given
         elif set(pt.given) != set(given):
             raise BatchParameterError(f"this chunk has the columns {', '.join(pt.given)}, the "
                                       f"first had {', '.join(given)}", start, None)
-        pt = ParameterTable(pt.columns, given, pt.n)
+        pt = with_given(pt, given)
         try:
-            per_cycle = [summaries(pt, c, preset=preset, mode=mode, data=data,
-                                   chunk_elements=chunk_elements, progress=progress, jit=jit)
-                         for c in prepared]
+            out = run(pt)
         except BatchParameterError as exc:
             raise _shifted(exc, start) from None
-        yield _frame(pt, names, per_cycle, False)
+        yield out
         start += pt.n
 
 

@@ -31,13 +31,13 @@ in an optional column (``gear_ratio_6``, ``max_engine_speed_rpm``, ``idle_fuel_p
 from __future__ import annotations
 
 import dataclasses
-import difflib
 import math
 from typing import Callable, Iterable
 
 import numpy as np
 
-from .batch import BatchParameterError, raw_columns, shifted, table_chunks
+from .batch import (BatchParameterError, raw_columns, refuse_unknown_columns, stream_tables,
+                    table_chunks)
 from .errors import ParameterError, XlsimError
 from .icv.params import NAMES, SPECS, ICVParameters
 from .icv.simulate import ICV_SUMMARY_KEYS, NOT_APPLICABLE, simulate
@@ -95,13 +95,8 @@ def icv_parameter_table(table, preset: str = "compact-icv",
 
         base = powertrain.get("icv").preset(preset).parameters()
     raw, n, first_row = raw_columns(table)
-    for name in raw:
-        if name not in SPECS:
-            near = difflib.get_close_matches(name, NAMES, n=1)
-            raise BatchParameterError(
-                f"unknown ICV parameter column {name!r}", first_row(name), name,
-                hint=f"did you mean {near[0]}?" if near else
-                "`xlsim params --powertrain icv` lists the names")
+    refuse_unknown_columns(raw, first_row, NAMES, "ICV parameter",
+                           "`xlsim params --powertrain icv`")
     cells = {name: np.asarray(values, dtype=object).tolist() for name, values in raw.items()}
     rows = []
     for r in range(n):
@@ -228,27 +223,16 @@ def iter_batch_icv(table, cycles, *, preset: str = "compact-icv", engine=None,
     cyc_objs = _cycles(cycles)
     engine = _engine_for(preset, engine)
     names = [getattr(c, "name", "cycle") for c in cyc_objs]
-    start, given = 0, None
     parts = ((ICVTable(table.rows[s:s + size], table.given), table.given)
              for s in range(0, max(table.n, 1), size)) if isinstance(table, ICVTable) else \
         table_chunks(table, size, names=SPECS)
-    for raw, raw_given in parts:
-        try:
-            pt = icv_parameter_table(raw, preset, base)
-            if raw_given is not None:  # the whole table's columns, even those a chunk lacks
-                pt = ICVTable(pt.rows, tuple(raw_given))
-            if given is None:
-                given = pt.given
-            elif set(pt.given) != set(given):
-                raise BatchParameterError(f"this chunk has the columns {', '.join(pt.given)}, "
-                                          f"the first had {', '.join(given)}", 0, None)
-            pt = ICVTable(pt.rows, given)
-            per_cycle = [icv_summaries(pt, c, preset=preset, engine=engine, progress=progress)
-                         for c in cyc_objs]
-        except BatchParameterError as exc:
-            raise shifted(exc, start) from None
-        yield _frame(pt, names, per_cycle, False)
-        start += pt.n
+
+    def run(pt):
+        return _frame(pt, names, [icv_summaries(pt, c, preset=preset, engine=engine,
+                                                progress=progress) for c in cyc_objs], False)
+
+    yield from stream_tables(parts, lambda raw: icv_parameter_table(raw, preset, base),
+                             lambda pt, given: ICVTable(pt.rows, given), run)
 
 
 def run_batch_icv_to(path, table, cycles, **options) -> int:
