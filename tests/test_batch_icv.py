@@ -98,16 +98,19 @@ def test_rows_equal_single_icv_runs_on_two_cycles(engine, cycles):
 
 
 def test_list_of_dicts_and_other_preset(engine, cycles):
-    """A list of dicts of floats (None: "no value" is not expressible, so no gear row removed
-    here), over midsize-icv (also reached by its BEV pair's name)."""
+    """A list of dicts (None there means the preset's value, so the rows removing a gear keep
+    it here), over midsize-icv (also reached by its BEV pair's name)."""
     rows = [{k: v for k, v in row.items() if v is not None} for row in ROWS]
     a = run_batch_icv(rows, cycles[:1], preset="midsize", as_frame=False)
     b = run_batch_icv(rows, cycles[:1], preset="midsize-icv", engine=engine, as_frame=False)
     for i, row in enumerate(rows):
         want = single(row, cycles[0], engine, "midsize-icv")
         for k in ICV_RESULT_KEYS:
-            assert a[k][i] == b[k][i] == pytest.approx(want[k], rel=1e-12) or (
-                want[k] is None and math.isnan(a[k][i]))
+            assert a[k][i] == b[k][i] or (math.isnan(a[k][i]) and math.isnan(b[k][i]))
+            if want[k] is None:
+                assert math.isnan(a[k][i])
+            else:
+                assert a[k][i] == pytest.approx(want[k], rel=1e-12), (k, i)
 
 
 def test_streamed_chunks_equal_the_whole_and_count_progress(engine, cycles):
@@ -140,6 +143,18 @@ def test_bad_rows_name_row_and_column_counted_over_chunks(engine):
     with pytest.raises(BatchParameterError) as exc:
         run_batch_icv([{"mass_kg": 1000.0}, {"mass_kg": True}], "udds", engine=engine)
     assert exc.value.row == 1 and exc.value.column == "mass_kg"
+    # refused by the run itself (MODEL.md 1: a road load negative below the top speed), and by
+    # the parameters' cross-check (A, B, C together), naming the row, in a later chunk
+    road = {"mass_kg": [1000.0] * 3, "road_load_A_N": ["", "", "10"],
+            "road_load_B_N_per_mps": ["", "", "-5"], "road_load_C_N_per_mps2": ["", "", "0.1"]}
+    with pytest.raises(BatchParameterError) as exc:
+        list(iter_batch_icv(road, "udds", engine=engine, chunk_size=2))
+    assert exc.value.row == 2 and exc.value.column == "road_load_B_N_per_mps"
+    assert "negative" in exc.value.message
+    road["road_load_C_N_per_mps2"][2] = ""
+    with pytest.raises(BatchParameterError) as exc:
+        run_batch_icv(road, "udds", engine=engine)
+    assert exc.value.row == 2 and "go together" in exc.value.message
 
 
 def write_csv(path, cells, labels=True):
