@@ -105,7 +105,18 @@ CASES = {
     "midpoint-stop-start": ("midsize-icv", "udds", {"step_rule": "midpoint", "stop_start": 1.0},
                             "poison"),
 }
-SPECIAL = ["graded", "edited-mass", "resized", "flat-map", "edited-step-rule"]
+SPECIAL = ["graded", "edited-mass", "resized", "flat-map", "edited-step-rule", "calibrated"]
+
+CALIBRATION = {"format": "xlsim-calibration", "format_version": 1, "name": "icvtest",
+               "powertrain": "icv",
+               "parameters": {"engine_torque_scale": 1.3, "engine_fixed_friction_share": 0.4,
+                              "min_engine_speed_rpm": 1250.0, "aux_power_W": 400.0},
+               "map": {"model": "willans_fmep",
+                       "coefficients": {"e_ind": 0.37, "fmep_a_bar": 0.7, "fmep_b_bar": 0.12,
+                                        "fmep_c_bar": 0.04, "pmep_0_bar": 0.5,
+                                        "enrich_drop": 0.1, "cold_start_bag1": 0.1}}}
+"""An ICV calibration: k != 1 with a fixed friction share (the unscaled friction term in every
+fuel formula), a regenerated engine map, accessories (the idle lookups)."""
 
 
 def flat_engine(eta: float = 0.3):
@@ -148,6 +159,12 @@ def _special(name: str, folder: Path) -> ParityCase:
         report = compute_workbook(src, out=path)
         assert report.resizing is not None
         return _case(name, path, report.model, report.result, "remove")
+    if name == "calibrated":  # an ICV calibration applied: its values and its engine map
+        from xlsim.calibration.file import from_dict
+
+        m = from_dict(CALIBRATION).apply_to_icv_model(small_icv(cycle="udds"))
+        m, r = write_icv(path, m)
+        return _case(name, path, m, r, "poison")
     if name == "flat-map":  # ties between gears in every driving second
         m = small_icv()
         m.engine, m.sources = flat_engine(), {"engine_map_source": "flat 0.3"}
@@ -260,6 +277,25 @@ def test_icv_libreoffice_follows_step_rule_chosen_in_the_spreadsheet(icv_cases):
                                     case.pairs, case.result_pairs)
     assert not diffs, "; ".join(map(str, diffs[:8]))
     assert case.after[key] == pytest.approx(exp[key], rel=1e-9)
+
+
+@needs_soffice
+def test_icv_parity_with_a_calibration(icv_cases):
+    """The calibrated constants are on Inputs and EngineMap, and LibreOffice recalculating the
+    workbook's formulas gets the engine's values (k = 1.3, fixed friction share 0.4)."""
+    from xlsim.data.make_icv_data import engine_map
+
+    case = icv_cases["calibrated"]
+    assert_parity(case)
+    after = case.after
+    for name, value in CALIBRATION["parameters"].items():
+        assert after[(IL.INPUTS, icv_input(name))] == value, name
+    coeffs = {k: v for k, v in CALIBRATION["map"]["coefficients"].items()
+              if k != "cold_start_bag1"}
+    by_hand = engine_map(coeffs)
+    m = IB.read_icv_workbook(case.path)
+    np.testing.assert_allclose(m.engine.efficiency, by_hand.efficiency, rtol=1e-15)
+    assert m.sources["engine_map_source"] == "calibration icvtest engine"
 
 
 @needs_soffice

@@ -117,14 +117,7 @@ def cmd_run(args) -> int:
     if getattr(args, "powertrain", "bev") == "icv":
         from .icv.commands import cmd_run_icv
 
-        if getattr(args, "calibration", None) is not None:
-            from .calibration.commands import calibration_of
-
-            cal = calibration_of(args)
-            raise XlsimError(f"the calibration {cal.name!r} is for a {cal.powertrain.upper()}, "
-                             f"not for --powertrain icv", where="--calibration")
-
-        return cmd_run_icv(args)
+        return cmd_run_icv(args)  # --calibration: an ICV one (xlsim.icv.commands.icv_vehicle)
     per_second = getattr(args, "per_second", None)
     if per_second:
         from .export import check_per_second_target

@@ -12,3 +12,7 @@ docs/validation.md describes the shipped calibration ``epa2022`` and how well it
 DEFAULT_FIT = ("k_c", "k_i", "k_m", "P_0", "aux_power_W", "charger_efficiency")
 """What ``xlsim calibrate`` fits unless ``--fit`` says otherwise (here, not in :mod:`.driver`,
 so that registering the command imports nothing heavy)."""
+
+DEFAULT_FIT_ICV = ("e_ind", "fmep_a_bar", "pmep_0_bar", "cold_start_bag1")
+"""What ``xlsim calibrate`` fits on a table of measured fuel (an ICV) unless ``--fit`` says
+otherwise (chosen by cross-validation, docs/validation.md; :mod:`.icv_fit` uses the same)."""

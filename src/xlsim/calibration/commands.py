@@ -14,6 +14,9 @@ the vehicle table (CSV, one row per measured vehicle; docs/validation.md):
                         C_lbf_per_mph2, rated_hp / rated_kW (-> motor_torque_scale = P / 152 kW)
   measured energy       <cycle>_kwh_per_mi, <cycle>_kwh_per_100km or <cycle>_mj_per_100km, the
                         plug (wall) energy in charge-depleting mode (hwy = hwfet)
+  measured fuel (ICV)   <cycle>_mpg or <cycle>_l_per_100km (ftp = the FTP-75: the hot UDDS
+                        with a cold start on bag 1); rated_hp -> engine_torque_scale; gears and
+                        trans -> gear ratios (docs/validation.md, ICV section)
   usable                0 leaves the row out
   make, model, veh_id, config
                         labels (rows with the same veh_id share a cross-validation fold)
@@ -24,26 +27,35 @@ examples:
                   --bounds charger_efficiency=0.8:0.95 --step-rule both --folds 5
   xlsim run --cycle udds --calibration mycal.json --set mass_kg=1800
   xlsim run --cycle udds --calibration epa2022       the shipped calibration
+  xlsim calibrate epa2022_gasoline_calibration.csv -o myicv.json     an ICV (fuel columns)
+  xlsim run --powertrain icv --calibration epa2022-icv --set mass_kg=1500
 """
 
 
 def add_calibration_option(p: argparse.ArgumentParser) -> None:
     """``--calibration FILE|NAME`` (a shipped name such as epa2022, or a calibration file)."""
     p.add_argument("--calibration", metavar="FILE|NAME", default=None,
-                   help="apply a calibration: a shipped one (epa2022) or a file written by "
-                        "`xlsim calibrate`; its parameter values go over the preset's (--set "
-                        "still wins) and its loss coefficients regenerate the motor and "
-                        "generator maps (docs/validation.md)")
+                   help="apply a calibration: a shipped one (epa2022; for --powertrain icv "
+                        "epa2022-icv) or a file written by `xlsim calibrate`; its parameter "
+                        "values go over the preset's (--set still wins) and its loss "
+                        "coefficients regenerate the motor and generator maps (an ICV "
+                        "calibration: the engine map) (docs/validation.md)")
 
 
-def calibration_of(args):
-    """The calibration named by ``args.calibration``, or None."""
+def calibration_of(args, powertrain: str | None = "bev"):
+    """The calibration named by ``args.calibration``, or None; one for another ``powertrain``
+    than the command's ("bev", "icv"; None: the caller checks) is refused."""
     spec = getattr(args, "calibration", None)
     if spec is None:
         return None
     from .file import load_calibration
 
     cal = load_calibration(spec)
+    if powertrain is not None and cal.powertrain != powertrain:
+        raise ParameterError(
+            f"the calibration {cal.name!r} is for {'an ICV' if cal.powertrain == 'icv' else 'a BEV'}"
+            f", not for {'an ICV' if powertrain == 'icv' else 'a BEV'}", where="--calibration",
+            hint="use it with --powertrain icv" if cal.powertrain == "icv" else None)
     if cal.map_model is not None:
         for flag, value in (("--motor-map", getattr(args, "motor_map", None)),
                             ("--generator-map", getattr(args, "generator_map", None))):
@@ -85,9 +97,7 @@ def cmd_calibrate(args) -> int:
 
     from ..cli import fmt, print_table, warn
     from ..files import atomic_path, check_output_file
-    from ..params import parse_assignments
-    from ..presets import get_preset
-    from . import report
+    from . import DEFAULT_FIT, report
     from .driver import calibrate
     from .vehicles import read_vehicles
 
@@ -96,7 +106,19 @@ def cmd_calibrate(args) -> int:
     except ImportError:
         raise XlsimError("xlsim calibrate needs scipy", where="calibrate",
                          hint="pip install 'xlsim[calibrate]'") from None
-    get_preset(args.preset)
+    vehicles = read_vehicles(args.vehicles, powertrain=args.powertrain)
+    icv = vehicles.powertrain == "icv"
+    if icv:
+        from ..icv.params import parse_assignments
+        from ..icv.presets import get_icv_preset as get_preset
+        from .icv_fit import DEFAULT_FIT_ICV as default_fit
+        from .icv_fit import calibrate_icv as calibrate
+    else:
+        from ..params import parse_assignments
+        from ..presets import get_preset
+        default_fit = DEFAULT_FIT
+    preset = args.preset or ("compact-icv" if icv else "compact")
+    get_preset(preset)
     check_output_file(args.output, (".json",))
     if args.plot:
         check_output_file(args.plot, (".png", ".pdf", ".svg"))
@@ -105,7 +127,8 @@ def cmd_calibrate(args) -> int:
     if args.folds < 0 or args.folds == 1:
         raise ParameterError(f"expected 0 (no cross-validation) or 2 and more folds, got "
                              f"{args.folds}", where="--folds")
-    names = [n.strip() for n in args.fit.split(",") if n.strip()]
+    fit_text = ",".join(default_fit) if args.fit is None else args.fit
+    names = [n.strip() for n in fit_text.split(",") if n.strip()]
     initial = {k: _float(v, f"--initial {k}")
                for k, v in _assignments(args.initial, "--initial").items()}
     rules = ["paper", "midpoint"] if args.step_rule == "both" else [args.step_rule]
@@ -113,14 +136,13 @@ def cmd_calibrate(args) -> int:
     from pathlib import Path
 
     name = args.name or Path(args.output).stem
-    vehicles = read_vehicles(args.vehicles)
     quiet = args.json
 
     def say(text):
         if not quiet:
             print(f"xlsim: {text}", file=sys.stderr)
 
-    run = calibrate(vehicles, names, name=name, preset=args.preset,
+    run = calibrate(vehicles, names, name=name, preset=preset,
                     sets=parse_assignments(args.sets), step_rules=rules,
                     bounds=parse_bounds(args.bounds), initial=initial, cycles=cycles,
                     loss=args.loss, f_scale=args.f_scale, folds=args.folds, seed=args.seed,
@@ -167,10 +189,11 @@ def register(sub) -> None:
     """Add ``xlsim calibrate`` to the command line."""
     import textwrap
 
-    from . import DEFAULT_FIT
+    from . import DEFAULT_FIT, DEFAULT_FIT_ICV
 
     p = sub.add_parser(
-        "calibrate", help="fit parameters and the motor's loss model to measured vehicles",
+        "calibrate", help="fit parameters and the motor's loss model (or the engine's Willans "
+                          "model) to measured vehicles",
         description=textwrap.fill(
                     "Fit chosen parameters (any numeric parameter of `xlsim params`) and the "
                     "loss coefficients k_c, k_i, k_m, P_0 of the motor/generator maps (MODEL.md "
@@ -178,20 +201,28 @@ def register(sub) -> None:
                     "of real vehicles, with scipy.optimize.least_squares (bounded, robust "
                     "loss). Every vehicle is the preset with its own row's values. Writes a "
                     "calibration file (JSON) to apply with --calibration, and prints the "
-                    "errors per cycle: uncalibrated, in-sample and k-fold cross-validated.",
+                    "errors per cycle: uncalibrated, in-sample and k-fold cross-validated. A "
+                    "table of measured fuel (<cycle>_mpg) calibrates the combustion car (ICV) "
+                    "instead: the engine's Willans coefficients (e_ind, FMEP, PMEP, enrichment) "
+                    "and the FTP-75 cold start, and any ICV parameter.",
                     width=88),
         epilog=CALIBRATE_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("vehicles", help="CSV of measured vehicles (see below)")
     p.add_argument("-o", "--output", required=True, metavar="FILE.json",
                    help="the calibration file to write (atomically)")
-    p.add_argument("--fit", default=",".join(DEFAULT_FIT), metavar="NAMES",
-                   help=f"comma-separated quantities to fit (default: {','.join(DEFAULT_FIT)})")
+    p.add_argument("--fit", default=None, metavar="NAMES",
+                   help=f"comma-separated quantities to fit (default: {','.join(DEFAULT_FIT)}; "
+                        f"an ICV: {','.join(DEFAULT_FIT_ICV)})")
     p.add_argument("--bounds", action="append", default=[], metavar="NAME=LOW:HIGH",
                    help="bounds of a fitted quantity (repeatable; defaults in docs/validation.md)")
     p.add_argument("--initial", action="append", default=[], metavar="NAME=VALUE",
                    help="initial value of a fitted quantity (default: the preset's value)")
-    p.add_argument("--preset", default="compact",
-                   help="the base vehicle every row starts from (default: compact)")
+    p.add_argument("--preset", default=None,
+                   help="the base vehicle every row starts from (default: compact; an ICV "
+                        "table: compact-icv)")
+    p.add_argument("--powertrain", choices=["bev", "icv"], default=None,
+                   help="what the table measures (default: told by its columns: fuel columns "
+                        "such as ftp_mpg mean icv)")
     p.add_argument("--set", dest="sets", action="append", default=[], metavar="NAME=VALUE",
                    help="fix a parameter for every vehicle (repeatable)")
     p.add_argument("--cycles", default=None, metavar="LIST",

@@ -22,8 +22,12 @@ calibration's ``parameters`` (and its step rule, where the parameter table has `
 the user's ``--set`` values; and, when ``map`` is given, the motor and generator maps regenerated
 from its coefficients (on the default grid of MODEL.md 8) instead of the preset's maps.
 
+An ICV calibration (``"powertrain": "icv"``, ``--powertrain icv``) is the same file: its
+``parameters`` are ICV parameters (``xlsim run-icv --list-params``), its ``map`` the engine model
+``willans_fmep`` (:mod:`xlsim.calibration.icv_fit`) whose coefficients regenerate the engine map.
+
 Shipped calibrations live in ``xlsim/data/calibrations/<name>.json`` and are named without the
-suffix (``--calibration epa2022``).
+suffix (``--calibration epa2022``, ``--calibration epa2022-icv``).
 """
 
 from __future__ import annotations
@@ -71,15 +75,15 @@ class Calibration:
     # -- applying ------------------------------------------------------------------------------
     def overrides(self) -> dict:
         """Parameter values this calibration sets (over the preset, under ``--set``)."""
-        from ..params import SPECS
-
+        SPECS = _specs(self.powertrain)
         out = dict(self.parameters)
         if "step_rule" in SPECS:
             out["step_rule"] = self.step_rule
         return out
 
     def maps(self):
-        """(motor, generator) regenerated from the coefficients, or None when ``map`` is null."""
+        """(motor, generator) regenerated from the coefficients, or None when ``map`` is null
+        (an ICV calibration: (engine,), :meth:`engine`)."""
         if self.map_model is None:
             return None
         from .fit import MAP_MODELS
@@ -87,7 +91,34 @@ class Calibration:
         model = MAP_MODELS[self.map_model]
         c = {k.name: float(self.map_coefficients[k.name]) for k in model.coefficients}
         data = model.build(c, None, name=f"calibration {self.name}")
+        if self.powertrain == "icv":
+            return (data,)
         return data.motor, data.generator
+
+    def engine(self):
+        """The engine map (:class:`xlsim.physics.maps.MachineMap`) an ICV calibration
+        regenerates from its Willans coefficients, or None (a BEV calibration, or ``map`` null)."""
+        if self.powertrain != "icv":
+            return None
+        maps = self.maps()
+        return None if maps is None else maps[0]
+
+    def apply_to_icv_model(self, model, where: str = "workbook"):
+        """An ICV workbook model (:class:`xlsim.workbook.icv_book.ICVWorkbookModel`) with this
+        calibration: its parameter values on Inputs, its engine on EngineMap."""
+        if self.powertrain != "icv":
+            raise CalibrationError(f"the calibration {self.name!r} is for a BEV, and this is an "
+                                   f"ICV workbook", where=where)
+        try:
+            model.params = model.params.replace(**self.overrides())
+        except ParameterError as exc:
+            raise CalibrationError(f"cannot apply the calibration {self.name!r} to it: "
+                                   f"{exc.one_line()}", where=where) from None
+        engine = self.engine()
+        if engine is not None:
+            model.engine = engine
+            model.sources = {**model.sources, "engine_map_source": engine.name}
+        return model
 
     def vehicle_data(self, battery):
         """The :class:`~xlsim.simulate.VehicleData` of a calibrated run with ``battery`` (a
@@ -110,6 +141,11 @@ class Calibration:
         battery table kept), the map sources naming the calibration."""
         from ..workbook.model import WorkbookModel
 
+        if self.powertrain == "icv" and not isinstance(model, WorkbookModel):
+            return self.apply_to_icv_model(model, where)
+        if self.powertrain == "icv":
+            raise CalibrationError(f"the calibration {self.name!r} is for an ICV, and this is a "
+                                   f"BEV workbook", where=where)
         if not isinstance(model, WorkbookModel):
             raise CalibrationError(f"the calibration {self.name!r} is for a "
                                    f"{self.powertrain.upper()}, and this is not a BEV workbook",
@@ -154,6 +190,15 @@ class Calibration:
 # reading and checking
 # ------------------------------------------------------------------------------------------------
 
+def _specs(powertrain: str):
+    """The parameter table of a powertrain: the BEV's or the ICV's."""
+    if powertrain == "icv":
+        from ..icv.params import SPECS
+    else:
+        from ..params import SPECS
+    return SPECS
+
+
 def _number(value, where: str) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
         raise CalibrationError(f"expected a finite number, got {value!r}", where=where)
@@ -165,7 +210,6 @@ def from_dict(obj, source: str = "calibration") -> Calibration:
 
     Raises :class:`CalibrationError` naming ``source`` and the key, and what was expected.
     """
-    from ..params import SPECS
     from .fit import MAP_MODELS
 
     def where(key):
@@ -185,6 +229,7 @@ def from_dict(obj, source: str = "calibration") -> Calibration:
     if powertrain not in ("bev", "icv"):
         raise CalibrationError(f"expected \"bev\" or \"icv\", got {powertrain!r}",
                                where=where("powertrain"))
+    SPECS = _specs(powertrain)
     name = obj.get("name", "")
     if not isinstance(name, str) or not _NAME.match(name):
         raise CalibrationError(f"expected a name of letters, digits, _ . - (at most 64), got "
@@ -200,9 +245,6 @@ def from_dict(obj, source: str = "calibration") -> Calibration:
     if not isinstance(params, dict):
         raise CalibrationError("expected an object of parameter names and numbers",
                                where=where("parameters"))
-    if powertrain == "icv":
-        raise CalibrationError("an ICV calibration: apply it with --powertrain icv (not available "
-                               "in this xlsim)", where=where("powertrain"))
     checked = {}
     for k, v in params.items():
         if k not in SPECS:
@@ -211,7 +253,8 @@ def from_dict(obj, source: str = "calibration") -> Calibration:
             near = difflib.get_close_matches(k, list(SPECS), n=1)
             raise CalibrationError("unknown parameter", where=where(f"parameters.{k}"),
                                    hint=f"did you mean {near[0]}?" if near else
-                                   "`xlsim params` lists them")
+                                   "`xlsim run-icv --list-params` lists them"
+                                   if powertrain == "icv" else "`xlsim params` lists them")
         x = _number(v, where(f"parameters.{k}"))
         try:
             checked[k] = SPECS[k].check(x)
@@ -267,11 +310,22 @@ def from_dict(obj, source: str = "calibration") -> Calibration:
 
 def _check_plausible(cal: Calibration, source: str) -> None:
     """Refuse maps that are not plausible: efficiency at or above
-    :data:`xlsim.calibration.fit.MAX_EFFICIENCY` anywhere on the grid."""
+    :data:`xlsim.calibration.fit.MAX_EFFICIENCY` anywhere on the grid (an engine: its peak brake
+    efficiency at or above :data:`xlsim.calibration.icv_fit.MAX_ENGINE_EFFICIENCY`)."""
     maps = cal.maps()
     if maps is None:
         return
     import numpy as np
+
+    if cal.powertrain == "icv":
+        from .icv_fit import MAX_ENGINE_EFFICIENCY, engine_peak_efficiency
+
+        top = engine_peak_efficiency(maps[0])
+        if not top < MAX_ENGINE_EFFICIENCY:
+            raise CalibrationError(f"its engine coefficients give a brake efficiency of "
+                                   f"{top:.6f}, expected below {MAX_ENGINE_EFFICIENCY}",
+                                   where=f"{source}: map.coefficients")
+        return
 
     from .fit import MAX_EFFICIENCY
 

@@ -115,7 +115,7 @@ MACHINE_LOSS = MapModel(
     "k_m w + P_0; motor eta = P/(P + P_loss), generator eta = max(0, 1 - P_loss/P)")
 
 MAP_MODELS: dict[str, MapModel] = {MACHINE_LOSS.name: MACHINE_LOSS}
-"""Map models by name (the ICV's engine model can register here the same way)."""
+"""Map models by name (the ICV's engine model registers here too, at the end of this module)."""
 
 DEFAULT_BOUNDS: dict[str, tuple[float, float]] = {
     "aux_power_W": (0.0, 3000.0),
@@ -142,15 +142,19 @@ class Fitted:
 
 
 def fitted_spec(names, bounds: dict | None = None, initial: dict | None = None,
-                base=None, map_model: MapModel = MACHINE_LOSS) -> list[Fitted]:
+                base=None, map_model: MapModel = MACHINE_LOSS, specs=None) -> list[Fitted]:
     """The quantities to fit, with bounds and initial values, checked.
 
     ``names`` are parameter names or coefficients of ``map_model``; ``bounds`` ``{name: (lo, hi)}``
     and ``initial`` ``{name: value}`` override the defaults (coefficients: :data:`MACHINE_LOSS`;
     parameters: :data:`DEFAULT_BOUNDS`, else the valid range; initial: the base vehicle's value,
-    clipped into the bounds). Raises ParameterError naming the quantity.
+    clipped into the bounds). ``specs``: the parameter table (default the BEV's; the ICV's for an
+    ICV fit). Raises ParameterError naming the quantity.
     """
-    from ..params import SPECS
+    if specs is None:
+        from ..params import SPECS
+    else:
+        SPECS = specs
 
     bounds, initial = dict(bounds or {}), dict(initial or {})
     out, seen = [], set()
@@ -449,7 +453,8 @@ def fit(problem: Problem, loss: str = "soft_l1", f_scale: float = 0.05,
         return _residuals(problem, _to_values(problem, u), mask)
 
     res = least_squares(fun, u0, bounds=(0.0, 1.0), loss=loss, f_scale=f_scale,
-                        diff_step=1e-6, x_scale=1.0, max_nfev=max_nfev, method="trf")
+                        diff_step=getattr(problem, "diff_step", 1e-6), x_scale=1.0,
+                        max_nfev=max_nfev, method="trf")
     u = np.where(res.x < 1e-6, 0.0, np.where(res.x > 1 - 1e-6, 1.0, res.x))  # at a bound: on it
     values = _to_values(problem, u)
     errors = problem.relative_errors(values)
@@ -457,7 +462,9 @@ def fit(problem: Problem, loss: str = "soft_l1", f_scale: float = 0.05,
     stderr = _standard_errors(problem, res)
     return FitResult(values, list(problem.fitted), errors, statistics_by_cycle(errors),
                      float(res.cost), int(res.nfev), int(res.status), str(res.message), at_bound,
-                     stderr, loss, f_scale, plausibility(problem, values), initial_stats)
+                     stderr, loss, f_scale,
+                     (problem.plausibility_of(values) if hasattr(problem, "plausibility_of")
+                      else plausibility(problem, values)), initial_stats)
 
 
 def _standard_errors(problem: Problem, res) -> dict[str, float | None]:
@@ -538,3 +545,6 @@ def cross_validate(problem: Problem, k: int = 5, seed: int = 2022, loss: str = "
             progress(n + 1)
     return CrossValidation(k, seed, errors, statistics_by_cycle(errors), fold_values,
                            [f.tolist() for f in folds])
+
+
+from . import icv_fit as _icv_fit  # noqa: E402,F401 (registers the ICV engine model in MAP_MODELS)

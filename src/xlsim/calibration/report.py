@@ -25,16 +25,18 @@ def _pct(x):
 
 
 def residual_columns(run) -> dict[str, list]:
-    """Per-vehicle table: labels, measured and model energy, in-sample and cross-validated error."""
+    """Per-vehicle table: labels, measured and model energy (an ICV: fuel, L/100 km), in-sample
+    and cross-validated error."""
     prob, res = run.problem, run.result
     v = prob.vehicles
     pred = prob.predict(res.values)
     cols: dict[str, list] = {"line": list(v.lines), "vehicle": list(v.labels),
                              "make": list(v.makes), "group": list(v.groups)}
     cv = run.cross_validations.get(run.step_rule)
+    unit = "L_per_100km" if getattr(v, "powertrain", "bev") == "icv" else "kWh_per_100km"
     for c in prob.cycles:
-        cols[f"{c}_measured_kWh_per_100km"] = v.measured_kWh_per_100km[c].tolist()
-        cols[f"{c}_model_kWh_per_100km"] = pred[c]["energy"].tolist()
+        cols[f"{c}_measured_{unit}"] = v.measured_kWh_per_100km[c].tolist()
+        cols[f"{c}_model_{unit}"] = pred[c]["energy"].tolist()
         cols[f"{c}_error_pct"] = (100 * res.errors[c]).tolist()
         if cv is not None:
             cols[f"{c}_cv_error_pct"] = (100 * cv.errors[c]).tolist()

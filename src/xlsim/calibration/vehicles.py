@@ -14,6 +14,12 @@ One CSV row per test vehicle. Columns (header names; ``#`` lines and blank lines
   ``highway`` mean ``hwfet``), ``<unit>`` one of ``kwh_per_mi`` (x 100 / 1.609344),
   ``kwh_per_100km`` or ``mj_per_100km`` (/ 3.6); compared with the model's charge-depleting plug
   energy ED_el (kWh/100 km, charger and stationary charging losses included);
+* for a combustion car (ICV, ``powertrain="icv"``, told by a fuel column): measured fuel per
+  cycle ``<cycle>_mpg`` (miles per US gallon: L/100 km = 100 x 3.785411784 / (1.609344 mpg)) or
+  ``<cycle>_l_per_100km``, ``ftp`` meaning the FTP-75 (:mod:`xlsim.icv.coldstart`), compared
+  with fuel_L_per_100km; ``rated_hp`` / ``rated_kW`` give ``engine_torque_scale``; ``gears`` (and
+  ``trans``, CVT / SCV meaning continuously variable) give the gear ratios
+  (:func:`xlsim.icv.gearbox.default_gear_ratios`); ``trans`` is also kept as a label;
 * ``usable``: 0 excludes the row (1 or empty keeps it);
 * label columns, used in reports only: ``make``, ``model``, ``veh_id`` (rows with the same
   ``veh_id`` stay in the same cross-validation fold), ``config``. Any other column is ignored and
@@ -60,6 +66,28 @@ UNIT_COLUMNS: dict[str, tuple[str, float]] = {
 }
 """Column in test units -> (parameter, factor): parameter value = column value x factor."""
 
+UNIT_COLUMNS_ICV: dict[str, tuple[str, float]] = {
+    **{k: v for k, v in UNIT_COLUMNS.items() if not k.startswith("rated")},
+    "rated_hp": ("engine_torque_scale", HP_KW / DEFAULT_PEAK_POWER_KW),
+    "rated_kW": ("engine_torque_scale", 1.0 / DEFAULT_PEAK_POWER_KW),
+}
+"""The ICV's test-unit columns: rated power scales the default engine (152 kW at k = 1)."""
+
+US_GALLON_L = 3.785411784
+"""One US gallon in litres (exact)."""
+FUEL_UNITS = ("mpg", "l_per_100km")
+"""Unit suffixes of a measured-fuel column (ICV): converted to L/100 km by :func:`fuel_L_per_100km`."""
+FTP_CYCLE = "ftp75"
+"""The measured FTP-75 (cold UDDS + hot bag 1): modelled from the hot UDDS with a cold start."""
+CVT_CODES = ("CVT", "SCV", "AV", "AV-S")
+"""EPA transmission type codes of continuously variable transmissions."""
+
+
+def fuel_L_per_100km(value: float, unit: str) -> float:
+    """A measured fuel figure in L/100 km: mpg (US) -> 100 x 3.785411784 / (1.609344 mpg)."""
+    return 100.0 * US_GALLON_L / (MILE_KM * value) if unit == "mpg" else value
+
+
 MEASURED_UNITS: dict[str, float] = {
     "kwh_per_mi": 100.0 / MILE_KM,
     "kwh_per_100km": 1.0,
@@ -70,7 +98,8 @@ MEASURED_UNITS: dict[str, float] = {
 CYCLE_ALIASES = {"hwy": "hwfet", "highway": "hwfet", "city": "udds"}
 LABEL_COLUMNS = ("make", "model", "veh_id", "config")
 MAX_VEHICLE_FILE_BYTES = 16 * 1024 * 1024
-_MEASURED = re.compile(r"^(?P<cycle>.+?)_(?P<unit>" + "|".join(MEASURED_UNITS) + r")$", re.I)
+_MEASURED = re.compile(r"^(?P<cycle>.+?)_(?P<unit>" + "|".join((*MEASURED_UNITS, *FUEL_UNITS))
+                       + r")$", re.I)
 
 
 @dataclass
@@ -94,6 +123,11 @@ class VehicleSet:
     excluded: list[dict] = field(default_factory=list)
     ignored_columns: list[str] = field(default_factory=list)
     measured_columns: dict[str, str] = field(default_factory=dict)
+    powertrain: str = "bev"
+    """"bev" (measured: plug energy, kWh/100 km) or "icv" (measured: fuel, L/100 km, held in
+    ``measured_kWh_per_100km`` all the same)."""
+    transmissions: list[str] = field(default_factory=list)
+    """The ``trans`` label of each row (ICV tables; empty strings where not given)."""
 
     @property
     def n(self) -> int:
@@ -111,7 +145,8 @@ class VehicleSet:
                           {k: v[idx] for k, v in self.measured_kWh_per_100km.items()},
                           pick(self.labels), pick(self.groups), pick(self.lines), pick(self.makes),
                           self.rows_in_file, list(self.excluded), list(self.ignored_columns),
-                          dict(self.measured_columns))
+                          dict(self.measured_columns), self.powertrain,
+                          pick(self.transmissions) if self.transmissions else [])
 
     def exclude(self, index, reason_of) -> "VehicleSet":
         """A set without the vehicles at ``index``; ``reason_of(i)`` is recorded for each."""
@@ -124,9 +159,11 @@ class VehicleSet:
         return out
 
 
-def _cycle_of(name: str, where: str) -> str:
+def _cycle_of(name: str, where: str, powertrain: str = "bev") -> str:
     from ..cycles import bundled_cycles
 
+    if powertrain == "icv" and name.lower() in ("ftp", "ftp75", "ftp_75"):
+        return FTP_CYCLE
     name = CYCLE_ALIASES.get(name.lower(), name.lower())
     if name not in bundled_cycles():
         raise ParameterError(f"measured column for an unknown cycle {name!r}: expected a bundled "
@@ -165,16 +202,24 @@ def read_bytes(path: Path, max_bytes: int, error=ParameterError, what: str = "fi
     return raw
 
 
-def read_vehicles(path: str | Path, specs=None) -> VehicleSet:
+def table_powertrain(header: list[str]) -> str:
+    """"icv" when a header names measured fuel (``<cycle>_mpg``, ``<cycle>_l_per_100km``),
+    else "bev"."""
+    for h in header:
+        m = _MEASURED.match(h.strip())
+        if m and m.group("unit").lower() in FUEL_UNITS:
+            return "icv"
+    return "bev"
+
+
+def read_vehicles(path: str | Path, specs=None, powertrain: str | None = None) -> VehicleSet:
     """Read a vehicle CSV (module docstring) into a :class:`VehicleSet`, converting test units.
 
+    ``powertrain`` None: told by the measured columns (fuel: "icv", :func:`table_powertrain`).
     Errors (:class:`ParameterError`) name ``file:line`` and the column. Rows with ``usable`` 0 are
     kept out and listed in ``excluded``; values are range-checked later, when the vehicle is built
     (:func:`xlsim.calibration.fit.usable_vehicles`).
     """
-    from ..params import SPECS
-
-    specs = SPECS if specs is None else specs
     path = Path(path)
     where = str(path)
     raw = read_bytes(path, MAX_VEHICLE_FILE_BYTES, what="vehicle table")
@@ -194,6 +239,17 @@ def read_vehicles(path: str | Path, specs=None) -> VehicleSet:
                              "measured energy such as udds_kwh_per_mi", where=where)
     header_line, header = rows[0]
     header = [h.strip() for h in header]
+    if powertrain is None:
+        powertrain = table_powertrain(header)
+    if specs is None:
+        if powertrain == "icv":
+            from ..icv.params import SPECS
+        else:
+            from ..params import SPECS
+        specs = SPECS
+    unit_columns = UNIT_COLUMNS_ICV if powertrain == "icv" else UNIT_COLUMNS
+    units = FUEL_UNITS if powertrain == "icv" else tuple(MEASURED_UNITS)
+    gears_col = trans_col = None
     dup = {h for h in header if h and header.count(h) > 1}
     if dup:
         raise ParameterError(f"column {sorted(dup)[0]!r} appears twice",
@@ -207,15 +263,28 @@ def read_vehicles(path: str | Path, specs=None) -> VehicleSet:
         m = _MEASURED.match(h)
         if h in specs:
             target, factor = h, 1.0
-        elif h in UNIT_COLUMNS:
-            target, factor = UNIT_COLUMNS[h]
+        elif h in unit_columns:
+            target, factor = unit_columns[h]
         elif m:
-            cyc = _cycle_of(m.group("cycle"), f"{where}:{header_line} ({h})")
+            unit = m.group("unit").lower()
+            if unit not in units:
+                raise ParameterError(
+                    f"a {'fuel' if unit in FUEL_UNITS else 'plug energy'} column in a "
+                    f"{'fuel (ICV)' if powertrain == 'icv' else 'plug energy (BEV)'} table: "
+                    f"expected <cycle>_{'_ or <cycle>_'.join(units)}",
+                    where=f"{where}:{header_line} ({h})")
+            cyc = _cycle_of(m.group("cycle"), f"{where}:{header_line} ({h})", powertrain)
             if cyc in measured:
                 raise ParameterError(f"two measured columns for cycle {cyc}: "
                                      f"{measured[cyc][2]!r} and {h!r}",
                                      where=f"{where}:{header_line}")
-            measured[cyc] = (j, MEASURED_UNITS[m.group("unit").lower()], h)
+            measured[cyc] = (j, MEASURED_UNITS.get(unit, unit), h)
+            continue
+        elif powertrain == "icv" and h.lower() == "gears":
+            gears_col = j
+            continue
+        elif powertrain == "icv" and h.lower() == "trans":
+            trans_col = j
             continue
         elif h.lower() == "usable":
             usable_col = j
@@ -231,14 +300,28 @@ def read_vehicles(path: str | Path, specs=None) -> VehicleSet:
             raise ParameterError(f"{param_cols[target][2]!r} and {h!r} both give {target}",
                                  where=f"{where}:{header_line}")
         param_cols[target] = (j, factor, h)
+    if not measured and powertrain == "icv":
+        raise ParameterError("no measured-fuel column: expected <cycle>_mpg or "
+                             "<cycle>_l_per_100km (e.g. ftp_mpg, hwy_mpg)",
+                             where=f"{where}:{header_line}")
     if not measured:
         raise ParameterError("no measured-energy column: expected <cycle>_kwh_per_mi, "
                              "<cycle>_kwh_per_100km or <cycle>_mj_per_100km (e.g. "
                              "udds_kwh_per_mi, hwy_kwh_per_mi)", where=f"{where}:{header_line}")
     data = rows[1:]
+    from ..icv.params import MAX_GEARS
+
+    gear_names = [f"gear_ratio_{g}" for g in range(1, MAX_GEARS + 1)]
+    if gears_col is not None:
+        for name in gear_names:
+            if name in param_cols:
+                raise ParameterError(f"{param_cols[name][2]!r} and 'gears' both give {name}",
+                                     where=f"{where}:{header_line}")
     cols = {t: [] for t in param_cols}
+    if gears_col is not None:
+        cols.update({name: [] for name in gear_names})
     meas = {c: [] for c in measured}
-    out_labels, groups, makes, linenos, excluded = [], [], [], [], []
+    out_labels, groups, makes, linenos, excluded, trans = [], [], [], [], [], []
     for lineno, r in data:
         if len(r) != len(header):
             raise ParameterError(f"{len(r)} cells, expected {len(header)} (one per header "
@@ -254,18 +337,26 @@ def read_vehicles(path: str | Path, specs=None) -> VehicleSet:
                 continue
         for t, (j, factor, h) in param_cols.items():
             cols[t].append(parse_number(r[j], f"{where}:{lineno} ({h})") * factor)
+        kind = r[trans_col].strip() if trans_col is not None else ""
+        if gears_col is not None:
+            ratios = _gear_ratios(r[gears_col], kind, f"{where}:{lineno} (gears)")
+            for g, name in enumerate(gear_names):
+                cols[name].append(ratios[g] if g < len(ratios) else math.nan)
         values = {}
         for c, (j, factor, h) in measured.items():
             x = parse_number(r[j], f"{where}:{lineno} ({h})")
             if not (math.isnan(x) or x > 0):
-                raise ParameterError(f"measured energy must be positive, got {x:g}",
+                raise ParameterError(f"measured {'fuel' if powertrain == 'icv' else 'energy'} "
+                                     f"must be positive, got {x:g}",
                                      where=f"{where}:{lineno} ({h})")
-            values[c] = x * factor
+            values[c] = (x * factor if not isinstance(factor, str)
+                         else fuel_L_per_100km(x, factor))
         for c in measured:
             meas[c].append(values[c])
         out_labels.append(label)
         groups.append(get("veh_id") or f"line {lineno}")
         makes.append(get("make") or "(no make)")
+        trans.append(kind)
         linenos.append(lineno)
     if not linenos:
         raise ParameterError("no usable vehicle rows", where=where)
@@ -275,4 +366,21 @@ def read_vehicles(path: str | Path, specs=None) -> VehicleSet:
         measured_kWh_per_100km={c: np.asarray(v, dtype=float) for c, v in meas.items()},
         labels=out_labels, groups=groups, lines=linenos, makes=makes, rows_in_file=len(data),
         excluded=excluded, ignored_columns=ignored,
-        measured_columns={c: h for c, (_, _, h) in measured.items()})
+        measured_columns={c: h for c, (_, _, h) in measured.items()}, powertrain=powertrain,
+        transmissions=trans if powertrain == "icv" else [])
+
+
+def _gear_ratios(cell: str, trans: str, where: str) -> tuple[float, ...]:
+    """Gear ratios of an ICV row from its gear count (and transmission type: CVT_CODES)."""
+    from ..icv.gearbox import default_gear_ratios
+
+    n = parse_number(cell, where, empty_ok=True)
+    cvt = trans.strip().upper() in CVT_CODES
+    if math.isnan(n) and not cvt:
+        from ..icv.params import DEFAULT_GEAR_RATIOS
+
+        return tuple(DEFAULT_GEAR_RATIOS)
+    if not cvt and not (n == int(n) and 1 <= n <= 20):
+        raise ParameterError(f"expected a number of gears 1 .. 20, got {cell.strip()!r}",
+                             where=where)
+    return default_gear_ratios(1 if cvt else int(n), cvt)

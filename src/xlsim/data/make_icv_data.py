@@ -75,6 +75,20 @@ MAP_DECIMALS = 6
 MAX_TORQUE_DECIMALS = 4
 BAR_PA = 1e5
 
+WILLANS_COEFFICIENTS: dict[str, float] = {
+    "e_ind": E_IND, "fmep_a_bar": FMEP_BAR[0], "fmep_b_bar": FMEP_BAR[1],
+    "fmep_c_bar": FMEP_BAR[2], "pmep_0_bar": PMEP_0_BAR, "enrich_drop": ENRICH_DROP,
+}
+"""The engine model's coefficients (their defaults: the constants above); a calibration
+(``xlsim calibrate``, engine model ``willans_fmep``) regenerates the map from other values."""
+
+
+def _coefficients(coefficients=None) -> dict[str, float]:
+    """The Willans coefficients: ``coefficients`` over :data:`WILLANS_COEFFICIENTS`."""
+    c = dict(WILLANS_COEFFICIENTS)
+    c.update(coefficients or {})
+    return c
+
 
 def max_torque_curve_Nm(speed_rpm=SPEED_AXIS_RPM):
     """Full-load torque T_max(n), N m: 180 N m up to idle speed, linear to 300 N m at 1600 rpm, then
@@ -88,38 +102,48 @@ def max_torque_curve_Nm(speed_rpm=SPEED_AXIS_RPM):
     return np.minimum(np.minimum(ramp, PEAK_TORQUE_NM), power_limit)
 
 
-def friction_torque_Nm(speed_rpm):
-    """T_fric = FMEP(n) V_d / (4 pi), N m (four-stroke: one power stroke per two revolutions)."""
+def fmep_bar(speed_rpm, coefficients=None):
+    """FMEP(n) = a + b (n/1000) + c (n/1000)^2, bar (Heywood 1988, eq. 13.15's form)."""
     k = np.asarray(speed_rpm, dtype=float) / 1000.0
-    a, b, c = FMEP_BAR
-    return (a + b * k + c * k * k) * BAR_PA * DISPLACEMENT_M3 / (4.0 * math.pi)
+    co = _coefficients(coefficients)
+    return co["fmep_a_bar"] + co["fmep_b_bar"] * k + co["fmep_c_bar"] * k * k
 
 
-def pumping_torque_Nm(torque_Nm):
+def friction_torque_Nm(speed_rpm, coefficients=None):
+    """T_fric = FMEP(n) V_d / (4 pi), N m (four-stroke: one power stroke per two revolutions)."""
+    return fmep_bar(speed_rpm, coefficients) * BAR_PA * DISPLACEMENT_M3 / (4.0 * math.pi)
+
+
+def pumping_torque_Nm(torque_Nm, coefficients=None):
     """Part-load pumping torque PMEP_0 (1 - T/T_atm) V_d / (4 pi) for T < T_atm, else 0, N m."""
     t = np.asarray(torque_Nm, dtype=float)
-    return PMEP_0_BAR * BAR_PA * np.clip(1.0 - t / T_ATM_NM, 0.0, 1.0) * DISPLACEMENT_M3 / (
+    pmep = _coefficients(coefficients)["pmep_0_bar"]
+    return pmep * BAR_PA * np.clip(1.0 - t / T_ATM_NM, 0.0, 1.0) * DISPLACEMENT_M3 / (
         4.0 * math.pi)
 
 
-def indicated_efficiency(torque_Nm, speed_rpm):
-    """e_ind(T, n): E_IND, less up to ENRICH_DROP between 80 % and 100 % of T_max(n) (enrichment)."""
+def indicated_efficiency(torque_Nm, speed_rpm, coefficients=None):
+    """e_ind(T, n): e_ind, less up to enrich_drop between 80 % and 100 % of T_max(n) (enrichment)."""
+    co = _coefficients(coefficients)
     t = np.asarray(torque_Nm, dtype=float)
     load = t / max_torque_curve_Nm(speed_rpm)
     rich = np.clip((load - ENRICH_FROM) / (1.0 - ENRICH_FROM), 0.0, 1.0)
-    return E_IND * (1.0 - ENRICH_DROP * rich)
+    return co["e_ind"] * (1.0 - co["enrich_drop"] * rich)
 
 
-def fuel_power_W(torque_Nm, speed_rpm):
-    """Willans-line fuel power (T + T_fric + T_pump) w / e_ind, W, at torque T >= 0 (N m), n (rpm)."""
+def fuel_power_W(torque_Nm, speed_rpm, coefficients=None):
+    """Willans-line fuel power (T + T_fric + T_pump) w / e_ind, W, at torque T >= 0 (N m), n (rpm);
+    ``coefficients`` (names of :data:`WILLANS_COEFFICIENTS`) over the defaults."""
     t = np.asarray(torque_Nm, dtype=float)
     w = np.asarray(speed_rpm, dtype=float) * RAD_PER_S_PER_RPM
-    return (t + friction_torque_Nm(speed_rpm) + pumping_torque_Nm(t)) * w / indicated_efficiency(
-        t, speed_rpm)
+    return (t + friction_torque_Nm(speed_rpm, coefficients)
+            + pumping_torque_Nm(t, coefficients)) * w / indicated_efficiency(
+        t, speed_rpm, coefficients)
 
 
-def engine_efficiency_map(torque_Nm=TORQUE_AXIS_NM, speed_rpm=SPEED_AXIS_RPM):
-    """Brake efficiency eta_E[torque, speed] = T w / P_fuel of the default engine.
+def engine_efficiency_map(torque_Nm=TORQUE_AXIS_NM, speed_rpm=SPEED_AXIS_RPM, coefficients=None):
+    """Brake efficiency eta_E[torque, speed] = T w / P_fuel of the engine with ``coefficients``
+    (default: the default engine).
 
     Grid points above the full-load curve hold the value the Willans line gives there (the map is a
     rectangle; the model never uses torques above T_max(n) except in seconds it reports as over
@@ -128,8 +152,21 @@ def engine_efficiency_map(torque_Nm=TORQUE_AXIS_NM, speed_rpm=SPEED_AXIS_RPM):
     t = np.asarray(torque_Nm, dtype=float)[:, None]
     n = np.asarray(speed_rpm, dtype=float)[None, :]
     with np.errstate(divide="ignore", invalid="ignore"):
-        eta = t * n * RAD_PER_S_PER_RPM / fuel_power_W(t, n)
+        eta = t * n * RAD_PER_S_PER_RPM / fuel_power_W(t, n, coefficients)
     return fill_zero_edges(eta)
+
+
+def engine_map(coefficients=None, name: str = "default", decimals: int | None = None):
+    """The engine as a :class:`xlsim.physics.maps.MachineMap` on the default grid, generated from
+    ``coefficients`` (unrounded unless ``decimals``): what a calibration's engine model builds."""
+    from ..physics.maps import MachineMap
+
+    eta = engine_efficiency_map(coefficients=coefficients)
+    curve = max_torque_curve_Nm()
+    if decimals is not None:
+        eta, curve = np.round(eta, decimals), np.round(curve, MAX_TORQUE_DECIMALS)
+    return MachineMap(TORQUE_AXIS_NM.copy(), SPEED_AXIS_RPM.copy(), eta, SPEED_AXIS_RPM.copy(),
+                      curve, name)
 
 
 def default_tables():

@@ -40,9 +40,11 @@ def _fmt(v, digits=6):
     return fmt(v, digits)
 
 
-def icv_vehicle(preset_name: str, sets, engine_map=None):
+def icv_vehicle(preset_name: str, sets, engine_map=None, calibration=None):
     """(preset, ICVParameters, engine map) from a preset name (a BEV name means its ICV pair),
-    ``--set`` strings and an optional engine map CSV."""
+    ``--set`` strings, an optional engine map CSV and an optional ICV calibration
+    (:class:`xlsim.calibration.file.Calibration`: its values over the preset's, under ``--set``;
+    its engine instead of the preset's map)."""
     from .engine import engine_map_from
     from .params import parse_assignments
     from .presets import ICV_PRESETS, PAIRS, get_icv_preset
@@ -54,9 +56,29 @@ def icv_vehicle(preset_name: str, sets, engine_map=None):
             get_icv_preset(name)  # raises, listing the ICV presets
         name = pair
     preset = get_icv_preset(name)
-    params = preset.parameters(**parse_assignments(sets or []))
-    engine = engine_map_from(engine_map if engine_map else preset.engine_map)
+    cal_values, cal_engine = {}, None
+    if calibration is not None:
+        cal_values, cal_engine = icv_calibration_parts(calibration, engine_map)
+    params = preset.parameters(**{**cal_values, **parse_assignments(sets or [])})
+    engine = cal_engine or engine_map_from(engine_map if engine_map else preset.engine_map)
     return preset, params, engine
+
+
+def icv_calibration_parts(calibration, engine_map=None):
+    """(parameter values, engine map or None) of an ICV calibration; a BEV calibration, or an
+    engine-regenerating one beside ``--engine-map``, is refused (ParameterError)."""
+    from ..errors import ParameterError
+
+    if calibration.powertrain != "icv":
+        raise ParameterError(f"the calibration {calibration.name!r} is for a "
+                             f"{calibration.powertrain.upper()}, not for --powertrain icv",
+                             where="--calibration")
+    engine = calibration.engine()
+    if engine is not None and engine_map:
+        raise ParameterError(f"the calibration {calibration.name!r} regenerates the engine map: "
+                             f"give --calibration or --engine-map, not both",
+                             where="--engine-map")
+    return calibration.overrides(), engine
 
 
 def cmd_run_icv(args) -> int:
@@ -71,7 +93,10 @@ def cmd_run_icv(args) -> int:
         from ..export import check_per_second_target
 
         check_per_second_target(per_second)
-    preset, params, engine = icv_vehicle(args.preset, args.sets, getattr(args, "engine_map", None))
+    from ..calibration.commands import calibration_of
+
+    preset, params, engine = icv_vehicle(args.preset, args.sets, getattr(args, "engine_map", None),
+                                         calibration_of(args, powertrain="icv"))
     cycle = load_cycle(args.cycle, speed_unit=getattr(args, "speed_unit", None))
     result = simulate(params, cycle, engine)
     warn(result.warnings)
@@ -199,6 +224,9 @@ def register(subparsers) -> None:
     p.add_argument("--engine-map", metavar="CSV", default=None,
                    help="engine efficiency map CSV (torque_Nm rows x speed_rpm columns, like the "
                         "motor map); full-load curve in <stem>_max_torque.csv")
+    from ..calibration.commands import add_calibration_option
+
+    add_calibration_option(p)
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--per-second", metavar="FILE", default=None,
                    help="also write the per-second table: .csv, .parquet (needs pyarrow) or .xlsx")

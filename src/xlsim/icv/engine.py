@@ -20,7 +20,15 @@ power P_0 at idle speed (which scales with k, as friction does with displacement
 (deceleration fuel cut-off) burns nothing while the wheels brake or coast with a gear engaged.
 
 Resizing (paper 2.6 by analogy) scales the torque axis: eta_k(T, n) = eta(T / k, n),
-T_max,k = k T_max, and so P_fuel,k(T, n) = k P_fuel,1(T / k, n).
+T_max,k = k T_max. Friction does not scale in full with the engine: a share phi
+(``engine_fixed_friction_share``) of the reference engine's no-load fuel power P_0,1(n) stands for
+friction that does not grow with displacement (valve train, oil and water pumps, accessory drive:
+Heywood 1988, sec. 13.5-13.6) and stays what it is at k = 1, so
+
+    P_fuel,k(T, n) = k P_fuel,1(T / k, n) + (1 - k) phi P_0,1(n)
+
+(at k = 1 the map as it is; the no-load fuel power becomes (phi + (1 - phi) k) P_0,1(n)). phi = 0
+gives the pure torque-axis scaling.
 """
 
 from __future__ import annotations
@@ -61,20 +69,44 @@ def first_torque_rows(engine: MachineMap) -> tuple[int, int]:
     return int(pos[0]), int(pos[1])
 
 
-def no_load_fuel_power_W(engine: MachineMap, speed_rpm, torque_scale=1.0):
-    """P_0(n): fuel power at zero brake torque from the Willans line through rows T_1, T_2, W."""
+def _scaled_no_load_W(engine: MachineMap, speed_rpm, torque_scale=1.0, speed_cell=None):
+    """k P_0,1(n): the Willans line through rows T_1, T_2 (scaled with k) at zero torque, W
+    (``speed_cell``: the map's speed cell of ``speed_rpm`` when the caller has it)."""
     i1, i2 = first_torque_rows(engine)
     t1, t2 = engine.torque_Nm[i1], engine.torque_Nm[i2]
     w = np.asarray(speed_rpm, dtype=float) * RAD_PER_S_PER_RPM
-    p1 = torque_scale * t1 * w / engine.efficiency_at(t1, speed_rpm)
-    p2 = torque_scale * t2 * w / engine.efficiency_at(t2, speed_rpm)
+    col = engine.speed_cell(speed_rpm) if speed_cell is None else speed_cell
+    p1 = torque_scale * t1 * w / engine.efficiency_at(t1, speed_rpm, speed_cell=col)
+    p2 = torque_scale * t2 * w / engine.efficiency_at(t2, speed_rpm, speed_cell=col)
     return np.maximum(0.0, p1 - (p2 - p1) * t1 / (t2 - t1))
 
 
-def fuel_power_W(engine: MachineMap, torque_Nm, speed_rpm, torque_scale=1.0):
+def _fixed_part(p0_scaled, torque_scale, fixed_share):
+    """(1 - k) phi P_0,1 from k P_0,1 (the scaled no-load fuel power), W."""
+    return p0_scaled * ((1.0 - torque_scale) * fixed_share / torque_scale)
+
+
+def fixed_friction_fuel_W(engine: MachineMap, speed_rpm, torque_scale=1.0, fixed_share=0.0):
+    """(1 - k) phi P_0,1(n), W: the fuel of the friction that does not scale with the engine,
+    less what the torque-axis scaling already gives it (module docstring; 0 at k = 1 or phi = 0)."""
+    return _fixed_part(_scaled_no_load_W(engine, speed_rpm, torque_scale), torque_scale,
+                       fixed_share)
+
+
+def no_load_fuel_power_W(engine: MachineMap, speed_rpm, torque_scale=1.0, fixed_share=0.0):
+    """P_0(n): fuel power at zero brake torque, W: the Willans line through rows T_1, T_2
+    (k P_0,1), plus the unscaled fixed friction (:func:`fixed_friction_fuel_W`)."""
+    p0 = _scaled_no_load_W(engine, speed_rpm, torque_scale)
+    if not fixed_share:
+        return p0
+    return p0 + _fixed_part(p0, torque_scale, fixed_share)
+
+
+def fuel_power_W(engine: MachineMap, torque_Nm, speed_rpm, torque_scale=1.0, fixed_share=0.0):
     """Fuel power P_fuel(T, n), W, at brake torque T >= 0 (N m; negative counts as 0) and speed n
-    (rpm) for torque scale k (module docstring). Torques above the full-load curve are not clamped
-    (the caller reports them as over capability); beyond the grid the efficiency clamps to its edge.
+    (rpm) for torque scale k and fixed friction share phi (module docstring). Torques above the
+    full-load curve are not clamped (the caller reports them as over capability); beyond the grid
+    the efficiency clamps to its edge.
     """
     k = torque_scale
     t = np.maximum(np.asarray(torque_Nm, dtype=float), 0.0)
@@ -82,33 +114,37 @@ def fuel_power_W(engine: MachineMap, torque_Nm, speed_rpm, torque_scale=1.0):
     w = n * RAD_PER_S_PER_RPM
     i1, _ = first_torque_rows(engine)
     t1k = k * engine.torque_Nm[i1]
-    eta = engine.efficiency_at(np.maximum(t, t1k), n, k)
+    col = engine.speed_cell(n)
+    eta = engine.efficiency_at(np.maximum(t, t1k), n, k, speed_cell=col)
     p_map = np.maximum(t, t1k) * w / eta
-    p0 = no_load_fuel_power_W(engine, n, k)
+    p0 = _scaled_no_load_W(engine, n, k, col)
     low = p0 + (p_map - p0) * t / t1k
-    return np.where(t >= t1k, p_map, low)
+    out = np.where(t >= t1k, p_map, low)
+    return out + _fixed_part(p0, k, fixed_share) if fixed_share else out
 
 
-def brake_efficiency(engine: MachineMap, torque_Nm, speed_rpm, torque_scale=1.0):
-    """eta_E = T w / P_fuel where T > 0 and the engine turns, else 0 (the efficiency actually used)."""
+def brake_efficiency(engine: MachineMap, torque_Nm, speed_rpm, torque_scale=1.0, fixed_share=0.0,
+                     fuel_W=None):
+    """eta_E = T w / P_fuel where T > 0 and the engine turns, else 0 (the efficiency actually used;
+    ``fuel_W``: :func:`fuel_power_W` at these points when the caller has it)."""
     t = np.asarray(torque_Nm, dtype=float)
     n = np.asarray(speed_rpm, dtype=float)
-    p = fuel_power_W(engine, t, n, torque_scale)
+    p = fuel_power_W(engine, t, n, torque_scale, fixed_share) if fuel_W is None else fuel_W
     with np.errstate(divide="ignore", invalid="ignore"):
         return np.where((t > 0) & (p > 0), t * n * RAD_PER_S_PER_RPM / p, 0.0)
 
 
 def idle_fuel_power_W(engine: MachineMap, idle_speed_rpm, torque_scale=1.0,
-                      idle_fuel_power=None, aux_power_W=0.0):
+                      idle_fuel_power=None, aux_power_W=0.0, fixed_share=0.0):
     """Fuel power at idle, W: ``idle_fuel_power`` (or, when None, P_0 at idle speed), plus the
     map's marginal fuel for the accessory torque P_aux / w_idle."""
-    base = (no_load_fuel_power_W(engine, idle_speed_rpm, torque_scale)
+    base = (no_load_fuel_power_W(engine, idle_speed_rpm, torque_scale, fixed_share)
             if idle_fuel_power is None else idle_fuel_power)
     if not aux_power_W:
         return float(base)
     w = idle_speed_rpm * RAD_PER_S_PER_RPM
-    extra = (fuel_power_W(engine, aux_power_W / w, idle_speed_rpm, torque_scale)
-             - no_load_fuel_power_W(engine, idle_speed_rpm, torque_scale))
+    extra = (fuel_power_W(engine, aux_power_W / w, idle_speed_rpm, torque_scale, fixed_share)
+             - no_load_fuel_power_W(engine, idle_speed_rpm, torque_scale, fixed_share))
     return float(base + extra)
 
 

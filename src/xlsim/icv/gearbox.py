@@ -90,7 +90,8 @@ def shift(params, engine: MachineMap, speed_mps, wheel_torque_Nm) -> dict[str, n
     low[0, 0] = n_idle
     speed_ok = (n_all >= low) & (n_all <= n_max)
     feasible = speed_ok & (t_all <= t_max_all)
-    fuel_all = eng.fuel_power_W(engine, t_all, n_all, k)
+    phi = p.engine_fixed_friction_share
+    fuel_all = eng.fuel_power_W(engine, t_all, n_all, k, phi)
 
     moving = v > 0
     traction = moving & (t_t > 0)
@@ -126,8 +127,9 @@ def shift(params, engine: MachineMap, speed_mps, wheel_torque_Nm) -> dict[str, n
     n_e = np.where(~moving & (p.stop_start == 1.0), 0.0, n_e)  # stopped (stop-start)
     t_max_e = engine.max_torque_at(n_e, k)
 
-    fuel = eng.fuel_power_W(engine, t_e, n_e, k)
-    idle_fuel = eng.idle_fuel_power_W(engine, n_idle, k, p.idle_fuel_power_W, p.aux_power_W)
+    fuel = eng.fuel_power_W(engine, t_e, n_e, k, phi)
+    fuel_at_point = fuel
+    idle_fuel = eng.idle_fuel_power_W(engine, n_idle, k, p.idle_fuel_power_W, p.aux_power_W, phi)
     idling = ~moving | (coasting & ~any_speed_ok)
     fuel = np.where(idling, idle_fuel, fuel)
     fuel = np.where(~moving & (p.stop_start == 1.0), 0.0, fuel)
@@ -142,7 +144,7 @@ def shift(params, engine: MachineMap, speed_mps, wheel_torque_Nm) -> dict[str, n
     state[coasting & ~any_speed_ok] = IDLE_ROLLING
     state[over] = OVER
     p_e = t_e * n_e * RAD_PER_S_PER_RPM
-    eta_e = eng.brake_efficiency(engine, t_e, n_e, k)
+    eta_e = eng.brake_efficiency(engine, t_e, n_e, k, phi, fuel_W=fuel_at_point)
     return {
         "gear": gear.astype(float), "state": state.astype(float), "n_E_rpm": n_e, "T_E_Nm": t_e,
         "T_max_E_Nm": t_max_e, "over_capability": over_cap.astype(float), "P_fuel_W": fuel,
@@ -150,3 +152,39 @@ def shift(params, engine: MachineMap, speed_mps, wheel_torque_Nm) -> dict[str, n
         "n_all_rpm": n_all, "T_all_Nm": t_all, "T_max_all_Nm": t_max_all, "speed_ok_all": speed_ok,
         "fuel_all_W": fuel_all, "feasible_all": feasible,
     }
+
+
+# -- gearboxes of measured cars (xlsim calibrate) --------------------------------------------------
+GEAR_SPREADS: dict[int, tuple[float, float]] = {
+    4: (2.87, 0.69), 5: (3.55, 0.82), 7: (4.38, 0.73), 8: (4.70, 0.67), 9: (4.70, 0.48),
+    10: (4.70, 0.64),
+}
+"""(first, top) gear ratio of a gearbox by its number of gears (documented default spread of
+``xlsim calibrate``, docs/icv.md): 4-speed (Aisin A4, spread 4.2), 5 (the first five of the
+default), 7 (Mercedes 7G-Tronic, 6.0), 8 (ZF 8HP, 7.0), 9 (ZF 9HP, 9.8), 10 (Ford/GM 10R, 7.3);
+6 gears are the default gearbox (:data:`xlsim.icv.params.DEFAULT_GEAR_RATIOS`)."""
+
+CVT_SPREAD: tuple[float, float] = (3.40, 0.49)
+"""Ratio range of a continuously variable transmission (gear count 1 or type CVT/SCV) at the
+default differential ratio 3.9: a Jatco CVT8's 2.63 .. 0.38 (spread 7.0) at a 5.0 final drive,
+as overall ratios 13.2 .. 1.9. It is modelled by :data:`CVT_STEPS` fixed ratios."""
+CVT_STEPS = 8
+
+
+def default_gear_ratios(n_gears: int, continuously_variable: bool = False) -> tuple[float, ...]:
+    """Gear ratios R_1 .. R_n of a gearbox known only by its number of gears (``xlsim
+    calibrate``): the default 6-speed for 6; otherwise a geometric progression between the
+    :data:`GEAR_SPREADS` first and top ratios; more than MAX_GEARS (8) gears: 8 steps over the
+    same spread; a CVT (or n_gears 1): :data:`CVT_STEPS` steps over :data:`CVT_SPREAD`."""
+    from .params import DEFAULT_GEAR_RATIOS, MAX_GEARS
+
+    n = int(n_gears)
+    if continuously_variable or n <= 1:
+        (lo, hi), n = CVT_SPREAD, CVT_STEPS
+    elif n == len(DEFAULT_GEAR_RATIOS):
+        return tuple(DEFAULT_GEAR_RATIOS)
+    else:
+        lo, hi = GEAR_SPREADS[min(max(n, 4), 10)] if n >= 4 else (
+            DEFAULT_GEAR_RATIOS[0], DEFAULT_GEAR_RATIOS[n - 1])
+        n = min(n, MAX_GEARS)
+    return tuple(float(x) for x in np.geomspace(lo, hi, n))

@@ -30,6 +30,11 @@ DEFAULT_GEAR_RATIOS = (3.55, 2.04, 1.38, 1.03, 0.82, 0.67)
 DEFAULT_GEAR_EFFICIENCY = 0.97
 """Default efficiency of every gear."""
 
+FIXED_FRICTION_SHARE = 0.25
+"""Default share phi of the no-load fuel power that does not scale with engine size on resizing:
+valve train and accessory drives (oil, water pump), about a quarter of a gasoline engine's motored
+friction (Heywood 1988, Fig. 13-13 and 13-18; our reading, docs/icv.md)."""
+
 GASOLINE_MJ_PER_L = 32.2
 """Lower heating value of gasoline per litre: 43.4 MJ/kg x 0.742 kg/L (E0)."""
 
@@ -74,6 +79,9 @@ ICV_PARAMETERS: tuple[ParamSpec, ...] = (
     # engine (part 1, ICV; by analogy with 2.3 and 2.6)
     _p("engine_torque_scale", "-", 1.0, 0, 100, "k = T_resized/T_base", "2.6",
        "scale of the engine map's torque axis (engine resizing)", low_open=True, group="engine"),
+    _p("engine_fixed_friction_share", "-", FIXED_FRICTION_SHARE, 0, 1, "phi", "2.6",
+       "share of the no-load fuel power (friction) that does not scale with the engine on "
+       "resizing (valve train, pumps, accessory drive; xlsim.icv.engine)", group="engine"),
     _p("idle_speed_rpm", "rpm", 800.0, 0, 5000, "n_idle", "part 1",
        "engine idle speed; also the speed of the slipping clutch at launch", low_open=True,
        group="engine"),

@@ -144,10 +144,17 @@ def cmd_new(args) -> int:
 
     overrides = parse_assignments(args.sets)
     kw = {}
-    cal = calibration_of(args)
-    if cal is not None:
-        if powertrain != "bev":
-            raise ParameterError(f"the calibration {cal.name!r} is for a BEV, not for "
+    cal = calibration_of(args, powertrain=None)
+    if cal is not None and powertrain == "icv":
+        from ..icv.commands import icv_calibration_parts
+
+        values, engine = icv_calibration_parts(cal)
+        overrides = {**values, **overrides}
+        if engine is not None:
+            kw["engine"] = engine
+    elif cal is not None:
+        if cal.powertrain != "bev":
+            raise ParameterError(f"the calibration {cal.name!r} is for an ICV, not for "
                                  f"--powertrain {powertrain}", where="--calibration")
         from ..presets import get_preset
         from ..simulate import default_data
@@ -198,7 +205,7 @@ def cmd_compute(args) -> int:
     from ..calibration.commands import calibration_of
 
     report = compute_workbook(args.path, args.output, backup=not args.no_backup,
-                              resize=not args.no_resize, calibration=calibration_of(args))
+                              resize=not args.no_resize, calibration=calibration_of(args, powertrain=None))
     warn(report.warnings)
     if args.json:
         out = dict(report.result.summary)

@@ -323,6 +323,10 @@ def calibrated_cells(calibration) -> tuple[tuple[str, ...], tuple[str, ...]]:
     names = tuple(calibration.overrides())
     if calibration.map_model is None:
         return names, ()
+    if calibration.powertrain == "icv":
+        from . import icv_layout as IL
+
+        return names + ("engine_map_source",), (IL.ENGINE,)
     return names + ("motor_map_source", "generator_map_source"), (L.MOTOR, L.GENERATOR)
 
 

@@ -63,15 +63,16 @@ class ICVWorkbookModel(ResizingInputs):
 
 # -- building, evaluating ---------------------------------------------------------------------------
 def build_icv_model(preset: str = "compact-icv", cycle: "str | Cycle" = "udds",
-                    extra_cycles: list[Cycle] | None = None, overrides: dict | None = None
-                    ) -> ICVWorkbookModel:
-    """A new ICV model: an ICV preset, all bundled cycles (and ``extra_cycles``), the chosen one."""
+                    extra_cycles: list[Cycle] | None = None, overrides: dict | None = None,
+                    engine: MachineMap | None = None) -> ICVWorkbookModel:
+    """A new ICV model: an ICV preset, all bundled cycles (and ``extra_cycles``), the chosen one;
+    ``engine`` (e.g. a calibration's) instead of the preset's engine map."""
     from .compute import workbook_cycles
 
     pre = get_icv_preset(preset)
     params = pre.parameters(**(overrides or {}))
     cycles, cycle = workbook_cycles(cycle, extra_cycles)
-    engine = eng.engine_map_from(pre.engine_map)
+    engine = engine if engine is not None else eng.engine_map_from(pre.engine_map)
     return ICVWorkbookModel(params, cycle, cycles, engine,
                             sources={"engine_map_source": engine.name})
 
@@ -153,6 +154,7 @@ def _t1(engine: MachineMap) -> float:
 
 def _ctx(model: ICVWorkbookModel, torque_scale: float) -> SimpleNamespace:
     return SimpleNamespace(engine=model.engine, k=torque_scale, t1=_t1(model.engine),
+                           phi=model.params.engine_fixed_friction_share,
                            cycle_length_s=model.cycle.duration_s)
 
 
@@ -202,6 +204,7 @@ def result_helper_values(model: ICVWorkbookModel, result: Result, baseline) -> d
     """Cached values of the Results helper rows: the idle-fuel lookups and the checks."""
     p, e = model.params, model.engine
     k, n_idle = p.engine_torque_scale, p.idle_speed_rpm
+    phi = p.engine_fixed_friction_share
     t1 = _t1(e)
     j, fn = axis_cell(e.speed_rpm, n_idle)
     t_aux = p.aux_power_W / (n_idle * RAD_PER_S_PER_RPM)
@@ -212,11 +215,12 @@ def result_helper_values(model: ICVWorkbookModel, result: Result, baseline) -> d
     t_now = result.summary["t_0_60_s"]
     return {
         "idle_j": float(j) + 1, "idle_fn": float(fn),
-        "idle_P0_W": float(eng.no_load_fuel_power_W(e, n_idle, k)),
+        "idle_P0_W": float(eng.no_load_fuel_power_W(e, n_idle, k, phi)),
         "idle_T_aux_Nm": t_aux, "idle_i": float(i) + 1, "idle_fT": float(ft),
         "idle_eta": float(e.efficiency_at(t_map, n_idle, k)),
-        "idle_P_aux_W": float(eng.fuel_power_W(e, t_aux, n_idle, k)),
-        "idle_fuel_W": eng.idle_fuel_power_W(e, n_idle, k, p.idle_fuel_power_W, p.aux_power_W),
+        "idle_P_aux_W": float(eng.fuel_power_W(e, t_aux, n_idle, k, phi)),
+        "idle_fuel_W": eng.idle_fuel_power_W(e, n_idle, k, p.idle_fuel_power_W, p.aux_power_W,
+                                             phi),
         "t_0_60_baseline_s": t_base, "t_0_60_target_s": target,
         "t_0_60_gap_s": (t_now - target) if (t_now is not None and target is not None) else None,
         **CHECKS_PASSED,

@@ -169,12 +169,22 @@ def _eta_at_row(row: str, j: str, fn: str) -> str:
             f"INDEX(engine_eff,{row},{j})))")
 
 
+PHI = "engine_fixed_friction_share"
+
+
 def _no_load(n: str, j: str, fn: str) -> str:
-    """P_0(n), W: the Willans line through rows T_1 and T_2, extrapolated to zero torque."""
+    """P_0(n), W: the Willans line through rows T_1 and T_2, extrapolated to zero torque (k P_0,1),
+    times (phi + (1 - phi) k) / k: the friction share phi does not scale (xlsim.icv.engine)."""
     w = f"({n}*{W})"
     p1 = f"{K}*engine_T1_Nm*{w}/{_eta_at_row('engine_T1_row', j, fn)}"
     p2 = f"{K}*engine_T2_Nm*{w}/{_eta_at_row('engine_T1_row+1', j, fn)}"
-    return f"=MAX(0,{p1}-({p2}-({p1}))*engine_T1_Nm/(engine_T2_Nm-engine_T1_Nm))"
+    return (f"=MAX(0,{p1}-({p2}-({p1}))*engine_T1_Nm/(engine_T2_Nm-engine_T1_Nm))"
+            f"*(1+(1-{K})*{PHI}/{K})")
+
+
+def _fixed_of(p0: str) -> str:
+    """(1 - k) phi P_0,1(n), W, from the no-load fuel power P_0 = (phi + (1 - phi) k) P_0,1."""
+    return f"({p0}*(1-{K})*{PHI}/({K}+(1-{K})*{PHI}))"
 
 
 def _map_torque(t: str) -> str:
@@ -183,9 +193,10 @@ def _map_torque(t: str) -> str:
 
 
 def _fuel(t: str, n: str, eta: str, p0: str) -> str:
-    """P_fuel(T, n), W: map above k T_1, the Willans line below it."""
+    """P_fuel(T, n), W: map above k T_1, the Willans line below it (plus the unscaled friction
+    (1 - k) phi P_0,1 throughout)."""
     tp = f"MAX({t},0)"
-    pm = f"MAX({tp},{K}*engine_T1_Nm)*{n}*{W}/{eta}"
+    pm = f"(MAX({tp},{K}*engine_T1_Nm)*{n}*{W}/{eta}+{_fixed_of(p0)})"
     return f"=IF({tp}>={K}*engine_T1_Nm,{pm},{p0}+({pm}-{p0})*{tp}/({K}*engine_T1_Nm))"
 
 
@@ -290,7 +301,7 @@ def _calc_columns(n: int) -> tuple[Column, ...]:
     cols += [C(f"P0{g}", f"P_0,{g}", "W", "part 1", f"no-load fuel power at n_E,{g} (Willans "
                f"line through T_1, T_2)", _no_load(f"{{n{g}}}", f"{{j{g}}}", f"{{fn{g}}}"),
                value=lambda c, d, g=g: eng.no_load_fuel_power_W(d.engine, c["n_all_rpm"][g - 1],
-                                                                d.k)) for g in gears]
+                                                                d.k, d.phi)) for g in gears]
     cols += [C(f"Pf{g}", f"P_fuel,{g}", "W", "part 1", f"fuel power in gear {g}: T w / eta_E "
                f"above k T_1, else P_0 + (P(k T_1) - P_0) T / (k T_1)",
                _fuel(f"{{T{g}}}", f"{{n{g}}}", f"{{eta{g}}}", f"{{P0{g}}}"), None,
@@ -366,10 +377,11 @@ def _calc_columns(n: int) -> tuple[Column, ...]:
               np.maximum(np.maximum(c["T_E_Nm"], 0), d.k * d.t1), c["n_E_rpm"], d.k)),
         C("P0", "P_0", "W", "part 1", "no-load fuel power at n_E",
           _no_load("{n_E}", "{j}", "{fn}"),
-          value=lambda c, d: eng.no_load_fuel_power_W(d.engine, c["n_E_rpm"], d.k)),
+          value=lambda c, d: eng.no_load_fuel_power_W(d.engine, c["n_E_rpm"], d.k, d.phi)),
         C("P_map", "P_fuel(T_E, n_E)", "W", "part 1", "fuel power of the operating point",
           _fuel("{T_E}", "{n_E}", "{eta_map}", "{P0}"),
-          value=lambda c, d: eng.fuel_power_W(d.engine, c["T_E_Nm"], c["n_E_rpm"], d.k)),
+          value=lambda c, d: eng.fuel_power_W(d.engine, c["T_E_Nm"], c["n_E_rpm"], d.k,
+                                              d.phi)),
         C("P_fuel", "ED_f,i", "W", "part 1", "fuel power of the second: idle fuel at standstill "
           "and with the clutch open (0 stopped with stop-start), 0 in fuel cut-off, else "
           "P_fuel(T_E, n_E)",

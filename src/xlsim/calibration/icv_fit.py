@@ -1,0 +1,458 @@
+"""The calibration of the combustion car (ICV): engine model, fit problem, driver (docs/validation.md).
+
+The same fit as the BEV's (:mod:`xlsim.calibration.fit`: bounded robust least squares over the
+fitted values normalised to their bounds, k-fold cross-validation by test vehicle), with
+
+* the **engine model** :data:`ENGINE_MODEL` (``willans_fmep``) in place of the machine loss model:
+  its coefficients are those of the Willans-line engine of :mod:`xlsim.data.make_icv_data`
+  (indicated efficiency ``e_ind``, friction mean effective pressure ``fmep_a/b/c_bar``, part-load
+  pumping ``pmep_0_bar``, full-load enrichment ``enrich_drop``), from which the engine map is
+  regenerated on the default grid at every evaluation (the full-load curve is kept), and the
+  cold-start constant ``cold_start_bag1`` of the FTP-75 (:mod:`xlsim.icv.coldstart`), which does
+  not enter the map;
+* any numeric ICV parameter (``xlsim run-icv --list-params``) as a fitted parameter;
+* the residual ``FC_model / FC_measured - 1`` of the fuel consumption (L/100 km) per cycle, the
+  measured FTP-75 against the hot UDDS with the cold start on bag 1.
+
+Each evaluation runs every vehicle with the single-run ICV functions (paper 2.1's tire patch once
+per vehicle and cycle, then :func:`xlsim.icv.gearbox.shift` with the regenerated map): the fuel of a
+run is exactly what ``xlsim run --powertrain icv`` reports for it.
+
+Hybrids are not ICVs in this model's sense (regeneration, engine off while driving): rows whose
+model name says so (:data:`HYBRID_NAME`) or whose highway fuel economy is less than
+:data:`HYBRID_HWY_FTP_RATIO` times the FTP's (a conventional car's is 1.3 .. 1.7; a full hybrid's
+about 1) are left out, each with its reason.
+
+No file I/O here.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import math
+import re
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from ..errors import ParameterError, XlsimError
+from . import fit as F
+from .vehicles import FTP_CYCLE, VehicleSet
+
+MAX_ENGINE_EFFICIENCY = 0.45
+"""Highest brake efficiency a fitted engine map may reach on its grid (the best production
+gasoline engines reach about 0.41; Toyota Dynamic Force, 2017)."""
+
+HYBRID_HWY_FTP_RATIO = 1.2
+"""Rows whose highway fuel economy is below this multiple of the FTP's are taken for hybrids."""
+HYBRID_NAME = re.compile(r"hybrid|phev|\b[a-z]{0,3}\s?\d{3}h\b", re.I)
+"""Model names of hybrids (``ACCORD HYBRID``, ``Sorento PHEV``, ``ES 300h``, ``LC 500h``)."""
+
+COLD_START_DEFAULT = 0.15
+"""Default (and initial) extra fuel fraction of the cold bag 1: bag 1 of Tier 2 gasoline cars
+burns some 10-20 % more than the hot bag 3 (EPA certification data; our reading)."""
+
+
+# ------------------------------------------------------------------------------------------------
+# the engine model
+# ------------------------------------------------------------------------------------------------
+
+def _engine_coefficients() -> tuple[F.Coefficient, ...]:
+    from ..data import make_icv_data as mk
+
+    d = mk.WILLANS_COEFFICIENTS
+    C = F.Coefficient
+    return (
+        C("e_ind", "-", d["e_ind"], 0.30, 0.48, "indicated efficiency e_ind (Willans slope "
+          "1/e_ind)"),
+        C("fmep_a_bar", "bar", d["fmep_a_bar"], 0.1, 2.0, "friction mean effective pressure, "
+          "constant part a"),
+        C("fmep_b_bar", "bar/(1000 rpm)", d["fmep_b_bar"], 0.005, 0.6, "FMEP growing linearly "
+          "with speed, b n/1000"),
+        C("fmep_c_bar", "bar/(1000 rpm)^2", d["fmep_c_bar"], 0.001, 0.2, "FMEP growing with the "
+          "square of speed, c (n/1000)^2"),
+        C("pmep_0_bar", "bar", d["pmep_0_bar"], 0.02, 1.5, "part-load pumping mean effective "
+          "pressure at zero load"),
+        C("enrich_drop", "-", d["enrich_drop"], 0.005, 0.3, "loss of e_ind at full load "
+          "(enrichment), from 80 % of T_max"),
+        C("cold_start_bag1", "-", COLD_START_DEFAULT, 0.001, 0.8, "extra fuel of the cold FTP "
+          "bag 1, fraction of its hot fuel (not in the map; xlsim.icv.coldstart)"),
+    )
+
+
+MAP_COEFFICIENTS = ("e_ind", "fmep_a_bar", "fmep_b_bar", "fmep_c_bar", "pmep_0_bar",
+                    "enrich_drop")
+"""The coefficients that generate the map (the rest of the model's: the cold start)."""
+
+
+def engine_from(values: dict, battery=None, name: str = "willans_fmep"):
+    """The engine map (:class:`xlsim.physics.maps.MachineMap`, default grid and full-load curve,
+    unrounded) of the Willans engine with coefficient ``values``; ``battery`` is unused (the
+    MapModel interface)."""
+    from ..data import make_icv_data as mk
+
+    return mk.engine_map({k: float(values[k]) for k in MAP_COEFFICIENTS if k in values},
+                         name=f"{name} engine")
+
+
+def engine_peak_efficiency(engine) -> float:
+    """Highest brake efficiency of the map at or below its full-load curve."""
+    from ..icv.engine import peak_efficiency
+
+    return peak_efficiency(engine)
+
+
+ENGINE_MODEL = F.MapModel(
+    "willans_fmep", "icv", _engine_coefficients(), engine_from, engine_peak_efficiency,
+    "the engine map (docs/icv.md) from P_fuel = (T + T_fric(n) + T_pump(T)) w / e_ind(T, n), "
+    "T_fric = (a + b n/1000 + c (n/1000)^2) bar V_d/(4 pi), T_pump = PMEP_0 (1 - T/200 N m)+ "
+    "V_d/(4 pi), e_ind less enrich_drop at full load; and the FTP-75 cold start cold_start_bag1")
+
+F.MAP_MODELS[ENGINE_MODEL.name] = ENGINE_MODEL
+
+from . import DEFAULT_FIT_ICV  # noqa: E402,F401 (re-exported; chosen by cross-validation)
+
+
+# ------------------------------------------------------------------------------------------------
+# the problem
+# ------------------------------------------------------------------------------------------------
+
+def _fuel_L_per_100km(params, engine, cycle_cols, ftp_cold: float | None):
+    """(fuel L/100 km, seconds over capability) of one vehicle on one cycle (tire patch given);
+    ``ftp_cold`` the cold-start fraction when the cycle stands for the FTP-75 (a hot UDDS)."""
+    from ..icv import gearbox
+    from ..icv.coldstart import ftp75_composite_per_km
+    from ..physics import road_load
+
+    with np.errstate(all="ignore"):
+        sh = gearbox.shift(params, engine, cycle_cols["v_s_mps"], cycle_cols["T_T_Nm"])
+    fuel = sh["P_fuel_W"]
+    if ftp_cold is None:
+        dist = float(road_load.cycle_distance_km(cycle_cols["v_s_mps"]))
+        per_km = float(np.sum(fuel)) / dist
+    else:
+        per_km = ftp75_composite_per_km(fuel, cycle_cols["v_s_mps"], ftp_cold)
+    return (per_km * 100.0 / 1e6 / params.fuel_energy_density_MJ_per_L,
+            float(np.sum(sh["over_capability"])))
+
+
+TIRE_PATCH_PARAMETERS = ("mass_kg", "frontal_area_m2", "drag_coefficient", "rolling_resistance",
+                         "tire_radius_m", "rotational_inertia_factor", "spin_loss_N_per_mps",
+                         "air_density_kg_per_m3", "road_load_A_N", "road_load_B_N_per_mps",
+                         "road_load_C_N_per_mps2", "step_rule")
+"""ICV parameters that paper 2.1's tire patch reads (fitting one recomputes it)."""
+
+
+def model_cycle(cycle: str) -> str:
+    """The bundled cycle a measured cycle is driven on (the FTP-75: the UDDS)."""
+    return "udds" if cycle == FTP_CYCLE else cycle
+
+
+ICV_DEFAULT_BOUNDS: dict[str, tuple[float, float]] = {
+    "min_engine_speed_rpm": (800.0, 2500.0),
+    "engine_fixed_friction_share": (0.0, 0.8),
+    "launch_speed_rpm": (800.0, 4000.0),
+}
+"""Default bounds of ICV parameters often fitted (others: :data:`xlsim.calibration.fit.
+DEFAULT_BOUNDS`, else the valid range)."""
+
+DIFF_STEP = 1e-2
+"""Finite-difference step of the ICV fit, as a fraction of each quantity's bounds: the shift
+strategy makes fuel piecewise smooth in the engine speeds (gear choices switch), so the BEV's
+1e-6 would see steps, not slopes; 1 % (17 rpm of the lugging limit's range, 0.0018 of e_ind's)
+averages over many seconds of many cars."""
+
+
+@dataclass
+class ICVProblem(F.Problem):
+    """A fit problem of combustion cars (module docstring); ``battery`` is unused (None)."""
+
+    map_model: F.MapModel = ENGINE_MODEL
+    max_efficiency: float = MAX_ENGINE_EFFICIENCY
+    _cache: dict = field(default_factory=dict, repr=False)
+    diff_step: float = DIFF_STEP
+
+    def with_vehicles(self, vehicles) -> "ICVProblem":
+        return ICVProblem(vehicles, self.base, self.fitted, None, self.map_model,
+                          list(self.cycles), self.max_efficiency, _cache=self._cache,
+                          diff_step=self.diff_step)
+
+    def data(self, values: dict):
+        key = ("engine",) + tuple(sorted(self.map_values(values).items()))
+        if self._cache.get("engine_key") != key:
+            self._cache["engine_key"] = key
+            self._cache["engine"] = engine_from(self.map_values(values))
+        return self._cache["engine"]
+
+    def row_values(self, vehicles, i: int, values: dict) -> dict:
+        """Vehicle i's parameter values: its row (a missing gear: None), the fitted parameters."""
+        row = {}
+        for k, col in vehicles.columns.items():
+            x = float(col[i])
+            if math.isnan(x):
+                if k.startswith("gear_ratio_"):
+                    row[k] = None
+                continue
+            row[k] = x
+        for f in self.fitted:
+            if f.kind == "parameter" and f.name in values:
+                row[f.name] = float(values[f.name])
+        return row
+
+    def _vehicle(self, vehicles, i: int, values: dict):
+        """(ICVParameters, {cycle: tire-patch columns}) of vehicle i at ``values``: its row's
+        parameters and tire patch are cached by its file line; the fitted parameters replace
+        theirs at each call (the tire patch is recomputed only when one of them enters it)."""
+
+        key = (vehicles.source, vehicles.lines[i])
+        cached = self._cache.setdefault("vehicles", {})
+        fitted = {f.name: float(values[f.name]) for f in self.fitted if f.kind == "parameter"}
+        if key not in cached:
+            row = self.row_values(vehicles, i, {})
+            p = self.base.replace(**row)
+            cached[key] = (row, p, self._tire_patches(p))
+        row, p, cols = cached[key]
+        if fitted:
+            p = p.replace(**fitted)
+            if any(name in TIRE_PATCH_PARAMETERS for name in fitted):
+                cols = self._tire_patches(p)
+        return p, cols
+
+    def _tire_patches(self, p) -> dict:
+        from ..cycles import cycle_arrays
+        from ..simulate import tire_patch
+
+        out = {}
+        for c in self.cycles:
+            v, grade = cycle_arrays(self.cycle(model_cycle(c)))
+            out[c] = tire_patch(p, v, grade)
+        return out
+
+    def cycle(self, name: str):
+        cycles = self._cache.setdefault("cycles", {})
+        if name not in cycles:
+            from ..cycles import load_cycle
+
+            cycles[name] = load_cycle(name)
+        return cycles[name]
+
+    def predict(self, values: dict, vehicles=None) -> dict[str, dict[str, np.ndarray]]:
+        """Model fuel (L/100 km) and seconds over capability per cycle at ``values``."""
+        v = self.vehicles if vehicles is None else vehicles
+        engine = self.data(values)
+        cold = float(self.map_values(values)["cold_start_bag1"])
+        out = {c: {"energy": np.full(v.n, np.nan), "over": np.zeros(v.n)} for c in self.cycles}
+        for i in range(v.n):
+            p, cols = self._vehicle(v, i, values)
+            for c in self.cycles:
+                fc, over = _fuel_L_per_100km(p, engine, cols[c],
+                                             cold if c == FTP_CYCLE else None)
+                out[c]["energy"][i], out[c]["over"][i] = fc, over
+        return out
+
+    def plausibility_of(self, values: dict) -> list[str]:
+        """What is implausible about ``values``: a coefficient not positive, a peak brake
+        efficiency at or above :data:`MAX_ENGINE_EFFICIENCY`, fuel power not rising with torque."""
+        out = []
+        for name, x in self.map_values(values).items():
+            if not x > 0:
+                out.append(f"engine coefficient {name} = {x:g} is not positive")
+        engine = self.data(values)
+        top = engine_peak_efficiency(engine)
+        if not top < self.max_efficiency:
+            out.append(f"the engine map reaches a brake efficiency of {top:.4f}, not below "
+                       f"{self.max_efficiency}")
+        t = engine.torque_Nm[1:, None]
+        w = engine.speed_rpm[None, 1:]
+        fuel = t * w / engine.efficiency[1:, 1:]
+        if np.any(np.diff(fuel, axis=0) <= 0):
+            out.append("the engine map's fuel power does not rise with torque everywhere")
+        return out
+
+
+def is_hybrid(vehicles: VehicleSet, i: int) -> str | None:
+    """Why row i looks like a hybrid (module docstring), or None."""
+    if HYBRID_NAME.search(vehicles.labels[i]):
+        return "a hybrid by its name (regeneration and engine-off driving are not modelled)"
+    m = vehicles.measured_kWh_per_100km
+    if FTP_CYCLE in m and "hwfet" in m:
+        ftp, hwy = m[FTP_CYCLE][i], m["hwfet"][i]
+        if not (math.isnan(ftp) or math.isnan(hwy)) and ftp / hwy < HYBRID_HWY_FTP_RATIO:
+            return (f"highway fuel economy only {ftp / hwy:.2f} x the FTP's (< "
+                    f"{HYBRID_HWY_FTP_RATIO}): a hybrid's signature")
+    return None
+
+
+def usable_icv_vehicles(problem: ICVProblem) -> ICVProblem:
+    """The problem without the rows xlsim cannot model as an ICV, each recorded with why: refused
+    parameters, hybrids (:func:`is_hybrid`), no measurement on the fitted cycles, over capability
+    at the initial values."""
+    v = problem.vehicles
+    reasons: dict[int, str] = {}
+    init = problem.initial()
+    for i in range(v.n):
+        why = is_hybrid(v, i)
+        if why:
+            reasons[i] = why
+            continue
+        try:
+            problem.base.replace(**problem.row_values(v, i, init))
+        except ParameterError as exc:
+            reasons[i] = f"refused: {exc.one_line()}"
+            continue
+        if all(math.isnan(v.measured_kWh_per_100km[c][i]) for c in problem.cycles):
+            reasons[i] = "no measurement on the fitted cycles"
+    if reasons:
+        v = v.exclude(sorted(reasons), reasons.__getitem__)
+    problem = problem.with_vehicles(v)
+    if v.n == 0:
+        raise XlsimError("no vehicle left to fit (every row was left out)", where=v.source)
+    pred = problem.predict(init)
+    over = {i: c for c in problem.cycles for i in np.flatnonzero(pred[c]["over"] > 0)}
+    if over:
+        secs = {i: int(pred[over[i]]["over"][i]) for i in over}
+        v = v.exclude(sorted(over), lambda i: f"cannot follow {model_cycle(over[i])} "
+                                              f"({secs[i]} s over the engine's capability)")
+        problem = problem.with_vehicles(v)
+    if v.n == 0:
+        raise XlsimError("no vehicle left to fit (every row was left out)", where=v.source)
+    return problem
+
+
+def make_icv_problem(vehicles: VehicleSet, names, *, preset: str = "compact-icv",
+                     sets: dict | None = None, step_rule: str = "paper",
+                     bounds: dict | None = None, initial: dict | None = None,
+                     cycles=None) -> ICVProblem:
+    """The ICV fit problem: the ICV preset with ``sets`` and the step rule, the fitted
+    quantities, the vehicles xlsim can model (others left out and recorded)."""
+    from ..icv.params import SPECS
+    from ..icv.presets import get_icv_preset
+    from .file import STEP_RULES
+
+    sets = dict(sets or {})
+    for name in names:
+        if name in sets:
+            raise ParameterError("is fitted and also fixed with --set: choose one",
+                                 where=f"--set {name}")
+        if name in vehicles.columns:
+            raise ParameterError(f"is fitted, but the vehicle table gives it per vehicle "
+                                 f"(a column for {name})", where=f"--fit {name}")
+    if step_rule not in STEP_RULES:
+        raise ParameterError(f"expected one of {', '.join(STEP_RULES)}, got {step_rule!r}",
+                             where="--step-rule")
+    base = get_icv_preset(preset).parameters(**{**sets, "step_rule": step_rule})
+    bounds = {**{k: b for k, b in ICV_DEFAULT_BOUNDS.items() if k in names}, **(bounds or {})}
+    fitted = F.fitted_spec(names, bounds, initial, base, ENGINE_MODEL, specs=SPECS)
+    if cycles:
+        missing = [c for c in cycles if c not in vehicles.cycles]
+        if missing:
+            raise ParameterError(f"no measured column for {', '.join(missing)} (the table has "
+                                 f"{', '.join(vehicles.cycles)})", where="--cycles")
+    prob = ICVProblem(vehicles, base, fitted, None, cycles=list(cycles or vehicles.cycles))
+    return usable_icv_vehicles(prob)
+
+
+# ------------------------------------------------------------------------------------------------
+# the driver
+# ------------------------------------------------------------------------------------------------
+
+def calibrate_icv(vehicles: VehicleSet, names=DEFAULT_FIT_ICV, *, name: str = "calibration",
+                  preset: str = "compact-icv", sets: dict | None = None, step_rules=("paper",),
+                  bounds: dict | None = None, initial: dict | None = None, cycles=None,
+                  loss: str = "soft_l1", f_scale: float = 0.05, folds: int = 5,
+                  seed: int = 2022, description: str = "", protocol_notes: str = "",
+                  max_nfev: int | None = 200,
+                  progress: Callable[[str], None] | None = None):
+    """Fit ``names`` to the measured fuel of ``vehicles`` and build the ICV calibration (the
+    BEV driver's steps, :func:`xlsim.calibration.driver.calibrate`)."""
+    from .. import __version__
+    from .driver import CalibrationRun
+
+    step_rules = list(dict.fromkeys(step_rules))
+    if folds == 0 and len(step_rules) > 1:
+        raise ParameterError("choosing between step rules needs a cross-validation",
+                             where="--folds", hint="give --folds 2 or more")
+    say = progress or (lambda text: None)
+    problems = {r: make_icv_problem(vehicles, names, preset=preset, sets=sets, step_rule=r,
+                                    bounds=bounds, initial=initial, cycles=cycles)
+                for r in step_rules}
+    cvs: dict[str, F.CrossValidation] = {}
+    if folds:
+        for prob in problems.values():
+            F.folds_of(prob.vehicles.groups, folds, seed)
+        for r, prob in problems.items():
+            say(f"cross-validating step_rule {r} ({folds} folds)")
+            cvs[r] = F.cross_validate(prob, folds, seed, loss, f_scale, max_nfev=max_nfev)
+    chosen = min(step_rules, key=lambda r: cvs[r].score) if len(step_rules) > 1 else step_rules[0]
+    prob = problems[chosen]
+    say(f"fitting step_rule {chosen} to {prob.vehicles.n} vehicles")
+    res = F.fit(prob, loss=loss, f_scale=f_scale, max_nfev=max_nfev)
+    if res.plausibility:
+        say("warning: " + "; ".join(res.plausibility))
+    unc = {c.name: c.default for c in prob.map_model.coefficients} | {
+        f.name: getattr(prob.base, f.name) for f in prob.fitted if f.kind == "parameter"}
+    unc_errors = prob.relative_errors(unc)
+    cal = _icv_calibration(name, prob, res, cvs, chosen, loss, f_scale, folds, seed, preset,
+                           dict(sets or {}), description, protocol_notes, __version__,
+                           unc_errors)
+    return CalibrationRun(cal, prob, res, cvs, chosen, F.statistics_by_cycle(unc_errors),
+                          unc_errors)
+
+
+def _icv_calibration(name, prob: ICVProblem, res, cvs, chosen, loss, f_scale, folds, seed,
+                     preset, sets, description, protocol_notes, version, unc_errors):
+    from .driver import _rounded
+    from .file import Calibration
+    from .vehicles import UNIT_COLUMNS_ICV
+
+    v = prob.vehicles
+    params = {f.name: res.values[f.name] for f in prob.fitted if f.kind == "parameter"}
+    coeffs = prob.map_values(res.values)
+    fitted = [{"name": f.name, "kind": f.kind, "unit": f.unit, "value": res.values[f.name],
+               "low": f.low, "high": f.high, "initial": f.initial,
+               "stderr": res.stderr.get(f.name), "at_bound": f.name in res.at_bound}
+              for f in prob.fitted]
+    protocol = {
+        "preset": preset, "fixed": sets, "mode": "icv",
+        "measured": "fuel consumption (L/100 km from mpg), compared with fuel_L_per_100km; the "
+                    "FTP-75 with the hot UDDS plus the cold start on bag 1 "
+                    "(xlsim.icv.coldstart, 0.43/0.57 weighting)",
+        "residual": "FC_model / FC_measured - 1, every vehicle and cycle",
+        "cycles": list(prob.cycles),
+        "measured_columns": dict(v.measured_columns),
+        "unit_columns": {h: f"{t} = {h} x {f:.10g}" for h, (t, f) in UNIT_COLUMNS_ICV.items()},
+        "gearbox": "gear ratios from the row's gear count (xlsim.icv.gearbox.GEAR_SPREADS, "
+                   "geometric; CVT/SCV or 1 gear: 8 steps over 3.40 .. 0.49)",
+        "exclusions": "hybrids (by name, or highway mpg < 1.2 x FTP mpg), rows whose parameters "
+                      "xlsim refuses, rows that cannot follow a cycle at the initial values",
+        "maps": "the engine map regenerated from the fitted Willans coefficients on the "
+                "default grid (full-load curve kept), unrounded",
+        "step_rules_tried": list(cvs) or [chosen],
+        "notes": protocol_notes,
+    }
+    data = {"file": v.source, "sha256": v.sha256, "rows": v.rows_in_file, "rows_used": v.n,
+            "excluded": v.excluded, "ignored_columns": v.ignored_columns,
+            "cycles": list(prob.cycles)}
+    fit = {"method": "scipy.optimize.least_squares (trf, bounded, 2-point Jacobian, "
+                     "parameters normalised to their bounds)",
+           "loss": loss, "f_scale": f_scale, "cost": res.cost, "nfev": res.nfev,
+           "status": res.status, "message": res.message,
+           "max_efficiency_bound": MAX_ENGINE_EFFICIENCY,
+           "max_efficiency": engine_peak_efficiency(prob.data(res.values)),
+           "plausibility_problems": res.plausibility,
+           "statistics": _rounded(res.statistics),
+           "uncalibrated_statistics": _rounded(F.statistics_by_cycle(unc_errors))}
+    cv = None
+    if cvs:
+        cv = {"folds": folds, "seed": seed, "grouped_by": "veh_id (else the row)",
+              "chosen_step_rule": chosen,
+              "by_step_rule": {r: {"statistics": _rounded(c.statistics),
+                                   "score_median_abs_pct": round(c.score, 4)}
+                               for r, c in cvs.items()}}
+    return Calibration(
+        name=name, powertrain="icv", parameters=params, map_model=ENGINE_MODEL.name,
+        map_coefficients=coeffs, step_rule=chosen, description=description,
+        created_utc=_dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
+        xlsim_version=version, fitted=fitted, protocol=protocol, data=data, fit=fit,
+        cross_validation=cv)
