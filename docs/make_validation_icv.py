@@ -2,9 +2,9 @@
 
     PYTHONPATH=src python docs/make_validation_icv.py            (about half an hour on 2 cores)
     PYTHONPATH=src python docs/make_validation_icv.py --erv-only (the ERV block of docs/icv.md)
-    PYTHONPATH=src python docs/make_validation_icv.py --cv A --save cv_A.json   (one candidate's
-        cross-validation, to run the candidates side by side; then
-        PYTHONPATH=src python docs/make_validation_icv.py --from cv_A.json,cv_B.json)
+    PYTHONPATH=src python docs/make_validation_icv.py --part A 3 DIR   (one fit: candidate A's
+        fold 3, or "all" for its fit to every car, saved in DIR, to run the fits side by side);
+    PYTHONPATH=src python docs/make_validation_icv.py --combine DIR    (then: choose, write)
 
 Reads docs/data/epa2022_gasoline_calibration.csv (gasoline cars of the EPA 2022 Test Car List, one
 half of them; docs/validation.md, ICV section), and by the fixed protocol of that section
@@ -44,7 +44,7 @@ ERV_END = "<!-- make_validation_icv erv: end -->"
 
 FOLDS = 5
 SEED = 2022
-MAX_NFEV = 15
+MAX_NFEV = 10
 """Evaluations per fit at most (each runs every car on the UDDS and the HWFET)."""
 CANDIDATES = {
     "A": ("e_ind", "fmep_a_bar", "min_engine_speed_rpm", "cold_start_bag1"),
@@ -198,42 +198,63 @@ def main(argv=None) -> int:
     from xlsim.calibration.icv_fit import calibrate_icv, make_icv_problem
     from xlsim.calibration.vehicles import read_vehicles
 
-    import json
+    import pickle
 
     import numpy as np
 
     t0 = time.perf_counter()
     vehicles = read_vehicles(DATA)
-    only = argv[argv.index("--cv") + 1] if "--cv" in argv else None
-    loaded = argv[argv.index("--from") + 1].split(",") if "--from" in argv else []
+    if "--part" in argv:  # one fit of the protocol, saved for --combine
+        i = argv.index("--part")
+        name, fold, folder = argv[i + 1], argv[i + 2], Path(argv[i + 3])
+        folder.mkdir(parents=True, exist_ok=True)
+        if fold == "all":
+            run = calibrate_icv(vehicles, CANDIDATES[name], name="epa2022-icv", folds=0,
+                                max_nfev=MAX_NFEV, description=DESCRIPTION,
+                                protocol_notes=NOTES)
+            run.problem._cache.clear()
+            out = run
+        else:
+            prob = make_icv_problem(vehicles, CANDIDATES[name])
+            v = prob.vehicles
+            test = F.folds_of(v.groups, FOLDS, SEED)[int(fold)]
+            train = np.setdiff1d(np.arange(v.n), test)
+            res = F.fit(prob.with_vehicles(v.subset(train)), max_nfev=MAX_NFEV)
+            out = {"test": test, "values": res.values,
+                   "errors": prob.relative_errors(res.values, v.subset(test))}
+        (folder / f"{name}_{fold}.pickle").write_bytes(pickle.dumps(out))
+        print(f"{name} {fold}: {time.perf_counter() - t0:.0f} s", flush=True)
+        return 0
     cvs = {}
-    for path in loaded:
-        obj = json.loads(Path(path).read_text(encoding="utf-8"))
-        cvs[obj["name"]] = F.CrossValidation(
-            obj["k"], obj["seed"], {c: np.array(e, dtype=float) for c, e in obj["errors"].items()},
-            obj["statistics"], obj["fold_values"], obj["folds"])
+    runs = {}
+    if "--combine" in argv:
+        folder = Path(argv[argv.index("--combine") + 1])
+        for name in CANDIDATES:
+            prob = make_icv_problem(vehicles, CANDIDATES[name])
+            v = prob.vehicles
+            errors = {c: np.full(v.n, np.nan) for c in prob.cycles}
+            values, folds = [], F.folds_of(v.groups, FOLDS, SEED)
+            for n in range(FOLDS):
+                part = pickle.loads((folder / f"{name}_{n}.pickle").read_bytes())
+                assert np.array_equal(part["test"], folds[n])
+                for c in prob.cycles:
+                    errors[c][part["test"]] = part["errors"][c]
+                values.append(part["values"])
+            cvs[name] = F.CrossValidation(FOLDS, SEED, errors, F.statistics_by_cycle(errors),
+                                          values, [f.tolist() for f in folds])
+            runs[name] = pickle.loads((folder / f"{name}_all.pickle").read_bytes())
     for name, names in CANDIDATES.items():
-        if name in cvs or (only is not None and name != only):
+        if name in cvs:
             continue
         prob = make_icv_problem(vehicles, names)
         print(f"candidate {name}: {', '.join(names)} ({prob.vehicles.n} cars)", flush=True)
         cvs[name] = F.cross_validate(prob, FOLDS, SEED, max_nfev=MAX_NFEV,
                                      progress=lambda n: print(f"  fold {n}", flush=True))
-        print({c: round(s["median_abs_pct"], 2) for c, s in cvs[name].statistics.items()},
-              flush=True)
-        if only is not None:
-            cv = cvs[name]
-            Path(argv[argv.index("--save") + 1]).write_text(json.dumps(
-                {"name": name, "k": cv.k, "seed": cv.seed,
-                 "errors": {c: [None if np.isnan(x) else float(x) for x in e]
-                            for c, e in cv.errors.items()},
-                 "statistics": cv.statistics, "fold_values": cv.fold_values,
-                 "folds": cv.folds}), encoding="utf-8")
-            return 0
     chosen = min(cvs, key=lambda n: cvs[n].score)
     print(f"chosen: {chosen}", flush=True)
-    run = calibrate_icv(vehicles, CANDIDATES[chosen], name="epa2022-icv", folds=0,
-                        max_nfev=MAX_NFEV, description=DESCRIPTION, protocol_notes=NOTES)
+    run = runs.get(chosen) or calibrate_icv(
+        vehicles, CANDIDATES[chosen], name="epa2022-icv", folds=0, max_nfev=MAX_NFEV,
+        description=DESCRIPTION, protocol_notes=NOTES)
     cal = run.calibration
     cal.cross_validation = {
         "folds": FOLDS, "seed": SEED, "grouped_by": "veh_id (else the row)",

@@ -365,3 +365,44 @@ def test_cli_run_icv_and_compare(capsys, tmp_path):
     assert d["icv"] == "midsize-icv" and [r["cycle"] for r in d["table3"]] == ["udds", "hwfet"]
     rc, out = _main(["compare", "--cycles", "udds"], capsys)
     assert rc == 0 and "Table 3" in out.out
+
+
+# -- friction that does not scale with the engine (engine_fixed_friction_share) -----------------------
+def test_fixed_friction_share_by_hand():
+    """P_fuel,k(T, n) = k P_fuel,1(T/k, n) + (1 - k) phi P_0,1(n), with P_0,1 the reference
+    engine's no-load fuel power from make_icv_data's Willans line (independent of the map)."""
+    k, phi = 0.8, 0.3
+    for t, n in ((0.0, 1000.0), (5.0, 1250.0), (150.0, 2500.0), (240.0, 4000.0)):
+        p0_1 = mk.fuel_power_W(0.0, n)
+        want = k * eng.fuel_power_W(ENGINE, t / k, n) + (1 - k) * phi * p0_1
+        assert eng.fuel_power_W(ENGINE, t, n, k, phi) == pytest.approx(want, rel=1e-4)
+        assert eng.no_load_fuel_power_W(ENGINE, n, k, phi) == pytest.approx(
+            (phi + (1 - phi) * k) * p0_1, rel=1e-4)
+    # k = 1: the map as it is, whatever phi
+    assert eng.fuel_power_W(ENGINE, 120.0, 2000.0, 1.0, 0.7) == eng.fuel_power_W(ENGINE, 120.0,
+                                                                                2000.0)
+
+
+def test_a_smaller_engine_keeps_its_fixed_friction_in_a_run():
+    """Idle fuel of a run with k = 0.7: the default share 0.25 keeps a quarter of the reference
+    engine's idle fuel; phi = 0 scales it in full."""
+    p = ICVParameters(engine_torque_scale=0.7)
+    idle = {phi: simulate(p.replace(engine_fixed_friction_share=phi), _const_cycle(0.0, 3),
+                          ENGINE).per_second["P_fuel_W"][0] for phi in (0.0, 0.25)}
+    p0_1 = eng.idle_fuel_power_W(ENGINE, 800.0)
+    assert idle[0.0] == pytest.approx(0.7 * p0_1, rel=1e-12)
+    assert idle[0.25] == pytest.approx((0.25 + 0.75 * 0.7) * p0_1, rel=1e-12)
+
+
+def test_default_gear_ratios_of_a_gear_count():
+    assert gearbox.default_gear_ratios(6) == (3.55, 2.04, 1.38, 1.03, 0.82, 0.67)
+    r8 = gearbox.default_gear_ratios(8)
+    assert len(r8) == 8 and r8[0] == pytest.approx(4.70) and r8[-1] == pytest.approx(0.67)
+    steps = np.array(r8[:-1]) / np.array(r8[1:])
+    assert np.allclose(steps, (4.70 / 0.67) ** (1 / 7))  # geometric
+    r10 = gearbox.default_gear_ratios(10)  # more than 8 gears: 8 steps over the same spread
+    assert len(r10) == 8 and r10[0] == pytest.approx(4.70) and r10[-1] == pytest.approx(0.64)
+    cvt = gearbox.default_gear_ratios(1)
+    assert cvt == gearbox.default_gear_ratios(7, continuously_variable=True)
+    assert len(cvt) == 8 and cvt[0] == pytest.approx(3.40) and cvt[-1] == pytest.approx(0.49)
+    ICVParameters(**{f"gear_ratio_{g + 1}": r for g, r in enumerate(r8)})  # a valid gearbox

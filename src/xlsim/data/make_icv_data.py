@@ -103,7 +103,7 @@ def max_torque_curve_Nm(speed_rpm=SPEED_AXIS_RPM):
 
 
 def fmep_bar(speed_rpm, coefficients=None):
-    """FMEP(n) = a + b (n/1000) + c (n/1000)^2, bar (Heywood 1988, eq. 13.15's form)."""
+    """FMEP(n) = a + b (n/1000) + c (n/1000)^2, bar (Heywood 1988, ch. 13's correlation form)."""
     k = np.asarray(speed_rpm, dtype=float) / 1000.0
     co = _coefficients(coefficients)
     return co["fmep_a_bar"] + co["fmep_b_bar"] * k + co["fmep_c_bar"] * k * k

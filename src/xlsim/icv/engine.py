@@ -23,7 +23,7 @@ Resizing (paper 2.6 by analogy) scales the torque axis: eta_k(T, n) = eta(T / k,
 T_max,k = k T_max. Friction does not scale in full with the engine: a share phi
 (``engine_fixed_friction_share``) of the reference engine's no-load fuel power P_0,1(n) stands for
 friction that does not grow with displacement (valve train, oil and water pumps, accessory drive:
-Heywood 1988, sec. 13.5-13.6) and stays what it is at k = 1, so
+Heywood 1988, ch. 13) and stays what it is at k = 1, so
 
     P_fuel,k(T, n) = k P_fuel,1(T / k, n) + (1 - k) phi P_0,1(n)
 

@@ -33,7 +33,7 @@ DEFAULT_GEAR_EFFICIENCY = 0.97
 FIXED_FRICTION_SHARE = 0.25
 """Default share phi of the no-load fuel power that does not scale with engine size on resizing:
 valve train and accessory drives (oil, water pump), about a quarter of a gasoline engine's motored
-friction (Heywood 1988, Fig. 13-13 and 13-18; our reading, docs/icv.md)."""
+friction (Heywood 1988, ch. 13; our estimate, docs/icv.md)."""
 
 GASOLINE_MJ_PER_L = 32.2
 """Lower heating value of gasoline per litre: 43.4 MJ/kg x 0.742 kg/L (E0)."""
