@@ -48,8 +48,7 @@ MAX_NFEV = 10
 """Evaluations per fit at most (each runs every car on the UDDS and the HWFET)."""
 CANDIDATES = {
     "A": ("e_ind", "fmep_a_bar", "min_engine_speed_rpm", "cold_start_bag1"),
-    "B": ("e_ind", "fmep_a_bar", "engine_fixed_friction_share", "min_engine_speed_rpm",
-          "cold_start_bag1"),
+    "B": ("e_ind", "fmep_a_bar", "cold_start_bag1"),
 }
 """Candidate sets of fitted quantities (engine coefficients and ICV parameters)."""
 DESCRIPTION = ("xlsim's default gasoline engine (Willans line with Heywood FMEP) fitted to the "
@@ -61,14 +60,7 @@ NOTES = ("mass_kg = equivalent test weight; road_load_A/B/C = target coefficient
          "left out")
 
 
-def _table(headers, rows) -> str:
-    out = ["| " + " | ".join(headers) + " |", "|" + "|".join("---" for _ in headers) + "|"]
-    out += ["| " + " | ".join(str(c) for c in r) + " |" for r in rows]
-    return "\n".join(out)
-
-
-def _f(x, d=2):
-    return "n/a" if x is None else f"{x:.{d}f}"
+from make_validation import _f, _table  # noqa: E402 (docs/ is on the path above)
 
 
 def _grouped(keys: list[str], errors: dict) -> list[tuple]:
@@ -158,7 +150,8 @@ def replace_block(path: Path, begin: str, end: str, block: str) -> None:
 
 def erv_block() -> str:
     """ERV and ERV_ICV/ERV_BEV of vehicle A (compact / compact-icv) with the calibrated engine,
-    beside the default engine, without and with resizing."""
+    beside the default engine, without and with resizing; and the resized US combined ratio
+    against the fixed friction share phi."""
     from xlsim.calibration.file import load_calibration
     from xlsim.icv.compare import compare
     from xlsim.icv.presets import get_icv_preset
@@ -169,24 +162,39 @@ def erv_block() -> str:
     bev = get_preset("compact")
     bev_params = bev.parameters()
     bev_data = default_data(bev.battery_table)
+    icv = get_icv_preset("compact-icv")
+
+    def table(params, engine, cycles):
+        return compare("compact", "compact-icv", bev_params=bev_params, bev_data=bev_data,
+                       icv_params=params, icv_engine=engine, delta_mass_kg=100.0, cycles=cycles)
+
     rows = []
     cycles = ("udds", "hwfet", "us_combined")
-    for label, params, engine in (
-            ("default engine", get_icv_preset("compact-icv").parameters(), None),
-            ("epa2022-icv", get_icv_preset("compact-icv").parameters(**cal.overrides()),
-             cal.engine())):
-        t = compare("compact", "compact-icv", bev_params=bev_params, bev_data=bev_data,
-                    icv_params=params, icv_engine=engine, delta_mass_kg=100.0, cycles=cycles)
+    calibrated = icv.parameters(**cal.overrides())
+    for label, params, engine in (("default", icv.parameters(), None),
+                                  ("epa2022-icv", calibrated, cal.engine())):
+        t = table(params, engine, cycles)
+        k = t.icv.resizing.to_dict()["engine_torque_scale"]
         for r in t.table3.to_dict("records"):
             rows.append((label, r["cycle"], _f(r["ED_ICV_MJ_per_100km"], 1),
                          _f(r["ERV_BEV_no_resizing"]), _f(r["ERV_ICV_no_resizing"]),
                          _f(r["ERV_ICV_over_BEV_no_resizing"]), _f(r["ERV_BEV_resized"]),
-                         _f(r["ERV_ICV_resized"]), _f(r["ERV_ICV_over_BEV_resized"])))
-        rz = t.icv.resizing.to_dict()
-        rows.append((label, "engine resized", "", "", "", "", "", str(rz), ""))
-    return "\n".join([ERV_BEGIN, "", _table(
-        ("engine", "cycle", "ED ICV", "ERV BEV", "ERV ICV", "ICV/BEV", "ERV BEV rs",
-         "ERV ICV rs", "ICV/BEV rs"), rows), "", ERV_END])
+                         _f(r["ERV_ICV_resized"]), _f(r["ERV_ICV_over_BEV_resized"]),
+                         _f(k, 4)))
+    sweep = []
+    for phi in (0.0, 0.25, 0.5, 0.75, 1.0):
+        t = table(calibrated.replace(engine_fixed_friction_share=phi), cal.engine(),
+                  ("us_combined",))
+        r = t.table3.to_dict("records")[0]
+        sweep.append((f"{phi:g}", _f(r["ERV_ICV_no_resizing"]), _f(r["ERV_ICV_resized"]),
+                      _f(r["ERV_ICV_over_BEV_no_resizing"]), _f(r["ERV_ICV_over_BEV_resized"])))
+    return "\n".join([
+        ERV_BEGIN, "",
+        _table(("engine", "cycle", "ED ICV", "ERV BEV", "ERV ICV", "ICV/BEV", "ERV BEV rs",
+                "ERV ICV rs", "ICV/BEV rs", "k ICV rs"), rows), "",
+        f"The calibrated engine against the fixed friction share phi (US combined; the "
+        f"calibration's phi: {calibrated.engine_fixed_friction_share:g}):", "",
+        _table(("phi", "ERV ICV", "ERV ICV rs", "ICV/BEV", "ICV/BEV rs"), sweep), "", ERV_END])
 
 
 def main(argv=None) -> int:
@@ -242,7 +250,9 @@ def main(argv=None) -> int:
                 values.append(part["values"])
             cvs[name] = F.CrossValidation(FOLDS, SEED, errors, F.statistics_by_cycle(errors),
                                           values, [f.tolist() for f in folds])
-            runs[name] = pickle.loads((folder / f"{name}_all.pickle").read_bytes())
+            done = folder / f"{name}_all.pickle"
+            if done.exists():  # the fit to all cars, if run beside the folds
+                runs[name] = pickle.loads(done.read_bytes())
     for name, names in CANDIDATES.items():
         if name in cvs:
             continue

@@ -295,7 +295,9 @@ def test_icv_parity_with_a_calibration(icv_cases):
     by_hand = engine_map(coeffs)
     m = IB.read_icv_workbook(case.path)
     np.testing.assert_allclose(m.engine.efficiency, by_hand.efficiency, rtol=1e-15)
-    assert m.sources["engine_map_source"] == "calibration icvtest engine"
+    source = m.sources["engine_map_source"]  # Inputs names the calibration and its constants
+    assert source.startswith("calibration icvtest engine (willans_fmep: e_ind 0.37, ")
+    assert "fmep_a_bar 0.7" in source and "enrich_drop 0.1" in source
 
 
 @needs_soffice

@@ -104,26 +104,38 @@ def calibrate(vehicles: VehicleSet, names=DEFAULT_FIT, *, name: str = "calibrati
     problems = {r: make_problem(vehicles, names, preset=preset, sets=sets, step_rule=r,
                                 bounds=bounds, initial=initial, cycles=cycles)
                 for r in step_rules}
+    cvs, chosen, prob, res, unc_errors = cross_validated_fit(problems, folds, seed, loss, f_scale,
+                                                             say)
+    cal = _calibration(name, prob, res, cvs, chosen, loss, f_scale, folds, seed, preset,
+                       dict(sets or {}), description, protocol_notes, __version__, unc_errors)
+    return CalibrationRun(cal, prob, res, cvs, chosen, F.statistics_by_cycle(unc_errors),
+                          unc_errors)
+
+
+def cross_validated_fit(problems: dict, folds: int, seed: int, loss: str, f_scale: float,
+                        say: Callable[[str], None], max_nfev: int | None = 200):
+    """The steps every calibration takes (BEV and ICV): cross-validate the problem of each step
+    rule (``problems``: {rule: Problem}; ``folds`` 0: none), choose the rule of the lowest
+    cross-validated score, fit it to all vehicles. Returns (cross-validations, chosen rule, its
+    problem, its FitResult, the relative errors at the uncalibrated values)."""
     cvs: dict[str, F.CrossValidation] = {}
     if folds:
         for prob in problems.values():
             F.folds_of(prob.vehicles.groups, folds, seed)  # a bad k fails before any work
         for r, prob in problems.items():
             say(f"cross-validating step_rule {r} ({folds} folds)")
-            cvs[r] = F.cross_validate(prob, folds, seed, loss, f_scale)
-    chosen = min(step_rules, key=lambda r: cvs[r].score) if len(step_rules) > 1 else step_rules[0]
+            cvs[r] = F.cross_validate(prob, folds, seed, loss, f_scale, max_nfev=max_nfev)
+    rules = list(problems)
+    chosen = min(rules, key=lambda r: cvs[r].score) if len(rules) > 1 else rules[0]
     prob = problems[chosen]
     say(f"fitting step_rule {chosen} to {prob.vehicles.n} vehicles")
-    res = F.fit(prob, loss=loss, f_scale=f_scale)
+    res = F.fit(prob, loss=loss, f_scale=f_scale, max_nfev=max_nfev)
     if res.plausibility:
         say("warning: " + "; ".join(res.plausibility))
     unc_errors = prob.relative_errors({c.name: c.default for c in prob.map_model.coefficients}
                                       | {f.name: getattr(prob.base, f.name)
                                          for f in prob.fitted if f.kind == "parameter"})
-    cal = _calibration(name, prob, res, cvs, chosen, loss, f_scale, folds, seed, preset,
-                       dict(sets or {}), description, protocol_notes, __version__, unc_errors)
-    return CalibrationRun(cal, prob, res, cvs, chosen, F.statistics_by_cycle(unc_errors),
-                          unc_errors)
+    return cvs, chosen, prob, res, unc_errors
 
 
 def _rounded(stats: dict) -> dict:

@@ -331,15 +331,22 @@ def usable_vehicles(problem: Problem) -> Problem:
             reasons[i] = "no measurement on the fitted cycles"
     if reasons:
         v = v.exclude(sorted(reasons), reasons.__getitem__)
-    problem = problem.with_vehicles(v)
+    return without_over_capability(problem.with_vehicles(v))
+
+
+def without_over_capability(problem: Problem, machine: str = "motor",
+                            cycle_name: Callable[[str], str] = str) -> Problem:
+    """The problem without the vehicles that cannot follow a cycle at the initial values (seconds
+    over the ``machine``'s capability), each recorded; XlsimError when none is left."""
+    v = problem.vehicles
     if v.n == 0:
         raise XlsimError("no vehicle left to fit (every row was left out)", where=v.source)
     pred = problem.predict(problem.initial())
     over = {i: c for c in problem.cycles for i in np.flatnonzero(pred[c]["over"] > 0)}
     if over:
         secs = {i: int(pred[over[i]]["over"][i]) for i in over}
-        v = v.exclude(sorted(over), lambda i: f"cannot follow {over[i]} ({secs[i]} s over the "
-                                              f"motor's capability)")
+        v = v.exclude(sorted(over), lambda i: f"cannot follow {cycle_name(over[i])} ({secs[i]} s "
+                                              f"over the {machine}'s capability)")
         problem = problem.with_vehicles(v)
     if v.n == 0:
         raise XlsimError("no vehicle left to fit (every row was left out)", where=v.source)

@@ -36,7 +36,7 @@ from typing import Callable
 
 import numpy as np
 
-from ..errors import ParameterError, XlsimError
+from ..errors import ParameterError
 from . import fit as F
 from .vehicles import FTP_CYCLE, VehicleSet
 
@@ -88,12 +88,13 @@ MAP_COEFFICIENTS = ("e_ind", "fmep_a_bar", "fmep_b_bar", "fmep_c_bar", "pmep_0_b
 
 def engine_from(values: dict, battery=None, name: str = "willans_fmep"):
     """The engine map (:class:`xlsim.physics.maps.MachineMap`, default grid and full-load curve,
-    unrounded) of the Willans engine with coefficient ``values``; ``battery`` is unused (the
-    MapModel interface)."""
+    unrounded) of the Willans engine with coefficient ``values``, named with them (the workbook's
+    engine_map_source shows them); ``battery`` is unused (the MapModel interface)."""
     from ..data import make_icv_data as mk
 
-    return mk.engine_map({k: float(values[k]) for k in MAP_COEFFICIENTS if k in values},
-                         name=f"{name} engine")
+    coeffs = {k: float(values[k]) for k in MAP_COEFFICIENTS if k in values}
+    shown = ", ".join(f"{k} {v:.6g}" for k, v in coeffs.items())
+    return mk.engine_map(coeffs, name=f"{name} engine (willans_fmep: {shown})")
 
 
 def engine_peak_efficiency(engine) -> float:
@@ -305,19 +306,7 @@ def usable_icv_vehicles(problem: ICVProblem) -> ICVProblem:
             reasons[i] = "no measurement on the fitted cycles"
     if reasons:
         v = v.exclude(sorted(reasons), reasons.__getitem__)
-    problem = problem.with_vehicles(v)
-    if v.n == 0:
-        raise XlsimError("no vehicle left to fit (every row was left out)", where=v.source)
-    pred = problem.predict(init)
-    over = {i: c for c in problem.cycles for i in np.flatnonzero(pred[c]["over"] > 0)}
-    if over:
-        secs = {i: int(pred[over[i]]["over"][i]) for i in over}
-        v = v.exclude(sorted(over), lambda i: f"cannot follow {model_cycle(over[i])} "
-                                              f"({secs[i]} s over the engine's capability)")
-        problem = problem.with_vehicles(v)
-    if v.n == 0:
-        raise XlsimError("no vehicle left to fit (every row was left out)", where=v.source)
-    return problem
+    return F.without_over_capability(problem.with_vehicles(v), "engine", model_cycle)
 
 
 def make_icv_problem(vehicles: VehicleSet, names, *, preset: str = "compact-icv",
@@ -367,7 +356,7 @@ def calibrate_icv(vehicles: VehicleSet, names=DEFAULT_FIT_ICV, *, name: str = "c
     """Fit ``names`` to the measured fuel of ``vehicles`` and build the ICV calibration (the
     BEV driver's steps, :func:`xlsim.calibration.driver.calibrate`)."""
     from .. import __version__
-    from .driver import CalibrationRun
+    from .driver import CalibrationRun, cross_validated_fit
 
     step_rules = list(dict.fromkeys(step_rules))
     if folds == 0 and len(step_rules) > 1:
@@ -377,22 +366,8 @@ def calibrate_icv(vehicles: VehicleSet, names=DEFAULT_FIT_ICV, *, name: str = "c
     problems = {r: make_icv_problem(vehicles, names, preset=preset, sets=sets, step_rule=r,
                                     bounds=bounds, initial=initial, cycles=cycles)
                 for r in step_rules}
-    cvs: dict[str, F.CrossValidation] = {}
-    if folds:
-        for prob in problems.values():
-            F.folds_of(prob.vehicles.groups, folds, seed)
-        for r, prob in problems.items():
-            say(f"cross-validating step_rule {r} ({folds} folds)")
-            cvs[r] = F.cross_validate(prob, folds, seed, loss, f_scale, max_nfev=max_nfev)
-    chosen = min(step_rules, key=lambda r: cvs[r].score) if len(step_rules) > 1 else step_rules[0]
-    prob = problems[chosen]
-    say(f"fitting step_rule {chosen} to {prob.vehicles.n} vehicles")
-    res = F.fit(prob, loss=loss, f_scale=f_scale, max_nfev=max_nfev)
-    if res.plausibility:
-        say("warning: " + "; ".join(res.plausibility))
-    unc = {c.name: c.default for c in prob.map_model.coefficients} | {
-        f.name: getattr(prob.base, f.name) for f in prob.fitted if f.kind == "parameter"}
-    unc_errors = prob.relative_errors(unc)
+    cvs, chosen, prob, res, unc_errors = cross_validated_fit(problems, folds, seed, loss,
+                                                             f_scale, say, max_nfev)
     cal = _icv_calibration(name, prob, res, cvs, chosen, loss, f_scale, folds, seed, preset,
                            dict(sets or {}), description, protocol_notes, __version__,
                            unc_errors)

@@ -1,7 +1,8 @@
 """The ICV model (part 1 of the paper series, ICV), re-created from physics in xlsim's style.
 
 See docs/icv.md. Modules: :mod:`.params` (the ICV parameter table), :mod:`.engine` (fuel map,
-Willans-line default, idle, fuel cut-off, torque-axis scaling), :mod:`.gearbox` (shift strategy),
+Willans-line default, idle, fuel cut-off, torque-axis scaling), :mod:`.gearbox` (shift strategy; default ratios by gear count), :mod:`.coldstart` (the FTP-75
+from the hot UDDS with a cold start on bag 1, for the calibration),
 :mod:`.simulate` (one run, 0-60 mph with gears, engine resizing), :mod:`.presets` (compact-icv,
 midsize-icv and their BEV pairs), :mod:`.compare` (ICV ERV/FRV and the paper's Table 3),
 :mod:`.commands` (``xlsim run-icv`` and ``xlsim compare``).
