@@ -636,3 +636,49 @@ def test_ftp75_composite_is_the_epa_weighting():
     f1, f2 = 1010.0, 864.0
     want = 0.43 * (1.2 * f1 + f2) / (d1 + d2) + 0.57 * (f1 + f2) / (d1 + d2)
     assert ftp75_composite_per_km(fuel, v, 0.2) == pytest.approx(want, rel=1e-14)
+
+
+def test_shipped_epa2022_icv_is_plausible_and_reproduced():
+    """The shipped ICV calibration: fitted to the file in the repository, its engine plausible, its
+    in-sample errors follow from its values (docs/make_validation_icv.py made it with this
+    engine), its cross-validated errors recorded for the chosen set."""
+    from xlsim.calibration import fit as F
+    from xlsim.calibration.file import load_calibration, shipped_calibrations
+    from xlsim.calibration.icv_fit import make_icv_problem
+    from xlsim.calibration.vehicles import read_vehicles
+    from xlsim.icv.engine import peak_efficiency
+
+    assert "epa2022-icv" in shipped_calibrations()
+    cal = load_calibration("epa2022-icv")
+    assert cal.powertrain == "icv" and cal.map_model == "willans_fmep"
+    for f in cal.fitted:
+        assert f["low"] <= f["value"] <= f["high"], f
+    assert 0.25 < peak_efficiency(cal.engine()) < 0.45
+    data = ROOT / "docs" / "data" / "epa2022_gasoline_calibration.csv"
+    assert cal.data["sha256"] == hashlib.sha256(data.read_bytes()).hexdigest()
+    cv = cal.cross_validation
+    chosen = cv["candidates"][cv["chosen_fit"]]
+    assert chosen["fitted"] == [f["name"] for f in cal.fitted]
+    assert set(chosen["statistics"]) == {"ftp75", "hwfet"}
+    assert chosen["score_median_abs_pct"] == min(c["score_median_abs_pct"]
+                                                 for c in cv["candidates"].values())
+    names = [f["name"] for f in cal.fitted]
+    prob = make_icv_problem(read_vehicles(data), names)
+    assert prob.vehicles.n == cal.data["rows_used"]
+    stats = F.statistics_by_cycle(prob.relative_errors({**cal.parameters,
+                                                        **cal.map_coefficients}))
+    for cycle, s in cal.fit["statistics"].items():
+        assert stats[cycle]["median_abs_pct"] == pytest.approx(s["median_abs_pct"], abs=1e-3)
+        assert stats[cycle]["bias_pct"] == pytest.approx(s["bias_pct"], abs=1e-3)
+
+
+def test_shipped_icv_calibration_runs_from_the_package(capsys):
+    args = ("run", "--powertrain", "icv", "--cycle", "hwfet", "--set", "mass_kg=1500", "--set",
+            "road_load_A_N=130", "--set", "road_load_B_N_per_mps=1.5", "--set",
+            "road_load_C_N_per_mps2=0.4", "--json")
+    rc, out, err = run_cli(capsys, *args, "--calibration", "epa2022-icv")
+    assert rc == 0, err
+    rc, plain, _ = run_cli(capsys, *args)
+    s, p = json.loads(out), json.loads(plain)
+    assert s["fuel_L_per_100km"] != p["fuel_L_per_100km"]
+    assert 3.0 < s["fuel_L_per_100km"] < 12.0
