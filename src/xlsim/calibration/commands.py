@@ -98,7 +98,6 @@ def cmd_calibrate(args) -> int:
     from ..cli import fmt, print_table, warn
     from ..files import atomic_path, check_output_file
     from . import DEFAULT_FIT, report
-    from .driver import calibrate
     from .vehicles import read_vehicles
 
     try:
@@ -116,6 +115,7 @@ def cmd_calibrate(args) -> int:
     else:
         from ..params import parse_assignments
         from ..presets import get_preset
+        from .driver import calibrate
         default_fit = DEFAULT_FIT
     preset = args.preset or ("compact-icv" if icv else "compact")
     get_preset(preset)

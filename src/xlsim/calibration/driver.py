@@ -138,6 +138,33 @@ def cross_validated_fit(problems: dict, folds: int, seed: int, loss: str, f_scal
     return cvs, chosen, prob, res, unc_errors
 
 
+def record_parts(prob: F.Problem, res: F.FitResult, cvs: dict, chosen: str, loss: str,
+                 f_scale: float, folds: int, seed: int, unc_errors: dict, max_efficiency_bound,
+                 max_efficiency) -> tuple[dict, dict, dict | None]:
+    """The ``data``, ``fit`` and ``cross_validation`` records of a calibration file (BEV and
+    ICV alike)."""
+    v = prob.vehicles
+    data = {"file": v.source, "sha256": v.sha256, "rows": v.rows_in_file, "rows_used": v.n,
+            "excluded": v.excluded, "ignored_columns": v.ignored_columns,
+            "cycles": list(prob.cycles)}
+    fit = {"method": "scipy.optimize.least_squares (trf, bounded, 2-point Jacobian, "
+                     "parameters normalised to their bounds)",
+           "loss": loss, "f_scale": f_scale, "cost": res.cost, "nfev": res.nfev,
+           "status": res.status, "message": res.message,
+           "max_efficiency_bound": max_efficiency_bound, "max_efficiency": max_efficiency,
+           "plausibility_problems": res.plausibility,
+           "statistics": _rounded(res.statistics),
+           "uncalibrated_statistics": _rounded(F.statistics_by_cycle(unc_errors))}
+    cv = None
+    if cvs:
+        cv = {"folds": folds, "seed": seed, "grouped_by": "veh_id (else the row)",
+              "chosen_step_rule": chosen,
+              "by_step_rule": {r: {"statistics": _rounded(c.statistics),
+                                   "score_median_abs_pct": round(c.score, 4)}
+                               for r, c in cvs.items()}}
+    return data, fit, cv
+
+
 def _rounded(stats: dict) -> dict:
     return {c: {k: (round(v, 4) if isinstance(v, float) else v) for k, v in s.items()}
             for c, s in stats.items()}
@@ -175,26 +202,10 @@ def _calibration(name, prob: F.Problem, res: F.FitResult, cvs, chosen, loss, f_s
                              if len(cvs) > 1 else "given"),
         "notes": protocol_notes,
     }
-    data = {"file": v.source, "sha256": v.sha256, "rows": v.rows_in_file, "rows_used": v.n,
-            "excluded": v.excluded, "ignored_columns": v.ignored_columns,
-            "cycles": list(prob.cycles)}
-    fit = {"method": "scipy.optimize.least_squares (trf, bounded, 2-point Jacobian, "
-                     "parameters normalised to their bounds)",
-           "loss": loss, "f_scale": f_scale, "cost": res.cost, "nfev": res.nfev,
-           "status": res.status, "message": res.message,
-           "max_efficiency_bound": F.MAX_EFFICIENCY,
-           "max_efficiency": (prob.map_model.max_efficiency(prob.data(res.values))
-                              if maps_fitted else None),
-           "plausibility_problems": res.plausibility,
-           "statistics": _rounded(res.statistics),
-           "uncalibrated_statistics": _rounded(F.statistics_by_cycle(unc_errors))}
-    cv = None
-    if cvs:
-        cv = {"folds": folds, "seed": seed, "grouped_by": "veh_id (else the row)",
-              "chosen_step_rule": chosen,
-              "by_step_rule": {r: {"statistics": _rounded(c.statistics),
-                                   "score_median_abs_pct": round(c.score, 4)}
-                               for r, c in cvs.items()}}
+    data, fit, cv = record_parts(prob, res, cvs, chosen, loss, f_scale, folds, seed, unc_errors,
+                                 F.MAX_EFFICIENCY,
+                                 (prob.map_model.max_efficiency(prob.data(res.values))
+                                  if maps_fitted else None))
     return Calibration(
         name=name, powertrain="bev", parameters=params,
         map_model=prob.map_model.name if maps_fitted else None, map_coefficients=coeffs,

@@ -377,7 +377,7 @@ def calibrate_icv(vehicles: VehicleSet, names=DEFAULT_FIT_ICV, *, name: str = "c
 
 def _icv_calibration(name, prob: ICVProblem, res, cvs, chosen, loss, f_scale, folds, seed,
                      preset, sets, description, protocol_notes, version, unc_errors):
-    from .driver import _rounded
+    from .driver import record_parts
     from .file import Calibration
     from .vehicles import UNIT_COLUMNS_ICV
 
@@ -406,25 +406,8 @@ def _icv_calibration(name, prob: ICVProblem, res, cvs, chosen, loss, f_scale, fo
         "step_rules_tried": list(cvs) or [chosen],
         "notes": protocol_notes,
     }
-    data = {"file": v.source, "sha256": v.sha256, "rows": v.rows_in_file, "rows_used": v.n,
-            "excluded": v.excluded, "ignored_columns": v.ignored_columns,
-            "cycles": list(prob.cycles)}
-    fit = {"method": "scipy.optimize.least_squares (trf, bounded, 2-point Jacobian, "
-                     "parameters normalised to their bounds)",
-           "loss": loss, "f_scale": f_scale, "cost": res.cost, "nfev": res.nfev,
-           "status": res.status, "message": res.message,
-           "max_efficiency_bound": MAX_ENGINE_EFFICIENCY,
-           "max_efficiency": engine_peak_efficiency(prob.data(res.values)),
-           "plausibility_problems": res.plausibility,
-           "statistics": _rounded(res.statistics),
-           "uncalibrated_statistics": _rounded(F.statistics_by_cycle(unc_errors))}
-    cv = None
-    if cvs:
-        cv = {"folds": folds, "seed": seed, "grouped_by": "veh_id (else the row)",
-              "chosen_step_rule": chosen,
-              "by_step_rule": {r: {"statistics": _rounded(c.statistics),
-                                   "score_median_abs_pct": round(c.score, 4)}
-                               for r, c in cvs.items()}}
+    data, fit, cv = record_parts(prob, res, cvs, chosen, loss, f_scale, folds, seed, unc_errors,
+                                 MAX_ENGINE_EFFICIENCY, engine_peak_efficiency(prob.data(res.values)))
     return Calibration(
         name=name, powertrain="icv", parameters=params, map_model=ENGINE_MODEL.name,
         map_coefficients=coeffs, step_rule=chosen, description=description,
