@@ -45,10 +45,10 @@ def vehicle_from_args(args, pt=None):
 
     pt = pt if pt is not None else powertrain.get("bev")
     preset = pt.preset(args.preset)
-    cal = calibration_of(args)
+    cal = calibration_of(args, powertrain=pt.name)
     params = preset.parameters(**{**(cal.overrides() if cal else {}),
                                   **pt.parse_assignments(args.sets)})
     files = {o.dest: getattr(args, o.dest, None) for o in powertrain.POWERTRAIN_OPTIONS
              if o.flag in pt.options}
     data = pt.data(preset.name, files)
-    return preset, params, cal.apply_to(data) if cal else data
+    return preset, params, pt.calibrated(cal, data, files) if cal else data

@@ -104,26 +104,65 @@ def calibrate(vehicles: VehicleSet, names=DEFAULT_FIT, *, name: str = "calibrati
     problems = {r: make_problem(vehicles, names, preset=preset, sets=sets, step_rule=r,
                                 bounds=bounds, initial=initial, cycles=cycles)
                 for r in step_rules}
+    cvs, chosen, prob, res, unc_errors = cross_validated_fit(problems, folds, seed, loss, f_scale,
+                                                             say)
+    cal = _calibration(name, prob, res, cvs, chosen, loss, f_scale, folds, seed, preset,
+                       dict(sets or {}), description, protocol_notes, __version__, unc_errors)
+    return CalibrationRun(cal, prob, res, cvs, chosen, F.statistics_by_cycle(unc_errors),
+                          unc_errors)
+
+
+def cross_validated_fit(problems: dict, folds: int, seed: int, loss: str, f_scale: float,
+                        say: Callable[[str], None], max_nfev: int | None = 200):
+    """The steps every calibration takes (BEV and ICV): cross-validate the problem of each step
+    rule (``problems``: {rule: Problem}; ``folds`` 0: none), choose the rule of the lowest
+    cross-validated score, fit it to all vehicles. Returns (cross-validations, chosen rule, its
+    problem, its FitResult, the relative errors at the uncalibrated values)."""
     cvs: dict[str, F.CrossValidation] = {}
     if folds:
         for prob in problems.values():
             F.folds_of(prob.vehicles.groups, folds, seed)  # a bad k fails before any work
         for r, prob in problems.items():
             say(f"cross-validating step_rule {r} ({folds} folds)")
-            cvs[r] = F.cross_validate(prob, folds, seed, loss, f_scale)
-    chosen = min(step_rules, key=lambda r: cvs[r].score) if len(step_rules) > 1 else step_rules[0]
+            cvs[r] = F.cross_validate(prob, folds, seed, loss, f_scale, max_nfev=max_nfev)
+    rules = list(problems)
+    chosen = min(rules, key=lambda r: cvs[r].score) if len(rules) > 1 else rules[0]
     prob = problems[chosen]
     say(f"fitting step_rule {chosen} to {prob.vehicles.n} vehicles")
-    res = F.fit(prob, loss=loss, f_scale=f_scale)
+    res = F.fit(prob, loss=loss, f_scale=f_scale, max_nfev=max_nfev)
     if res.plausibility:
         say("warning: " + "; ".join(res.plausibility))
     unc_errors = prob.relative_errors({c.name: c.default for c in prob.map_model.coefficients}
                                       | {f.name: getattr(prob.base, f.name)
                                          for f in prob.fitted if f.kind == "parameter"})
-    cal = _calibration(name, prob, res, cvs, chosen, loss, f_scale, folds, seed, preset,
-                       dict(sets or {}), description, protocol_notes, __version__, unc_errors)
-    return CalibrationRun(cal, prob, res, cvs, chosen, F.statistics_by_cycle(unc_errors),
-                          unc_errors)
+    return cvs, chosen, prob, res, unc_errors
+
+
+def record_parts(prob: F.Problem, res: F.FitResult, cvs: dict, chosen: str, loss: str,
+                 f_scale: float, folds: int, seed: int, unc_errors: dict, max_efficiency_bound,
+                 max_efficiency) -> tuple[dict, dict, dict | None]:
+    """The ``data``, ``fit`` and ``cross_validation`` records of a calibration file (BEV and
+    ICV alike)."""
+    v = prob.vehicles
+    data = {"file": v.source, "sha256": v.sha256, "rows": v.rows_in_file, "rows_used": v.n,
+            "excluded": v.excluded, "ignored_columns": v.ignored_columns,
+            "cycles": list(prob.cycles)}
+    fit = {"method": "scipy.optimize.least_squares (trf, bounded, 2-point Jacobian, "
+                     "parameters normalised to their bounds)",
+           "loss": loss, "f_scale": f_scale, "cost": res.cost, "nfev": res.nfev,
+           "status": res.status, "message": res.message,
+           "max_efficiency_bound": max_efficiency_bound, "max_efficiency": max_efficiency,
+           "plausibility_problems": res.plausibility,
+           "statistics": _rounded(res.statistics),
+           "uncalibrated_statistics": _rounded(F.statistics_by_cycle(unc_errors))}
+    cv = None
+    if cvs:
+        cv = {"folds": folds, "seed": seed, "grouped_by": "veh_id (else the row)",
+              "chosen_step_rule": chosen,
+              "by_step_rule": {r: {"statistics": _rounded(c.statistics),
+                                   "score_median_abs_pct": round(c.score, 4)}
+                               for r, c in cvs.items()}}
+    return data, fit, cv
 
 
 def _rounded(stats: dict) -> dict:
@@ -163,26 +202,10 @@ def _calibration(name, prob: F.Problem, res: F.FitResult, cvs, chosen, loss, f_s
                              if len(cvs) > 1 else "given"),
         "notes": protocol_notes,
     }
-    data = {"file": v.source, "sha256": v.sha256, "rows": v.rows_in_file, "rows_used": v.n,
-            "excluded": v.excluded, "ignored_columns": v.ignored_columns,
-            "cycles": list(prob.cycles)}
-    fit = {"method": "scipy.optimize.least_squares (trf, bounded, 2-point Jacobian, "
-                     "parameters normalised to their bounds)",
-           "loss": loss, "f_scale": f_scale, "cost": res.cost, "nfev": res.nfev,
-           "status": res.status, "message": res.message,
-           "max_efficiency_bound": F.MAX_EFFICIENCY,
-           "max_efficiency": (prob.map_model.max_efficiency(prob.data(res.values))
-                              if maps_fitted else None),
-           "plausibility_problems": res.plausibility,
-           "statistics": _rounded(res.statistics),
-           "uncalibrated_statistics": _rounded(F.statistics_by_cycle(unc_errors))}
-    cv = None
-    if cvs:
-        cv = {"folds": folds, "seed": seed, "grouped_by": "veh_id (else the row)",
-              "chosen_step_rule": chosen,
-              "by_step_rule": {r: {"statistics": _rounded(c.statistics),
-                                   "score_median_abs_pct": round(c.score, 4)}
-                               for r, c in cvs.items()}}
+    data, fit, cv = record_parts(prob, res, cvs, chosen, loss, f_scale, folds, seed, unc_errors,
+                                 F.MAX_EFFICIENCY,
+                                 (prob.map_model.max_efficiency(prob.data(res.values))
+                                  if maps_fitted else None))
     return Calibration(
         name=name, powertrain="bev", parameters=params,
         map_model=prob.map_model.name if maps_fitted else None, map_coefficients=coeffs,

@@ -33,15 +33,20 @@ examples:
 """
 
 
-def icv_vehicle(preset_name: str, sets, engine_map=None):
+def icv_vehicle(preset_name: str, sets, engine_map=None, calibration=None):
     """(preset, ICVParameters, engine map) from a preset name (a BEV name means its ICV pair),
-    ``--set`` strings and an optional engine map CSV (through :mod:`xlsim.powertrain`)."""
+    ``--set`` strings, an optional engine map CSV and an optional ICV calibration
+    (:class:`xlsim.calibration.file.Calibration`: its values over the preset's, under ``--set``;
+    its engine instead of the preset's map), through :mod:`xlsim.powertrain`."""
     from .. import powertrain
 
     pt = powertrain.get("icv")
     preset = pt.preset(preset_name)
-    params = preset.parameters(**pt.parse_assignments(sets or []))
-    return preset, params, pt.data(preset.name, {"engine_map": engine_map})
+    params = preset.parameters(**{**(calibration.overrides() if calibration else {}),
+                                  **pt.parse_assignments(sets or [])})
+    files = {"engine_map": engine_map}
+    data = pt.data(preset.name, files)
+    return preset, params, pt.calibrated(calibration, data, files) if calibration else data
 
 
 def cmd_run_icv(args) -> int:
@@ -56,7 +61,10 @@ def cmd_run_icv(args) -> int:
         from ..export import check_per_second_target
 
         check_per_second_target(per_second)
-    preset, params, engine = icv_vehicle(args.preset, args.sets, getattr(args, "engine_map", None))
+    from ..calibration.commands import calibration_of
+
+    preset, params, engine = icv_vehicle(args.preset, args.sets, getattr(args, "engine_map", None),
+                                         calibration_of(args, powertrain="icv"))
     cycle = load_cycle(args.cycle, speed_unit=getattr(args, "speed_unit", None))
     result = simulate(params, cycle, engine)
     warn(result.warnings)
@@ -181,6 +189,9 @@ def register(subparsers) -> None:
     p.add_argument("--engine-map", metavar="CSV", default=None,
                    help="engine efficiency map CSV (torque_Nm rows x speed_rpm columns, like the "
                         "motor map); full-load curve in <stem>_max_torque.csv")
+    from ..calibration.commands import add_calibration_option
+
+    add_calibration_option(p)
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--per-second", metavar="FILE", default=None,
                    help="also write the per-second table: .csv, .parquet (needs pyarrow) or .xlsx")

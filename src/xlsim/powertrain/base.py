@@ -37,8 +37,8 @@ POWERTRAIN_OPTIONS: tuple[Option, ...] = (
     Option("--motor-map", "motor_map", "a motor efficiency map"),
     Option("--generator-map", "generator_map", "a generator efficiency map"),
     Option("--battery-table", "battery_table", "a battery voltage-drop table"),
-    Option("--calibration", "calibration", "a BEV calibration (motor and generator maps, "
-                                           "loss coefficients)"),
+    Option("--calibration", "calibration", "a calibration (xlsim calibrate: a BEV's maps and "
+                                           "values, or an ICV's engine and values)"),
     Option("--engine-map", "engine_map", "an engine efficiency map"),
     Option("--gears", "gears", "a gearbox for the one-gear BEV (erv --gears)"),
     Option("--gear-efficiency", "gear_efficiency", "gear efficiencies (erv --gears)"),
@@ -106,6 +106,12 @@ class Powertrain(Protocol):
         """The data tables of ``preset`` (maps, battery table), with the files of ``files``
         (option ``dest`` -> path or name, e.g. ``{"motor_map": "my.csv"}``) in place of the
         preset's."""
+
+    def calibrated(self, calibration: Any, data: Any, files: Mapping[str, Any] | None = None
+                   ) -> Any:
+        """``data`` with a calibration of this powertrain applied (its maps); one of another
+        powertrain, or one that clashes with a map file of ``files``, is refused."""
+        ...
 
     def simulate(self, params: Any, cycle: Any, data: Any = None, mode: str | None = None
                  ) -> Any:

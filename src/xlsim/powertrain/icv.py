@@ -20,7 +20,7 @@ class ICV:
     title = "ICV (combustion-engine vehicle)"
     modes: tuple[str, ...] = ()
     default_mode = "icv"
-    options = frozenset({"--engine-map"})
+    options = frozenset({"--engine-map", "--calibration"})
     scale_name = "engine_torque_scale"
     default_preset = "compact-icv"
     has_battery = False
@@ -61,6 +61,24 @@ class ICV:
 
         engine_map = dict(files or {}).get("engine_map")
         return engine_map_from(engine_map if engine_map else self.preset(preset).engine_map)
+
+    def calibrated(self, calibration, data, files: Mapping[str, Any] | None = None):
+        """The engine map of an ICV ``calibration`` (:class:`xlsim.calibration.file.Calibration`)
+        in place of ``data`` where it regenerates one, else ``data``; a BEV calibration, or an
+        engine-regenerating one beside ``--engine-map`` (``files["engine_map"]``), is refused
+        (ParameterError). Its parameter values are ``calibration.overrides()``."""
+        from ..errors import ParameterError
+
+        if calibration.powertrain != "icv":
+            raise ParameterError(f"the calibration {calibration.name!r} is for a "
+                                 f"{calibration.powertrain.upper()}, not for --powertrain icv",
+                                 where="--calibration")
+        engine = calibration.engine()
+        if engine is not None and dict(files or {}).get("engine_map"):
+            raise ParameterError(f"the calibration {calibration.name!r} regenerates the engine "
+                                 f"map: give --calibration or --engine-map, not both",
+                                 where="--engine-map")
+        return engine if engine is not None else data
 
     def simulate(self, params, cycle, data=None, mode: str | None = None):
         """:func:`xlsim.icv.simulate.simulate` (``mode`` must be None or ``"icv"``)."""
@@ -118,13 +136,16 @@ class ICV:
                             audit_cells=icv_book.audit_cells)
 
 
-def _build(preset, cycle, mode=None, **kw):
+def _build(preset, cycle, mode=None, data=None, **kw):
     """A new ICV workbook model (:func:`xlsim.workbook.icv_book.build_icv_model`); ``mode`` must
-    be None (an ICV has none)."""
+    be None (an ICV has none); ``data``: an engine map (e.g. a calibration's) instead of the
+    preset's."""
     from ..workbook.icv_book import build_icv_model
 
     if mode not in (None, ICV.default_mode):
         check_mode(ICV(), mode)
+    if data is not None:
+        kw["engine"] = data
     return build_icv_model(preset, cycle, **kw)
 
 

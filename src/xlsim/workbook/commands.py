@@ -144,10 +144,10 @@ def cmd_new(args) -> int:
 
     overrides = pt.parse_assignments(args.sets)
     kw = {}
-    cal = calibration_of(args)  # a BEV's only: --calibration is refused for another powertrain
+    cal = calibration_of(args, powertrain=pt.name)
     if cal is not None:
         overrides = {**cal.overrides(), **overrides}
-        kw["data"] = cal.apply_to(pt.data(args.preset))
+        kw["data"] = pt.calibrated(cal, pt.data(args.preset))
     report = new_workbook(args.path, args.preset, _cycle_arg(args), args.mode,
                           force=args.force, powertrain=pt.name, overrides=overrides, **kw)
     warn(report.warnings)
@@ -190,7 +190,8 @@ def cmd_compute(args) -> int:
     powertrain.refuse_inapplicable(pt, powertrain.given_options(args), "compute",
                                    subject=f"xlsim compute of this {pt.name.upper()} workbook")
     report = compute_workbook(args.path, args.output, backup=not args.no_backup,
-                              resize=not args.no_resize, calibration=calibration_of(args))
+                              resize=not args.no_resize,
+                              calibration=calibration_of(args, powertrain=pt.name))
     warn(report.warnings)
     if args.json:
         out = dict(report.result.summary)
