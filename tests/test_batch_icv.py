@@ -234,3 +234,27 @@ def test_cli_refuses_options_that_do_not_apply(tmp_path, capsys):
     src.write_text("gear_ratio_2\n2.0\n", encoding="utf-8")
     rc, _, err = run_cli(capsys, "batch", str(src), "-o", out)
     assert rc == 2 and "gear_ratio_2" in err
+
+
+def test_cli_with_an_icv_calibration_equals_single_calibrated_runs(tmp_path, capsys):
+    """--calibration epa2022-icv: its values under each row's, its engine map; each row equals
+    the single run `xlsim run --powertrain icv --calibration epa2022-icv --set ...` computes."""
+    from xlsim.icv.commands import icv_vehicle
+    from xlsim.calibration.file import load_calibration
+
+    src, out = tmp_path / "p.csv", tmp_path / "r.csv"
+    src.write_text("mass_kg,frontal_area_m2\n1300,\n1650,2.4\n", encoding="utf-8")
+    rc, _, err = run_cli(capsys, "batch", str(src), "--powertrain", "icv", "--cycle", "hwfet",
+                         "--calibration", "epa2022-icv", "-o", str(out))
+    assert rc == 0, err
+    got = pd.read_csv(out)
+    cal = load_calibration("epa2022-icv")
+    for i, sets in enumerate([["mass_kg=1300"], ["mass_kg=1650", "frontal_area_m2=2.4"]]):
+        _, params, engine = icv_vehicle("compact-icv", sets, calibration=cal)
+        want = simulate(params, load_cycle("hwfet"), engine).summary
+        assert got["ED_f_MJ_per_100km"][i] == pytest.approx(want["ED_f_MJ_per_100km"], rel=1e-12)
+        assert got["t_0_60_s"][i] == pytest.approx(want["t_0_60_s"], rel=1e-12)
+    # and the calibration changes the result (its engine map and values are applied)
+    plain = simulate(icv_vehicle("compact-icv", ["mass_kg=1300"])[1], load_cycle("hwfet"),
+                     icv_vehicle("compact-icv", [])[2]).summary["ED_f_MJ_per_100km"]
+    assert abs(got["ED_f_MJ_per_100km"][0] / plain - 1) > 1e-3

@@ -26,7 +26,7 @@ def test_registry_names_and_lookup():
         assert set(pt.options) <= set(powertrain.OPTION_BY_FLAG)
     assert bev.modes == ("cd", "cs") and icv.modes == ()
     assert bev.scale_name == "motor_torque_scale" and icv.scale_name == "engine_torque_scale"
-    assert not bev.options & icv.options  # each powertrain option belongs to one of them today
+    assert bev.options & icv.options == {"--calibration"}  # a BEV's or an ICV's calibration
     assert powertrain.of_preset("midsize") is bev and powertrain.of_preset("compact-icv") is icv
     assert powertrain.of_preset("no-such") is None
     assert powertrain.of_mode("cs") is bev and powertrain.of_mode("icv") is icv
@@ -77,7 +77,10 @@ def one_line_refusal(rc, out, err, flag, powertrain_name):
 ])
 def test_run_icv_refuses_bev_options(capsys, argv, flag):
     line = one_line_refusal(*run_cli(capsys, "run", "--powertrain", "icv", *argv), flag, "icv")
-    assert "does not take" in line and "is for --powertrain bev" in line
+    if flag == "--calibration":  # a BEV calibration: the ICV takes ICV ones
+        assert "is for a BEV, not for an ICV" in line
+    else:
+        assert "does not take" in line and "is for --powertrain bev" in line
 
 
 def test_run_icv_refuses_the_issues_example_naming_the_first_option(capsys):
@@ -137,7 +140,7 @@ def test_new_icv_refuses_bev_options(capsys, tmp_path, argv, flag):
     assert not out.exists()
 
 
-def test_compute_of_an_icv_workbook_refuses_a_calibration(capsys, tmp_path):
+def test_compute_of_an_icv_workbook_refuses_a_bev_calibration(capsys, tmp_path):
     from xlsim.workbook.compute import new_workbook
 
     book = tmp_path / "icv.xlsx"
@@ -145,7 +148,7 @@ def test_compute_of_an_icv_workbook_refuses_a_calibration(capsys, tmp_path):
     before = book.read_bytes()
     line = one_line_refusal(*run_cli(capsys, "compute", str(book), "--calibration", "epa2022"),
                             "--calibration", "icv")
-    assert "xlsim compute of this ICV workbook" in line
+    assert "is for a BEV, not for an ICV" in line
     assert book.read_bytes() == before  # the workbook is untouched, no backup written
     assert not (tmp_path / "icv.backup.xlsx").exists()
 

@@ -301,7 +301,7 @@ def _bev_results(args, pt, tables, cycles, progress):
     from .presets import get_preset
     from .simulate import default_data
 
-    cal = calibration_of(args)
+    cal = calibration_of(args, powertrain=pt.name)
     base = get_preset(args.preset).parameters(**cal.overrides()) if cal else None
     data = cal.apply_to(default_data(get_preset(args.preset).battery_table)) if cal else None
     mode = args.mode or pt.default_mode
@@ -321,11 +321,17 @@ def _bev_result_keys():
 
 def _icv_results(args, pt, tables, cycles, progress):
     """The ICV batch (:func:`xlsim.batch_icv.iter_batch_icv`: one single run per row), on the
-    preset's engine map or ``--engine-map``."""
+    preset's engine map or ``--engine-map``; with an ICV ``--calibration`` its values under the
+    table's and its engine map."""
     from .batch_icv import iter_batch_icv
+    from .calibration.commands import calibration_of
 
-    engine = pt.data(args.preset, {"engine_map": args.engine_map})
-    return iter_batch_icv(tables, cycles, preset=args.preset, engine=engine, progress=progress)
+    cal = calibration_of(args, powertrain=pt.name)
+    files = {"engine_map": args.engine_map}
+    base = pt.preset(args.preset).parameters(**cal.overrides()) if cal else None
+    engine = pt.calibrated_data(cal, args.preset, files) if cal else pt.data(args.preset, files)
+    return iter_batch_icv(tables, cycles, preset=args.preset, engine=engine, progress=progress,
+                          base=base)
 
 
 def _icv_result_keys():

@@ -50,5 +50,6 @@ def vehicle_from_args(args, pt=None):
                                   **pt.parse_assignments(args.sets)})
     files = {o.dest: getattr(args, o.dest, None) for o in powertrain.POWERTRAIN_OPTIONS
              if o.flag in pt.options}
-    data = pt.data(preset.name, files)
-    return preset, params, pt.calibrated(cal, data, files) if cal else data
+    if cal is not None:
+        return preset, params, pt.calibrated_data(cal, preset.name, files)
+    return preset, params, pt.data(preset.name, files)

@@ -24,7 +24,7 @@ from its coefficients (on the default grid of MODEL.md 8) instead of the preset'
 
 An ICV calibration (``"powertrain": "icv"``, ``--powertrain icv``) is the same file: its
 ``parameters`` are ICV parameters (``xlsim run-icv --list-params``), its ``map`` the engine model
-``willans_fmep`` (:mod:`xlsim.calibration.icv_fit`) whose coefficients regenerate the engine map.
+``willans_fmep`` (:mod:`xlsim.calibration.engine_model`) whose coefficients regenerate the engine map.
 
 Shipped calibrations live in ``xlsim/data/calibrations/<name>.json`` and are named without the
 suffix (``--calibration epa2022``, ``--calibration epa2022-icv``).
@@ -86,7 +86,7 @@ class Calibration:
         (an ICV calibration: (engine,), :meth:`engine`)."""
         if self.map_model is None:
             return None
-        from .fit import MAP_MODELS
+        from .models import MAP_MODELS
 
         model = MAP_MODELS[self.map_model]
         c = {k.name: float(self.map_coefficients[k.name]) for k in model.coefficients}
@@ -210,7 +210,7 @@ def from_dict(obj, source: str = "calibration") -> Calibration:
 
     Raises :class:`CalibrationError` naming ``source`` and the key, and what was expected.
     """
-    from .fit import MAP_MODELS
+    from .models import MAP_MODELS
 
     def where(key):
         return f"{source}: {key}"
@@ -311,14 +311,14 @@ def from_dict(obj, source: str = "calibration") -> Calibration:
 def _check_plausible(cal: Calibration, source: str) -> None:
     """Refuse maps that are not plausible: efficiency at or above
     :data:`xlsim.calibration.fit.MAX_EFFICIENCY` anywhere on the grid (an engine: its peak brake
-    efficiency at or above :data:`xlsim.calibration.icv_fit.MAX_ENGINE_EFFICIENCY`)."""
+    efficiency at or above :data:`xlsim.calibration.engine_model.MAX_ENGINE_EFFICIENCY`)."""
     maps = cal.maps()
     if maps is None:
         return
     import numpy as np
 
     if cal.powertrain == "icv":
-        from .icv_fit import MAX_ENGINE_EFFICIENCY, engine_peak_efficiency
+        from .engine_model import MAX_ENGINE_EFFICIENCY, engine_peak_efficiency
 
         top = engine_peak_efficiency(maps[0])
         if not top < MAX_ENGINE_EFFICIENCY:

@@ -114,8 +114,6 @@ MACHINE_LOSS = MapModel(
     "the default motor and generator maps (MODEL.md 8) from P_loss = k_c T^2 + k_i w^1.5 + "
     "k_m w + P_0; motor eta = P/(P + P_loss), generator eta = max(0, 1 - P_loss/P)")
 
-MAP_MODELS: dict[str, MapModel] = {MACHINE_LOSS.name: MACHINE_LOSS}
-"""Map models by name (the ICV's engine model registers here too, at the end of this module)."""
 
 DEFAULT_BOUNDS: dict[str, tuple[float, float]] = {
     "aux_power_W": (0.0, 3000.0),
@@ -554,4 +552,3 @@ def cross_validate(problem: Problem, k: int = 5, seed: int = 2022, loss: str = "
                            [f.tolist() for f in folds])
 
 
-from . import icv_fit as _icv_fit  # noqa: E402,F401 (registers the ICV engine model in MAP_MODELS)

@@ -45,8 +45,9 @@ def icv_vehicle(preset_name: str, sets, engine_map=None, calibration=None):
     params = preset.parameters(**{**(calibration.overrides() if calibration else {}),
                                   **pt.parse_assignments(sets or [])})
     files = {"engine_map": engine_map}
-    data = pt.data(preset.name, files)
-    return preset, params, pt.calibrated(calibration, data, files) if calibration else data
+    if calibration is not None:
+        return preset, params, pt.calibrated_data(calibration, preset.name, files)
+    return preset, params, pt.data(preset.name, files)
 
 
 def cmd_run_icv(args) -> int:

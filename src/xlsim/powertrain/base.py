@@ -107,9 +107,9 @@ class Powertrain(Protocol):
         (option ``dest`` -> path or name, e.g. ``{"motor_map": "my.csv"}``) in place of the
         preset's."""
 
-    def calibrated(self, calibration: Any, data: Any, files: Mapping[str, Any] | None = None
-                   ) -> Any:
-        """``data`` with a calibration of this powertrain applied (its maps); one of another
+    def calibrated_data(self, calibration: Any, preset: str,
+                        files: Mapping[str, Any] | None = None) -> Any:
+        """:meth:`data` with a calibration of this powertrain applied (its maps); one of another
         powertrain, or one that clashes with a map file of ``files``, is refused."""
         ...
 

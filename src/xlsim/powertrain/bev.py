@@ -62,8 +62,8 @@ class BEV:
         return VehicleData.load(files.get("motor_map"), files.get("generator_map"),
                                 files.get("battery_table") or self.preset(preset).battery_table)
 
-    def calibrated(self, calibration, data, files: Mapping[str, Any] | None = None):
-        """``data`` with a BEV ``calibration``'s maps (:meth:`Calibration.apply_to`); an ICV
+    def calibrated_data(self, calibration, preset: str, files: Mapping[str, Any] | None = None):
+        """:meth:`data` with a BEV ``calibration``'s maps (:meth:`Calibration.apply_to`); an ICV
         calibration is refused (ParameterError). Its parameter values are
         ``calibration.overrides()``."""
         from ..errors import ParameterError
@@ -72,7 +72,7 @@ class BEV:
             raise ParameterError(f"the calibration {calibration.name!r} is for an ICV, not for "
                                  f"a BEV", where="--calibration",
                                  hint="use it with --powertrain icv")
-        return calibration.apply_to(data)
+        return calibration.apply_to(self.data(preset, files))
 
     def simulate(self, params, cycle, data=None, mode: str | None = None):
         """:func:`xlsim.simulate.simulate` in ``mode`` (cd or cs; default cd)."""

@@ -62,9 +62,9 @@ class ICV:
         engine_map = dict(files or {}).get("engine_map")
         return engine_map_from(engine_map if engine_map else self.preset(preset).engine_map)
 
-    def calibrated(self, calibration, data, files: Mapping[str, Any] | None = None):
+    def calibrated_data(self, calibration, preset: str, files: Mapping[str, Any] | None = None):
         """The engine map of an ICV ``calibration`` (:class:`xlsim.calibration.file.Calibration`)
-        in place of ``data`` where it regenerates one, else ``data``; a BEV calibration, or an
+        where it regenerates one, else :meth:`data`; a BEV calibration, or an
         engine-regenerating one beside ``--engine-map`` (``files["engine_map"]``), is refused
         (ParameterError). Its parameter values are ``calibration.overrides()``."""
         from ..errors import ParameterError
@@ -78,7 +78,7 @@ class ICV:
             raise ParameterError(f"the calibration {calibration.name!r} regenerates the engine "
                                  f"map: give --calibration or --engine-map, not both",
                                  where="--engine-map")
-        return engine if engine is not None else data
+        return engine if engine is not None else self.data(preset, files)
 
     def simulate(self, params, cycle, data=None, mode: str | None = None):
         """:func:`xlsim.icv.simulate.simulate` (``mode`` must be None or ``"icv"``)."""

@@ -147,7 +147,7 @@ def cmd_new(args) -> int:
     cal = calibration_of(args, powertrain=pt.name)
     if cal is not None:
         overrides = {**cal.overrides(), **overrides}
-        kw["data"] = pt.calibrated(cal, pt.data(args.preset))
+        kw["data"] = pt.calibrated_data(cal, args.preset)
     report = new_workbook(args.path, args.preset, _cycle_arg(args), args.mode,
                           force=args.force, powertrain=pt.name, overrides=overrides, **kw)
     warn(report.warnings)
