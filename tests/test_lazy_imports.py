@@ -18,7 +18,7 @@ HEAVY = ("numpy", "pandas", "matplotlib", "dask", "distributed", "openpyxl", "xl
          "numba", "lxml", "formulas", "tqdm")
 
 PROBE = """
-import contextlib, io, json, sys
+import contextlib, io, json, os, sys
 from xlsim.cli import main
 out, err = io.StringIO(), io.StringIO()
 with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
@@ -28,13 +28,17 @@ with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
         rc = exc.code
 heavy = %r
 print(json.dumps({"rc": rc, "out": out.getvalue(), "err": err.getvalue(),
-                  "loaded": sorted(m for m in heavy if m in sys.modules)}))
+                  "loaded": sorted(m for m in heavy if m in sys.modules),
+                  "xlsim": sorted(m for m in sys.modules if m.startswith("xlsim")),
+                  "blas_threads": os.environ.get("OPENBLAS_NUM_THREADS")}))
 """ % (HEAVY,)
 
 
 def _loaded(*argv, env_extra=None):
     env = dict(os.environ, PYTHONPATH=str(SRC))
     env.pop("XLSIM_JIT", None)
+    for name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS"):
+        env.pop(name, None)
     env.update(env_extra or {})
     proc = subprocess.run([sys.executable, "-c", PROBE, *argv], capture_output=True, text=True,
                           env=env, timeout=120)
@@ -67,6 +71,63 @@ def test_run_json_imports_numpy_only():
     assert res["rc"] == 0 and json.loads(res["out"])["cycle"] == "udds"
     assert res["loaded"] == ["numpy"]
     assert res["err"] == ""
+
+
+def test_run_json_imports_no_other_command_module():
+    """The parser of ``run`` is cli.py's own: no command module is imported to build it, and
+    neither the analyses, the workbook layer nor the batch engine to run it."""
+    res = _loaded("run", "--cycle", "udds", "--json")
+    assert res["rc"] == 0
+    assert not {"xlsim.workbook.commands", "xlsim.analysis.commands", "xlsim.batch_commands",
+                "xlsim.icv.commands", "xlsim.workbook", "xlsim.analysis", "xlsim.batch",
+                "xlsim.icv"} & set(res["xlsim"])
+
+
+@pytest.mark.parametrize("argv", [["erv", "--decompose"], ["erv", "--json"],
+                                  ["erv", "--decompose", "--modes", "cd", "--cycles",
+                                   "udds,us_combined"]])
+def test_erv_terminal_and_json_import_no_pandas(argv):
+    res = _loaded(*argv)
+    assert res["rc"] == 0, res["err"]
+    assert res["loaded"] == ["numpy"], f"xlsim {' '.join(argv)} imported {res['loaded']}"
+    assert "xlsim.batch_commands" not in res["xlsim"]  # the parser stops at erv's module
+
+
+def test_erv_tables_without_pandas_are_the_dataframes_tables():
+    """The pandas-free terminal output of ``erv --decompose`` prints exactly the DataFrames of
+    the public API (``xlsim.analysis.erv``) formatted by ``format_table``; its JSON holds their
+    records."""
+    pytest.importorskip("pandas")
+    from xlsim.analysis.erv import erv, records, table1, table2
+    from xlsim.analysis.output import format_table
+
+    cycles = "udds,hwfet,us_combined,us06"
+    res = _loaded("erv", "--decompose", "--cycles", cycles)
+    a = erv("compact", cycles=cycles.split(","))
+    for frame in (a.vehicle[["quantity", "value", "unit"]], table1(a.rows), table2(a.rows)):
+        assert format_table(frame) in res["out"]
+    assert len(table2(a.rows)) == 2 * 2 * 4  # modes x resizing x cycles
+    as_json = json.loads(_loaded("erv", "--json", "-", "--cycles", cycles)["out"])
+    assert as_json["rows"] == records(a.rows)
+    assert as_json["vehicle"] == records(a.vehicle)
+
+
+def test_cli_runs_blas_on_one_thread_unless_told_otherwise():
+    """xlsim's commands start numpy with one BLAS thread (docs/performance.md) unless the user
+    set OPENBLAS_NUM_THREADS or OMP_NUM_THREADS; a process that imported numpy before is left
+    alone (the setting could no longer take effect)."""
+    assert _loaded("run", "--json")["blas_threads"] == "1"
+    assert _loaded("run", "--json", env_extra={"OPENBLAS_NUM_THREADS": "2"})["blas_threads"] == "2"
+    assert _loaded("run", "--json", env_extra={"OMP_NUM_THREADS": "2"})["blas_threads"] is None
+    env = dict(os.environ, PYTHONPATH=str(SRC))
+    for name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS"):
+        env.pop(name, None)
+    code = ("import numpy, os, contextlib, io; from xlsim.cli import main\n"
+            "with contextlib.redirect_stdout(io.StringIO()): main(['run', '--json'])\n"
+            "print(os.environ.get('OPENBLAS_NUM_THREADS'))")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
+                          timeout=120)
+    assert proc.stdout.strip() == "None", proc.stderr
 
 
 def test_importtime_of_run_has_no_heavy_module():

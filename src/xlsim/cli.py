@@ -21,7 +21,7 @@ import json
 import math
 import os
 import sys
-from typing import Callable
+from typing import Callable, Iterator
 
 from .errors import XlsimError
 
@@ -357,7 +357,9 @@ def _build_parser(command: str | None):
     p.add_argument("--json", action="store_true", help="print JSON")
     p.set_defaults(func=cmd_resize)
 
-    for register in _extra_commands():
+    # once the command being run has its parser, no other module is imported: none can register
+    # the same name (argparse refuses the conflict in the full parser)
+    for register in _extra_commands(stop=lambda: command is not None and sub.found):
         register(sub)
     return parser, sub
 
@@ -368,23 +370,38 @@ EXTRA_COMMAND_MODULES = ("xlsim.workbook.commands", "xlsim.analysis.commands",
 """Modules that add commands (workbook, analyses, batch): each defines ``register(subparsers)``."""
 
 
-def _extra_commands() -> list[Callable]:
+def _extra_commands(stop: Callable[[], bool] = lambda: False) -> Iterator[Callable]:
+    """The ``register`` functions of EXTRA_COMMAND_MODULES, each module imported when its turn
+    comes; none after ``stop()`` is true (the command being run has its parser)."""
     import importlib
 
-    out = []
     for name in EXTRA_COMMAND_MODULES:
+        if stop():
+            return
         try:
             mod = importlib.import_module(name)
         except ModuleNotFoundError as exc:
             if exc.name and name.startswith(exc.name):
                 continue  # that part of xlsim is not installed
             raise
-        out.append(mod.register)
-    return out
+        yield mod.register
+
+
+BLAS_THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS")
+
+
+def single_threaded_blas() -> None:
+    """Run numpy's BLAS on one thread in a process that has not imported numpy yet, unless the
+    user set OPENBLAS_NUM_THREADS or OMP_NUM_THREADS. xlsim multiplies no large matrices (its
+    work is elementwise), and OpenBLAS starting one thread per core when numpy is imported cost
+    40-60 ms of every command that imports numpy on this 2-core machine (docs/performance.md)."""
+    if "numpy" not in sys.modules and not any(v in os.environ for v in BLAS_THREAD_VARIABLES):
+        os.environ["OPENBLAS_NUM_THREADS"] = "1"
 
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``xlsim`` console script; returns the exit status."""
+    single_threaded_blas()
     argv = sys.argv[1:] if argv is None else list(argv)
     parser = build_parser(argv[0] if argv and not argv[0].startswith("-") else None)
     args = parser.parse_args(argv)

@@ -197,8 +197,8 @@ def warn(lines) -> None:
 # -- erv ------------------------------------------------------------------------------------------
 def cmd_erv(args) -> int:
     from ..cli import vehicle_from_args
-    from .erv import ERV_UNIT, erv, table1, table2
-    from .output import csv_text, format_table, json_text, write_text
+    from .erv import ERV_UNIT, erv, table1_columns, table2_columns
+    from .output import format_columns, json_text, write_text
 
     _check_outputs(args)
     if args.gears is not None:
@@ -209,35 +209,42 @@ def cmd_erv(args) -> int:
     a = erv(preset, params=params, data=data, delta_mass_kg=args.delta_mass_kg,
             cycles=_split(args.cycles), modes=_split(args.modes), progress=_progress(args))
     warn(a.warnings)
-    t1, t2 = table1(a.rows), table2(a.rows)
+    # pandas only for the outputs made of DataFrames (CSV, xlsx, plot): the terminal tables and
+    # JSON are built from the plain rows (issue 16)
     if args.csv is not None:
+        from .output import csv_text
+
         write_text(csv_text(a.rows), args.csv, "--csv")
     if args.json is not None:
         write_text(json_text(a.to_dict()), args.json, "--json")
     if args.xlsx:
-        _erv_xlsx(args.xlsx, a, t1, t2, args.decompose)
+        from .erv import table1, table2
+
+        _erv_xlsx(args.xlsx, a, table1(a.rows), table2(a.rows), args.decompose)
     if args.plot:
         from ..plots import plot_erv
 
         plot_erv(a.rows, args.plot, decompose=args.decompose)
     if _quiet(args):
         return 0
-    m1 = float(a.rows["M_1_kg"].iloc[0])
+    m1 = float(a.row_records[0]["M_1_kg"])
     print(f"xlsim erv: {a.preset} vehicle, M_1 {m1:g} kg -> M_2 {m1 - a.delta_mass_kg:g} kg "
           f"(paper 3.3)")
     print()
-    v = a.vehicle[["quantity", "value", "unit"]]
-    print(format_table(v, index=False, title="Vehicle characteristics"))
+    shown = ("quantity", "value", "unit")
+    print(format_columns(shown, [[r[k] for r in a.vehicle_records] for k in shown],
+                         title="Vehicle characteristics"))
     print()
-    print(format_table(t1, title=f"Table 1: ERV in {ERV_UNIT} (ED_el in CD, ED_f in CS)"))
+    print(format_columns(*table1_columns(a.row_records),
+                         title=f"Table 1: ERV in {ERV_UNIT} (ED_el in CD, ED_f in CS)"))
     r = a.resizing
     print(f"\nresized: motor_torque_scale {r.torque_scale_before:g} -> {r.torque_scale:.6f}, "
           f"0-60 mph {r.t_0_60_after_s:.4f} s (target {r.target_t_0_60_s:.4f} s, goal seek "
           f"tolerance {r.tolerance_s:g} s); us_combined = 0.55 UDDS + 0.45 HWFET")
     if args.decompose:
         print()
-        print(format_table(
-            t2, title=f"Table 2: ERV = (ED_T1-ED_T2)/eta_1 + ED_T2(1/eta_1-1/eta_2), terms in "
+        print(format_columns(
+            *table2_columns(a.row_records), title=f"Table 2: ERV = (ED_T1-ED_T2)/eta_1 + ED_T2(1/eta_1-1/eta_2), terms in "
                       f"{ERV_UNIT}; ED_T in MJ/100 km; eta = ED_T/ED (above 1 with regeneration)"))
     for flag, path in (("csv", args.csv), ("json", args.json), ("xlsx", args.xlsx),
                        ("plot", args.plot)):

@@ -24,6 +24,7 @@ alike, and its eta is ED_T,comb / ED_comb.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 from typing import Iterable, Sequence
 
@@ -72,14 +73,25 @@ def _pd():
     return pd
 
 
+VEHICLE_COLUMNS = ("symbol", "quantity", "value", "unit")
+"""Columns of :attr:`ErvAnalysis.vehicle` (paper Table 1's header block)."""
+
+
 @dataclass
 class ErvAnalysis:
     """Result of :func:`erv`: the long table of rows and the vehicle, with the paper's tables.
 
+    The rows are kept as plain records; the DataFrames are built (and pandas imported) when first
+    asked for, so that the terminal tables and JSON of ``xlsim erv`` need no pandas (issue 16).
+
     Attributes
     ----------
+    row_records : list of dict
+        One plain dict per mode x resizing x cycle, keys :data:`ROW_COLUMNS`.
+    vehicle_records : list of dict
+        Basic vehicle characteristics, keys :data:`VEHICLE_COLUMNS`.
     rows : pandas.DataFrame
-        One row per mode x resizing x cycle, columns :data:`ROW_COLUMNS`.
+        ``row_records`` as a DataFrame, columns :data:`ROW_COLUMNS`.
     vehicle : pandas.DataFrame
         Basic vehicle characteristics (quantity, value, unit), as in the paper's Table 1.
     resizing : xlsim.simulate.Resizing
@@ -87,14 +99,24 @@ class ErvAnalysis:
     preset, delta_mass_kg, modes, cycles : as given.
     """
 
-    rows: object
-    vehicle: object
+    row_records: list[dict]
+    vehicle_records: list[dict]
     resizing: Resizing
     preset: str
     delta_mass_kg: float
     modes: tuple[str, ...]
     cycles: tuple[str, ...]
     warnings: list[str] = field(default_factory=list)
+
+    @functools.cached_property
+    def rows(self):
+        """One row per mode x resizing x cycle (pandas.DataFrame, columns :data:`ROW_COLUMNS`)."""
+        return _pd().DataFrame(self.row_records, columns=list(ROW_COLUMNS))
+
+    @functools.cached_property
+    def vehicle(self):
+        """Basic vehicle characteristics (pandas.DataFrame, columns :data:`VEHICLE_COLUMNS`)."""
+        return _pd().DataFrame(self.vehicle_records, columns=list(VEHICLE_COLUMNS))
 
     @property
     def table1(self):
@@ -112,26 +134,29 @@ class ErvAnalysis:
             "preset": self.preset, "delta_mass_kg": self.delta_mass_kg,
             "modes": list(self.modes), "cycles": list(self.cycles),
             "unit": ERV_UNIT, "resizing": self.resizing.to_dict(),
-            "vehicle": records(self.vehicle), "rows": records(self.rows),
+            "vehicle": [clean_record(r) for r in self.vehicle_records],
+            "rows": [clean_record(r) for r in self.row_records],
             "warnings": list(self.warnings),
         }
 
 
+def clean_record(rec: dict) -> dict:
+    """A row as plain JSON-ready values: NaN as None, numpy scalars as Python numbers."""
+    clean = {}
+    for k, v in rec.items():
+        if isinstance(v, (np.floating, float)):
+            v = None if not np.isfinite(v) else float(v)
+        elif isinstance(v, np.integer):
+            v = int(v)
+        elif isinstance(v, np.bool_):
+            v = bool(v)
+        clean[str(k)] = v
+    return clean
+
+
 def records(frame) -> list[dict]:
     """A DataFrame as a list of dicts with NaN as None and numpy scalars as Python numbers."""
-    out = []
-    for rec in frame.to_dict(orient="records"):
-        clean = {}
-        for k, v in rec.items():
-            if isinstance(v, (np.floating, float)):
-                v = None if not np.isfinite(v) else float(v)
-            elif isinstance(v, np.integer):
-                v = int(v)
-            elif isinstance(v, np.bool_):
-                v = bool(v)
-            clean[str(k)] = v
-        out.append(clean)
-    return out
+    return [clean_record(rec) for rec in frame.to_dict(orient="records")]
 
 
 def resolve_cycles(names: Iterable[str] | None, default: Sequence[str]) -> tuple[list[str], dict]:
@@ -289,11 +314,10 @@ def erv(preset="compact", *, params: Parameters | None = None, data: VehicleData
                     torque_scale_2=variants[v2].motor_torque_scale, t_0_60_1_s=t1,
                     t_0_60_2_s=res.t_0_60_after_s if resized else t2,
                     seconds_over_capability_1=a["over"], seconds_over_capability_2=b["over"]))
-    pd = _pd()
-    frame = pd.DataFrame(rows, columns=list(ROW_COLUMNS))
+    rows = [{c: row[c] for c in ROW_COLUMNS} for row in rows]
     udds_range = runs.get(("cd", "1", "udds"), {}).get("range") if "cd" in modes else None
-    vehicle = vehicle_characteristics(p1, d, delta, res, udds_range, t2)
-    return ErvAnalysis(frame, vehicle, res, pre.name, delta, modes, tuple(names), warnings)
+    vehicle = vehicle_rows(p1, d, delta, res, udds_range, t2)
+    return ErvAnalysis(rows, vehicle, res, pre.name, delta, modes, tuple(names), warnings)
 
 
 def erv_row(ed_1, ed_2, ed_t1, ed_t2, m_1, m_2, **labels) -> dict:
@@ -323,7 +347,14 @@ def erv_row(ed_1, ed_2, ed_t1, ed_t2, m_1, m_2, **labels) -> dict:
 def vehicle_characteristics(p1: Parameters, data: VehicleData, delta: float, res: Resizing,
                             udds_range_km=None, t_0_60_2_s=None):
     """Basic characteristics of vehicles 1 and 2 (paper Table 1's header block) as a DataFrame."""
-    pd = _pd()
+    return _pd().DataFrame(vehicle_rows(p1, data, delta, res, udds_range_km, t_0_60_2_s),
+                           columns=list(VEHICLE_COLUMNS))
+
+
+def vehicle_rows(p1: Parameters, data: VehicleData, delta: float, res: Resizing,
+                 udds_range_km=None, t_0_60_2_s=None) -> list[dict]:
+    """Basic characteristics of vehicles 1 and 2 (paper Table 1's header block) as plain rows,
+    keys :data:`VEHICLE_COLUMNS`."""
     t_peak = float(np.max(data.motor.max_torque_Nm))
     k1, k2 = p1.motor_torque_scale, res.torque_scale
     rows = [
@@ -346,7 +377,7 @@ def vehicle_characteristics(p1: Parameters, data: VehicleData, delta: float, res
         ("t_0_60_2r", "0-60 mph, resized vehicle 2", res.t_0_60_after_s, "s"),
         ("tolerance", "goal seek tolerance on the 0-60 time", res.tolerance_s, "s"),
     ]
-    return pd.DataFrame(rows, columns=["symbol", "quantity", "value", "unit"])
+    return [dict(zip(VEHICLE_COLUMNS, r)) for r in rows]
 
 
 def column_label(mode: str, resized: bool) -> str:
@@ -358,11 +389,21 @@ def table1(rows):
     """Paper Table 1 from :attr:`ErvAnalysis.rows`: cycles as rows, "<mode> <resizing>" columns,
     ERV in MJ/(100 km 100 kg)."""
     pd = _pd()
-    cycles = list(dict.fromkeys(rows["cycle"]))
-    out = pd.DataFrame(index=pd.Index(cycles, name="cycle"))
-    for (mode, resized), g in rows.groupby(["mode", "resized"], sort=False):
-        out[column_label(mode, resized)] = g.set_index("cycle")["ERV_MJ_per_100km_100kg"]
-    return out
+    headers, cols = table1_columns(records(rows))
+    return pd.DataFrame(dict(zip(headers[1:], cols[1:])), index=pd.Index(cols[0], name="cycle"))
+
+
+def table1_columns(rows: Sequence[dict]) -> tuple[list[str], list[list]]:
+    """Table 1 (:func:`table1`) from plain rows (:attr:`ErvAnalysis.row_records`) as
+    ``(headers, columns)``: "cycle", then one column per mode and resizing (None where a
+    cycle has no row)."""
+    cycles = list(dict.fromkeys(r["cycle"] for r in rows))
+    by_label: dict[str, dict] = {}
+    for r in rows:
+        by_label.setdefault(column_label(r["mode"], r["resized"]), {})[r["cycle"]] = \
+            r["ERV_MJ_per_100km_100kg"]
+    return (["cycle", *by_label],
+            [cycles] + [[values.get(c) for c in cycles] for values in by_label.values()])
 
 
 TABLE2_COLUMNS = {
@@ -376,11 +417,17 @@ TABLE2_COLUMNS = {
 
 def table2(rows):
     """Paper Table 2 from :attr:`ErvAnalysis.rows`: one row per mode, resizing and cycle."""
-    t = rows.copy()
-    t["mode"] = t["mode"].map(MODE_LABELS)
-    t["resizing"] = t["resized"].map(RESIZING_LABELS)
-    t = t.set_index(["mode", "resizing", "cycle"])[list(TABLE2_COLUMNS)]
-    return t.rename(columns=TABLE2_COLUMNS)
+    headers, cols = table2_columns(records(rows))
+    return _pd().DataFrame(dict(zip(headers, cols))).set_index(["mode", "resizing", "cycle"])
+
+
+def table2_columns(rows: Sequence[dict]) -> tuple[list[str], list[list]]:
+    """Table 2 (:func:`table2`) from plain rows (:attr:`ErvAnalysis.row_records`) as
+    ``(headers, columns)``: mode, resizing, cycle, then :data:`TABLE2_COLUMNS`' short headers."""
+    return (["mode", "resizing", "cycle", *TABLE2_COLUMNS.values()],
+            [[MODE_LABELS[r["mode"]] for r in rows],
+             [RESIZING_LABELS[bool(r["resized"])] for r in rows],
+             [r["cycle"] for r in rows]] + [[r[k] for r in rows] for k in TABLE2_COLUMNS])
 
 
 # -- gears (the paper's outlook; docs/gears.md) -------------------------------------------------

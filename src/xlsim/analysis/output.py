@@ -68,11 +68,19 @@ def _cell(v, decimals: int) -> str:
 def format_table(frame, index: bool = True, title: str | None = None) -> str:
     """A DataFrame as an aligned plain-text table (numbers right-aligned, text left-aligned).
 
-    Each numeric column gets a number of decimals that suits its magnitude.
+    Each numeric column gets a number of decimals that suits its magnitude
+    (:func:`format_columns`, which prints plain columns the same way without pandas).
     """
     f = frame.reset_index() if index and _has_named_index(frame) else frame
-    headers = [str(c) for c in f.columns]
-    cols = [list(f[c]) for c in f.columns]
+    return format_columns([str(c) for c in f.columns], [list(f[c]) for c in f.columns], title)
+
+
+def format_columns(headers: Sequence[str], cols: Sequence[Sequence], title: str | None = None
+                   ) -> str:
+    """Columns of plain values (``cols[j]`` under ``headers[j]``; None is "n/a") as the aligned
+    plain-text table of :func:`format_table`: what the terminal shows without pandas."""
+    headers = [str(h) for h in headers]
+    cols = [list(c) for c in cols]
     text_cells = []
     numeric = []
     for values in cols:
@@ -88,7 +96,7 @@ def format_table(frame, index: bool = True, title: str | None = None) -> str:
     lines.append("  ".join((h.rjust(w) if num else h.ljust(w))
                            for h, w, num in zip(headers, widths, numeric)).rstrip())
     lines.append("  ".join("-" * w for w in widths))
-    for i in range(len(f)):
+    for i in range(len(cols[0]) if cols else 0):
         lines.append("  ".join((col[i].rjust(w) if num else col[i].ljust(w))
                                for col, w, num in zip(text_cells, widths, numeric)).rstrip())
     return "\n".join(lines)
