@@ -276,9 +276,23 @@ def simulate(params: Parameters, cycle, data: VehicleData | None = None, mode: s
     ``mode`` is "cd" (charge depleting: plug electricity ED_el) or "cs" (charge sustaining, series
     PHEV: fuel ED_f; the battery's charge throughput is the same, the engine puts it back).
     """
-    if mode not in MODES:
-        raise XlsimError(f"unknown mode {mode!r}: expected 'cd' (charge depleting) or 'cs' "
-                         f"(charge sustaining)", where="mode")
+    return simulate_modes(params, cycle, data, (mode,))[mode]
+
+
+def simulate_modes(params: Parameters, cycle, data: VehicleData | None = None,
+                   modes=MODES) -> dict[str, Result]:
+    """:func:`simulate` in each of ``modes`` ("cd", "cs") from one drive through ``cycle``.
+
+    Paper 2.1-2.5 (the per-second physics and the battery) do not depend on the mode, only the
+    summary does (2.6: plug electricity in CD, fuel in CS), so they are computed once and each
+    mode's summary from them: ``{mode: Result}``, each equal to ``simulate(params, cycle, data,
+    mode)``. The results share their per-second arrays (each has its own dict of them).
+    """
+    modes = tuple(modes)
+    for mode in modes:
+        if mode not in MODES:
+            raise XlsimError(f"unknown mode {mode!r}: expected 'cd' (charge depleting) or 'cs' "
+                             f"(charge sustaining)", where="mode")
     p = params
     data = data or default_data()
     v, grade = cycle_arrays(cycle)
@@ -299,12 +313,16 @@ def simulate(params: Parameters, cycle, data: VehicleData | None = None, mode: s
                  "dQ_Ah": trace.dQ_Ah, "SOC_end": trace.soc_end_of_second,
                  "recharge": trace.recharge, "SOC_next": trace.soc_next})
     acc = acceleration_for(p, data.motor)
-    summary, warnings = summarise(p, cycle, cols, trace, acc, data, mode)
-    check_finite(cols, summary, p)
-    extras = {"battery_iterations": trace.iterations}
-    if gears:
-        extras["gears"] = gears
-    return Result(cols, summary, acc, mode, p, warnings, extras=extras)
+    out = {}
+    for n, mode in enumerate(modes):
+        summary, warnings = summarise(p, cycle, cols, trace, acc, data, mode)
+        check_finite(cols if n == 0 else {}, summary, p)  # the columns once: the same arrays
+        extras = {"battery_iterations": trace.iterations}
+        if gears:
+            extras["gears"] = dict(gears)
+        out[mode] = Result(dict(cols) if n else cols, summary, acc, mode, p, warnings,
+                           extras=extras)
+    return out
 
 
 def summarise(p: Parameters, cycle, cols, trace, acc: Acceleration, data: VehicleData, mode: str):
@@ -464,9 +482,14 @@ def _specs_of(p):
 def check_finite(cols, summary, p) -> None:
     """Every per-second value and every summary value finite (None where undefined); else a
     ParameterError naming the input responsible (:data:`NON_FINITE_CULPRITS`), MODEL.md 10."""
-    for key, arr in cols.items():
-        a = np.asarray(arr)
-        if a.dtype.kind == "f" and not np.all(np.isfinite(a)):
+    with np.errstate(over="ignore", invalid="ignore"):
+        # a finite sum means every value is finite (inf and NaN propagate); only a column whose
+        # sum is not (a non-finite value, or an overflow of finite ones) is looked at closely
+        suspects = [key for key, arr in ((k, np.asarray(v)) for k, v in cols.items())
+                    if arr.dtype.kind == "f" and not math.isfinite(arr.sum())]
+    for key in suspects:
+        a = np.asarray(cols[key])
+        if not np.isfinite(a).all():
             i = int(np.argmax(~np.isfinite(a.reshape(-1))))
             where = NON_FINITE_CULPRITS.get(key) or most_extreme_input(p)
             raise ParameterError(

@@ -33,7 +33,7 @@ import numpy as np
 from ..errors import ParameterError, XlsimError
 from ..params import Parameters
 from ..simulate import MODES, Resizing, VehicleData, acceleration_for, default_data, resize_motor
-from ..simulate import simulate
+from ..simulate import simulate, simulate_modes
 from .output import progress_bar
 
 US_COMBINED = "us_combined"
@@ -273,22 +273,27 @@ def erv(preset="compact", *, params: Parameters | None = None, data: VehicleData
     p2r = p2.replace(motor_torque_scale=res.torque_scale)
     variants = {"1": p1, "2": p2, "2r": p2r}
     runs: dict[tuple[str, str, str], dict] = {}
-    warnings: list[str] = []
+    said: dict[tuple[str, str, str], list[str]] = {}
     total = len(modes) * len(variants) * len(loaded)
     with progress_bar(total, "erv", progress) as bar:
-        for mode in modes:
-            for vname, p in variants.items():
-                for cname, cyc in loaded.items():
-                    r = simulate(p, cyc, d, mode)
+        for vname, p in variants.items():
+            for cname, cyc in loaded.items():
+                # one drive serves both modes: only the summary depends on the mode
+                for mode, r in simulate_modes(p, cyc, d, modes).items():
                     s = r.summary
                     runs[(mode, vname, cname)] = {
                         "ED": s[energy_key(mode)], "ED_T": s["ED_T_MJ_per_100km"],
                         "over": s["seconds_over_capability"], "range": s["range_km"]}
-                    for w in r.warnings:
-                        text = f"{cname}, vehicle {vname}, {mode.upper()}: {w}"
-                        if text not in warnings:
-                            warnings.append(text)
-                    bar.update(1)
+                    said[(mode, vname, cname)] = r.warnings
+                bar.update(len(modes))
+    warnings: list[str] = []
+    for mode in modes:
+        for vname in variants:
+            for cname in loaded:
+                for w in said[(mode, vname, cname)]:
+                    text = f"{cname}, vehicle {vname}, {mode.upper()}: {w}"
+                    if text not in warnings:
+                        warnings.append(text)
 
     def get(mode, vname, cname):
         if cname == US_COMBINED:
