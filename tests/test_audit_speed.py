@@ -232,3 +232,106 @@ def test_relative_cache_folder_is_made_absolute(tmp_path, monkeypatch):
         second.release()
     finally:
         slot.release()
+
+
+# -- scan_values: the audit's reading of values and formula cells (issue 16) ----------------------
+PLAIN_SHARED = '<si><t>plain</t></si><si><r><t>ri</t></r><r><t>ch</t></r></si>'
+PLAIN_SHEET = (
+    '<row r="1"><c r="A1"><v>1</v></c><c r="B1" s="2"><v>2.5</v></c><c r="C1"><v>1E-3</v></c>'
+    '<c r="D1" t="s"><v>0</v></c><c r="E1" s="1" t="s"><v>1</v></c><c r="F1" t="n"><v>-0</v></c>'
+    '<c r="G1" t="b"><v>1</v></c><c r="H1" t="b"><v>0</v></c><c r="I1" t="e"><v>#N/A</v></c>'
+    '</row><row r="2"><c r="A2"><f t="shared" ref="A2:C2" si="0">A1*2+$B$1</f><v>4.5</v></c>'
+    '<c r="B2"><f t="shared" si="0"/><v>7.5</v></c><c r="C2"><f t="shared" si="0"/></c>'
+    '<c r="D2" t="str"><f>"x"&amp;"&lt;"</f><v>x&amp;&lt;</v></c>'
+    '<c r="E2" t="str"><f>""</f><v></v></c><c r="G2" s="1"/><c r="H2" s="3" t="n">'
+    '<f aca="false">SUM(A1:B1)</f><v>3.5</v></c></row>'
+    '<row r="4"><c r="A4"><v>-1.5e+300</v></c><c r="B4" t="s"/></row>')
+
+
+def _sheet_text(path):
+    with zipfile.ZipFile(path) as zf:
+        return zf.read("xl/worksheets/sheet1.xml").decode("utf-8")
+
+
+def _same_as_read_cells(path, sheets=None):
+    from xlsim.workbook.sheetxml import scan_values
+
+    values, formulas = read_cells(path, sheets)
+    cells: dict = {}
+    scanned = scan_values(path, sheets, cells)
+    assert scanned == values
+    assert all(type(scanned[k]) is type(values[k]) for k in values)
+    assert set(cells) == set(formulas)
+    assert scan_values(path, sheets) == values
+    return values, cells
+
+
+def test_scan_values_reads_plain_sheets_as_the_xml_parser_does(tmp_path):
+    from xlsim.workbook.sheetxml import _plain_sheet_values
+
+    path = _package(tmp_path / "plain.xlsx", PLAIN_SHEET, PLAIN_SHARED)
+    assert _plain_sheet_values(_sheet_text(path), "Data", ["plain", "rich"], {}, {})  # fast pass
+    values, cells = _same_as_read_cells(path)
+    assert values[("Data", "D2")] == 'x&<' and values[("Data", "E1")] == "rich"
+    assert type(values[("Data", "A1")]) is int and values[("Data", "G1")] is True
+    assert ("Data", "E2") not in values and ("Data", "C2") in cells and ("Data", "G2") not in cells
+    assert len(cells) == 6
+
+
+@pytest.mark.parametrize("odd", [
+    '<c r="A9" t="inlineStr"><is><t>inline</t></is></c>',  # inline string
+    '<c><v>10</v></c>',  # no reference
+    '<c r="A9"> <v>10</v></c>',  # whitespace
+    '<c r="A9" cm="1"><v>10</v></c>',  # another attribute
+    '<c t="n" r="A9"><v>10</v></c>',  # another order
+    '<!-- <c r="A9"><v>10</v></c> -->',  # a comment
+])
+def test_scan_values_reads_any_other_sheet_with_the_xml_parser(tmp_path, odd):
+    from xlsim.workbook.sheetxml import _plain_sheet_values
+
+    sheet = PLAIN_SHEET.replace('<row r="4">', f'<row r="4">{odd}')
+    path = _package(tmp_path / "odd.xlsx", sheet, PLAIN_SHARED)
+    assert not _plain_sheet_values(_sheet_text(path), "Data", ["plain", "rich"], {}, {})
+    values, _ = _same_as_read_cells(path)
+    assert ("Data", "A1") in values
+
+
+def test_scan_values_of_a_prefixed_namespace_is_not_silently_empty(tmp_path):
+    from xlsim.workbook.sheetxml import _plain_sheet_values
+
+    path = _package(tmp_path / "x.xlsx", "", PLAIN_SHARED)
+    text = _sheet_text(path).replace(
+        '<sheetData></sheetData>', '<sheetData><row r="1"><x:c r="A1" xmlns:x="http://schemas.'
+        'openxmlformats.org/spreadsheetml/2006/main"><x:v>5</x:v></x:c></row></sheetData>')
+    assert not _plain_sheet_values(text, "Data", [], {}, {})
+
+
+@pytest.mark.parametrize("book", ["workbook/model.xlsx", "templates/compact-icv.xlsx"])
+def test_scan_values_equals_the_xml_parser_on_the_shipped_workbooks(book):
+    from xlsim.workbook.recalc import _sheet_parts
+    from xlsim.workbook.sheetxml import _plain_sheet_values
+
+    path = ROOT / book
+    values, cells = _same_as_read_cells(path)
+    assert len(cells) > 10_000
+    with zipfile.ZipFile(path) as zf:  # every sheet took the fast pass
+        for name, part in _sheet_parts(zf).items():
+            assert _plain_sheet_values(zf.read(part).decode("utf-8"), name, [""] * 100_000,
+                                       {}, {}), name
+
+
+@needs_soffice
+def test_scan_values_equals_the_xml_parser_on_libreoffices_file(tmp_path):
+    out = recalc.recalc_libreoffice(ROOT / "templates" / "compact.xlsx", tmp_path)
+    values, cells = _same_as_read_cells(out)
+    assert len(cells) > 10_000
+
+
+@pytest.mark.parametrize("text", [
+    '<c r="A1"><f>1</f><v>1</v></c><c r="A2"><f t="shared" si="0"/><v>2</v></c>',
+    '<c r="A1"><f>1</f> <v>1</v></c><c r="A2"><f>1</f><v>2</v></c>',  # whitespace
+    '<c r="A3"><f t="shared" si="0"/><v t="x">3</v></c><c r="A4"><f>2</f></c><c r="A5"><v>5</v>'
+    '</c><c r="A6"><f>3</f><v/></c>',  # attributes, no value, a constant, an empty value
+])
+def test_fast_removal_of_formula_values_equals_the_general_pattern(text):
+    assert recalc._remove_formula_values(text) == recalc._FORMULA_THEN_VALUE.subn(r"\1", text)

@@ -18,7 +18,7 @@ from ..simulate import acceleration_for
 from . import layout as L
 from .recalc import (Difference, compare_values, find_soffice, poison_cached_values,
                      recalc_formulas)
-from .sheetxml import read_cells
+from .sheetxml import read_cells, scan_values
 
 DEFAULT_REL_TOL = 1e-9
 DEFAULT_ABS_FLOOR = 1e-9
@@ -170,8 +170,7 @@ class _Recalculation:
         """The recalculated values. ``constants``: the workbook's own values of ``sheets``, when
         the caller has read them (the formulas package reports formula cells only)."""
         if self.run is not None:
-            values, _ = read_cells(self.run.wait(), self.sheets, formulas=False)
-            return values, "LibreOffice (recalculation forced)"
+            return scan_values(self.run.wait(), self.sheets), "LibreOffice (recalculation forced)"
         values = recalc_formulas(self.blank)
         if constants is None:
             constants, _ = read_cells(self.path, self.sheets, formulas=False)
@@ -251,7 +250,8 @@ def audit_model(path: str | Path, evaluator: str = "auto", rel_tol: float = DEFA
         pt = (_icv if icv else _bev)(path)
         bar.set_description_str("audit: reading the workbook")
         bar.update(1)
-        values, formulas = read_cells(path, pt.sheets)
+        formulas: dict = {}  # the formula cells (their keys: the text is not compared here)
+        values = scan_values(path, pt.sheets, formulas)
         bar.set_description_str("audit: recalculating")
         bar.update(1)
         recalculated, name = job.result(constants=values)

@@ -554,6 +554,23 @@ def _poison_cell(match: re.Match, value: float, mode: str) -> str:
 #: cell's children f, v, is), removed in one substitution over the whole part.
 _FORMULA_THEN_VALUE = re.compile(
     r"(<f\b[^>]*?/>|<f\b[^>]*?>[^<]*</f>)\s*<v\b[^>]*?(?:/>|>[^<]*</v>)")
+_VALUE_AFTER_FORMULA = re.compile(r"</f><v>[^<]*</v>")
+_VALUE_AFTER_EMPTY_FORMULA = re.compile(r"/><v>[^<]*</v>")  # in a cell only <f .../> precedes <v>
+
+
+def _remove_formula_values(text: str) -> tuple[str, int]:
+    """``text`` (a sheet's XML) without the cached value of any formula cell, and how many were
+    removed: what ``_FORMULA_THEN_VALUE.subn(r"\1", text)`` gives, first by the two literal
+    forms XlsxWriter, Excel and LibreOffice write (``</f><v>..</v>``, ``<f .../><v>..</v>``:
+    about three times faster), then, only when some formula is left with a value in another form
+    (whitespace, attributes on ``<v>``), by the general pattern."""
+    text, n = _VALUE_AFTER_FORMULA.subn("</f>", text)
+    text, n2 = _VALUE_AFTER_EMPTY_FORMULA.subn("/>", text)
+    n += n2
+    if n < text.count("<f>") + text.count("<f ") + text.count("<f/"):
+        text, n3 = _FORMULA_THEN_VALUE.subn(r"\1", text)
+        n += n3
+    return text, n
 
 
 def poison_cached_values(src: Path, dst: Path, sheets: Iterable[str], value: float = -999999.0,
@@ -607,7 +624,7 @@ def poison_cached_values(src: Path, dst: Path, sheets: Iterable[str], value: flo
                 if info.filename in targets:
                     text = data.decode("utf-8")
                     if mode == "remove" and "<![CDATA[" not in text:
-                        text, n = _FORMULA_THEN_VALUE.subn(r"\1", text)
+                        text, n = _remove_formula_values(text)
                         data = text.encode("utf-8")
                         changed += n
                     else:

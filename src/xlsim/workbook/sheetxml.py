@@ -177,3 +177,95 @@ def read_cells(path: str | Path, sheets: Iterable[str] | None = None, values: bo
         raise WorkbookError(f"cannot read the workbook's sheets: {type(exc).__name__}: {exc}",
                             where=str(path)) from None
     return out_values, out_formulas
+
+
+# -- values in one regular-expression pass per sheet (the audit's reading) --------------------
+_PLAIN_CELL = None
+
+
+def _plain_cell_pattern():
+    """One whole cell as LibreOffice, XlsxWriter and Excel write it: ``<c r="REF" [s="N"]
+    [t="T"]>``, an optional formula ``<f ...>text</f>`` or ``<f .../>``, an optional value
+    ``<v>text</v>``, ``</c>`` (or ``<c .../>``), nothing else and no whitespace between. Groups:
+    reference, type (empty for a number), "<f" for a formula cell, value text."""
+    global _PLAIN_CELL
+    if _PLAIN_CELL is None:
+        import re
+
+        _PLAIN_CELL = re.compile(
+            r'<c r="([A-Z]{1,3}[0-9]{1,7})"(?: s="[0-9]+")?(?: t="([a-zA-Z]+)")?'
+            r'(?:/>|>(?:(<f)[^<>]*(?:/>|>[^<]*</f>))?(?:<v>([^<]*)</v>)?</c>)')
+    return _PLAIN_CELL
+
+
+def _plain_sheet_values(text: str, sheet: str, strings: list[str], values: CellMap,
+                        formulas: dict | None = None) -> bool:
+    """The cached values of one sheet's XML ``text`` into ``values`` (and, with ``formulas``, the
+    keys of its formula cells into it, mapped to None), as :func:`read_cells` reads them, when
+    every cell is written plainly (:func:`_plain_cell_pattern`): True. False, and nothing
+    added, when any is not (inline strings, other attributes, whitespace, comments, CDATA, a
+    namespace prefix): the caller reads that sheet with the XML parser. The work per cell is
+    done by the regular expression and list comprehensions, not by a loop of Python code."""
+    import re
+
+    if ("<sheetData" not in text or "<!--" in text or "<![CDATA[" in text
+            or re.search(r"<[A-Za-z_][\w.-]*:c[\s>/]", text)):
+        return False
+    found = _plain_cell_pattern().findall(text)
+    if len(found) != text.count("<c ") + text.count("<c>") + text.count("<c/>"):
+        return False  # some cell is not written plainly
+    numbers = [(ref, v) for ref, t, f, v in found if v and (not t or t == "n")]
+    values.update(zip([(sheet, ref) for ref, _ in numbers],
+                      map(_cast_number, [v for _, v in numbers])))
+    others = [(ref, t, v) for ref, t, f, v in found if v and t and t != "n"]
+    if others:
+        import html
+
+        for ref, t, v in others:
+            if t == "s":
+                values[(sheet, ref)] = strings[int(v)]
+            elif t == "b":
+                values[(sheet, ref)] = bool(int(v))
+            else:  # str, e (error text), d (ISO date text)
+                values[(sheet, ref)] = html.unescape(v) if "&" in v else v
+    if formulas is not None:
+        formulas.update(dict.fromkeys([(sheet, ref) for ref, t, f, v in found if f]))
+    return True
+
+
+def scan_values(path: str | Path, sheets: Iterable[str] | None = None,
+                formulas: dict | None = None) -> CellMap:
+    """The cached values of the named sheets (all when None), the ``values`` of
+    :func:`read_cells`, read with one regular-expression pass over each sheet whose cells are
+    all written plainly (LibreOffice's and XlsxWriter's sheets: about half the CPU time of the
+    XML parser on the model workbook) and with the XML parser otherwise. ``formulas`` (a dict), when given, receives
+    the key of every formula cell (the keys of :func:`read_cells`' formulas; the values are None
+    where the fast pass read the sheet, the formula text elsewhere). The keys of both come in
+    the file's order within each kind of value (numbers, then text), not cell by cell.
+    ``xlsim audit`` reads the workbook and LibreOffice's recalculated copy with it."""
+    from .recalc import _check_is_xlsx, _sheet_lookup, _sheet_parts
+
+    path = Path(path)
+    _check_is_xlsx(path)
+    out: CellMap = {}
+    try:
+        with zipfile.ZipFile(path) as zf:
+            parts = _sheet_parts(zf)
+            lookup = _sheet_lookup(parts)
+            strings = _shared_strings(zf)
+            for name in (list(parts) if sheets is None else list(sheets)):
+                real = lookup.get(name.upper())
+                if real is None:
+                    raise WorkbookError(f"no sheet named {name!r} (sheets: {', '.join(parts)})",
+                                        where=str(path))
+                text = zf.read(parts[real]).decode("utf-8")
+                if not _plain_sheet_values(text, real, strings, out, formulas):
+                    _read_sheet(zf, parts[real], real, strings, out,
+                                {} if formulas is None else formulas, True, formulas is not None)
+    except WorkbookError:
+        raise
+    except (KeyError, IndexError, ValueError, SyntaxError, OSError, UnicodeDecodeError,
+            zipfile.BadZipFile) as exc:
+        raise WorkbookError(f"cannot read the workbook's sheets: {type(exc).__name__}: {exc}",
+                            where=str(path)) from None
+    return out
