@@ -6,7 +6,9 @@ Run: PYTHONPATH=src python benchmarks/bench_startup.py [--repeat 9] [--audit-rep
 * ``xlsim.run("udds")`` against ``simulate`` on the same vehicle, in-process (alternating rounds,
   median of round medians). Goal: within 1.3x.
 * whole processes (wall clock, median of alternating rounds): bare Python (``python -c pass``)
-  and ``import numpy`` as anchors (every process from bytecode, as installed); ``xlsim run --cycle udds --json`` (goal <= 0.12 s),
+  and ``import numpy`` (as it is, and with ``OPENBLAS_NUM_THREADS=1`` as xlsim's CLI runs it:
+  the floor of every command that needs numpy) as anchors (every process from bytecode, as
+  installed); ``xlsim run --cycle udds --json`` (goal <= 0.12 s),
   ``xlsim cycles`` and ``xlsim params`` (<= 0.1 s), ``xlsim --help``, ``xlsim erv --decompose``
   without ``--plot`` (<= 0.3 s), and ``XLSIM_JIT=1 xlsim run`` (numba's cache warm).
 * ``xlsim audit workbook/model.xlsx`` against LibreOffice's own forced recalculation of that
@@ -35,6 +37,8 @@ def env_with(**extra) -> dict:
     env = dict(os.environ)
     env["PYTHONPATH"] = str(ROOT / "src") + os.pathsep + env.get("PYTHONPATH", "")
     env.pop("XLSIM_JIT", None)
+    for name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS"):  # as a user's shell has them
+        env.pop(name, None)
     # as an installed package runs: from bytecode (pip compiles it at install), not recompiling
     # every module in every process as PYTHONDONTWRITEBYTECODE=1 makes it
     env.pop("PYTHONDONTWRITEBYTECODE", None)
@@ -122,6 +126,9 @@ def main() -> int:
     cases = {
         "python -c pass": ([py, "-c", "pass"], env),
         "python -c 'import numpy'": ([py, "-c", "import numpy"], env),
+        # the floor of a numpy command: xlsim's CLI runs OpenBLAS on one thread (cli.py)
+        "import numpy, OPENBLAS_NUM_THREADS=1": ([py, "-c", "import numpy"],
+                                                 env_with(OPENBLAS_NUM_THREADS="1")),
         "xlsim --help": (x + ["--help"], env),
         "xlsim cycles": (x + ["cycles"], env),
         "xlsim params": (x + ["params"], env),
@@ -136,10 +143,13 @@ def main() -> int:
     goals = {"xlsim run --cycle udds --json": 0.12, "xlsim cycles": 0.1, "xlsim params": 0.1,
              "xlsim erv --decompose": 0.3}
     bare = med["python -c pass"]
+    floor = med["import numpy, OPENBLAS_NUM_THREADS=1"]
     print(f"whole processes, median of {args.repeat} alternating rounds: wall clock (CPU time):")
     for k, v in med.items():
         goal = (f"; goal <= {goals[k]:g} s: {verdict(v <= goals[k])}" if k in goals else "")
-        print(f"  {k:44s} {v:.3f} s ({cpu[k]:.3f} s)  x{v / bare:.1f} bare Python{goal}")
+        over = (f", numpy floor + {(v - floor) * 1e3:.0f} ms"
+                if k.startswith(("xlsim run", "xlsim erv")) else "")
+        print(f"  {k:44s} {v:.3f} s ({cpu[k]:.3f} s)  x{v / bare:.1f} bare Python{over}{goal}")
 
     # -- the compiled path's break-even ---------------------------------------------------------
     probe = ("import time; t = time.perf_counter(); import xlsim; from xlsim.physics import jit; "

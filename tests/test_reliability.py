@@ -171,6 +171,33 @@ def test_entity_expansion_and_external_entities_refused(base, tmp_path, dtd, ent
     assert "passwd" not in str(e.value) and "lollol" not in str(e.value)
 
 
+@pytest.mark.parametrize("hostile", ["dtd", "long-text"])
+def test_audit_refuses_hostile_workbooks_as_the_reader_does(base, tmp_path, hostile):
+    """``xlsim audit`` starts LibreOffice after the package's bounds and every part's prolog
+    are checked (a DTD is refused before anything parses the file), and the full scan of every
+    part runs before xlsim's own parsers read it: the same refusal as read_workbook's."""
+    from xlsim.workbook.audit import audit_model
+    from xlsim.workbook.reader import MAX_TEXT_BYTES, check_workbook_file
+
+    if hostile == "dtd":
+        bad = rewrite_parts(base, tmp_path / "dtd.xlsx", _with_dtd(LOL, "xl/workbook.xml",
+                                                                   "&lol9;"))
+        with pytest.raises(WorkbookError, match="DTD"):
+            check_workbook_file(bad, scan_parts=False)
+    else:
+        def fn(name, data, parts):
+            if name != parts["Inputs"]:
+                return data
+            return data.replace(b"</sheetData>", b"</sheetData>" + b"x" * (MAX_TEXT_BYTES + 10))
+        bad = rewrite_parts(base, tmp_path / "long.xlsx", fn)
+        check_workbook_file(bad, scan_parts=False)  # only the full scan sees it
+    with pytest.raises(WorkbookError) as by_reader:
+        read_workbook(bad)
+    with pytest.raises(WorkbookError) as by_audit:
+        audit_model(bad)
+    assert str(by_audit.value) == str(by_reader.value)
+
+
 def test_defusedxml_is_what_openpyxl_parses_with(base, tmp_path):
     """Independently of xlsim's own prolog check, openpyxl (through defusedxml) refuses the DTD."""
     import openpyxl

@@ -238,7 +238,9 @@ def audit_model(path: str | Path, evaluator: str = "auto", rel_tol: float = DEFA
     from .reader import workbook_powertrain
 
     path = Path(path)
-    icv = workbook_powertrain(path) == "icv"
+    # the package's bounds only: LibreOffice starts at once; the scan of every part
+    # (check_workbook_file) runs in the reader, before any XML parser of xlsim reads the file
+    icv = workbook_powertrain(path, scan_parts=False) == "icv"
     if icv:
         from .icv_layout import SHEETS as sheets
     else:
@@ -268,14 +270,13 @@ def audit_model(path: str | Path, evaluator: str = "auto", rel_tol: float = DEFA
             {c.rstrip("0123456789") for s, c in formulas if s == L.CALC}):
         report.notes.append("Calc's gear blocks do not match the gearbox on Inputs: run xlsim "
                             "compute to lay Calc and Accel out anew")
-    recal_f = {k: recalculated.get(k) for k in formulas}
-    d1 = compare_values(cached, recal_f, rel_tol, abs_floor)
-    report.differences["cached"] = drop_equivalent_lookups(d1, cached, recal_f, pt.pairs,
+    # compared on the cells of the first map: a cell LibreOffice left out reads as absent
+    d1 = compare_values(cached, recalculated, rel_tol, abs_floor)
+    report.differences["cached"] = drop_equivalent_lookups(d1, cached, recalculated, pt.pairs,
                                                            pt.result_pairs)
     report.checked["cached"] = len(formulas)
-    recal_e = {k: recalculated.get(k) for k in engine}
-    d2 = compare_values(engine, recal_e, rel_tol, abs_floor)
-    report.differences["engine"] = drop_equivalent_lookups(d2, engine, recal_e, pt.pairs,
+    d2 = compare_values(engine, recalculated, rel_tol, abs_floor)
+    report.differences["engine"] = drop_equivalent_lookups(d2, engine, recalculated, pt.pairs,
                                                            pt.result_pairs)
     report.checked["engine"] = len(engine)
     missing = [k for k in engine if k not in formulas]

@@ -80,8 +80,14 @@ SCAN_CHUNK_BYTES = 1024 * 1024
 """Bytes unpacked at a time by the streaming scan (its memory stays a few MiB)."""
 
 
-def check_workbook_file(path: str | Path) -> Path:
-    """Refuse what is not a readable .xlsx/.xlsm package, before openpyxl sees it."""
+def check_workbook_file(path: str | Path, scan_parts: bool = True) -> Path:
+    """Refuse what is not a readable .xlsx/.xlsm package, before openpyxl sees it.
+
+    ``scan_parts=False`` checks the package (size, parts, unpacked sizes: what bounds the memory
+    of reading it) and each XML part's prolog (no DTD) and dimension record, but does not
+    stream through every part (text runs, row and cell counts): for a caller that parses no
+    worksheet before it calls this again with the scan (``xlsim audit`` starts LibreOffice
+    first)."""
     path = Path(path)
     if not path.exists():
         raise WorkbookError("no such file", where=str(path))
@@ -151,6 +157,8 @@ def check_workbook_file(path: str | Path) -> Path:
                             where=str(path),
                             hint="if this is your workbook, open it in Excel or LibreOffice and "
                                  "save it again")
+            if not scan_parts:
+                return path
             sheet_of = _sheet_names_by_part(z)
             for info in infos:
                 if _is_xml_part(info.filename):
@@ -1003,13 +1011,14 @@ def foreign_content(path: Path, wb, sheets: dict, all_sheets=L.SHEETS,
     return found
 
 
-def workbook_powertrain(path: str | Path) -> str:
+def workbook_powertrain(path: str | Path, scan_parts: bool = True) -> str:
     """"icv" for a workbook with an EngineMap sheet (xlsim's ICV workbook), else "bev".
 
-    Reads only the package's sheet list (after :func:`check_workbook_file`); a workbook with both
-    an EngineMap and a MotorMap sheet is refused as ambiguous.
+    Reads only the package's sheet list, with a regular expression (after
+    :func:`check_workbook_file`, ``scan_parts`` passed on); a workbook with both an EngineMap
+    and a MotorMap sheet is refused as ambiguous.
     """
-    path = check_workbook_file(path)
+    path = check_workbook_file(path, scan_parts)
     with zipfile.ZipFile(path) as z:
         head = z.read("xl/workbook.xml")[:MAX_PART_BYTES].decode("utf-8", errors="replace")
     sheets = set(re.findall(r'<(?:\w+:)?sheet\b[^>]*\bname="([^"]*)"', head))

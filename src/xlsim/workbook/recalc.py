@@ -703,6 +703,10 @@ def _compare_one(expected: object, actual: object, rel_tol: float, abs_floor: fl
     return "type"
 
 
+_ABSENT = object()
+"""Stands for a cell missing from the actual map (compare_values)."""
+
+
 def compare_values(expected: CellMap, actual: CellMap, rel_tol: float = 1e-9,
                    abs_floor: float = 1e-9) -> list[Difference]:
     """Compare two cell maps on the cells of *expected*; return the differences, sorted.
@@ -710,28 +714,30 @@ def compare_values(expected: CellMap, actual: CellMap, rel_tol: float = 1e-9,
     Numbers match when ``|a - b| <= max(rel_tol * max(|a|, |b|), abs_floor)``; text and error
     strings must be equal; booleans equal booleans or exactly 1/0; an expected None or ``""``
     matches an absent, None or ``""`` actual. Cells only in *actual* are ignored. Pairs of numbers
-    are compared in arrays (numpy), the rest cell by cell.
+    are compared in arrays (numpy), the rest cell by cell; the pairs are sorted out by list
+    comprehensions, not by a loop of Python code over every cell.
     """
+    from itertools import compress
+
+    keys = list(expected)
+    exp = list(expected.values())
+    act = [actual.get(k, _ABSENT) for k in keys]
+    numbers = (float, int)  # exactly: bool and numpy scalars go cell by cell
+    is_num = [type(e) in numbers and type(a) in numbers for e, a in zip(exp, act)]
     differences: list[Difference] = []
-    num_keys, num_exp, num_act = [], [], []
-    for key, exp in expected.items():
-        if key not in actual:
-            if exp is None or exp == "":
-                continue
-            differences.append(Difference(key[0], key[1], exp, None, "missing"))
+    for key, e, a in compress(zip(keys, exp, act), [not n for n in is_num]):
+        if a is _ABSENT:
+            if not (e is None or e == ""):
+                differences.append(Difference(key[0], key[1], e, None, "missing"))
             continue
-        act = actual[key]
-        if (type(exp) is float or type(exp) is int) and (type(act) is float or type(act) is int):
-            num_keys.append(key)
-            num_exp.append(exp)
-            num_act.append(act)
-            continue
-        kind = _compare_one(exp, act, rel_tol, abs_floor)
+        kind = _compare_one(e, a, rel_tol, abs_floor)
         if kind is not None:
-            differences.append(Difference(key[0], key[1], exp, act, kind))
+            differences.append(Difference(key[0], key[1], e, a, kind))
+    num_keys = list(compress(keys, is_num))
     if num_keys:
         import numpy as np
 
+        num_exp, num_act = list(compress(exp, is_num)), list(compress(act, is_num))
         a = np.array(num_exp, dtype=float)
         b = np.array(num_act, dtype=float)
         with np.errstate(invalid="ignore", over="ignore"):
