@@ -91,7 +91,7 @@ def test_stale_npz_falls_back_to_the_csv(tmp_path, monkeypatch):
     assert bundle.read_npz("motor_map.npz", bundle.machine_csvs("motor"), tmp_path) is None
     assert bundle.read_cycle_index(tmp_path) is None
     assert bundle.read_npz("cycles/hwfet.npz", bundle.cycle_csvs("hwfet"), tmp_path) is not None
-    monkeypatch.setattr(bundle, "DATA_DIR", tmp_path)
+    monkeypatch.setattr(bundle, "DATA_FOLDER", str(tmp_path))  # DATA_DIR follows it
     monkeypatch.setattr(cycles, "_BUNDLED", {})
     monkeypatch.setattr(tables, "_BUNDLED", {})
     c = load_cycle("udds")
@@ -147,3 +147,38 @@ def test_explicit_speed_unit_still_checks_the_header():
         load_cycle("udds", speed_unit="km/h")
     assert np.array_equal(load_cycle("udds", speed_unit="m/s").speed_mps,
                           load_cycle("udds").speed_mps)
+
+
+# -- reading a stored .npz without zipfile (start-up) --------------------------------------------
+def _every_npz():
+    return sorted(bundle.DATA_DIR.glob("*.npz")) + sorted((bundle.DATA_DIR / "cycles").glob("*.npz"))
+
+
+def test_stored_npz_reader_equals_numpys_on_every_bundled_file():
+    files = _every_npz()
+    assert len(files) >= 12
+    for path in files:
+        fast = bundle._read_stored_npz(path)
+        assert fast is not None, path
+        with np.load(path, allow_pickle=False) as z:
+            ref = {k: z[k] for k in z.files}
+        assert list(fast) == list(ref), path
+        for k in ref:
+            assert fast[k].dtype == ref[k].dtype and fast[k].shape == ref[k].shape, (path, k)
+            assert np.array_equal(fast[k], ref[k]), (path, k)
+
+
+def test_other_npz_are_left_to_numpy(tmp_path):
+    src = bundle.DATA_DIR / "battery_compact.npz"
+    with np.load(src, allow_pickle=False) as z:
+        ref = {k: z[k] for k in z.files}
+    np.savez_compressed(tmp_path / "battery_compact.npz", **ref)
+    assert bundle._read_stored_npz(tmp_path / "battery_compact.npz") is None  # compressed
+    shutil.copy(bundle.DATA_DIR / "battery_compact.csv", tmp_path / "battery_compact.csv")
+    arrays = bundle.read_npz("battery_compact.npz", bundle.battery_csvs("compact"), tmp_path)
+    assert arrays is not None and np.array_equal(arrays["power_W"], ref["power_W"])
+    raw = bytearray(src.read_bytes())  # one byte of an array changed: its CRC-32 fails
+    k = raw.find(b"\x93NUMPY", raw.find(b"power_W.npy")) + 200
+    raw[k] ^= 0x01
+    (tmp_path / "bad.npz").write_bytes(bytes(raw))
+    assert bundle._read_stored_npz(tmp_path / "bad.npz") is None

@@ -29,7 +29,6 @@ from array import array
 import math
 import os
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Sequence
 
 import numpy as np
@@ -723,6 +722,8 @@ def load_cycle(spec: str | os.PathLike, speed_unit: str | None = None) -> Cycle:
             raise CycleError("bundled cycle is missing from the installation",
                              where=f"xlsim/data/cycles/{file_name}") from None
         return cycle_from_csv_text(text, f"xlsim/data/cycles/{file_name}", key, speed_unit)
+    from pathlib import Path  # a file's path only: a bundled cycle needs no pathlib (start-up)
+
     p = Path(spec)
     if not p.exists():
         if p.suffix == "" and "/" not in str(spec) and os.sep not in str(spec):

@@ -24,7 +24,6 @@ import csv
 import io
 import math
 import os
-from pathlib import Path
 
 import numpy as np
 
@@ -70,6 +69,8 @@ class _Where:
 
 def _open_text(path) -> tuple[str, str]:
     """Read a user's file: returns ``(text, display name)``; DataError if it is missing."""
+    from pathlib import Path
+
     p = Path(path)
     if not p.is_file():
         raise DataError("file not found" if not p.exists() else "not a file", where=str(p),
@@ -347,6 +348,8 @@ def _machine_map_from_texts(map_text, map_source, curve_text, curve_source, name
 
 def max_torque_path_for(map_csv) -> Path:
     """The sibling maximum-torque file of a map: ``<dir>/<stem>_max_torque.csv``."""
+    from pathlib import Path
+
     p = Path(map_csv)
     return p.with_name(f"{p.stem}_max_torque.csv")
 
@@ -358,6 +361,8 @@ def load_machine_map(map_csv, max_torque_csv=None, name: str | None = None,
     ``max_torque_csv`` defaults to the sibling ``<stem>_max_torque.csv`` (:func:`max_torque_path_for`).
     ``kind`` "motor" requires efficiencies in (0, 1], "generator" allows 0.
     """
+    from pathlib import Path
+
     map_text, map_source = _open_text(map_csv)
     curve_path = max_torque_csv if max_torque_csv is not None else max_torque_path_for(map_csv)
     if max_torque_csv is None and not Path(curve_path).is_file():
@@ -372,6 +377,8 @@ def load_machine_map(map_csv, max_torque_csv=None, name: str | None = None,
 
 def load_voltage_drop_table(csv_path, name: str | None = None) -> VoltageDropTable:
     """Read a battery voltage-drop table CSV (format: module docstring)."""
+    from pathlib import Path
+
     text, source = _open_text(csv_path)
     return _voltage_drop_table_from_text(text, source, name or Path(csv_path).name)
 
@@ -463,6 +470,8 @@ def voltage_drop_table_from(spec: str | os.PathLike) -> VoltageDropTable:
         return default_voltage_drop_table("compact")
     if isinstance(spec, str) and spec.strip().lower() in BUNDLED_BATTERY_TABLES:
         return default_voltage_drop_table(spec)
+    from pathlib import Path  # a file's path only: a bundled table needs no pathlib (start-up)
+
     p = Path(spec)
     if not p.exists() and p.suffix == "" and os.sep not in str(spec) and "/" not in str(spec):
         raise DataError(f"unknown battery table {str(spec)!r}: not a bundled name "

@@ -30,11 +30,26 @@ Arrays handed out from here are read-only views of read-only arrays
 from __future__ import annotations
 
 import json
+import os
 import zlib
-from pathlib import Path
 
-DATA_DIR = Path(__file__).resolve().parent
-"""The folder of the bundled data (this package)."""
+DATA_FOLDER = os.path.dirname(os.path.realpath(__file__))
+"""The folder of the bundled data (this package), as text: reading the bundle needs no pathlib
+(its import, with urllib.parse, is a few ms of every command's start-up)."""
+
+
+def __getattr__(name):
+    if name == "DATA_DIR":  # the folder as a Path, for the slow paths and the tests
+        from pathlib import Path
+
+        return Path(DATA_FOLDER)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def _folder(data_dir=None):
+    from pathlib import Path
+
+    return Path(DATA_FOLDER if data_dir is None else data_dir)
 
 MACHINE_MAPS = ("motor", "generator", "engine")
 BATTERY_TABLES = ("compact", "midsize")
@@ -48,9 +63,10 @@ def stamp(raw: bytes) -> str:
     return f"{len(raw)}:{zlib.crc32(raw):08x}"
 
 
-def _stamp_of(rel: str, data_dir: Path) -> str | None:
+def _stamp_of(rel: str, data_dir) -> str | None:
     try:
-        return stamp((data_dir / rel).read_bytes())
+        with open(os.path.join(data_dir, rel), "rb") as fh:
+            return stamp(fh.read())
     except OSError:
         return None
 
@@ -66,15 +82,18 @@ def frozen(a):
     return view
 
 
-def read_npz(npz_rel: str, csv_rels: tuple[str, ...], data_dir: Path | None = None):
+def read_npz(npz_rel: str, csv_rels: tuple[str, ...], data_dir=None):
     """The arrays of ``npz_rel`` (relative to the data folder) as ``{name: read-only array}``, or
     None when the file is missing, unreadable or made from CSVs other than ``csv_rels`` now hold."""
-    import numpy as np
-
-    data_dir = DATA_DIR if data_dir is None else Path(data_dir)
+    data_dir = DATA_FOLDER if data_dir is None else data_dir
+    path = os.path.join(data_dir, npz_rel)
     try:
-        with np.load(data_dir / npz_rel, allow_pickle=False) as z:
-            arrays = {k: z[k] for k in z.files}
+        arrays = _read_stored_npz(path)
+        if arrays is None:  # not as write_npz writes it (e.g. compressed): numpy reads it
+            import numpy as np
+
+            with np.load(path, allow_pickle=False) as z:
+                arrays = {k: z[k] for k in z.files}
     except (OSError, ValueError, KeyError):
         return None
     for rel in csv_rels:
@@ -84,7 +103,44 @@ def read_npz(npz_rel: str, csv_rels: tuple[str, ...], data_dir: Path | None = No
     return {k: frozen(v) for k, v in arrays.items() if not k.startswith("stamp:")}
 
 
-def write_npz(npz_rel: str, csv_rels: tuple[str, ...], arrays: dict, data_dir: Path) -> Path:
+def _read_stored_npz(path) -> dict | None:
+    """The arrays of an ``.npz`` whose members are all stored uncompressed (as :func:`write_npz`
+    and ``np.savez`` write them), read without the ``zipfile`` module: its import (with pathlib
+    and threading) costs more start-up than reading the file. Every member's CRC-32 is checked;
+    None for anything else (compressed or zip64 members, a bad record), which ``np.load`` then
+    reads. OSError if the file cannot be read."""
+    import io
+    import struct
+
+    from numpy.lib import format as npy_format
+
+    with open(path, "rb") as fh:
+        raw = fh.read()
+    end = raw.rfind(b"PK\x05\x06")
+    if end < 0 or end + 22 > len(raw):
+        return None
+    n, cd_size, pos = struct.unpack_from("<HII", raw, end + 10)
+    arrays = {}
+    for _ in range(n):
+        if raw[pos:pos + 4] != b"PK\x01\x02" or pos + 46 > len(raw):
+            return None
+        (method, crc, csize, usize, nlen, elen, clen, offset) = struct.unpack_from(
+            "<10xH4xIIIHHH8xI", raw, pos)
+        name = raw[pos + 46:pos + 46 + nlen].decode("utf-8", errors="replace")
+        pos += 46 + nlen + elen + clen
+        if (method != 0 or csize != usize or 0xFFFFFFFF in (csize, offset)
+                or raw[offset:offset + 4] != b"PK\x03\x04" or not name.endswith(".npy")):
+            return None
+        lnlen, lelen = struct.unpack_from("<HH", raw, offset + 26)
+        start = offset + 30 + lnlen + lelen
+        data = raw[start:start + csize]
+        if len(data) != csize or zlib.crc32(data) != crc:
+            return None
+        arrays[name[:-4]] = npy_format.read_array(io.BytesIO(data), allow_pickle=False)
+    return arrays
+
+
+def write_npz(npz_rel: str, csv_rels: tuple[str, ...], arrays: dict, data_dir) -> "Path":
     """Write ``arrays`` and the stamps of ``csv_rels`` to ``data_dir/npz_rel`` (uncompressed)."""
     import numpy as np
 
@@ -121,11 +177,11 @@ def cycle_csvs(name: str) -> tuple[str]:
     return (f"cycles/{name}.csv",)
 
 
-def parse_machine_csv(kind: str, data_dir: Path | None = None):
+def parse_machine_csv(kind: str, data_dir=None):
     """The machine map of ``kind`` parsed and validated from its two CSVs (the slow path)."""
     from ..tables import _machine_map_from_texts
 
-    data_dir = DATA_DIR if data_dir is None else Path(data_dir)
+    data_dir = _folder(data_dir)
     m, c = machine_csvs(kind)
     return _machine_map_from_texts(
         (data_dir / m).read_text(encoding="utf-8-sig"), f"xlsim/data/{m}",
@@ -133,21 +189,21 @@ def parse_machine_csv(kind: str, data_dir: Path | None = None):
         f"default {kind}", "generator" if kind == "generator" else "motor")
 
 
-def parse_battery_csv(name: str, data_dir: Path | None = None):
+def parse_battery_csv(name: str, data_dir=None):
     """The voltage-drop table ``name`` parsed and validated from its CSV (the slow path)."""
     from ..tables import _voltage_drop_table_from_text
 
-    data_dir = DATA_DIR if data_dir is None else Path(data_dir)
+    data_dir = _folder(data_dir)
     (rel,) = battery_csvs(name)
     return _voltage_drop_table_from_text((data_dir / rel).read_text(encoding="utf-8-sig"),
                                          f"xlsim/data/{rel}", f"default {name}")
 
 
-def parse_cycle_csv(name: str, data_dir: Path | None = None):
+def parse_cycle_csv(name: str, data_dir=None):
     """The bundled cycle ``name`` parsed and validated from its CSV (the slow path)."""
     from ..cycles import cycle_from_csv_text
 
-    data_dir = DATA_DIR if data_dir is None else Path(data_dir)
+    data_dir = _folder(data_dir)
     (rel,) = cycle_csvs(name)
     return cycle_from_csv_text((data_dir / rel).read_text(encoding="utf-8-sig"),
                                f"xlsim/data/{rel}", name)
@@ -158,11 +214,12 @@ def cycle_index_row(cycle, description: str) -> list:
     return [cycle.name, cycle.duration_s, cycle.distance_km, cycle.max_speed_kmh, description]
 
 
-def read_cycle_index(data_dir: Path | None = None):
+def read_cycle_index(data_dir=None):
     """The rows of ``cycles/index.json`` when every cycle CSV still has its stamp, else None."""
-    data_dir = DATA_DIR if data_dir is None else Path(data_dir)
+    data_dir = DATA_FOLDER if data_dir is None else data_dir
     try:
-        index = json.loads((data_dir / CYCLE_INDEX).read_text(encoding="utf-8"))
+        with open(os.path.join(data_dir, CYCLE_INDEX), encoding="utf-8") as fh:
+            index = json.loads(fh.read())
         for rel, st in index["stamps"].items():
             if _stamp_of(rel, data_dir) != st:
                 return None
@@ -171,7 +228,7 @@ def read_cycle_index(data_dir: Path | None = None):
         return None
 
 
-def main(data_dir=None) -> list[Path]:
+def main(data_dir=None) -> "list[Path]":
     """Write every .npz (and the cycle index) from the CSVs in ``data_dir`` (default: here).
 
     Items whose CSVs are not in ``data_dir`` are skipped (``make_default_data.main(out_dir)``
@@ -180,7 +237,7 @@ def main(data_dir=None) -> list[Path]:
 
     from ..cycles import BUNDLED_CYCLES
 
-    data_dir = DATA_DIR if data_dir is None else Path(data_dir)
+    data_dir = _folder(data_dir)
     written = []
 
     def have(rels):
