@@ -10,14 +10,15 @@ from __future__ import annotations
 import contextlib
 import tempfile
 import zipfile
+from itertools import compress
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..errors import WorkbookError
 from ..simulate import acceleration_for
 from . import layout as L
-from .recalc import (Difference, compare_values, find_soffice, poison_cached_values,
-                     recalc_formulas)
+from .recalc import (ABSENT, Difference, compare_aligned, compare_values, find_soffice,
+                     poison_cached_values, recalc_formulas)
 from .sheetxml import read_cells, scan_values
 
 DEFAULT_REL_TOL = 1e-9
@@ -254,13 +255,18 @@ def audit_model(path: str | Path, evaluator: str = "auto", rel_tol: float = DEFA
         bar.update(1)
         formulas: dict = {}  # the formula cells (their keys: the text is not compared here)
         values = scan_values(path, pt.sheets, formulas)
+        # while LibreOffice works: both expected sides lined up on the formula cells, so that
+        # each recalculated cell is looked up once
+        engine = pt.expected
+        keys = list(formulas)
+        cached_values = [values.get(k) for k in keys]
+        engine_values = [engine.get(k, ABSENT) for k in keys]
+        engine_only = {k: v for k, v in engine.items() if k not in formulas}
         bar.set_description_str("audit: recalculating")
         bar.update(1)
         recalculated, name = job.result(constants=values)
         bar.set_description_str("audit: comparing")
         bar.update(1)
-    engine = pt.expected
-    cached = {k: values.get(k) for k in formulas}
     report = AuditReport(evaluator=name, notes=list(pt.notes))
     if pt.n_rows != sum(1 for (s, c) in formulas if s == L.CALC and
                         c.startswith("A") and c[1:].isdigit()):
@@ -270,12 +276,18 @@ def audit_model(path: str | Path, evaluator: str = "auto", rel_tol: float = DEFA
             {c.rstrip("0123456789") for s, c in formulas if s == L.CALC}):
         report.notes.append("Calc's gear blocks do not match the gearbox on Inputs: run xlsim "
                             "compute to lay Calc and Accel out anew")
-    # compared on the cells of the first map: a cell LibreOffice left out reads as absent
-    d1 = compare_values(cached, recalculated, rel_tol, abs_floor)
+    recal = [recalculated.get(k, ABSENT) for k in keys]  # absent: LibreOffice left it out
+    d1 = compare_aligned(keys, cached_values, recal, rel_tol, abs_floor)
+    cached = dict(zip(keys, cached_values)) if d1 else {}
     report.differences["cached"] = drop_equivalent_lookups(d1, cached, recalculated, pt.pairs,
                                                            pt.result_pairs)
     report.checked["cached"] = len(formulas)
-    d2 = compare_values(engine, recalculated, rel_tol, abs_floor)
+    on = [e is not ABSENT for e in engine_values]  # the formula cells the engine has values of
+    d2 = compare_aligned(list(compress(keys, on)) + list(engine_only),
+                         list(compress(engine_values, on)) + list(engine_only.values()),
+                         list(compress(recal, on)) + [recalculated.get(k, ABSENT)
+                                                      for k in engine_only],
+                         rel_tol, abs_floor)
     report.differences["engine"] = drop_equivalent_lookups(d2, engine, recalculated, pt.pairs,
                                                            pt.result_pairs)
     report.checked["engine"] = len(engine)

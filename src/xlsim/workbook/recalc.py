@@ -703,8 +703,8 @@ def _compare_one(expected: object, actual: object, rel_tol: float, abs_floor: fl
     return "type"
 
 
-_ABSENT = object()
-"""Stands for a cell missing from the actual map (compare_values)."""
+ABSENT = object()
+"""Stands for a cell missing from the actual map (:func:`compare_aligned`)."""
 
 
 def compare_values(expected: CellMap, actual: CellMap, rel_tol: float = 1e-9,
@@ -717,16 +717,23 @@ def compare_values(expected: CellMap, actual: CellMap, rel_tol: float = 1e-9,
     are compared in arrays (numpy), the rest cell by cell; the pairs are sorted out by list
     comprehensions, not by a loop of Python code over every cell.
     """
+    keys = list(expected)
+    return compare_aligned(keys, list(expected.values()), [actual.get(k, ABSENT) for k in keys],
+                           rel_tol, abs_floor)
+
+
+def compare_aligned(keys: list, exp: list, act: list, rel_tol: float = 1e-9,
+                    abs_floor: float = 1e-9) -> list[Difference]:
+    """:func:`compare_values` of the cells ``keys`` whose expected and actual values are
+    ``exp[i]`` and ``act[i]`` (:data:`ABSENT` where the actual map has no such cell): for a
+    caller that compares several maps on the same cells and looks each cell up once."""
     from itertools import compress
 
-    keys = list(expected)
-    exp = list(expected.values())
-    act = [actual.get(k, _ABSENT) for k in keys]
     numbers = (float, int)  # exactly: bool and numpy scalars go cell by cell
     is_num = [type(e) in numbers and type(a) in numbers for e, a in zip(exp, act)]
     differences: list[Difference] = []
     for key, e, a in compress(zip(keys, exp, act), [not n for n in is_num]):
-        if a is _ABSENT:
+        if a is ABSENT:
             if not (e is None or e == ""):
                 differences.append(Difference(key[0], key[1], e, None, "missing"))
             continue
