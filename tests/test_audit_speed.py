@@ -208,7 +208,7 @@ def test_fast_removal_of_cached_values_equals_the_cell_by_cell_one(book, tmp_pat
     _, formulas = read_cells(src, sheets)
     assert n == len(formulas)
     with zipfile.ZipFile(src) as zs, zipfile.ZipFile(dst) as zd:
-        parts = recalc._sheet_parts(zs)
+        parts = recalc.sheet_parts(zs)
         for name in sheets:
             text = zs.read(parts[name]).decode("utf-8")
             one_by_one = recalc._CELL.sub(lambda m: recalc._poison_cell(m, 0.0, "remove"), text)
@@ -308,14 +308,14 @@ def test_scan_values_of_a_prefixed_namespace_is_not_silently_empty(tmp_path):
 
 @pytest.mark.parametrize("book", ["workbook/model.xlsx", "templates/compact-icv.xlsx"])
 def test_scan_values_equals_the_xml_parser_on_the_shipped_workbooks(book):
-    from xlsim.workbook.recalc import _sheet_parts
+    from xlsim.workbook.recalc import sheet_parts
     from xlsim.workbook.sheetxml import _plain_sheet_values
 
     path = ROOT / book
     values, cells = _same_as_read_cells(path)
     assert len(cells) > 10_000
     with zipfile.ZipFile(path) as zf:  # every sheet took the fast pass
-        for name, part in _sheet_parts(zf).items():
+        for name, part in sheet_parts(zf).items():
             assert _plain_sheet_values(zf.read(part).decode("utf-8"), name, [""] * 100_000,
                                        {}, {}), name
 

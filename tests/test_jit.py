@@ -13,11 +13,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from xlsim.batch import _bilinear_cells, parameter_table, prepare_cycle, summaries
+from xlsim.batch import parameter_table, prepare_cycle, summaries
 from xlsim.cycles import load_cycle
 from xlsim.params import Parameters
 from xlsim.physics import battery as bat
 from xlsim.physics import jit
+from xlsim.physics import maps
 from xlsim.physics.maps import axis_cell
 from xlsim.simulate import default_data, per_second, simulate
 
@@ -126,15 +127,16 @@ def test_single_runs_off_by_default_batch_on_when_available(monkeypatch):
 
 @needs_numba
 def test_second_process_loads_the_kernels_from_the_cache():
-    jit._compile()
     p, power = powers({})
-    jit.battery_trace(power, default_data().battery, 363.0, 60.0, 0.95, 0.1)  # fills the cache
-    code = ("from xlsim.physics import jit\n"
+    bat.simulate_battery(power, default_data().battery, 363.0, 60.0, 0.95, 0.1,
+                         compiled=True)  # fills the cache
+    code = ("from xlsim.physics import battery as bat, jit\n"
             "from xlsim.simulate import default_data\n"
             "import numpy as np\n"
-            "k = jit._compile()\n"
-            "jit.battery_trace(np.ones(5), default_data().battery, 363.0, 60.0, 0.95, 0.1)\n"
-            "s = k[0].stats\n"
+            "k = jit.compiled(bat.sequential_battery)\n"
+            "bat.simulate_battery(np.ones(5), default_data().battery, 363.0, 60.0, 0.95, 0.1,"
+            " compiled=True)\n"
+            "s = k.stats\n"
             "print(sum(s.cache_hits.values()), sum(s.cache_misses.values()))")
     hits, misses = (int(x) for x in _fresh(code).split())
     assert hits >= 1 and misses == 0
@@ -146,8 +148,7 @@ def test_second_process_loads_the_kernels_from_the_cache():
 
 @needs_numba
 def test_axis_cell_is_match_type_1_clamped():
-    jit._compile()
-    cell = jit._axis_cell  # the compiled helper (a numba dispatcher after _compile)
+    cell = jit.compiled(maps.cell_of)  # the physics function, compiled as it stands
     axis = np.array([0.0, 0.1, 0.25, 0.5, 0.9, 1.0])
     for x in [-1.0, 0.0, 0.05, 0.1, 0.25, 0.2499999, 0.5, 0.9, 0.95, 1.0, 1.0000001, 7.0]:
         assert cell(axis, x) == axis_cell(axis, x), x
@@ -163,10 +164,12 @@ def test_trace_equals_sequential_and_fixed_point(cycle):
     for row in random_rows(12, seed=3):
         p, power = powers(row, cycle)
         args = (table, p.battery_voltage_V, p.battery_capacity_Ah, p.soc_initial, p.soc_min)
-        arrays = jit.battery_trace(power, *args)
+        compiled = bat.simulate_battery(power, *args, compiled=True)
         seq = bat.simulate_battery_sequential(power, *args)
-        fixed = bat.simulate_battery(power, *args)
-        for name, got in zip(fields, arrays):
+        fixed = bat.simulate_battery(power, *args, compiled=False)
+        assert compiled.iterations == 0 and fixed.iterations > 0
+        for name in fields:
+            got = getattr(compiled, name)
             # the same operations in the same order as the reference loop: the same bits
             np.testing.assert_array_equal(got, getattr(seq, name), err_msg=name)
             assert rel_close(getattr(fixed, name), got), name
@@ -204,12 +207,12 @@ def test_totals_2d_equal_the_1d_solver():
     ps = [powers(r) for r in rows]
     P = np.stack([pw for _, pw in ps])
     col = lambda name: np.array([getattr(p, name) for p, _ in ps])  # noqa: E731
-    dq, rc, se = jit.battery_totals(P, table, col("battery_voltage_V"),
+    dq, rc, se = bat.battery_totals(P, table, col("battery_voltage_V"),
                                     col("battery_capacity_Ah")[:, None], col("soc_initial"),
-                                    col("soc_min"))
+                                    col("soc_min"), compiled=True)
     for r, (p, pw) in enumerate(ps):
         tr = bat.simulate_battery(pw, table, p.battery_voltage_V, p.battery_capacity_Ah,
-                                  p.soc_initial, p.soc_min)
+                                  p.soc_initial, p.soc_min, compiled=False)
         assert rel_close(np.sum(tr.dQ_Ah), dq[r])
         assert rc[r] == tr.recharges
         assert rel_close(tr.soc_end, se[r])
@@ -217,17 +220,17 @@ def test_totals_2d_equal_the_1d_solver():
 
 
 @needs_numba
-def test_bilinear_cells_equal_numpy():
+def test_compiled_bilinear_value_equals_numpy_bilinear():
+    """The compiled voltage-drop lookup is maps.bilinear_value itself: the same bits as the
+    vectorised maps.bilinear, inside, on and outside the grid."""
     rng = np.random.default_rng(2)
-    flat = rng.random(2 * 7 * 9)
-    i = rng.integers(0, 6, (5, 40))
-    j = rng.integers(0, 8, (1, 40))
-    fr, fc = rng.random((5, 40)), rng.random((1, 40))
-    off = np.where(rng.random((5, 40)) < 0.5, 0, 63)
-    np.testing.assert_array_equal(jit.bilinear_cells(flat, 9, i, fr, j, fc, off),
-                                  _bilinear_cells(flat, 9, i, fr, j, fc, off))
-    np.testing.assert_array_equal(jit.bilinear_cells(flat, 9, i[0], fr[0], j[0], fc[0]),
-                                  _bilinear_cells(flat, 9, i[0], fr[0], j[0], fc[0]))
+    t = default_data().battery
+    value = jit.compiled(maps.bilinear_value)
+    p = np.concatenate([rng.uniform(-1e4, 1.2 * t.power_W[-1], 300), t.power_W])
+    s = np.concatenate([rng.uniform(-0.1, 1.1, 300), np.resize(t.soc, p.size - 300)])
+    want = maps.bilinear(t.power_W, t.soc, t.voltage_drop_V, p, s)
+    got = np.array([value(t.power_W, t.soc, t.voltage_drop_V, a, b) for a, b in zip(p, s)])
+    np.testing.assert_array_equal(got, want)
 
 
 @needs_numba
@@ -248,8 +251,8 @@ def test_batch_with_jit_equals_numpy_batch(mode):
 def test_batch_default_follows_the_policy(monkeypatch):
     pt = parameter_table({"mass_kg": [1400.0, 1600.0]})
     calls = []
-    real = jit.battery_totals
-    monkeypatch.setattr(jit, "battery_totals", lambda *a: calls.append(1) or real(*a))
+    real = jit.compiled
+    monkeypatch.setattr(jit, "compiled", lambda *a, **k: calls.append(1) or real(*a, **k))
     summaries(pt, "udds")
     assert bool(calls) == jit.available()
     calls.clear()

@@ -33,7 +33,7 @@ from xlsim.simulate import default_data, simulate
 from xlsim.workbook import layout as L
 from xlsim.workbook.compute import backup_path_of, compute_workbook, new_workbook
 from xlsim.workbook.reader import MAX_WORKBOOK_CYCLE_S, read_workbook
-from xlsim.workbook.recalc import _sheet_parts
+from xlsim.workbook.recalc import sheet_parts
 
 sys.path.insert(0, os.path.dirname(__file__))
 from workbook_helpers import edit_cells, input_cell, short_cycle, small_model, write_small  # noqa
@@ -55,7 +55,7 @@ def rewrite_parts(src: Path, dst: Path, fn) -> Path:
     """Copy a workbook, passing every part through ``fn(name, data, sheet_parts)``; None drops
     the part."""
     with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w", zipfile.ZIP_DEFLATED) as zout:
-        parts = _sheet_parts(zin)
+        parts = sheet_parts(zin)
         for info in zin.infolist():
             data = fn(info.filename, zin.read(info.filename), parts)
             if data is not None:
@@ -385,7 +385,7 @@ PAYLOADS = ["=cmd|' /C calc'!A0", "=HYPERLINK(\"http://example.com\",\"click\")"
 
 def _cell_xml(path: Path, sheet: str, ref: str) -> str:
     with zipfile.ZipFile(path) as z:
-        text = z.read(_sheet_parts(z)[sheet]).decode()
+        text = z.read(sheet_parts(z)[sheet]).decode()
     m = re.search(r'<c r="' + ref + r'"[^>]*?(?:/>|>.*?</c>)', text, re.S)
     return m.group(0) if m else ""
 

@@ -79,11 +79,24 @@ def acceleration_for(params: Parameters, motor_map: MachineMap, torque_scale: fl
 def gear_arrays(params: Parameters) -> tuple[np.ndarray, np.ndarray]:
     """Overall ratios R_D R_Gg and efficiencies eta_D eta_Gg of the gears present (paper 2.2),
     each of shape (n_gears, 1), gear 1 first."""
-    ratio = np.array([driveline.overall_ratio(params.differential_ratio, r)
-                      for r in params.gear_ratios], dtype=float)[:, None]
-    eff = np.array([driveline.overall_efficiency(params.differential_efficiency, e)
-                    for e in params.gear_efficiencies], dtype=float)[:, None]
+    ratio = _gear_axis([driveline.overall_ratio(params.differential_ratio, r)
+                        for r in params.gear_ratios])
+    eff = _gear_axis([driveline.overall_efficiency(params.differential_efficiency, e)
+                      for e in params.gear_efficiencies])
     return ratio, eff
+
+
+def _gear_axis(values) -> np.ndarray:
+    """Per-gear values stacked along a new first axis: (n_gears, 1) for one vehicle, (n_gears, n,
+    1) for the (n, 1) columns of n variants."""
+    a = np.stack(np.broadcast_arrays(*(np.asarray(x, dtype=float) for x in values)))
+    return a[:, None] if a.ndim == 1 else a
+
+
+def _in_gear(arr, index):
+    """The values of ``arr`` (n_gears, ...) in gear ``index`` (0-based, the shape of one gear)."""
+    arr = np.broadcast_to(arr, (arr.shape[0],) + np.shape(index))
+    return np.take_along_axis(arr, np.asarray(index)[None], axis=0)[0]
 
 
 def geared_acceleration_run(params: Parameters, motor_map: MachineMap,
@@ -103,21 +116,20 @@ def geared_acceleration_run(params: Parameters, motor_map: MachineMap,
     k = p.motor_torque_scale if torque_scale is None else torque_scale
     v = MEAN_SPEED_MPS
     ratio, eff = gear_arrays(p)
-    n_g = v[None, :] / p.tire_radius_m * ratio / RAD_PER_S_PER_RPM
+    n_g = v / p.tire_radius_m * ratio / RAD_PER_S_PER_RPM
     t_max = k * linear(motor_map.max_torque_speed_rpm, motor_map.max_torque_Nm, n_g)
     force = t_max * eff * ratio / p.tire_radius_m
     allowed = n_g <= motor_map.max_speed_rpm
-    allowed = np.where(allowed.any(axis=0)[None, :], allowed, True)
+    allowed = np.where(allowed.any(axis=0)[None], allowed, True)
     from .physics.driveline import tie_band
 
     usable = np.where(allowed, force, -np.inf)
     largest = np.max(usable, axis=0)
     best = np.argmax(usable >= largest - tie_band(largest), axis=0)  # ties: the lower gear
-    cols = np.arange(v.size)
-    f_max = force[best, cols]
+    f_max = _in_gear(force, best)
     f_r, f_d, f_s, net, dt = increment_forces(p, f_max)
-    return GearedAcceleration(INCREMENTS_MPH, v, n_g[best, cols], t_max[best, cols], f_max, f_r,
-                              f_d, f_s, net, dt, gear=(best + 1).astype(float))
+    return GearedAcceleration(INCREMENTS_MPH, v, _in_gear(n_g, best), _in_gear(t_max, best),
+                              f_max, f_r, f_d, f_s, net, dt, gear=(best + 1).astype(float))
 
 
 TIRE_PATCH_KEYS = ("t_s", "v_mps", "v_s_mps", "grade_rad", "a_mps2", "F_R_N", "F_D_N", "F_S_N", "F_A_N",
@@ -153,23 +165,26 @@ def tire_patch(params, speed_mps, grade_rad=None) -> dict[str, np.ndarray]:
             "Omega_T_rad_per_s": road_load.wheel_speed_rad_per_s(v_s, p.tire_radius_m)}
 
 
-def per_second(params: Parameters, speed_mps, grade_rad=None, data: VehicleData | None = None
-               ) -> dict[str, np.ndarray]:
+def per_second(params: Parameters, speed_mps, grade_rad=None, data: VehicleData | None = None,
+               lean: bool = False) -> dict[str, np.ndarray]:
     """Paper 2.1-2.4 for every second: forces, torques, speeds, motor and regeneration (no battery).
 
     One gear (the paper): the chain below. ``params.n_gears > 1``: :func:`geared_per_second`
     (docs/gears.md), which also returns the per-gear arrays of :data:`GEAR_ARRAY_KEYS`.
+    ``params`` may hold (n, 1) columns of variants (:mod:`xlsim.batch`): arrays (n, N). ``lean``
+    (the batch): ``eta_m`` and ``eta_gen`` hold the efficiency each second uses (the motor's
+    where T_B > 0, the generator's elsewhere), not both maps everywhere (see :func:`_machine`).
     """
     p = params
     data = data or default_data()
     # 2.1 tire patch
     cols = tire_patch(p, speed_mps, grade_rad)
     if p.n_gears > 1:
-        return geared_per_second(p, cols, data)
+        return geared_per_second(p, cols, data, lean)
     # 2.2 driveline
     ratio = driveline.overall_ratio(p.differential_ratio, p.transmission_ratio)
     eff = driveline.overall_efficiency(p.differential_efficiency, p.transmission_efficiency)
-    machine = _machine(p, cols, data, ratio, eff)  # 2.2-2.4
+    machine = _machine(p, cols, data, ratio, eff, lean)  # 2.2-2.4
     cols.update({("over_capability" if key == "over" else key):
                  (arr.astype(float) if key == "over" else arr) for key, arr in machine.items()})
     cols["gear"] = np.ones(cols["v_mps"].size)
@@ -181,7 +196,8 @@ GEAR_ARRAY_KEYS = ("n_all_rpm", "T_all_Nm", "T_max_all_Nm", "ED_m_all_W", "E_reg
 """Per-gear arrays (shape (n_gears, N)) of a multi-gear run, in ``Result.extras["gears"]``."""
 
 
-def _machine(p: Parameters, cols, data: VehicleData, ratio, eff) -> dict[str, np.ndarray]:
+def _machine(p: Parameters, cols, data: VehicleData, ratio, eff, lean: bool = False
+             ) -> dict[str, np.ndarray]:
     """Paper 2.2-2.4 after 2.1's ``cols``: motor speed and torque (2.2), T_max, efficiency,
     over capability and electricity of the motor (2.3), speed factor, generator capacity,
     regenerative torque, efficiency and electricity (2.4).
@@ -190,26 +206,36 @@ def _machine(p: Parameters, cols, data: VehicleData, ratio, eff) -> dict[str, np
     of shape (n_gears, 1) (every gear at once: arrays of shape (n_gears, N)); the operations are
     elementwise, so a gear's values are the same floats either way. ``SF`` depends on the speed
     only and stays of shape (N,); ``over`` is boolean.
+
+    ``lean``: ED_m uses eta_m only where T_B > 0 and E_regen eta_gen only where T_reg > 0 (then
+    T_B < 0), so when the two maps share their axes one lookup in both tables
+    (:meth:`~xlsim.physics.maps.MachineMap.efficiency_with`) gives each second the efficiency it
+    uses, the same numbers; ``eta_m`` and ``eta_gen`` are then that one array.
     """
     k = p.motor_torque_scale
     v, t_t, w_t = cols["v_s_mps"], cols["T_T_Nm"], cols["Omega_T_rad_per_s"]
     w_b = driveline.machine_speed_rad_per_s(w_t, ratio)
     n_b = rpm_from_rad_per_s(w_b)
-    t_b = driveline.machine_torque_Nm(np.broadcast_to(t_t, w_b.shape), ratio, eff)
+    t_b = driveline.machine_torque_Nm(
+        np.broadcast_to(t_t, np.broadcast_shapes(np.shape(t_t), np.shape(w_b))), ratio, eff)
     # 2.3 motor
     m = data.motor
     cell = m.speed_cell(n_b)  # one speed lookup serves every map on the same speed axis
     t_max = m.max_torque_at(n_b, k, m.curve_cell(n_b, cell))
-    eta_m = m.efficiency_at(np.maximum(t_b, 0.0), n_b, k, cell)
     over = motor.over_capability(t_b, t_max, n_b, m.max_speed_rpm)
-    ed_m = motor.motor_power_W(w_b, t_b, eta_m)
     # 2.4 regeneration
     g = data.generator
     gcell = cell if shares_axis(g.speed_rpm, m.speed_rpm) else g.speed_cell(n_b)
     sf = regen.speed_factor(v, p.regen_max_fraction, p.regen_a, p.regen_b)
     t_max_gen = g.max_torque_at(n_b, k, g.curve_cell(n_b, gcell))
     t_reg = regen.regen_torque_Nm(t_b, sf, t_max_gen)
-    eta_gen = g.efficiency_at(t_reg, n_b, k, gcell)
+    if lean and m.shares_axes(g):
+        drive = t_b > 0
+        eta_m = eta_gen = m.efficiency_with(g, drive, np.where(drive, t_b, t_reg), n_b, k, cell)
+    else:
+        eta_m = m.efficiency_at(np.maximum(t_b, 0.0), n_b, k, cell)
+        eta_gen = g.efficiency_at(t_reg, n_b, k, gcell)
+    ed_m = motor.motor_power_W(w_b, t_b, eta_m)
     e_regen = regen.regen_power_W(w_b, t_reg, eta_gen)
     return {"Omega_B_rad_per_s": w_b, "n_B_rpm": n_b, "T_B_Nm": t_b, "T_max_Nm": t_max,
             "over": over, "eta_m": eta_m, "ED_m_W": ed_m, "SF": sf,
@@ -240,8 +266,8 @@ def choose_gears(p_all_W, feasible, speed_ok, torque_margin_Nm) -> tuple[np.ndar
     return np.where(any_feasible, best, fallback), ~any_feasible
 
 
-def geared_per_second(p: Parameters, cols: dict[str, np.ndarray], data: VehicleData
-                      ) -> dict[str, np.ndarray]:
+def geared_per_second(p: Parameters, cols: dict[str, np.ndarray], data: VehicleData,
+                      lean: bool = False) -> dict[str, np.ndarray]:
     """Paper 2.2-2.4 for a BEV with ``p.n_gears > 1`` gears (docs/gears.md), after 2.1's ``cols``.
 
     Every gear's motor speed, torque, T_max, ED_m and E_regen is computed
@@ -250,17 +276,16 @@ def geared_per_second(p: Parameters, cols: dict[str, np.ndarray], data: VehicleD
     returned under the keys of :data:`GEAR_ARRAY_KEYS` as well (popped into ``Result.extras``).
     """
     ratio, eff = gear_arrays(p)
-    allg = _machine(p, cols, data, ratio, eff)
+    allg = _machine(p, cols, data, ratio, eff, lean)
     p_all = bat.battery_power_W(allg["ED_m_W"], allg["E_regen_W"], p.aux_power_W)
     feasible = ~allg["over"]
     speed_ok = allg["n_B_rpm"] <= data.motor.max_speed_rpm
     idx, over = choose_gears(p_all, feasible, speed_ok, allg["T_max_Nm"] - allg["T_B_Nm"])
-    sec = np.arange(idx.size)
     for key, arr in allg.items():
         if key == "SF":
             cols[key] = arr
         elif key != "over":
-            cols[key] = np.ascontiguousarray(arr[idx, sec])
+            cols[key] = np.ascontiguousarray(_in_gear(arr, idx))
     cols["over_capability"] = over.astype(float)
     cols["gear"] = (idx + 1).astype(float)
     cols.update({"n_all_rpm": allg["n_B_rpm"], "T_all_Nm": allg["T_B_Nm"],
@@ -348,33 +373,14 @@ def summarise(p: Parameters, cycle, cols, trace, acc: Acceleration, data: Vehicl
         warnings.append(
             f"the vehicle never reaches 60 mph: the net force is not positive from "
             f"{acc.stall_speed_mph:g} mph on")
-    scl = float(bat.stationary_charging_losses_kWh(
-        data.battery, p.charging_power_W, p.soc_initial, p.soc_min, soc_end, p.battery_capacity_Ah,
-        n)) if mode == "cd" else 0.0
-
-    def per_100km(total_W_s):
-        return total_W_s / (0.01 * distance) / 1e6 if distance > 0 else None
-
-    ed_t = per_100km(float(np.sum(cols["P_T_W"])))
-    ed_m = per_100km(float(np.sum(cols["ED_m_W"])))
-    e_regen = per_100km(float(np.sum(cols["E_regen_W"])))
-    ed_el_kwh = ed_f = None
-    if distance > 0:
-        if mode == "cd":
-            ed_el_kwh = float(bat.plug_energy_kWh_per_100km(
-                p.battery_voltage_V, dq_total, scl, distance, p.charger_efficiency))
-            ed_f = 0.0
-        else:
-            ed_el_kwh = 0.0
-            ed_f = MJ_PER_KWH * float(bat.fuel_energy_kWh_per_100km(
-                p.battery_voltage_V, dq_total, distance, p.cs_generator_efficiency,
-                p.cs_gear_efficiency, p.engine_efficiency))
-    else:
+    values, defined = summary_columns(
+        p, distance, np.sum(cols["P_T_W"]), np.sum(cols["ED_m_W"]), np.sum(cols["E_regen_W"]),
+        dq_total, n, soc_end, over, acc.t_0_60_rows_s(), data.battery, mode)
+    vals = {k: (int(v) if k in ("recharges", "seconds_over_capability") else float(v))
+            if defined[k] else None for k, v in values.items()}
+    if distance <= 0:
         warnings.append("the cycle covers no distance: values per 100 km are undefined (null)")
-    ed_el = None if ed_el_kwh is None else MJ_PER_KWH * ed_el_kwh
-    ed = ed_el if mode == "cd" else ed_f
-    efficiency = ed_t / ed if (ed_t is not None and ed) else None
-    traction = ed_t / ed_m if (ed_t is not None and ed_m) else None
+    ed = vals["ED_el_MJ_per_100km" if mode == "cd" else "ED_f_MJ_per_100km"]
     if ed is not None and ed < 0:
         warnings.append(
             f"the energy demand is negative ({ed:.4g} MJ/100 km): the cycle recovers more than the "
@@ -385,13 +391,68 @@ def summarise(p: Parameters, cycle, cols, trace, acc: Acceleration, data: Vehicl
         warnings.append(
             f"the state of charge rises above 1 (to {soc_max:.4g}): regeneration puts in more "
             f"charge than the battery holds (MODEL.md 5 does not cap SOC)")
-    range_km = None
-    if mode == "cd" and dq_total > 0 and distance > 0:
-        range_km = (p.soc_initial - p.soc_min) * p.battery_capacity_Ah / dq_total * distance
-    summary = dict(zip(SUMMARY_KEYS, (
-        getattr(cycle, "name", "cycle"), distance, ed_t, ed_m, e_regen, dq_total, n, scl, ed_el,
-        ed_el_kwh, ed_f, efficiency, traction, range_km, over, acc.t_0_60_s)))
+    summary = {"cycle": getattr(cycle, "name", "cycle"), **vals}
     return summary, warnings
+
+
+def summary_columns(p, distance_km, traction_W_s, motor_W_s, regen_W_s, dQ_total_Ah, recharges,
+                    soc_end, seconds_over_capability, t_0_60_s, table: VoltageDropTable,
+                    mode: str):
+    """The summary's values (paper 2.3-2.6; MODEL.md 5-6) from a run's totals, and where each is
+    defined: ``(values, defined)``, two dicts keyed by :data:`xlsim.result.SUMMARY_KEYS` less
+    ``cycle``. Broadcasts: ``p`` a parameter set of scalars (one run) or of (n,) columns, the
+    totals scalars or (n,) (a batch of variants, :mod:`xlsim.batch`).
+
+    ``traction_W_s``, ``motor_W_s``, ``regen_W_s``: sum_i P_T,i, ED_m,i, E_regen,i (J);
+    ``t_0_60_s`` NaN where 60 mph is never reached. Undefined (None in a single run's summary,
+    NaN in a batch): per-100-km values of a cycle without distance, the efficiencies where their
+    denominator is 0, the range in charge-sustaining mode or without charge used, t_0_60_s.
+    """
+    traction_W_s, motor_W_s, regen_W_s, dQ_total_Ah = (
+        np.asarray(x, dtype=float) for x in (traction_W_s, motor_W_s, regen_W_s, dQ_total_Ah))
+    has_distance = distance_km > 0
+    scale = 0.01 * distance_km if distance_km > 0 else 1.0
+    zero = np.zeros(np.shape(dQ_total_Ah))
+
+    def per_100km(total_W_s):
+        return total_W_s / scale / 1e6
+
+    with np.errstate(all="ignore"):  # non-finite values are found and named by check_finite
+        if mode == "cd":
+            scl = bat.stationary_charging_losses_kWh(
+                table, p.charging_power_W, p.soc_initial, p.soc_min, soc_end,
+                p.battery_capacity_Ah, recharges)
+            ed_el_kwh = bat.plug_energy_kWh_per_100km(p.battery_voltage_V, dQ_total_Ah, scl,
+                                                      distance_km, p.charger_efficiency)
+            ed_f = zero
+        else:
+            scl = ed_el_kwh = zero
+            ed_f = MJ_PER_KWH * bat.fuel_energy_kWh_per_100km(
+                p.battery_voltage_V, dQ_total_Ah, distance_km, p.cs_generator_efficiency,
+                p.cs_gear_efficiency, p.engine_efficiency)
+        ed_t, ed_m = per_100km(traction_W_s), per_100km(motor_W_s)
+        ed_el = MJ_PER_KWH * ed_el_kwh
+        ed = ed_el if mode == "cd" else ed_f
+        efficiency = ed_t / ed
+        traction = ed_t / ed_m
+        range_km = (p.soc_initial - p.soc_min) * p.battery_capacity_Ah / dQ_total_Ah * distance_km
+        e_regen = per_100km(regen_W_s)
+    always = np.ones(np.shape(dQ_total_Ah), dtype=bool)
+    with_distance = always & has_distance
+    values = {"distance_km": zero + distance_km, "ED_T_MJ_per_100km": ed_t,
+              "ED_m_MJ_per_100km": ed_m, "E_regen_MJ_per_100km": e_regen,
+              "dQ_total_Ah": dQ_total_Ah, "recharges": recharges, "SCL_kWh": scl,
+              "ED_el_MJ_per_100km": ed_el, "ED_el_kWh_per_100km": ed_el_kwh,
+              "ED_f_MJ_per_100km": ed_f, "efficiency": efficiency, "traction_efficiency": traction,
+              "range_km": range_km, "seconds_over_capability": seconds_over_capability,
+              "t_0_60_s": t_0_60_s}
+    defined = {k: with_distance if k.endswith("per_100km") else always for k in values}
+    defined.update(efficiency=with_distance & (ed != 0),
+                   traction_efficiency=with_distance & (ed_m != 0),
+                   range_km=with_distance & (mode == "cd") & (dQ_total_Ah > 0),
+                   t_0_60_s=always & ~np.isnan(t_0_60_s))
+    assert tuple(values) == SUMMARY_KEYS[1:]
+    return values, defined
 
 
 # -- finite results (MODEL.md 10) ----------------------------------------------------------------

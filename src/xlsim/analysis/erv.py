@@ -65,7 +65,7 @@ ROW_COLUMNS = (
 """Columns of :attr:`ErvAnalysis.rows`, one row per mode x resizing x cycle."""
 
 
-def _pd():
+def require_pandas():
     try:
         import pandas as pd
     except ImportError as exc:  # pragma: no cover - depends on the environment
@@ -111,12 +111,12 @@ class ErvAnalysis:
     @functools.cached_property
     def rows(self):
         """One row per mode x resizing x cycle (pandas.DataFrame, columns :data:`ROW_COLUMNS`)."""
-        return _pd().DataFrame(self.row_records, columns=list(ROW_COLUMNS))
+        return require_pandas().DataFrame(self.row_records, columns=list(ROW_COLUMNS))
 
     @functools.cached_property
     def vehicle(self):
         """Basic vehicle characteristics (pandas.DataFrame, columns :data:`VEHICLE_COLUMNS`)."""
-        return _pd().DataFrame(self.vehicle_records, columns=list(VEHICLE_COLUMNS))
+        return require_pandas().DataFrame(self.vehicle_records, columns=list(VEHICLE_COLUMNS))
 
     @property
     def table1(self):
@@ -211,7 +211,7 @@ def energy_key(mode: str) -> str:
     return "ED_el_MJ_per_100km" if mode == "cd" else "ED_f_MJ_per_100km"
 
 
-def _vehicle(preset, params, data):
+def resolve_vehicle(preset, params, data):
     from ..presets import get_preset
 
     pre = get_preset(preset) if isinstance(preset, str) else preset
@@ -256,7 +256,7 @@ def erv(preset="compact", *, params: Parameters | None = None, data: VehicleData
     ErvAnalysis
         ``.rows`` (long DataFrame), ``.table1``, ``.table2``, ``.vehicle``, ``.resizing``.
     """
-    pre, p1, d = _vehicle(preset, params, data)
+    pre, p1, d = resolve_vehicle(preset, params, data)
     p1 = p1.resolve_road_load()
     modes = check_modes(modes)
     try:
@@ -352,8 +352,9 @@ def erv_row(ed_1, ed_2, ed_t1, ed_t2, m_1, m_2, **labels) -> dict:
 def vehicle_characteristics(p1: Parameters, data: VehicleData, delta: float, res: Resizing,
                             udds_range_km=None, t_0_60_2_s=None):
     """Basic characteristics of vehicles 1 and 2 (paper Table 1's header block) as a DataFrame."""
-    return _pd().DataFrame(vehicle_rows(p1, data, delta, res, udds_range_km, t_0_60_2_s),
-                           columns=list(VEHICLE_COLUMNS))
+    return require_pandas().DataFrame(
+        vehicle_rows(p1, data, delta, res, udds_range_km, t_0_60_2_s),
+        columns=list(VEHICLE_COLUMNS))
 
 
 def vehicle_rows(p1: Parameters, data: VehicleData, delta: float, res: Resizing,
@@ -393,7 +394,7 @@ def column_label(mode: str, resized: bool) -> str:
 def table1(rows):
     """Paper Table 1 from :attr:`ErvAnalysis.rows`: cycles as rows, "<mode> <resizing>" columns,
     ERV in MJ/(100 km 100 kg)."""
-    pd = _pd()
+    pd = require_pandas()
     headers, cols = table1_columns(records(rows))
     return pd.DataFrame(dict(zip(headers[1:], cols[1:])), index=pd.Index(cols[0], name="cycle"))
 
@@ -423,7 +424,8 @@ TABLE2_COLUMNS = {
 def table2(rows):
     """Paper Table 2 from :attr:`ErvAnalysis.rows`: one row per mode, resizing and cycle."""
     headers, cols = table2_columns(records(rows))
-    return _pd().DataFrame(dict(zip(headers, cols))).set_index(["mode", "resizing", "cycle"])
+    return require_pandas().DataFrame(dict(zip(headers, cols))).set_index(
+        ["mode", "resizing", "cycle"])
 
 
 def table2_columns(rows: Sequence[dict]) -> tuple[list[str], list[list]]:
@@ -607,7 +609,7 @@ def erv_gears(preset="compact", gears="2", *, gear_efficiency=None,
     from ..params import MJ_PER_KWH
     from ..cycles import load_cycle
 
-    pre, p, d = _vehicle(preset, params, data)
+    pre, p, d = resolve_vehicle(preset, params, data)
     p = p.resolve_road_load()
     warnings: list[str] = []
     if p.n_gears > 1:
@@ -673,7 +675,7 @@ def erv_gears(preset="compact", gears="2", *, gear_efficiency=None,
             for gi in range(len(ratios)):
                 row[f"seconds_in_gear_{gi + 1}"] = use[cname][gi] if cname in use else None
             rows.append(row)
-    pd = _pd()
+    pd = require_pandas()
     cols = list(GEARS_COLUMNS) + [f"seconds_in_gear_{g}" for g in range(1, len(ratios) + 1)]
     frame = pd.DataFrame(rows, columns=cols)
     return GearsAnalysis(frame, a1, ag, tuple(ratios), tuple(effs), p1.transmission_ratio,
