@@ -33,7 +33,7 @@ from xlsim.simulate import default_data, simulate
 from xlsim.workbook import layout as L
 from xlsim.workbook.compute import backup_path_of, compute_workbook, new_workbook
 from xlsim.workbook.reader import MAX_WORKBOOK_CYCLE_S, read_workbook
-from xlsim.workbook.recalc import _sheet_parts
+from xlsim.workbook.recalc import sheet_parts
 
 sys.path.insert(0, os.path.dirname(__file__))
 from workbook_helpers import edit_cells, input_cell, short_cycle, small_model, write_small  # noqa
@@ -55,7 +55,7 @@ def rewrite_parts(src: Path, dst: Path, fn) -> Path:
     """Copy a workbook, passing every part through ``fn(name, data, sheet_parts)``; None drops
     the part."""
     with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w", zipfile.ZIP_DEFLATED) as zout:
-        parts = _sheet_parts(zin)
+        parts = sheet_parts(zin)
         for info in zin.infolist():
             data = fn(info.filename, zin.read(info.filename), parts)
             if data is not None:
@@ -169,6 +169,33 @@ def test_entity_expansion_and_external_entities_refused(base, tmp_path, dtd, ent
         read_workbook(bad)
     assert time.process_time() - t0 < 5
     assert "passwd" not in str(e.value) and "lollol" not in str(e.value)
+
+
+@pytest.mark.parametrize("hostile", ["dtd", "long-text"])
+def test_audit_refuses_hostile_workbooks_as_the_reader_does(base, tmp_path, hostile):
+    """``xlsim audit`` starts LibreOffice after the package's bounds and every part's prolog
+    are checked (a DTD is refused before anything parses the file), and the full scan of every
+    part runs before xlsim's own parsers read it: the same refusal as read_workbook's."""
+    from xlsim.workbook.audit import audit_model
+    from xlsim.workbook.reader import MAX_TEXT_BYTES, check_workbook_file
+
+    if hostile == "dtd":
+        bad = rewrite_parts(base, tmp_path / "dtd.xlsx", _with_dtd(LOL, "xl/workbook.xml",
+                                                                   "&lol9;"))
+        with pytest.raises(WorkbookError, match="DTD"):
+            check_workbook_file(bad, scan_parts=False)
+    else:
+        def fn(name, data, parts):
+            if name != parts["Inputs"]:
+                return data
+            return data.replace(b"</sheetData>", b"</sheetData>" + b"x" * (MAX_TEXT_BYTES + 10))
+        bad = rewrite_parts(base, tmp_path / "long.xlsx", fn)
+        check_workbook_file(bad, scan_parts=False)  # only the full scan sees it
+    with pytest.raises(WorkbookError) as by_reader:
+        read_workbook(bad)
+    with pytest.raises(WorkbookError) as by_audit:
+        audit_model(bad)
+    assert str(by_audit.value) == str(by_reader.value)
 
 
 def test_defusedxml_is_what_openpyxl_parses_with(base, tmp_path):
@@ -358,7 +385,7 @@ PAYLOADS = ["=cmd|' /C calc'!A0", "=HYPERLINK(\"http://example.com\",\"click\")"
 
 def _cell_xml(path: Path, sheet: str, ref: str) -> str:
     with zipfile.ZipFile(path) as z:
-        text = z.read(_sheet_parts(z)[sheet]).decode()
+        text = z.read(sheet_parts(z)[sheet]).decode()
     m = re.search(r'<c r="' + ref + r'"[^>]*?(?:/>|>.*?</c>)', text, re.S)
     return m.group(0) if m else ""
 

@@ -10,15 +10,16 @@ from __future__ import annotations
 import contextlib
 import tempfile
 import zipfile
+from itertools import compress
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from .. import powertrain
 from ..errors import WorkbookError
 from . import layout as L
-from .recalc import (Difference, compare_values, find_soffice, poison_cached_values,
-                     recalc_formulas)
-from .sheetxml import read_cells
+from .recalc import (ABSENT, Difference, compare_aligned, compare_values, find_soffice,
+                     poison_cached_values, recalc_formulas)
+from .sheetxml import read_cells, scan_values
 
 DEFAULT_REL_TOL = 1e-9
 DEFAULT_ABS_FLOOR = 1e-9
@@ -170,8 +171,7 @@ class _Recalculation:
         """The recalculated values. ``constants``: the workbook's own values of ``sheets``, when
         the caller has read them (the formulas package reports formula cells only)."""
         if self.run is not None:
-            values, _ = read_cells(self.run.wait(), self.sheets, formulas=False)
-            return values, "LibreOffice (recalculation forced)"
+            return scan_values(self.run.wait(), self.sheets), "LibreOffice (recalculation forced)"
         values = recalc_formulas(self.blank)
         if constants is None:
             constants, _ = read_cells(self.path, self.sheets, formulas=False)
@@ -197,7 +197,10 @@ def audit_model(path: str | Path, evaluator: str = "auto", rel_tol: float = DEFA
     from .reader import workbook_powertrain
 
     path = Path(path)
-    book = powertrain.get(workbook_powertrain(path)).workbook()
+    # the package's bounds and every part's prolog only, so that LibreOffice starts at once; the
+    # full scan of every part (check_workbook_file) runs in the book's reader (audit_cells),
+    # before any XML parser of xlsim reads the file
+    book = powertrain.get(workbook_powertrain(path, scan_parts=False)).workbook()
     sheets = book.sheets
     # LibreOffice recalculates in the background while this process reads the workbook (each
     # sheet once: values and formulas in one pass) and runs the engine on its inputs
@@ -206,14 +209,20 @@ def audit_model(path: str | Path, evaluator: str = "auto", rel_tol: float = DEFA
         pt = book.audit_cells(path)
         bar.set_description_str("audit: reading the workbook")
         bar.update(1)
-        values, formulas = read_cells(path, pt.sheets)
+        formulas: dict = {}  # the formula cells (their keys: the text is not compared here)
+        values = scan_values(path, pt.sheets, formulas)
+        # while LibreOffice works: both expected sides lined up on the formula cells, so that
+        # each recalculated cell is looked up once
+        engine = pt.expected
+        keys = list(formulas)
+        cached_values = [values.get(k) for k in keys]
+        engine_values = [engine.get(k, ABSENT) for k in keys]
+        engine_only = {k: v for k, v in engine.items() if k not in formulas}
         bar.set_description_str("audit: recalculating")
         bar.update(1)
         recalculated, name = job.result(constants=values)
         bar.set_description_str("audit: comparing")
         bar.update(1)
-    engine = pt.expected
-    cached = {k: values.get(k) for k in formulas}
     report = AuditReport(evaluator=name, notes=list(pt.notes))
     if pt.n_rows != sum(1 for (s, c) in formulas if s == L.CALC and
                         c.startswith("A") and c[1:].isdigit()):
@@ -223,14 +232,19 @@ def audit_model(path: str | Path, evaluator: str = "auto", rel_tol: float = DEFA
             {c.rstrip("0123456789") for s, c in formulas if s == L.CALC}):
         report.notes.append("Calc's gear blocks do not match the gearbox on Inputs: run xlsim "
                             "compute to lay Calc and Accel out anew")
-    recal_f = {k: recalculated.get(k) for k in formulas}
-    d1 = compare_values(cached, recal_f, rel_tol, abs_floor)
-    report.differences["cached"] = drop_equivalent_lookups(d1, cached, recal_f, pt.pairs,
+    recal = [recalculated.get(k, ABSENT) for k in keys]  # absent: LibreOffice left it out
+    d1 = compare_aligned(keys, cached_values, recal, rel_tol, abs_floor)
+    cached = dict(zip(keys, cached_values)) if d1 else {}
+    report.differences["cached"] = drop_equivalent_lookups(d1, cached, recalculated, pt.pairs,
                                                            pt.result_pairs)
     report.checked["cached"] = len(formulas)
-    recal_e = {k: recalculated.get(k) for k in engine}
-    d2 = compare_values(engine, recal_e, rel_tol, abs_floor)
-    report.differences["engine"] = drop_equivalent_lookups(d2, engine, recal_e, pt.pairs,
+    on = [e is not ABSENT for e in engine_values]  # the formula cells the engine has values of
+    d2 = compare_aligned(list(compress(keys, on)) + list(engine_only),
+                         list(compress(engine_values, on)) + list(engine_only.values()),
+                         list(compress(recal, on)) + [recalculated.get(k, ABSENT)
+                                                      for k in engine_only],
+                         rel_tol, abs_floor)
+    report.differences["engine"] = drop_equivalent_lookups(d2, engine, recalculated, pt.pairs,
                                                            pt.result_pairs)
     report.checked["engine"] = len(engine)
     missing = [k for k in engine if k not in formulas]

@@ -554,6 +554,23 @@ def _poison_cell(match: re.Match, value: float, mode: str) -> str:
 #: cell's children f, v, is), removed in one substitution over the whole part.
 _FORMULA_THEN_VALUE = re.compile(
     r"(<f\b[^>]*?/>|<f\b[^>]*?>[^<]*</f>)\s*<v\b[^>]*?(?:/>|>[^<]*</v>)")
+_VALUE_AFTER_FORMULA = re.compile(r"</f><v>[^<]*</v>")
+_VALUE_AFTER_EMPTY_FORMULA = re.compile(r"/><v>[^<]*</v>")  # in a cell only <f .../> precedes <v>
+
+
+def _remove_formula_values(text: str) -> tuple[str, int]:
+    """``text`` (a sheet's XML) without the cached value of any formula cell, and how many were
+    removed: what ``_FORMULA_THEN_VALUE.subn(r"\1", text)`` gives, first by the two literal
+    forms XlsxWriter, Excel and LibreOffice write (``</f><v>..</v>``, ``<f .../><v>..</v>``:
+    about three times faster), then, only when some formula is left with a value in another form
+    (whitespace, attributes on ``<v>``), by the general pattern."""
+    text, n = _VALUE_AFTER_FORMULA.subn("</f>", text)
+    text, n2 = _VALUE_AFTER_EMPTY_FORMULA.subn("/>", text)
+    n += n2
+    if n < text.count("<f>") + text.count("<f ") + text.count("<f/"):
+        text, n3 = _FORMULA_THEN_VALUE.subn(r"\1", text)
+        n += n3
+    return text, n
 
 
 def poison_cached_values(src: Path, dst: Path, sheets: Iterable[str], value: float = -999999.0,
@@ -607,7 +624,7 @@ def poison_cached_values(src: Path, dst: Path, sheets: Iterable[str], value: flo
                 if info.filename in targets:
                     text = data.decode("utf-8")
                     if mode == "remove" and "<![CDATA[" not in text:
-                        text, n = _FORMULA_THEN_VALUE.subn(r"\1", text)
+                        text, n = _remove_formula_values(text)
                         data = text.encode("utf-8")
                         changed += n
                     else:
@@ -686,6 +703,10 @@ def _compare_one(expected: object, actual: object, rel_tol: float, abs_floor: fl
     return "type"
 
 
+ABSENT = object()
+"""Stands for a cell missing from the actual map (:func:`compare_aligned`)."""
+
+
 def compare_values(expected: CellMap, actual: CellMap, rel_tol: float = 1e-9,
                    abs_floor: float = 1e-9) -> list[Difference]:
     """Compare two cell maps on the cells of *expected*; return the differences, sorted.
@@ -693,28 +714,37 @@ def compare_values(expected: CellMap, actual: CellMap, rel_tol: float = 1e-9,
     Numbers match when ``|a - b| <= max(rel_tol * max(|a|, |b|), abs_floor)``; text and error
     strings must be equal; booleans equal booleans or exactly 1/0; an expected None or ``""``
     matches an absent, None or ``""`` actual. Cells only in *actual* are ignored. Pairs of numbers
-    are compared in arrays (numpy), the rest cell by cell.
+    are compared in arrays (numpy), the rest cell by cell; the pairs are sorted out by list
+    comprehensions, not by a loop of Python code over every cell.
     """
+    keys = list(expected)
+    return compare_aligned(keys, list(expected.values()), [actual.get(k, ABSENT) for k in keys],
+                           rel_tol, abs_floor)
+
+
+def compare_aligned(keys: list, exp: list, act: list, rel_tol: float = 1e-9,
+                    abs_floor: float = 1e-9) -> list[Difference]:
+    """:func:`compare_values` of the cells ``keys`` whose expected and actual values are
+    ``exp[i]`` and ``act[i]`` (:data:`ABSENT` where the actual map has no such cell): for a
+    caller that compares several maps on the same cells and looks each cell up once."""
+    from itertools import compress
+
+    numbers = (float, int)  # exactly: bool and numpy scalars go cell by cell
+    is_num = [type(e) in numbers and type(a) in numbers for e, a in zip(exp, act)]
     differences: list[Difference] = []
-    num_keys, num_exp, num_act = [], [], []
-    for key, exp in expected.items():
-        if key not in actual:
-            if exp is None or exp == "":
-                continue
-            differences.append(Difference(key[0], key[1], exp, None, "missing"))
+    for key, e, a in compress(zip(keys, exp, act), [not n for n in is_num]):
+        if a is ABSENT:
+            if not (e is None or e == ""):
+                differences.append(Difference(key[0], key[1], e, None, "missing"))
             continue
-        act = actual[key]
-        if (type(exp) is float or type(exp) is int) and (type(act) is float or type(act) is int):
-            num_keys.append(key)
-            num_exp.append(exp)
-            num_act.append(act)
-            continue
-        kind = _compare_one(exp, act, rel_tol, abs_floor)
+        kind = _compare_one(e, a, rel_tol, abs_floor)
         if kind is not None:
-            differences.append(Difference(key[0], key[1], exp, act, kind))
+            differences.append(Difference(key[0], key[1], e, a, kind))
+    num_keys = list(compress(keys, is_num))
     if num_keys:
         import numpy as np
 
+        num_exp, num_act = list(compress(exp, is_num)), list(compress(act, is_num))
         a = np.array(num_exp, dtype=float)
         b = np.array(num_act, dtype=float)
         with np.errstate(invalid="ignore", over="ignore"):
