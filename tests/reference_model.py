@@ -99,7 +99,8 @@ def road_load_coefficients(p):
 
 
 def zero_to_sixty(p, motor_map, k=None):
-    """MODEL.md 6: sum of 60 one-mph increments; None if the net force is ever not positive."""
+    """MODEL.md 6: sum of 60 one-mph increments; None if the net force is ever not positive.
+    With ``tire_friction_coefficient`` given the wheel force is at most mu M g psi."""
     k = p.motor_torque_scale if k is None else k
     a_coef, b_coef, c_coef = road_load_coefficients(p)
     ratio = p.differential_ratio * p.transmission_ratio
@@ -112,6 +113,9 @@ def zero_to_sixty(p, motor_map, k=None):
         rpm = v / r * ratio * RPM_PER_RAD_S
         t_max = k * interp1(motor_map.max_torque_speed_rpm, motor_map.max_torque_Nm, rpm)
         f_max = t_max * eff * ratio / r
+        mu = getattr(p, "tire_friction_coefficient", None)
+        if mu is not None:  # tire grip (docs/model.md): at most mu M g psi at the wheels
+            f_max = min(f_max, mu * p.mass_kg * G * p.driven_axle_load_share)
         net = f_max - a_coef - c_coef * v * v - b_coef * v
         if not net > 0:
             return None

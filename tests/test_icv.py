@@ -212,7 +212,7 @@ def test_fewer_gears_and_single_gear():
 
 # -- 0-60 with gears and engine resizing -------------------------------------------------------------
 def test_0_60_with_gears_by_hand():
-    p = ICVParameters()
+    p = ICVParameters(tire_friction_coefficient=None)  # the engine's force (grip: test_grip.py)
     acc = acceleration_for(p, ENGINE)
     assert acc.t_0_60_s is not None and acc.gear[0] == 1 and acc.gear[-1] >= 2
     assert np.all(np.diff(acc.gear) >= 0)

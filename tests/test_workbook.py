@@ -48,7 +48,7 @@ CYCLES = ("udds", "hwfet", "us06", "wltc_3b")
 MODES = ("cd", "cs")
 MATRIX = [f"{p}-{c}-{m}" for p in PRESETS for c in CYCLES for m in MODES]
 SPECIAL = ["small-battery", "graded", "road-load", "edited-mass", "resized", "midpoint-graded",
-           "edited-step-rule"]
+           "edited-step-rule", "grip-resized"]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -117,6 +117,18 @@ def _special_case(name: str, folder: Path) -> ParityCase:
         report = compute_workbook(src, out=path)
         assert report.resizing is not None
         return ParityCase(name, path, engine_cells(report.model, report.result), "remove",
+                          report.model, report.result)
+    if name == "grip-resized":
+        # tire grip on (mu 0.9, psi 0.6): most increments of both Accel blocks are grip-limited;
+        # compute resizes the 1400-kg vehicle to the 1500-kg baseline's grip-limited 0-60 time
+        src = folder / "grip-input.xlsx"
+        m = small_model("compact", "udds", "cd", keep=["hwfet"], mass_kg=1400.0,
+                        tire_friction_coefficient=0.9)
+        m.baseline_mass_kg = 1500.0
+        write_small(src, m)
+        report = compute_workbook(src, out=path)
+        assert report.resizing is not None
+        return ParityCase(name, path, engine_cells(report.model, report.result), "poison",
                           report.model, report.result)
     raise KeyError(name)
 
@@ -250,6 +262,26 @@ def test_libreoffice_parity_after_motor_resizing(lo_cases):
 
 
 @needs_soffice
+def test_libreoffice_parity_tire_grip_and_resizing(lo_cases):
+    """tire_friction_coefficient given: Accel's F_max is MIN(motor force, mu M g psi) in both
+    blocks (each with its own mass), LibreOffice recalculates the engine's values, and the
+    resized vehicle meets the baseline's grip-limited 0-60 time."""
+    case = lo_cases["grip-resized"]
+    assert_parity(case)
+    col = L.col_letter(L.ACCEL_COL_OF["F_max"])
+    base_col = L.col_letter(L.BASE_FIRST_COL + L.ACCEL_COL_OF["F_max"])
+    first = L.ACCEL_FIRST_ROW + 1
+    grip = 0.9 * 1400.0 * 9.81 * 0.6
+    base_grip = 0.9 * 1500.0 * 9.81 * 0.6
+    f = [case.after[(L.ACCEL, f"{col}{first + i}")] for i in range(60)]
+    fb = [case.after[(L.ACCEL, f"{base_col}{first + i}")] for i in range(60)]
+    assert f[0] == pytest.approx(grip, rel=1e-12) and fb[0] == pytest.approx(base_grip, rel=1e-12)
+    assert max(f) == pytest.approx(grip, rel=1e-12) and f[-1] < grip  # motor-limited at the end
+    assert case.after[(L.RESULTS, result_cell("t_0_60_s"))] == pytest.approx(
+        case.after[(L.RESULTS, result_cell("t_0_60_baseline_s"))], abs=1e-8)
+
+
+@needs_soffice
 def test_libreoffice_parity_all_cases_prepared(lo_cases):
     assert set(lo_cases) == set(MATRIX) | set(SPECIAL)
     assert {c.poison_mode for c in lo_cases.values()} == {"poison", "remove", "stale"}
@@ -292,6 +324,32 @@ def test_formulas_package_parity_short_cycle(formulas_case):
     assert not diffs, "; ".join(map(str, diffs[:8]))
     assert values[(L.RESULTS, result_cell("ED_el_MJ_per_100km"))] == pytest.approx(
         r.summary["ED_el_MJ_per_100km"], rel=1e-9)
+
+
+@needs_formulas
+def test_formulas_package_accel_with_tire_grip(tmp_path):
+    """The grip-limited Accel sheet (both blocks, baseline 1600 kg) recalculated by the formulas
+    package equals the engine's, and the first increment's force is mu M g psi (hand value)."""
+    cyc = short_cycle(10, "short10")
+    m = small_model("compact", "short10", "cd", extra_cycles=[cyc],
+                    tire_friction_coefficient=0.8, driven_axle_load_share=0.55)
+    m.baseline_mass_kg = 1600.0
+    path = tmp_path / "grip.xlsx"
+    m, r, _ = write_small(path, m)
+    blank = tmp_path / "blank.xlsx"
+    poison_cached_values(path, blank, CHECKED_SHEETS, mode="remove")
+    values = recalc_formulas(blank)
+    exp = {k: v for k, v in engine_cells(m, r).items() if k[0] == L.ACCEL}
+    assert len(exp) == 2 * 60 * len(L.ACCEL_COLUMNS)
+    diffs = drop_equivalent_lookups(compare_values(exp, values, 1e-9, 1e-9), exp, values)
+    assert not diffs, "; ".join(map(str, diffs[:8]))
+    first = L.ACCEL_FIRST_ROW + 1
+    f0 = values[(L.ACCEL, f"{L.col_letter(L.ACCEL_COL_OF['F_max'])}{first}")]
+    fb0 = values[(L.ACCEL, f"{L.col_letter(L.BASE_FIRST_COL + L.ACCEL_COL_OF['F_max'])}{first}")]
+    assert f0 == pytest.approx(0.8 * 1500.0 * 9.81 * 0.55, rel=1e-12)
+    assert fb0 == pytest.approx(0.8 * 1600.0 * 9.81 * 0.55, rel=1e-12)
+    assert values[(L.RESULTS, result_cell("t_0_60_s"))] == pytest.approx(
+        r.summary["t_0_60_s"], rel=1e-9)
 
 
 @needs_formulas

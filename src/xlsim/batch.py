@@ -493,8 +493,10 @@ def _check_road_load_positive(r: Mapping[str, np.ndarray], top_speed_mps: float)
                                   NEGATIVE_ROAD_LOAD_HINT)
 
 
-def acceleration_batch(r: Mapping[str, np.ndarray], motor_map: MachineMap, torque_scale=None):
-    """0-60 mph runs of many variants (paper 2.6), as :func:`acceleration_run`, shape (n, 60).
+def acceleration_batch(r: Mapping[str, np.ndarray], motor_map: MachineMap, torque_scale=None,
+                       grip=True):
+    """0-60 mph runs of many variants (paper 2.6), as :func:`acceleration_run`, shape (n, 60);
+    ``grip`` False leaves out the tire-grip limit (the max force is then the motor's).
 
     ``r`` holds resolved columns (:func:`_resolved`). Returns (t_0_60 (n,) with NaN where 60 mph is
     never reached, max force at this scale (n, 60), resisting force (n, 60), net force (n, 60)).
@@ -511,6 +513,9 @@ def acceleration_batch(r: Mapping[str, np.ndarray], motor_map: MachineMap, torqu
     y0 = curve.take(i)
     t_max = k * (y0 + f * (curve.take(i + 1) - y0))
     f_max = t_max * eff * ratio / radius
+    if grip:  # tire grip mu M g psi (performance.grip_force_N); NaN mu: no limit
+        g = col("tire_friction_coefficient") * mass * GRAVITY_MPS2 * col("driven_axle_load_share")
+        f_max = np.where(np.isnan(g), f_max, np.minimum(f_max, g))
     f_r = mass * GRAVITY_MPS2 * col("f_R")
     f_d = 0.5 * col("air_density_kg_per_m3") * col("cda") * v * v
     f_s = col("c_spin") * v
@@ -1208,8 +1213,13 @@ def resize_batch(changed, baseline=None, *, target_t_0_60_s=None, preset: str = 
             raise PerformanceError(f"the target 0-60 mph time must be positive, got "
                                    f"{target[bad[0]]:g}", where=f"row {int(bad[0])}")
     before = acceleration_batch(r, data.motor)[0]
-    _, f1, res, _ = acceleration_batch(r, data.motor, torque_scale=np.ones(n))
+    _, f1, res, _ = acceleration_batch(r, data.motor, torque_scale=np.ones(n), grip=False)
     inertial = (r["mass_kg"] * (1.0 + r["rotational_inertia_factor"]))[:, None]
+    limited = np.flatnonzero(~np.isnan(r["tire_friction_coefficient"]))
+    if limited.size:  # the goal seek below scales every force with k: without a grip limit only
+        raise PerformanceError("batch resizing has no tire-grip limit: leave "
+                               "tire_friction_coefficient empty, or resize the vehicle alone "
+                               "(xlsim.simulate.resize_motor)", where=f"row {int(limited[0])}")
     k = _resize_scale_batch(target, f1, res, inertial, tol, max_iterations)
     after = acceleration_batch(r, data.motor, torque_scale=k)[0]
     out = {"target_t_0_60_s": target, "t_0_60_before_s": before,

@@ -208,6 +208,15 @@ PARAMETERS: tuple[ParamSpec, ...] = (
        "coast-down C (replaces 0.5 rho c_D A_F)", optional=True, group="road load"),
     # 2.2 extended (the paper's outlook): gears 2 .. 4 of a multi-speed BEV gearbox
     *_bev_gear_rows(),
+    # 2.6 extended: tire grip in the 0-60 mph run (docs/model.md, "Tire grip"; not in the paper)
+    _p("tire_friction_coefficient", "-", None, 0, 3, "mu", "2.6",
+       "tire-road friction coefficient of the 0-60 mph run: the wheel force is at most mu M g "
+       "driven_axle_load_share (dry asphalt about 0.8-1.0; empty: no grip limit, as the paper)",
+       low_open=True, optional=True, group="performance"),
+    _p("driven_axle_load_share", "-", 0.6, 0, 1, "psi", "2.6",
+       "static share of the vehicle's weight on the driven axle(s), for the grip limit (front "
+       "drive about 0.6, rear drive about 0.5, all-wheel drive 1)", low_open=True,
+       group="performance"),
     # 0, the time step: where the speed-dependent quantities of second i are evaluated
     _p("step_rule", "-", "paper", 0, 0, "step rule", "2.1",
        "speed of second i's forces and powers: paper v_i, midpoint (v_{i-1} + v_i)/2",

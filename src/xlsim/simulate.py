@@ -20,7 +20,8 @@ from .physics import driveline, motor, regen, road_load
 from .physics.battery import VoltageDropTable
 from .physics.maps import RAD_PER_S_PER_RPM, MachineMap, linear, rpm_from_rad_per_s, shares_axis
 from .physics.performance import (INCREMENTS_MPH, MEAN_SPEED_MPS, Acceleration,
-                                  GearedAcceleration, acceleration_run, increment_forces)
+                                  GearedAcceleration, acceleration_run, grip_force_of,
+                                  increment_forces)
 from .result import SUMMARY_KEYS, Result
 
 MODES = ("cd", "cs")
@@ -73,7 +74,7 @@ def acceleration_for(params: Parameters, motor_map: MachineMap, torque_scale: fl
         driveline.overall_ratio(p.differential_ratio, p.transmission_ratio),
         driveline.overall_efficiency(p.differential_efficiency, p.transmission_efficiency),
         motor_map.max_torque_speed_rpm, motor_map.max_torque_Nm,
-        p.motor_torque_scale if torque_scale is None else torque_scale)
+        p.motor_torque_scale if torque_scale is None else torque_scale, grip_force_of(p))
 
 
 def gear_arrays(params: Parameters) -> tuple[np.ndarray, np.ndarray]:
@@ -114,10 +115,13 @@ def geared_acceleration_run(params: Parameters, motor_map: MachineMap,
     largest = np.max(usable, axis=0)
     best = np.argmax(usable >= largest - tie_band(largest), axis=0)  # ties: the lower gear
     cols = np.arange(v.size)
-    f_max = force[best, cols]
+    f_machine = force[best, cols]
+    grip = grip_force_of(p)
+    f_max = np.minimum(f_machine, grip)
     f_r, f_d, f_s, net, dt = increment_forces(p, f_max)
     return GearedAcceleration(INCREMENTS_MPH, v, n_g[best, cols], t_max[best, cols], f_max, f_r,
-                              f_d, f_s, net, dt, gear=(best + 1).astype(float))
+                              f_d, f_s, net, dt, grip_force_N=grip, machine_force_N=f_machine,
+                              gear=(best + 1).astype(float))
 
 
 TIRE_PATCH_KEYS = ("t_s", "v_mps", "v_s_mps", "grade_rad", "a_mps2", "F_R_N", "F_D_N", "F_S_N", "F_A_N",

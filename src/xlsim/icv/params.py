@@ -38,11 +38,14 @@ SHARED_NAMES = (
     "rotational_inertia_factor", "spin_loss_N_per_mps", "air_density_kg_per_m3",
     "differential_ratio", "differential_efficiency", "aux_power_W",
     "road_load_A_N", "road_load_B_N_per_mps", "road_load_C_N_per_mps2", "step_rule",
+    "tire_friction_coefficient", "driven_axle_load_share",
 )
 """Rows taken from the BEV table (:data:`xlsim.params.PARAMETERS`), names verbatim."""
 
-_ICV_DEFAULTS = {"mass_kg": 1099.0, "differential_ratio": 3.9}
-"""Defaults that differ from the BEV table's (compact-icv: paper 3.4's ICV vehicle A is 1099 kg)."""
+_ICV_DEFAULTS = {"mass_kg": 1099.0, "differential_ratio": 3.9, "tire_friction_coefficient": 0.9}
+"""Defaults that differ from the BEV table's (compact-icv: paper 3.4's ICV vehicle A is 1099 kg;
+the ICV's 0-60 mph run is grip-limited by default, mu 0.9 on dry asphalt with 60 % of the weight
+on the driven front axle, docs/icv.md)."""
 
 
 def _shared(name: str) -> ParamSpec:

@@ -20,7 +20,7 @@ from ..cycles import cycle_arrays
 from ..physics import road_load
 from ..physics.maps import RAD_PER_S_PER_RPM, MachineMap
 from ..physics.performance import (INCREMENTS_MPH, MEAN_SPEED_MPS, Acceleration,
-                                   GearedAcceleration, increment_forces)
+                                   GearedAcceleration, grip_force_of, increment_forces)
 from ..result import PER_SECOND as BEV_PER_SECOND
 from ..result import SUMMARY as BEV_SUMMARY
 from ..result import SUMMARY_KEYS as BEV_SUMMARY_KEYS
@@ -94,8 +94,10 @@ def acceleration_for(params: ICVParameters, engine: MachineMap, torque_scale: fl
     ``F_g = k T_max(n_g) eta_D eta_g R_D R_g / r`` where its engine speed n_g is at most n_max (gear
     1 below ``launch_speed_rpm``: the clutch slips, the engine turns at the launch speed and the
     clutch passes its full-load torque, n_g -> n_launch); gears 2 and up need n_g >= n_idle. The
-    increment uses the gear with the largest force (ideal, instantaneous shifts), then
-    ``dt_x = M (1 + k_rot) dv / (F_max - F_R - F_D - F_S)`` as for the BEV. Forces within
+    increment uses the gear with the largest force (ideal, instantaneous shifts), that force
+    limited by the tires' grip ``mu M g psi`` (:func:`xlsim.physics.performance.grip_force_N`; on
+    by default for the ICV), then ``dt_x = M (1 + k_rot) dv / (F_max - F_R - F_D - F_S)`` as for
+    the BEV. Forces within
     :func:`xlsim.physics.driveline.tie_band` of the largest are tied: the lower gear is taken.
     """
     p = params
@@ -113,10 +115,13 @@ def acceleration_for(params: ICVParameters, engine: MachineMap, torque_scale: fl
     largest = np.max(force, axis=0)
     best = np.argmax(force >= largest - gearbox.tie_band(largest), axis=0)
     cols = np.arange(v.size)
-    f_max = force[best, cols]
+    f_machine = force[best, cols]
+    grip = grip_force_of(p)
+    f_max = np.minimum(f_machine, grip)
     f_r, f_d, f_s, net, dt = increment_forces(p, f_max)
     return GearedAcceleration(INCREMENTS_MPH, v, n_eng[best, cols], t_max[best, cols], f_max, f_r,
-                              f_d, f_s, net, dt, gear=(best + 1).astype(float), n_all_rpm=n_g,
+                              f_d, f_s, net, dt, grip_force_N=grip, machine_force_N=f_machine,
+                              gear=(best + 1).astype(float), n_all_rpm=n_g,
                               n_engine_all_rpm=n_eng, allowed_all=allowed.astype(float),
                               T_max_all_Nm=t_max, F_all_N=force)
 

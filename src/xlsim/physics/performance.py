@@ -5,9 +5,16 @@
 dv = 0.44704 m/s and ``F_max = k T_max(Omega_B) eta R / r`` the force of the motor's full torque at
 the wheels. Resizing scales the motor's torque axis by k; :func:`resize_torque_scale` finds the k
 that gives a target 0-60 time (the paper's Excel goal seek).
+
+Tire grip (an extension of 2.6, not in the paper; docs/model.md): where a tire-road friction
+coefficient mu is given, the wheel force is at most ``F_grip = mu M g psi`` (psi: the driven
+axle's static share of the weight), ``F_max = min(k T_max eta R / r, F_grip)``
+(:func:`grip_force_N`). Without mu there is no limit, as in the paper.
 """
 
 from __future__ import annotations
+
+import math
 
 from dataclasses import dataclass
 
@@ -40,6 +47,21 @@ class Acceleration:
     spin_N: np.ndarray
     net_force_N: np.ndarray
     dt_s: np.ndarray
+    grip_force_N: float = math.inf
+    """The tire-grip limit of the wheel force mu M g psi, N (inf: no limit); ``max_force_N`` is
+    already limited by it."""
+    machine_force_N: np.ndarray = None
+    """The machine's full force at the wheels before the grip limit, N (None: ``max_force_N``)."""
+
+    @property
+    def unlimited_force_N(self) -> np.ndarray:
+        """The machine's full wheel force of each increment without the grip limit, N."""
+        return self.max_force_N if self.machine_force_N is None else self.machine_force_N
+
+    @property
+    def grip_limited(self) -> np.ndarray:
+        """True for the increments whose wheel force is the grip limit (not the machine's)."""
+        return self.unlimited_force_N > self.grip_force_N
 
     @property
     def reached(self) -> bool:
@@ -75,6 +97,26 @@ class GearedAcceleration(Acceleration):
     F_all_N: np.ndarray = None
 
 
+def grip_force_N(mass_kg, tire_friction_coefficient, driven_axle_load_share):
+    """Highest tractive force the driven tires transmit, ``mu M g psi`` (N); inf where
+    ``tire_friction_coefficient`` is None (no grip limit, as in the paper).
+
+    Extension of paper 2.6 (docs/model.md, "Tire grip"): the static load on the driven axle(s)
+    ``psi M g`` times the tire-road friction coefficient mu; load transfer under acceleration is
+    neglected (psi is the static share: about 0.6 for a front-drive compact, 1 for all-wheel drive).
+    """
+    if tire_friction_coefficient is None:
+        return math.inf
+    return tire_friction_coefficient * mass_kg * GRAVITY_MPS2 * driven_axle_load_share
+
+
+def grip_force_of(p) -> float:
+    """:func:`grip_force_N` of a parameter set (BEV or ICV), N; inf without a friction
+    coefficient (or for a parameter set without the grip rows)."""
+    return grip_force_N(p.mass_kg, getattr(p, "tire_friction_coefficient", None),
+                        getattr(p, "driven_axle_load_share", 1.0))
+
+
 def increment_forces(p, max_force_N):
     """Resistances, net force and time of each one-mph increment for full wheel forces
     ``max_force_N`` (paper 2.6): ``(F_R, F_D, F_S, F_net, dt)`` in N and s, for a parameter set
@@ -93,32 +135,39 @@ def increment_forces(p, max_force_N):
 
 def acceleration_run(mass_kg, rotational_inertia_factor, rolling_resistance, air_density_kg_per_m3,
                      drag_area_m2, spin_loss_N_per_mps, tire_radius_m, ratio, efficiency,
-                     max_torque_speed_rpm, max_torque_Nm, torque_scale=1.0) -> Acceleration:
+                     max_torque_speed_rpm, max_torque_Nm, torque_scale=1.0,
+                     grip_force_N=math.inf) -> Acceleration:
     """The 0-60 mph run increment by increment (paper 2.6).
 
     ``max_torque_speed_rpm``/``max_torque_Nm`` is the motor's maximum-torque curve at scale 1,
     ``ratio`` = R_D R_G and ``efficiency`` = eta_D eta_G. Flat road; rolling resistance acts from the
-    first increment (the vehicle is moving).
+    first increment (the vehicle is moving). ``grip_force_N`` (N, :func:`grip_force_N`; inf: none)
+    limits the wheel force.
     """
     v = MEAN_SPEED_MPS
     rpm = v / tire_radius_m * ratio / RAD_PER_S_PER_RPM
     t_max = torque_scale * linear(max_torque_speed_rpm, max_torque_Nm, rpm)
-    f_max = t_max * efficiency * ratio / tire_radius_m
+    f_machine = t_max * efficiency * ratio / tire_radius_m
+    f_max = np.minimum(f_machine, grip_force_N)
     f_r = np.full_like(v, mass_kg * GRAVITY_MPS2 * rolling_resistance)
     f_d = 0.5 * air_density_kg_per_m3 * drag_area_m2 * v * v
     f_s = spin_loss_N_per_mps * v
     net = f_max - f_r - f_d - f_s
     with np.errstate(divide="ignore", invalid="ignore"):
         dt = np.where(net > 0, mass_kg * (1.0 + rotational_inertia_factor) * MPH_MPS / net, np.nan)
-    return Acceleration(INCREMENTS_MPH, v, rpm, t_max, f_max, f_r, f_d, f_s, net, dt)
+    return Acceleration(INCREMENTS_MPH, v, rpm, t_max, f_max, f_r, f_d, f_s, net, dt,
+                        grip_force_N=float(grip_force_N), machine_force_N=f_machine)
 
 
-def time_0_60_s(torque_scale, inertial_mass_kg, max_force_at_scale_1_N, resisting_force_N):
-    """t_0-60(k) = sum_x M (1 + k_rot) dv / (k F_max,x - F_res,x), s; inf where not reached.
+def time_0_60_s(torque_scale, inertial_mass_kg, max_force_at_scale_1_N, resisting_force_N,
+                grip_force_N=math.inf):
+    """t_0-60(k) = sum_x M (1 + k_rot) dv / (min(k F_max,x, F_grip) - F_res,x), s; inf where not
+    reached.
 
-    The fast form used by the goal seek: F_max at scale 1 and the resisting forces do not depend on k.
+    The fast form used by the goal seek: F_max at scale 1 (before the grip limit), the grip limit
+    and the resisting forces do not depend on k.
     """
-    net = torque_scale * max_force_at_scale_1_N - resisting_force_N
+    net = np.minimum(torque_scale * max_force_at_scale_1_N, grip_force_N) - resisting_force_N
     if np.any(net <= 0):
         return float("inf")
     return float(np.sum(inertial_mass_kg * MPH_MPS / net))
@@ -132,21 +181,29 @@ def resize_torque_scale(target_t_0_60_s, run_at_scale_1: Acceleration, inertial_
     M (1 + k_rot). t_0-60 falls monotonically with k, from infinity at the k where the net force of
     some increment reaches 0. The root is bracketed there and above and found by bisection safeguarded
     Newton steps until |t_0-60(k) - target| <= ``tolerance_s``. Raises ValueError when the target
-    is not positive.
+    is not positive, or (with a grip limit, ``run_at_scale_1.grip_force_N``) when it is below the
+    grip-limited time no torque can beat.
     """
     if not target_t_0_60_s > 0:
         raise ValueError("the target 0-60 mph time must be positive")
-    f1 = run_at_scale_1.max_force_N
+    f1 = run_at_scale_1.unlimited_force_N
+    grip = run_at_scale_1.grip_force_N
     res = run_at_scale_1.rolling_N + run_at_scale_1.drag_N + run_at_scale_1.spin_N
+    if math.isfinite(grip):
+        fastest = time_0_60_s(math.inf, inertial_mass_kg, f1, res, grip)
+        if not fastest < target_t_0_60_s:
+            raise ValueError(f"the tires' grip (tire_friction_coefficient) allows no 0-60 mph "
+                             f"time below {fastest:.4g} s, the target is {target_t_0_60_s:.4g} s")
     lo = float(np.max(res / f1))  # t is infinite at and below this k
     hi = max(2.0 * lo, 1.0)
-    while time_0_60_s(hi, inertial_mass_kg, f1, res) > target_t_0_60_s:
+    while time_0_60_s(hi, inertial_mass_kg, f1, res, grip) > target_t_0_60_s:
         lo, hi = hi, 2.0 * hi
         if hi > 1e12:
             raise ValueError("no torque scale reaches the target 0-60 mph time")
     k = hi
     for _ in range(max_iterations):
-        net = k * f1 - res
+        force = np.minimum(k * f1, grip)
+        net = force - res
         t = float(np.sum(inertial_mass_kg * MPH_MPS / net)) if np.all(net > 0) else float("inf")
         err = t - target_t_0_60_s
         if abs(err) <= tolerance_s:
@@ -155,8 +212,9 @@ def resize_torque_scale(target_t_0_60_s, run_at_scale_1: Acceleration, inertial_
             lo = k
         else:
             hi = k
-        if np.isfinite(t):
-            slope = -float(np.sum(inertial_mass_kg * MPH_MPS * f1 / (net * net)))
+        slope = -float(np.sum(np.where(k * f1 < grip, inertial_mass_kg * MPH_MPS * f1 /
+                                       (net * net), 0.0))) if np.isfinite(t) else 0.0
+        if slope < 0:
             k_new = k - err / slope
         else:
             k_new = 0.5 * (lo + hi)

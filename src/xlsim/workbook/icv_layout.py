@@ -448,8 +448,9 @@ def _accel_columns(n: int, mass: str, scale: str) -> tuple[Column, ...]:
           f"=INDEX({rng('ne')},1,{{gear}})", None, "machine_speed_rpm"),
         C("T_max", "T_max", "N m", "2.6", "full-load torque in that gear",
           f"=INDEX({rng('Tm')},1,{{gear}})", None, "max_torque_Nm"),
-        C("F_max", "F_max", "N", "2.6", "the largest wheel force", f"=MAX({rng('F')})", None,
-          "max_force_N"),
+        C("F_max", "F_max", "N", "2.6", f"the largest wheel force, at most the grip mu {mass} g "
+          "psi (when tire_friction_coefficient is given)",
+          B.grip_limited(f"MAX({rng('F')})", mass), None, "max_force_N"),
     ]
     bev = {c.key: c for c in B._accel_columns(mass, scale)}
     cols += [bev[k] for k in ("F_R", "F_D", "F_S", "F_net", "dt")]

@@ -543,6 +543,14 @@ CALC_COLUMNS = _calc_columns()
 CALC_COL_OF = {c.key: i for i, c in enumerate(CALC_COLUMNS)}
 
 
+def grip_limited(force: str, mass: str) -> str:
+    """Formula of a wheel force ``force`` (an expression) limited by the tires' grip
+    ``mu M g psi`` (paper 2.6 extended; :func:`xlsim.physics.performance.grip_force_N`) for a
+    vehicle of mass ``mass`` (a name); no limit while tire_friction_coefficient is empty."""
+    grip = f"tire_friction_coefficient*{mass}*g_mps2*driven_axle_load_share"
+    return f"=IF(ISNUMBER(tire_friction_coefficient),MIN({force},{grip}),{force})"
+
+
 def _accel_columns(mass: str, scale: str) -> tuple[Column, ...]:
     """Accel's columns for a vehicle of mass ``mass`` and motor torque scale ``scale`` (names)."""
     C = Column
@@ -562,8 +570,10 @@ def _accel_columns(mass: str, scale: str) -> tuple[Column, ...]:
                             lambda c, d: c["machine_speed_rpm"])),
         C("T_max", "T_max", "N m", "2.6", f"maximum torque at n_B times {scale}",
           _curve("motor_tmax_torque", "{cj}", "{cf}", scale), None, "max_torque_Nm"),
-        C("F_max", "F_max", "N", "2.6", "force of full torque at the tire patch T_max eta R / r",
-          "={T_max}*drive_efficiency*drive_ratio/tire_radius_m", None, "max_force_N"),
+        C("F_max", "F_max", "N", "2.6", "force of full torque at the tire patch T_max eta R / r, "
+          f"at most the grip mu {mass} g psi (when tire_friction_coefficient is given)",
+          grip_limited("{T_max}*drive_efficiency*drive_ratio/tire_radius_m", mass), None,
+          "max_force_N"),
         C("F_R", "F_R", "N", "2.6", f"rolling resistance {mass} g f_R",
           f"={mass}*g_mps2*f_R_used", None, "rolling_N"),
         C("F_D", "F_D", "N", "2.6", "aerodynamic drag",
