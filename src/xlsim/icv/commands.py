@@ -26,6 +26,7 @@ examples:
   xlsim compare --bev midsize                      vehicle B (the ICV defaults to the pair)
   xlsim compare --cycles udds,hwfet,us_combined --json
   xlsim compare --bev-set mass_kg=1600 --icv-set mass_kg=1150 --csv table3.csv
+  xlsim compare --calibration epa2022 --icv-calibration epa2022-icv   both sides calibrated
 """
 
 
@@ -109,6 +110,9 @@ TABLE3_HEADERS = {
     "eta_traction_BEV": "eta_tr BEV", "eta_traction_BEV_over_eta_ICV": "eta_tr B/I",
     "FC_ICV_L_per_100km": "FC ICV", "FRV_ICV_no_resizing": "FRV ICV",
     "FRV_ICV_resized": "FRV ICV rs",
+    "W_RL_BEV_MJ_per_100km": "W_RL BEV", "eta_RL_BEV": "eta_RL BEV",
+    "W_RL_ICV_MJ_per_100km": "W_RL ICV", "eta_RL_ICV": "eta_RL ICV",
+    "eta_RL_BEV_over_eta_RL_ICV": "eta_RL B/I",
 }
 """Short headers of Table 3 on the terminal."""
 
@@ -120,15 +124,15 @@ def cmd_compare(args) -> int:
     from ..analysis.output import csv_text, format_table, json_text, write_text
     from ..params import parse_assignments
     from ..presets import get_preset
-    from ..simulate import VehicleData
-    from .compare import FRV_UNIT, compare
+    from .compare import FRV_UNIT, calibrated_bev, calibrated_icv, compare
+    from .params import parse_assignments as parse_icv_assignments
 
     args.xlsx = getattr(args, "xlsx", None)
     args.plot = getattr(args, "plot", None)
     _check_outputs(args)
+    bev_cal, icv_cal = _calibrations(args)
     bev_pre = get_preset(args.bev)
-    bev_params = bev_pre.parameters(**parse_assignments(args.bev_sets))
-    bev_data = VehicleData.load(None, None, bev_pre.battery_table)
+    bev_params, bev_data = calibrated_bev(bev_pre, bev_cal, parse_assignments(args.bev_sets))
     icv_name = args.icv
     if icv_name is None:
         from .presets import PAIRS
@@ -137,10 +141,16 @@ def cmd_compare(args) -> int:
         if icv_name is None:
             raise XlsimError(f"the BEV preset {bev_pre.name!r} has no ICV pair: give --icv",
                              where="--icv")
-    icv_pre, icv_params, engine = icv_vehicle(icv_name, args.icv_sets, args.engine_map)
+    if icv_cal is not None and icv_cal.map_model is not None and args.engine_map:
+        raise XlsimError(f"the calibration {icv_cal.name!r} generates the engine map: give "
+                         f"--icv-calibration or --engine-map, not both", where="--engine-map")
+    icv_pre, icv_params, engine = icv_vehicle(icv_name, [], args.engine_map)
+    icv_params, engine = calibrated_icv(icv_params, engine, icv_cal,
+                                        parse_icv_assignments(args.icv_sets))
     c = compare(bev_pre, icv_pre.name, bev_params=bev_params, bev_data=bev_data,
                 icv_params=icv_params, icv_engine=engine, delta_mass_kg=args.delta_mass_kg,
-                cycles=_split(args.cycles))
+                cycles=_split(args.cycles), bev_calibration=bev_cal.name if bev_cal else None,
+                icv_calibration=icv_cal.name if icv_cal else None)
     warn(c.warnings)
     if args.csv is not None:
         write_text(csv_text(c.table3), args.csv, "--csv")
@@ -150,19 +160,27 @@ def cmd_compare(args) -> int:
         return 0
     bm = float(c.bev.rows["M_1_kg"].iloc[0])
     im = float(c.icv.rows["M_1_kg"].iloc[0])
+    cal = "".join(f"; {side} calibration {name}" for side, name in
+                  (("BEV", c.bev_calibration), ("ICV", c.icv_calibration)) if name)
     print(f"xlsim compare: BEV {c.bev_preset} ({bm:g} kg, charge depleting) against ICV "
-          f"{c.icv_preset} ({im:g} kg); mass reduction {c.delta_mass_kg:g} kg (paper 3.4)")
+          f"{c.icv_preset} ({im:g} kg); mass reduction {c.delta_mass_kg:g} kg (paper 3.4){cal}")
     print()
     t = c.table3.set_index("cycle")
-    main = [k for k in TABLE3_HEADERS if not k.startswith(("eta_traction", "FC_", "FRV_"))]
+    main = [k for k in TABLE3_HEADERS
+            if not k.startswith(("eta_traction", "FC_", "FRV_", "W_RL", "eta_RL"))]
     print(format_table(t[main].rename(columns=TABLE3_HEADERS),
                        title=f"Table 3: ED, ED_T in MJ/100 km; ERV in {ERV_UNIT}; eta = ED_T/ED; "
                              f"rs = resized to the same 0-60 mph time"))
     print()
-    extra = [k for k in TABLE3_HEADERS if k not in main]
+    bounded = [k for k in TABLE3_HEADERS if k.startswith(("W_RL", "eta_RL"))]
+    extra = [k for k in TABLE3_HEADERS if k not in main and k not in bounded]
     print(format_table(t[extra].rename(columns=TABLE3_HEADERS),
                        title=f"BEV traction efficiency ED_T/ED_m (no regeneration credit); ICV fuel "
                              f"FC in L/100 km, FRV in {FRV_UNIT}"))
+    print()
+    print(format_table(t[bounded].rename(columns=TABLE3_HEADERS),
+                       title="bounded efficiency eta_RL = W_RL/ED (W_RL: road-load work, MJ/100 km; "
+                             "at most 1 for both powertrains)"))
     br, ir = c.bev.resizing, c.icv.resizing
     print(f"\nresized: BEV motor_torque_scale {br.torque_scale_before:g} -> {br.torque_scale:.6f} "
           f"(0-60 mph {br.target_t_0_60_s:.3f} s); ICV engine_torque_scale "
@@ -174,6 +192,27 @@ def cmd_compare(args) -> int:
         if path not in (None, "-"):
             print(f"wrote {path}", file=sys.stderr)
     return 0
+
+
+def _calibrations(args):
+    """(BEV calibration, ICV calibration) named by ``--calibration`` / ``--icv-calibration``, each
+    checked to be for its side (a clear refusal otherwise), or None."""
+    from ..calibration.file import load_calibration
+    from ..errors import ParameterError
+
+    out = []
+    for flag, attr, want, other in (("--calibration", "calibration", "bev", "--icv-calibration"),
+                                    ("--icv-calibration", "icv_calibration", "icv",
+                                     "--calibration")):
+        spec = getattr(args, attr, None)
+        cal = load_calibration(spec) if spec is not None else None
+        if cal is not None and cal.powertrain != want:
+            raise ParameterError(f"the calibration {cal.name!r} is for a"
+                                 f"{'n' if cal.powertrain == 'icv' else ''} "
+                                 f"{cal.powertrain.upper()}; {flag} takes a {want.upper()} "
+                                 f"calibration", where=flag, hint=f"give it as {other}")
+        out.append(cal)
+    return tuple(out)
 
 
 def register(subparsers) -> None:
@@ -222,6 +261,15 @@ def register(subparsers) -> None:
     p.add_argument("--icv-set", dest="icv_sets", action="append", default=[],
                    metavar="NAME=VALUE", help="override an ICV parameter (repeatable)")
     p.add_argument("--engine-map", metavar="CSV", default=None, help="ICV engine map CSV")
+    p.add_argument("--calibration", metavar="FILE|NAME", default=None,
+                   help="calibrate the BEV side: a shipped BEV calibration (epa2022) or a BEV "
+                        "calibration file; its values go over the BEV preset's (--bev-set still "
+                        "wins), its loss coefficients regenerate the motor and generator maps")
+    p.add_argument("--icv-calibration", metavar="FILE|NAME", default=None,
+                   help="calibrate the ICV side: a shipped ICV calibration (epa2022-icv, when "
+                        "shipped) or an ICV calibration file; its values go over the ICV "
+                        "preset's (--icv-set still wins), its engine-map coefficients generate "
+                        "the engine map")
     p.add_argument("--delta-mass-kg", type=float, default=100.0, metavar="KG",
                    help="mass reduction of both vehicles, kg (default 100)")
     p.add_argument("--cycles", default=None, metavar="LIST",
