@@ -64,6 +64,18 @@ def _matrix_case(name: str, i: int, folder: Path) -> ParityCase:
                       "poison" if i % 2 == 0 else "remove", model, result)
 
 
+def _resized_case(name: str, src: Path, path: Path, poison: str, **overrides) -> ParityCase:
+    """The compact BEV at 1400 kg asking on Inputs for the 1500-kg baseline's 0-60 time, written
+    to ``src`` and computed (resized) into ``path``."""
+    m = small_model("compact", "udds", "cd", keep=["hwfet"], mass_kg=1400.0, **overrides)
+    m.baseline_mass_kg = 1500.0
+    write_small(src, m)
+    report = compute_workbook(src, out=path)
+    assert report.resizing is not None
+    return ParityCase(name, path, engine_cells(report.model, report.result), poison,
+                      report.model, report.result)
+
+
 def _special_case(name: str, folder: Path) -> ParityCase:
     path = folder / f"{name}.xlsx"
     if name == "small-battery":  # 1 Ah: the battery is recharged several times within UDDS
@@ -110,26 +122,12 @@ def _special_case(name: str, folder: Path) -> ParityCase:
         return ParityCase(name, path, engine_cells(m, r), "stale", m, r)
     if name == "resized":
         # Inputs asks for resizing: baseline 1500 kg, this vehicle 1400 kg; compute sets the scale
-        src = folder / "resize-input.xlsx"
-        m = small_model("compact", "udds", "cd", keep=["hwfet"], mass_kg=1400.0)
-        m.baseline_mass_kg = 1500.0
-        write_small(src, m)
-        report = compute_workbook(src, out=path)
-        assert report.resizing is not None
-        return ParityCase(name, path, engine_cells(report.model, report.result), "remove",
-                          report.model, report.result)
+        return _resized_case(name, folder / "resize-input.xlsx", path, "remove")
     if name == "grip-resized":
         # tire grip on (mu 0.9, psi 0.6): most increments of both Accel blocks are grip-limited;
         # compute resizes the 1400-kg vehicle to the 1500-kg baseline's grip-limited 0-60 time
-        src = folder / "grip-input.xlsx"
-        m = small_model("compact", "udds", "cd", keep=["hwfet"], mass_kg=1400.0,
-                        tire_friction_coefficient=0.9)
-        m.baseline_mass_kg = 1500.0
-        write_small(src, m)
-        report = compute_workbook(src, out=path)
-        assert report.resizing is not None
-        return ParityCase(name, path, engine_cells(report.model, report.result), "poison",
-                          report.model, report.result)
+        return _resized_case(name, folder / "grip-input.xlsx", path, "poison",
+                             tire_friction_coefficient=0.9)
     raise KeyError(name)
 
 

@@ -190,7 +190,7 @@ def resize_torque_scale(target_t_0_60_s, run_at_scale_1: Acceleration, inertial_
     grip = run_at_scale_1.grip_force_N
     res = run_at_scale_1.rolling_N + run_at_scale_1.drag_N + run_at_scale_1.spin_N
     if math.isfinite(grip):
-        fastest = time_0_60_s(math.inf, inertial_mass_kg, f1, res, grip)
+        fastest = time_0_60_s(1.0, inertial_mass_kg, np.full_like(res, grip), res)
         if not fastest < target_t_0_60_s:
             raise ValueError(f"the tires' grip (tire_friction_coefficient) allows no 0-60 mph "
                              f"time below {fastest:.4g} s, the target is {target_t_0_60_s:.4g} s")
