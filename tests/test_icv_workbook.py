@@ -476,15 +476,21 @@ def test_icv_workbook_with_a_foreign_sheet_is_computed_in_place(icv_book, tmp_pa
 
 def test_icv_resize_errors_name_the_input(icv_book, tmp_path, capsys):
     path, m, r = icv_book
-    bad = tmp_path / "slow.xlsx"
-    # 1 ms would need an engine 3000 times as strong, beyond engine_torque_scale's range
-    edit_cells(path, bad, {(IL.INPUTS, icv_input("target_t_0_60_s")): 0.001})
-    before = bad.read_bytes()
-    assert main(["compute", str(bad)]) == 2
-    err = capsys.readouterr().err
-    assert f"Inputs!{icv_input('target_t_0_60_s')} (target_t_0_60_s)" in err
-    assert "engine_torque_scale" in err and "Traceback" not in err
-    assert bad.read_bytes() == before
+    target = (IL.INPUTS, icv_input("target_t_0_60_s"))
+    mu = (IL.INPUTS, icv_input("tire_friction_coefficient"))
+    # grip-limited (the ICV default): no engine reaches 1 ms, the tires' grip says why
+    # without grip: 1 ms would need an engine 3000 times as strong, beyond engine_torque_scale's
+    # range
+    for name, edits, why in (("grip", {target: 0.001}, "tire_friction_coefficient"),
+                             ("engine", {target: 0.001, mu: None}, "engine_torque_scale")):
+        bad = tmp_path / f"slow-{name}.xlsx"
+        edit_cells(path, bad, edits)
+        before = bad.read_bytes()
+        assert main(["compute", str(bad)]) == 2
+        err = capsys.readouterr().err
+        assert f"Inputs!{icv_input('target_t_0_60_s')} (target_t_0_60_s)" in err
+        assert why in err and "Traceback" not in err
+        assert bad.read_bytes() == before
 
 
 @pytest.mark.parametrize("rel, preset", [("templates/compact-icv.xlsx", "compact-icv"),
