@@ -42,7 +42,8 @@ DESCRIPTION = ("xlsim's default machine and charger fitted to the plug energy of
 NOTES = ("mass_kg = equivalent test weight; road_load_A/B/C = target coefficients; "
          "motor_torque_scale = rated kW / 152; everything else the compact preset's; measured = "
          "wall energy, so charger losses and auxiliary load are fitted (charger_efficiency, "
-         "aux_power_W) with the loss model k_c, k_i, k_m, P_0")
+         "aux_power_W) with the loss model k_c, k_i, k_m, P_0 and the regeneration "
+         "(regen_max_fraction, regen_b)")
 
 
 def _table(headers, rows) -> str:
@@ -263,12 +264,14 @@ def write_trends(vehicles, errors) -> None:
 
 
 def main_trends() -> int:
-    """The trends only: the shipped protocol fitted in-sample (no cross-validation)."""
+    """The trends only: the shipped protocol (with the shipped file's step rule) fitted in-sample
+    (no cross-validation)."""
     from xlsim.calibration import fit as F
     from xlsim.calibration.driver import DEFAULT_FIT, make_problem
+    from xlsim.calibration.file import read_calibration
     from xlsim.calibration.vehicles import read_vehicles
 
-    prob = make_problem(read_vehicles(DATA), DEFAULT_FIT)
+    prob = make_problem(read_vehicles(DATA), DEFAULT_FIT, step_rule=read_calibration(OUT).step_rule)
     res = F.fit(prob)
     write_trends(prob.vehicles, res.errors)
     return 0
@@ -298,8 +301,7 @@ def main() -> int:
                          f"epa2022: relative error of the plug energy by vehicle "
                          f"(step_rule {run.step_rule})")
     cv_figure(IMG / "validation_cv.png", run)
-    if run.step_rule == "paper":
-        write_trends(run.problem.vehicles, run.result.errors)
+    write_trends(run.problem.vehicles, run.result.errors)
     print(f"wrote docs/img/validation_residuals.png, docs/img/validation_cv.png")
     text = DOC.read_text(encoding="utf-8")
     if BEGIN in text and END in text:

@@ -75,8 +75,8 @@ TERMS = {"second_motor_W": ("W", 0.0, 3000.0), "drag_force_N": ("N", 0.0, 150.0)
          "A_scale": ("-", -0.5, 1.0)}
 
 CANDIDATES = (
-    ("shipped: k_c, k_i, k_m, P_0, aux_power_W, charger_efficiency", (), None),
-    ("+ regen_max_fraction, regen_b (regeneration share and its low-speed fade)",
+    ("before: k_c, k_i, k_m, P_0, aux_power_W, charger_efficiency", (), None),
+    ("**+ regen_max_fraction, regen_b** (regeneration share and its low-speed fade; now shipped)",
      ("regen_max_fraction", "regen_b"), None),
     ("+ rotational_inertia_factor", ("rotational_inertia_factor",), None),
     ("+ second-motor standby power (all-wheel-drive cars, `drive` A/4/P)", (), "second_motor_W"),
@@ -85,10 +85,15 @@ CANDIDATES = (
 )
 
 
-def problem(vehicles, extra_params, term, awd):
-    from xlsim.calibration.driver import DEFAULT_FIT, make_problem
+BASE_FIT = ("k_c", "k_i", "k_m", "P_0", "aux_power_W", "charger_efficiency")
+"""The model shipped before these trials (the loss model, aux load and charger); every candidate
+adds to it. The winner, + regen_max_fraction, regen_b, is now DEFAULT_FIT."""
 
-    prob = make_problem(vehicles, list(DEFAULT_FIT) + list(extra_params))
+
+def problem(vehicles, extra_params, term, awd):
+    from xlsim.calibration.driver import make_problem
+
+    prob = make_problem(vehicles, list(BASE_FIT) + list(extra_params))
     if term is None:
         return prob
     unit, lo, hi = TERMS[term]

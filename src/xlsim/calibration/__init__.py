@@ -9,6 +9,9 @@
 docs/validation.md describes the shipped calibration ``epa2022`` and how well it predicts.
 """
 
-DEFAULT_FIT = ("k_c", "k_i", "k_m", "P_0", "aux_power_W", "charger_efficiency")
+DEFAULT_FIT = ("k_c", "k_i", "k_m", "P_0", "aux_power_W", "charger_efficiency",
+               "regen_max_fraction", "regen_b")
 """What ``xlsim calibrate`` fits unless ``--fit`` says otherwise (here, not in :mod:`.driver`,
-so that registering the command imports nothing heavy)."""
+so that registering the command imports nothing heavy): the machine loss model, the auxiliary
+load, the charger and the regeneration (its share and low-speed fade), the model chosen by
+5-fold cross-validation on the epa2022 cars (docs/validation.md, "The UDDS goal")."""
