@@ -261,10 +261,9 @@ def register(subparsers) -> None:
     p.add_argument("--icv-set", dest="icv_sets", action="append", default=[],
                    metavar="NAME=VALUE", help="override an ICV parameter (repeatable)")
     p.add_argument("--engine-map", metavar="CSV", default=None, help="ICV engine map CSV")
-    p.add_argument("--calibration", metavar="FILE|NAME", default=None,
-                   help="calibrate the BEV side: a shipped BEV calibration (epa2022) or a BEV "
-                        "calibration file; its values go over the BEV preset's (--bev-set still "
-                        "wins), its loss coefficients regenerate the motor and generator maps")
+    from ..calibration.commands import add_calibration_option
+
+    add_calibration_option(p)  # --calibration: the BEV side
     p.add_argument("--icv-calibration", metavar="FILE|NAME", default=None,
                    help="calibrate the ICV side: a shipped ICV calibration (epa2022-icv, when "
                         "shipped) or an ICV calibration file; its values go over the ICV "
