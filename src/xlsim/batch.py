@@ -62,7 +62,8 @@ from .params import (EXTRA_GEAR_NAMES, GEAR_EFFICIENCY_NAMES, GEAR_RATIO_NAMES, 
 from .physics import battery as bat
 from .physics import jit as _jit
 from .physics.maps import MachineMap
-from .physics.performance import DEFAULT_RESIZE_TOLERANCE_S, GoalSeekError, goal_seek_rows
+from .physics.performance import (DEFAULT_RESIZE_TOLERANCE_S, GoalSeekError, goal_seek_rows,
+                                  grip_force_N)
 from .result import SUMMARY_KEYS
 from .simulate import VehicleData, acceleration_for, per_second, summary_columns
 
@@ -503,9 +504,11 @@ def _check_road_load_positive(r: Mapping[str, np.ndarray], top_speed_mps: float)
                                       NEGATIVE_ROAD_LOAD_HINT)
 
 
-def acceleration_batch(r: Mapping[str, np.ndarray], motor_map: MachineMap, torque_scale=None):
+def acceleration_batch(r: Mapping[str, np.ndarray], motor_map: MachineMap, torque_scale=None,
+                       grip=True):
     """0-60 mph runs of many variants (paper 2.6): :func:`xlsim.simulate.acceleration_for` on the
-    rows' columns (gears included), arrays (n, 60).
+    rows' columns (gears included), arrays (n, 60); ``grip`` False returns the machine's full
+    force before the tire-grip limit (the times are the limited ones either way).
 
     Returns (t_0_60 (n,) with NaN where 60 mph is never reached, max force at this scale (n, 60),
     resisting force (n, 60), net force (n, 60)).
@@ -521,7 +524,7 @@ def acceleration_batch(r: Mapping[str, np.ndarray], motor_map: MachineMap, torqu
         acc = acceleration_for(grp, motor_map, k)
         m = grp.n
         t[rows] = np.broadcast_to(acc.t_0_60_rows_s(), (m,))
-        f_max[rows] = np.broadcast_to(acc.max_force_N, (m, 60))
+        f_max[rows] = np.broadcast_to(acc.max_force_N if grip else acc.unlimited_force_N, (m, 60))
         res[rows] = np.broadcast_to(acc.rolling_N + acc.drag_N + acc.spin_N, (m, 60))
         net[rows] = np.broadcast_to(acc.net_force_N, (m, 60))
     return t, f_max, res, net
@@ -1226,10 +1229,13 @@ def resize_batch(changed, baseline=None, *, target_t_0_60_s=None, preset: str = 
             raise PerformanceError(f"the target 0-60 mph time must be positive, got "
                                    f"{target[bad[0]]:g}", where=f"row {int(bad[0])}")
     before = acceleration_batch(r, data.motor)[0]
-    _, f1, res, _ = acceleration_batch(r, data.motor, torque_scale=np.ones(n))
+    _, f1, res, _ = acceleration_batch(r, data.motor, torque_scale=np.ones(n), grip=False)
     inertial = (r["mass_kg"] * (1.0 + r["rotational_inertia_factor"]))[:, None]
+    grip = grip_force_N(r["mass_kg"], r["tire_friction_coefficient"],
+                        r["driven_axle_load_share"])
     try:
-        k = goal_seek_rows(target, f1, res, inertial, tol, max_iterations)
+        k = goal_seek_rows(target, f1, res, inertial, tol, max_iterations,
+                           np.reshape(grip, (-1, 1)) if np.isfinite(grip).any() else math.inf)
     except GoalSeekError as exc:
         raise PerformanceError(str(exc), where=f"row {exc.row}") from None
     after = acceleration_batch(r, data.motor, torque_scale=k)[0]
