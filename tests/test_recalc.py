@@ -28,6 +28,7 @@ from xlsim.workbook.recalc import (  # noqa: E402
     read_values,
     recalc_formulas,
     recalc_libreoffice,
+    recalc_libreoffice_many,
 )
 
 needs_soffice = pytest.mark.skipif(
@@ -293,6 +294,41 @@ def test_libreoffice_timeout_kills_and_raises(book, tmp_path):
     with pytest.raises(WorkbookError, match="did not finish"):
         recalc_libreoffice(path, tmp_path / "lo", timeout_s=0.05)
     assert time.monotonic() - start < 20
+
+
+@needs_soffice
+def test_libreoffice_recalculates_several_workbooks_in_one_run(book, tmp_path):
+    """recalc_libreoffice_many: a poisoned copy, a blanked copy and a stale workbook (same file
+    name in three folders) recalculated by one LibreOffice run, each to its own folder, each
+    giving the hand-computed values; a broken workbook among them gets its own error and does
+    not spoil the others; the inputs are never touched."""
+    path, expected = book
+    srcs, outs = [], []
+    for k, mode in enumerate(("poison", "remove")):
+        bad = tmp_path / f"in{k}" / "book.xlsx"
+        bad.parent.mkdir()
+        poison_cached_values(path, bad, ["Calc"], mode=mode)
+        srcs.append(bad)
+    stale = tmp_path / "in2" / "book.xlsx"
+    stale.parent.mkdir()
+    truth = build_workbook(stale, mass=2000.0, cached_mass=1500.0)
+    broken = tmp_path / "broken.xlsx"
+    with zipfile.ZipFile(broken, "w") as zf:
+        zf.writestr("xl/workbook.xml", "garbage <<<")
+    srcs += [stale, broken]
+    before = [p.read_bytes() for p in srcs]
+    outs = [tmp_path / f"out{k}" for k in range(len(srcs))]
+    got = recalc_libreoffice_many(srcs, outs, timeout_s=120)
+    assert [p.read_bytes() for p in srcs] == before
+    assert [g == o / f"{s.stem}.recalc.xlsx" for g, o, s in zip(got[:3], outs, srcs)] == [True] * 3
+    _assert_same(expected, read_values(got[0], ["Calc"]))
+    _assert_same(expected, read_values(got[1], ["Calc"]))
+    _assert_same(truth, read_values(got[2], ["Calc"]))
+    assert isinstance(got[3], WorkbookError) and "no recalculated file" in str(got[3])
+    assert str(broken) in str(got[3])
+    assert recalc_libreoffice_many([], []) == []
+    with pytest.raises(WorkbookError, match="not found"):
+        recalc_libreoffice_many([tmp_path / "absent.xlsx"], [tmp_path])
 
 
 def test_libreoffice_missing_gives_a_clear_error(book, tmp_path, monkeypatch):

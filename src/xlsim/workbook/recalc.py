@@ -42,6 +42,7 @@ __all__ = [
     "read_values",
     "recalc_formulas",
     "recalc_libreoffice",
+    "recalc_libreoffice_many",
     "start_libreoffice",
     "profile_cache_dir",
 ]
@@ -331,6 +332,90 @@ def recalc_libreoffice(src: Path, out_dir: Path, timeout_s: float = 300) -> Path
         file (the message carries the tail of its output).
     """
     return start_libreoffice(src, out_dir, timeout_s).wait()
+
+
+def recalc_libreoffice_many(srcs: Iterable[Path], out_dirs: Iterable[Path],
+                            timeout_s: float = 300) -> list[Path | WorkbookError]:
+    """Recalculate several workbooks in ONE LibreOffice run (one start-up, about a second of CPU,
+    for all of them); otherwise as :func:`recalc_libreoffice` (forced recalculation, a warm
+    locked profile, the inputs copied under safe names and never touched).
+
+    Parameters
+    ----------
+    srcs : iterable of Path
+        The workbooks (.xlsx).
+    out_dirs : iterable of Path
+        One folder per workbook: its result is ``out_dir / "<src stem>.recalc.xlsx"``.
+    timeout_s : float
+        Wall-clock limit per workbook; the run is killed after ``timeout_s`` times their number.
+
+    Returns
+    -------
+    list
+        Per workbook, in order: the recalculated file, or the :class:`WorkbookError` saying why
+        it has none (not raised, so that one bad workbook does not hide the others' results).
+        A workbook that is not an .xlsx, and a missing LibreOffice, raise at once.
+    """
+    srcs, out_dirs = [Path(s) for s in srcs], [Path(d) for d in out_dirs]
+    if len(srcs) != len(out_dirs):
+        raise ValueError("one out_dir per workbook")
+    for src in srcs:
+        _check_is_xlsx(src)
+    soffice = find_soffice()
+    if soffice is None:
+        raise WorkbookError("LibreOffice (soffice) is not installed, cannot recalculate the "
+                            "workbooks", where=", ".join(map(str, srcs)),
+                            hint="apt-get install libreoffice-calc")
+    if not srcs:
+        return []
+    with tempfile.TemporaryDirectory(prefix="xlsim-lo-") as tmp_name:
+        tmp = Path(tmp_name)
+        slot = _ProfileSlot(tmp)
+        try:
+            in_dir, conv_dir = tmp / "in", tmp / "out"
+            in_dir.mkdir()
+            conv_dir.mkdir()
+            copies = [in_dir / f"workbook{k}.xlsx" for k in range(len(srcs))]
+            for src, copy in zip(srcs, copies):
+                shutil.copyfile(src, copy)
+            cmd = [soffice, f"-env:UserInstallation={slot.profile.as_uri()}", "--headless",
+                   "--norestore", "--nologo", "--nodefault", "--nolockcheck",
+                   "--convert-to", "xlsx:Calc MS Excel 2007 XML", "--outdir", str(conv_dir),
+                   *map(str, copies)]
+            limit = timeout_s * len(srcs)
+            proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                    stdin=subprocess.DEVNULL, cwd=tmp, start_new_session=True,
+                                    env=dict(os.environ, HOME=str(slot.profile)))
+            timed_out = False
+            try:
+                output, _ = proc.communicate(timeout=limit)
+            except subprocess.TimeoutExpired:
+                timed_out, output = True, b""
+            finally:
+                if proc.poll() is None:
+                    _kill_group(proc)
+            results: list[Path | WorkbookError] = []
+            for src, copy, out_dir in zip(srcs, copies, out_dirs):
+                result = conv_dir / copy.name
+                if timed_out:
+                    results.append(WorkbookError(
+                        f"LibreOffice did not finish recalculating {len(srcs)} workbooks within "
+                        f"{limit:g} s (killed)", where=str(src)))
+                elif not result.is_file() or result.stat().st_size == 0:
+                    results.append(WorkbookError(
+                        f"LibreOffice produced no recalculated file (exit status "
+                        f"{proc.returncode}); its output ends: "
+                        f"{_output_tail(output) or '(nothing)'}", where=str(src)))
+                else:
+                    out_dir.mkdir(parents=True, exist_ok=True)
+                    target = out_dir / f"{src.stem}.recalc.xlsx"
+                    shutil.move(str(result), target)
+                    results.append(target)
+            if timed_out or any(isinstance(r, WorkbookError) for r in results):
+                slot.discard()
+            return results
+        finally:
+            slot.release()
 
 
 # --------------------------------------------------------------------------------------------
