@@ -36,7 +36,7 @@ from xlsim.workbook.compute import compute_workbook
 from xlsim.workbook.reader import read_workbook
 
 sys.path.insert(0, os.path.dirname(__file__))
-from workbook_helpers import edit_cells, short_cycle, small_model, write_small  # noqa: E402
+from workbook_helpers import SHORT_PAIR, edit_cells, short_pair_workbook  # noqa: E402
 
 SCALE = float(os.environ.get("XLSIM_FUZZ_SCALE", "1"))
 CASE_SECONDS = 20.0
@@ -201,11 +201,10 @@ _BASE: dict = {}
 
 
 def base_workbook(tmp_path_factory) -> Path:
-    """A small valid workbook (a 30 s cycle chosen, UDDS beside it), written once per session."""
+    """A small valid workbook (a 30 s cycle chosen, a 45 s one beside it: short_pair_workbook),
+    written once per session."""
     if "path" not in _BASE:
-        path = tmp_path_factory.mktemp("fuzzbase") / "base.xlsx"
-        write_small(path, small_model(extra_cycles=[short_cycle(30, name="short")],
-                                      cycle="short", keep=["udds"]))
+        path = short_pair_workbook(tmp_path_factory.mktemp("fuzzbase") / "base.xlsx")
         with zipfile.ZipFile(path) as z:
             _BASE["parts"] = [(i, z.read(i.filename)) for i in z.infolist()]
         _BASE["path"] = path
@@ -298,7 +297,7 @@ CELL_VALUES = st.one_of(
     st.floats(allow_nan=False, allow_infinity=False),  # NaN/inf cannot be stored in a cell
     st.integers(-10**15, 10**15),
     st.sampled_from([0, -1, 1e-300, 1e300, 0.5, 1, 2, 1e6]),
-    st.sampled_from(["cd", "cs", "udds", "short", "", " ", "=cmd|' /C calc'!A0",
+    st.sampled_from(["cd", "cs", *SHORT_PAIR, "udds", "", " ", "=cmd|' /C calc'!A0",
                      "=HYPERLINK(\"http://x\",\"y\")", "=1/0", "=B5", "1.5", "../../etc/passwd",
                      "x" * 32767, "\u00e9\u00e8", "=SUM(A1:A3)"]),
     st.text(max_size=30),

@@ -36,7 +36,8 @@ from xlsim.workbook.reader import MAX_WORKBOOK_CYCLE_S, read_workbook
 from xlsim.workbook.recalc import _sheet_parts
 
 sys.path.insert(0, os.path.dirname(__file__))
-from workbook_helpers import edit_cells, input_cell, short_cycle, small_model, write_small  # noqa
+from workbook_helpers import (edit_cells, input_cell, short_cycle, short_pair_workbook,  # noqa
+                              small_model, write_small)
 
 ROOT = Path(__file__).resolve().parents[1]
 KILL_TRIALS = int(os.environ.get("XLSIM_KILL_TRIALS", "25"))
@@ -44,11 +45,8 @@ KILL_TRIALS = int(os.environ.get("XLSIM_KILL_TRIALS", "25"))
 
 @pytest.fixture(scope="module")
 def base(tmp_path_factory) -> Path:
-    """A small valid workbook: a 30 s cycle chosen, UDDS beside it."""
-    path = tmp_path_factory.mktemp("rel") / "base.xlsx"
-    write_small(path, small_model(extra_cycles=[short_cycle(30, name="short")], cycle="short",
-                                  keep=["udds"]))
-    return path
+    """A small valid workbook: a 30 s cycle chosen, a 45 s one beside it."""
+    return short_pair_workbook(tmp_path_factory.mktemp("rel") / "base.xlsx")
 
 
 def rewrite_parts(src: Path, dst: Path, fn) -> Path:

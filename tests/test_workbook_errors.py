@@ -2,8 +2,8 @@
 ``xlsim: error: ...`` naming the sheet and cell (or the defined name) and what was expected; no
 traceback; and the file is left byte for byte as it was.
 
-The base workbook is a small model (a 60 s cycle plus HWFET on Cycles). Cell edits are made in the
-sheet XML (as a spreadsheet program saves a changed cell); structural edits with openpyxl.
+The base workbook is a small model (a 60 s cycle plus a 90 s one on Cycles). Cell edits are made
+in the sheet XML (as a spreadsheet program saves a changed cell); structural edits with openpyxl.
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ from xlsim.workbook.recalc import read_values
 
 @pytest.fixture(scope="module")
 def base(tmp_path_factory) -> Path:
-    return short60_workbook(tmp_path_factory.mktemp("errors"))
+    return short60_workbook(tmp_path_factory.mktemp("errors"), beside="short90")
 
 
 def refused(path: Path, capsys, *args) -> str:
@@ -123,7 +123,7 @@ def test_unknown_cycle_name(base, tmp_path, capsys):
     ref = input_cell("cycle_name")
     msg = refused(cell_edit(base, tmp_path, {(L.INPUTS, ref): "udds2"}), capsys)
     assert msg.startswith(f"Inputs!{ref} (cycle_name): no cycle 'udds2'")
-    assert "short60" in msg and "hwfet" in msg  # the names it has
+    assert "short60" in msg and "short90" in msg  # the names it has
 
 
 def test_bad_run_mode(base, tmp_path, capsys):

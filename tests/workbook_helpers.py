@@ -27,6 +27,7 @@ from xlsim.workbook.audit import drop_equivalent_lookups
 from xlsim.workbook.compute import build_model, evaluate, write_model
 from xlsim.workbook.recalc import (_sheet_parts, compare_values, poison_cached_values,
                                    recalc_libreoffice)
+from xlsim.workbook.recalc import recalc_libreoffice_many
 from xlsim.workbook.writer import expected_cells
 
 REL_TOL = 1e-9
@@ -59,13 +60,31 @@ def small_model(preset="compact", cycle="udds", mode="cd", keep=None, extra_cycl
     return m
 
 
-def short60_workbook(folder: Path) -> Path:
+def short60_workbook(folder: Path, beside: str = "hwfet") -> Path:
     """``base.xlsx`` in ``folder``: the compact BEV on a 60 s cycle, with HWFET beside it on Cycles
-    (the shared base workbook of the package and bad-input tests)."""
+    (the shared base workbook of the package and bad-input tests). ``beside="short90"``: a 90 s
+    cycle of that name instead (Calc 90 rows, not 766: for checks that do not depend on it)."""
     path = Path(folder) / "base.xlsx"
-    write_small(path, small_model("compact", "short60", "cd", keep=["hwfet"],
-                                  extra_cycles=[short_cycle(60, "short60")]))
+    extra = [short_cycle(60, "short60")]
+    if beside == "short90":
+        extra.append(short_cycle(90, "short90"))
+    write_small(path, small_model("compact", "short60", "cd", keep=[beside], extra_cycles=extra))
     return path
+
+
+SHORT_PAIR = ("short", "short45")
+"""The cycles of :func:`short_pair_workbook`: the chosen 30 s one and a 45 s one beside it."""
+
+
+def short_pair_workbook(path: Path) -> Path:
+    """The compact BEV on a 30 s cycle ``short``, a 45 s cycle ``short45`` beside it on Cycles:
+    the smallest valid workbook with a second cycle to choose (Calc 45 rows), the base of the
+    hostile-input and fuzz tests, whose checks do not depend on the cycles' length (the whole
+    bundled cycles are covered by the parity and compute tests)."""
+    chosen, other = SHORT_PAIR
+    write_small(path, small_model(extra_cycles=[short_cycle(30, chosen), short_cycle(45, other)],
+                                  cycle=chosen, keep=[other]))
+    return Path(path)
 
 
 def write_small(path: Path, model) -> tuple:
@@ -302,10 +321,10 @@ class ParityCase:
     result_pairs: list | None = None
 
 
-def run_parity(case: ParityCase, workdir: Path, poison_sheets=CHECKED_SHEETS) -> ParityCase:
-    """Poison (or blank) the formula cells' cached values, recalculate with LibreOffice (forced),
-    read the values back. Errors are stored on the case, for the test that owns it to raise."""
-    t0 = time.perf_counter()
+def _poisoned_copy(case: ParityCase, workdir: Path, poison_sheets) -> Path | None:
+    """The case's copy with its cached values poisoned, removed or (mode "stale") left as they
+    are; its formula cells and values before recalculation read. None (the error stored on the
+    case) when that fails."""
     try:
         workdir.mkdir(parents=True, exist_ok=True)
         case.formula_cells = set(fast_cells(case.path, CHECKED_SHEETS, formulas_only=True))
@@ -316,13 +335,78 @@ def run_parity(case: ParityCase, workdir: Path, poison_sheets=CHECKED_SHEETS) ->
             case.poisoned_changed = poison_cached_values(case.path, bad, poison_sheets,
                                                          mode=case.poison_mode)
         case.before = fast_cells(bad, CHECKED_SHEETS)
-        out = recalc_libreoffice(bad, workdir / "lo")
+        return bad
+    except BaseException as exc:  # noqa: BLE001 - re-raised by the test of this case
+        case.error = exc
+        return None
+
+
+def _read_recalculated(case: ParityCase, out) -> None:
+    """LibreOffice's values of the case (``out``: its recalculated file, or the error)."""
+    try:
+        if isinstance(out, BaseException):
+            raise out
         case.after = fast_cells(out, CHECKED_SHEETS)
         case.recalculated = out
     except BaseException as exc:  # noqa: BLE001 - re-raised by the test of this case
         case.error = exc
+
+
+def run_parity(case: ParityCase, workdir: Path, poison_sheets=CHECKED_SHEETS) -> ParityCase:
+    """Poison (or blank) the formula cells' cached values, recalculate with LibreOffice (forced),
+    read the values back. Errors are stored on the case, for the test that owns it to raise."""
+    t0 = time.perf_counter()
+    bad = _poisoned_copy(case, workdir, poison_sheets)
+    if bad is not None:
+        try:
+            out = recalc_libreoffice(bad, workdir / "lo")
+        except BaseException as exc:  # noqa: BLE001 - re-raised by the test of this case
+            out = exc
+        _read_recalculated(case, out)
     case.seconds = time.perf_counter() - t0
     return case
+
+
+PARITY_JOBS = 2
+"""LibreOffice runs at a time in :func:`run_parities` (each recalculates its share of the cases
+one after another: one start-up per run, not per case)."""
+
+
+def run_parities(cases: list, folder: Path, jobs: int = PARITY_JOBS) -> dict[str, ParityCase]:
+    """:func:`run_parity` for many cases with few LibreOffice starts: every case's poisoned copy
+    is made (cases of mode "stale" keep their cached values, the others have those of
+    ``CHECKED_SHEETS`` poisoned or removed), the copies are shared out by size over ``jobs``
+    LibreOffice runs going at once (each recalculates several files, one start-up), and each
+    case's values are read back. Errors stay on their case. Returns the cases by name."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    t0 = time.perf_counter()
+    ready = []
+    for case in cases:
+        work = folder / case.name
+        bad = _poisoned_copy(case, work, () if case.poison_mode == "stale" else CHECKED_SHEETS)
+        if bad is not None:
+            ready.append((case, bad, work / "lo"))
+    shares: list[list] = [[] for _ in range(max(1, min(jobs, len(ready))))]
+    loads = [0] * len(shares)
+    for item in sorted(ready, key=lambda it: -it[1].stat().st_size):  # largest first
+        k = loads.index(min(loads))
+        shares[k].append(item)
+        loads[k] += item[1].stat().st_size
+
+    def recalc(share):
+        try:
+            outs = recalc_libreoffice_many([b for _, b, _ in share], [d for _, _, d in share])
+        except BaseException as exc:  # noqa: BLE001 - each case of the share re-raises it
+            outs = [exc] * len(share)
+        for (case, _, _), out in zip(share, outs):
+            _read_recalculated(case, out)
+
+    with ThreadPoolExecutor(max_workers=len(shares)) as pool:
+        list(pool.map(recalc, shares))
+    for case in cases:
+        case.seconds = time.perf_counter() - t0
+    return {c.name: c for c in cases}
 
 
 def parity_differences(case: ParityCase) -> list:
