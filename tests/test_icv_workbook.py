@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import importlib.util
 import json
-from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -25,7 +24,7 @@ import pytest
 
 from conftest import slow_beside_libreoffice
 from workbook_helpers import (CHECKED_SHEETS, SOFFICE_REASON, ParityCase, assert_parity,
-                              edit_cells, fast_cells, run_parity, short_cycle)
+                              edit_cells, fast_cells, run_parities, short_cycle)
 from xlsim.cli import main
 from xlsim.errors import DataError, ParameterError, WorkbookError
 from xlsim.icv import gearbox
@@ -166,11 +165,7 @@ def icv_cases(tmp_path_factory) -> dict[str, ParityCase]:
         m, r = write_icv(folder / f"{name}.xlsx", small_icv(preset, cycle, **ov))
         cases.append(_case(name, folder / f"{name}.xlsx", m, r, mode))
     cases += [_special(n, folder) for n in SPECIAL]
-    with ThreadPoolExecutor(max_workers=2) as pool:
-        done = list(pool.map(lambda c: run_parity(c, folder / c.name,
-                                                  () if c.poison_mode == "stale"
-                                                  else CHECKED_SHEETS), cases))
-    return {c.name: c for c in done}
+    return run_parities(cases, folder)
 
 
 def _states(case) -> set[int]:
@@ -304,8 +299,12 @@ def test_icv_formulas_package_parity(tmp_path):
 # ---------------------------------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def icv_book(tmp_path_factory):
+    """The compact ICV on a 120 s cycle with a 90 s one beside it, speeds in mm/s (Calc 120 rows:
+    the compute and bad-input checks below do not depend on the cycle's length; the parity cases
+    and test_committed_icv_templates_are_current cover whole cycles)."""
     path = tmp_path_factory.mktemp("icv-compute") / "icv.xlsx"
-    m, r = write_icv(path, small_icv())
+    m, r = write_icv(path, small_icv(cycle="short120", keep=("short90",), extra_cycles=[
+        short_cycle(120, "short120", decimals=3), short_cycle(90, "short90", decimals=3)]))
     return path, m, r
 
 
@@ -314,7 +313,7 @@ def test_powertrain_is_told_by_the_engine_map_sheet(icv_book, tmp_path):
     assert workbook_powertrain(path) == "icv"
     assert workbook_powertrain(REPO / "workbook" / "model.xlsx") == "bev"
     read = IB.read_icv_workbook(path)
-    assert read.params == m.params and read.cycle_name == "udds" and read.foreign == []
+    assert read.params == m.params and read.cycle_name == "short120" and read.foreign == []
     assert np.array_equal(read.engine.efficiency, m.engine.efficiency)
 
 

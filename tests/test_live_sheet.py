@@ -7,20 +7,20 @@ cached values poisoned or removed, and LibreOffice recalculates it (forced). Eve
 (Calc's padded rows past the chosen cycle's end included) must equal the engine run on the chosen
 cycle (relative 1e-9). A user's cycle in a spare column works the same way; one longer than Calc
 shows #N/A and a plain-words message until ``xlsim compute`` lays Calc out again. Bad inputs
-typed into the file make ``inputs_ok`` FALSE and every result #N/A with the reason.
+typed into the file make ``inputs_ok`` FALSE and every result #N/A with the reason (checked in
+small workbooks, a 120 s cycle, BEV and ICV: the checks do not depend on the cycle).
 """
 
 from __future__ import annotations
 
-from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from workbook_helpers import (CHECKED_SHEETS, SOFFICE_REASON, ParityCase, assert_parity,
+from workbook_helpers import (SOFFICE_REASON, ParityCase, assert_parity,
                               edit_cells, engine_cells, fast_cells, input_cell, openpyxl_edit,
-                              result_cell, run_parity, short_cycle)
+                              result_cell, run_parities, short_cycle)
 from xlsim.cycles import bundled_cycles
 from xlsim.errors import WorkbookError
 from xlsim.workbook import icv_book as IB
@@ -44,6 +44,8 @@ ICV_ENERGY = ("distance_km", "ED_T_MJ_per_100km", "ED_f_MJ_per_100km", "efficien
               "fuel_L_per_100km", "idle_fuel_MJ_per_100km", "seconds_idle", "seconds_fuel_cut",
               "t_0_60_s")
 LONG_S = 2400
+CHECK_S = 120
+"""The cycle of the small workbooks into which the input-check cases type a bad value."""
 
 
 def _icv_input(name: str) -> str:
@@ -117,7 +119,20 @@ def live(tmp_path_factory) -> dict:
         m = IB.build_icv_model("compact-icv", cyc)
         cases.append(ParityCase(name, path, _icv_cells(m), "poison" if i % 2 else "remove", m,
                                 pairs=lay.lookup_pairs(), result_pairs=lay.result_lookup_pairs()))
-    # checks: files recalculated as they are (their stale cached values are numbers)
+    # checks: a bad input typed into a small workbook (one CHECK_S cycle; what the sheet's checks
+    # do does not depend on the cycle), recalculated as it is (its stale cached values are numbers)
+    bev_small, icv_small = folder / "bev-small.xlsx", folder / "icv-small.xlsx"
+    check = short_cycle(CHECK_S, "check")
+    mb = build_model("compact", "udds", "cd", extra_cycles=[check],
+                     overrides={"aux_power_W": 600.0})
+    mb.cycle_name, mb.cycles = "check", {"check": mb.cycles["check"]}
+    mb, rb, _ = evaluate(mb, resize=False)
+    write_model(mb, rb, bev_small)
+    ms = IB.build_icv_model("compact-icv", "udds", extra_cycles=[check])
+    ms.cycle_name, ms.cycles = "check", {"check": ms.cycles["check"]}
+    ms, rs, _ = IB.evaluate_icv(ms, resize=False)
+    IB.write_icv_model(ms, rs, icv_small)
+    bev, icv = bev_small, icv_small
     checks = {
         "bev-long": lambda p: _add_cycle(bev, p, "long", short_cycle(LONG_S, "long").speed_mps),
         "bev-mass-negative": lambda p: edit_cells(bev, p, {(L.INPUTS, input_cell("mass_kg")):
@@ -138,12 +153,9 @@ def live(tmp_path_factory) -> dict:
         path = folder / f"{name}.xlsx"
         make(path)
         cases.append(ParityCase(name, path, {}, "stale"))
-    with ThreadPoolExecutor(max_workers=2) as pool:
-        done = list(pool.map(lambda c: run_parity(c, folder / c.name,
-                                                  () if c.poison_mode == "stale"
-                                                  else CHECKED_SHEETS), cases))
-    out = {c.name: c for c in done}
-    out["_folder"], out["_bev"], out["_icv"], out["_icv_model"] = folder, bev, icv, mi
+    out = run_parities(cases, folder)
+    out["_folder"], out["_icv_model"] = folder, mi
+    out["_small_models"] = {"bev": mb, "icv": ms}
     return out
 
 
@@ -220,17 +232,18 @@ def _stale_case(live, name):
 @pytest.mark.parametrize("name", ["bev-long", "icv-long"])
 def test_cycle_longer_than_calc_shows_na_and_says_compute(live, name):
     after = _stale_case(live, name)
+    model = live["_small_models"][name.split("-")[0]]
     if name.startswith("bev"):
         res, keys = result_cell, ENERGY
     else:
-        model = live["_icv_model"]
         res, keys = (lambda k: _icv_result(model, k)), ICV_ENERGY
     for key in keys:
         assert after[(L.RESULTS, res(key))] == "#N/A", key
     assert after[(L.RESULTS, res("cycle_rows_ok"))] is False
     assert after[(L.RESULTS, res("inputs_ok"))] is True
     msg = after[(L.RESULTS, res("message"))]
-    assert "long" in msg and f"longer than the {calc_rows(live['_icv_model'])} rows" in msg
+    assert calc_rows(model) == CHECK_S < LONG_S
+    assert "long" in msg and f"longer than the {CHECK_S} rows" in msg
     assert "xlsim compute" in msg
 
 
@@ -295,7 +308,7 @@ def test_bev_negative_mass_message_in_words(live):
 @needs_soffice
 def test_icv_gear_ratios_out_of_order(live):
     after = _stale_case(live, "icv-gears")
-    model = live["_icv_model"]
+    model = live["_small_models"]["icv"]
     assert after[(IL.RESULTS, _icv_result(model, "inputs_ok"))] is False
     for key in ICV_ENERGY:
         assert after[(IL.RESULTS, _icv_result(model, key))] == "#N/A", key

@@ -18,7 +18,6 @@ import importlib.util
 import os
 import shutil
 import stat
-from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -27,7 +26,7 @@ import pytest
 from conftest import slow_beside_libreoffice
 from workbook_helpers import (CHECKED_SHEETS, SOFFICE_REASON, ParityCase, assert_parity,
                               calc_cell, edit_cells, engine_cells, input_cell, openpyxl_edit,
-                              result_cell, run_parity, short_cycle, small_model, write_small)
+                              result_cell, run_parities, short_cycle, small_model, write_small)
 from xlsim.cli import main
 from xlsim.simulate import simulate
 from xlsim.workbook import layout as L
@@ -128,11 +127,7 @@ def lo_cases(tmp_path_factory) -> dict[str, ParityCase]:
     folder = tmp_path_factory.mktemp("parity")
     cases = [_matrix_case(n, i, folder) for i, n in enumerate(MATRIX)]
     cases += [_special_case(n, folder) for n in SPECIAL]
-    with ThreadPoolExecutor(max_workers=2) as pool:
-        done = list(pool.map(lambda c: run_parity(c, folder / c.name,
-                                                  () if c.poison_mode == "stale"
-                                                  else CHECKED_SHEETS), cases))
-    return {c.name: c for c in done}
+    return run_parities(cases, folder)
 
 
 @needs_soffice

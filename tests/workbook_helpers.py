@@ -39,11 +39,15 @@ SOFFICE_REASON = ("LibreOffice (soffice) is not installed: apt-get install -y "
 
 
 # -- models ----------------------------------------------------------------------------------------
-def short_cycle(n: int = 100, name: str = "short", grade_percent=None):
-    """A synthetic n-second cycle: a drive-away, cruise with ripple, and braking to standstill."""
+def short_cycle(n: int = 100, name: str = "short", grade_percent=None, decimals=None):
+    """A synthetic n-second cycle: a drive-away, cruise with ripple, and braking to standstill.
+    ``decimals``: speeds rounded to that many decimals of m/s (they then survive a workbook's
+    16 significant digits exactly, as a measured cycle's do)."""
     t = np.arange(float(n))
     v = 22.0 * np.sin(np.pi * t / (n - 1)) ** 2 + 1.5 * np.sin(t / 3.0)
     v = np.clip(v, 0.0, None)
+    if decimals is not None:
+        v = np.round(v, decimals)
     v[0] = v[-1] = 0.0
     return cycle_from_arrays(t, v, "m/s", grade=grade_percent, grade_unit="percent", name=name)
 
@@ -332,8 +336,9 @@ def _poisoned_copy(case: ParityCase, workdir: Path, poison_sheets) -> Path | Non
         if case.poison_mode == "stale":  # the stale cached values are the poison
             shutil.copyfile(case.path, bad)
         else:
-            case.poisoned_changed = poison_cached_values(case.path, bad, poison_sheets,
-                                                         mode=case.poison_mode)
+            case.poisoned_changed = poison_cached_values(  # stored: only LibreOffice reads it
+                case.path, bad, poison_sheets, mode=case.poison_mode,
+                compress_type=zipfile.ZIP_STORED)
         case.before = fast_cells(bad, CHECKED_SHEETS)
         return bad
     except BaseException as exc:  # noqa: BLE001 - re-raised by the test of this case
