@@ -1,11 +1,13 @@
 """Test-suite configuration: expensive shared fixtures kept on one worker, longest work first,
 and the ``slow`` marker.
 
-pyproject.toml runs the suite on every core (pytest-xdist, ``-n auto --dist loadgroup``): tests are
-handed out one by one, except that the tests sharing a module fixture (the LibreOffice parity
-cases above all) form one group that runs on one worker, so the fixture is built once. The
-groups and the longest files are handed out first, so that the short tests fill in around them
-instead of a long one starting last and running alone.
+pyproject.toml runs the suite on every core (pytest-xdist, ``-n auto --dist loadgroup
+--no-loadscope-reorder``): tests are handed out one by one, except that the tests sharing a module
+fixture (the LibreOffice parity cases above all) form one group that runs on one worker, so the
+fixture is built once. The longest groups and files are handed out first (in the order below:
+``--no-loadscope-reorder`` keeps it; xdist would otherwise put the groups with the most tests
+first), so that the short tests fill in around them instead of a long one starting last and
+running alone.
 """
 
 from __future__ import annotations
@@ -26,9 +28,11 @@ LONGEST_FIRST = ("test_icv_workbook.py", "test_workbook.py", "test_reliability.p
 in their usual order."""
 
 
-LONGEST_GROUPS_FIRST = ("test_icv_workbook:icv_cases", "test_workbook:lo_cases")
-"""The two longest groups (the LibreOffice parity cases, each minutes of LibreOffice work): handed
-out first, one to each worker."""
+LONGEST_GROUPS_FIRST = ("test_icv_workbook:icv_cases", "test_live_sheet:live",
+                        "test_workbook:lo_cases")
+"""The longest groups, longest first (the LibreOffice parity cases: about 135, 115 and 95 s of
+CPU, LibreOffice's included): handed out first, one to each worker, the third to whichever is
+free first."""
 
 
 @pytest.hookimpl(tryfirst=True)
@@ -48,8 +52,8 @@ def pytest_collection_modifyitems(session, config, items):
     def order(item):
         mark = item.get_closest_marker("xdist_group")
         group = mark.args[0] if mark else None
-        return (first.get(group, len(first)), 0 if mark else 1,
-                rank.get(Path(str(item.fspath)).name, len(rank)))
+        return (first.get(group, len(first)), rank.get(Path(str(item.fspath)).name, len(rank)),
+                0 if mark else 1)
     items.sort(key=order)
 
 
