@@ -34,7 +34,7 @@ PATCHED = ("xl/workbook.xml", "xl/styles.xml", "[Content_Types].xml",
 
 @pytest.fixture(scope="module")
 def base(tmp_path_factory) -> Path:
-    return short60_workbook(tmp_path_factory.mktemp("package"))
+    return short60_workbook(tmp_path_factory.mktemp("package"), beside="short90")
 
 
 # -- reading a package -----------------------------------------------------------------------------
@@ -279,8 +279,8 @@ def test_shorter_calc_removes_old_rows_keeps_users_cells(base, tmp_path):
     from workbook_helpers import edit_cells, input_cell
 
     work = tmp_path / "long.xlsx"
-    edit_cells(base, work, {(L.INPUTS, input_cell("cycle_name")): "hwfet"})
-    compute_workbook(work, backup=False)  # Calc for HWFET (766 s)
+    edit_cells(base, work, {(L.INPUTS, input_cell("cycle_name")): "short90"})
+    compute_workbook(work, backup=False)  # Calc for short90 (90 s)
 
     def add(wb):
         calc = wb[L.CALC]
@@ -289,10 +289,10 @@ def test_shorter_calc_removes_old_rows_keeps_users_cells(base, tmp_path):
     mine = tmp_path / "mine.xlsx"
     openpyxl_edit(work, mine, add)
     long_rows = blocks_of(parts(mine))[L.CALC].r1
-    # Calc has rows for the longest cycle on Cycles: choosing short60 alone keeps 766 rows, so
-    # the user also takes HWFET off the Cycles sheet (column C, 3 label rows + 766 seconds)
+    # Calc has rows for the longest cycle on Cycles: choosing short60 alone keeps 90 rows, so
+    # the user also takes short90 off the Cycles sheet (column C, 3 label rows + 90 seconds)
     edit_cells(mine, work, {(L.INPUTS, input_cell("cycle_name")): "short60",
-                            **_without_cycle_column("C", 766)})
+                            **_without_cycle_column("C", 90)})
     compute_workbook(work, backup=False)
     p = parts(work)
     rect = blocks_of(p)[L.CALC]

@@ -65,9 +65,9 @@ def small_model(preset="compact", cycle="udds", mode="cd", keep=None, extra_cycl
 
 
 def short60_workbook(folder: Path, beside: str = "hwfet") -> Path:
-    """``base.xlsx`` in ``folder``: the compact BEV on a 60 s cycle, with HWFET beside it on Cycles
-    (the shared base workbook of the package and bad-input tests). ``beside="short90"``: a 90 s
-    cycle of that name instead (Calc 90 rows, not 766: for checks that do not depend on it)."""
+    """``base.xlsx`` in ``folder``: the compact BEV on a 60 s cycle, with HWFET beside it on Cycles,
+    or with ``beside="short90"`` a 90 s cycle of that name (Calc 90 rows, not 766: the shared base
+    workbook of the package and bad-input tests, whose checks do not depend on the length)."""
     path = Path(folder) / "base.xlsx"
     extra = [short_cycle(60, "short60")]
     if beside == "short90":
