@@ -22,9 +22,9 @@ from ..presets import get_preset
 from ..result import Result
 from ..simulate import Resizing, VehicleData, acceleration_for, resize_motor, simulate
 from .model import WorkbookModel
-from .package import PatchSpec, patch_package
+from .package import PatchSpec, SheetPrefetch, patch_package
 from .reader import MAX_WORKBOOK_CYCLE_S, check_cycle_name, lock_file_of, read_workbook
-from .writer import write_workbook
+from .writer import uncompressed_xlsxwriter, write_workbook
 
 WORKBOOK_SUFFIXES = (".xlsx", ".xlsm")
 MACROS = "macros (VBA project)"
@@ -301,16 +301,18 @@ def _refuse_locked(target: Path) -> None:
 
 
 def generator_of(model):
-    """``generate(model, result, path)``: write the whole workbook xlsim would write for
-    ``model`` (BEV or ICV) to a new file ``path`` (XlsxWriter)."""
+    """``generate(model, result, path, blocks=None)``: write the whole workbook xlsim would write
+    for ``model`` (BEV or ICV) to a new file ``path`` (XlsxWriter); with ``blocks`` (a dict), the
+    computed sheets' formula blocks are left out of the file and put there
+    (:func:`xlsim.workbook.writer.new_xlsx`)."""
     if getattr(model, "mode", None) == "icv":
         from ..icv.simulate import acceleration_for as icv_acceleration_for
         from .icv_book import write_icv_workbook
 
-        return lambda m, r, p: write_icv_workbook(
-            p, m, r, icv_acceleration_for(m.baseline_params(), m.engine))
-    return lambda m, r, p: write_workbook(p, m, r, acceleration_for(m.baseline_params(),
-                                                                   m.data.motor))
+        return lambda m, r, p, blocks=None: write_icv_workbook(
+            p, m, r, icv_acceleration_for(m.baseline_params(), m.engine), blocks=blocks)
+    return lambda m, r, p, blocks=None: write_workbook(
+        p, m, r, acceleration_for(m.baseline_params(), m.data.motor), blocks=blocks)
 
 
 def calibrated_cells(calibration) -> tuple[tuple[str, ...], tuple[str, ...]]:
@@ -346,25 +348,6 @@ def patch_spec(model, resizing: Resizing | None, target: Path, source: Path,
                      and target.suffix.lower() != ".xlsm")
 
 
-@contextlib.contextmanager
-def _uncompressed_xlsxwriter():
-    """XlsxWriter stores its parts without compressing them while the generated workbook (read
-    once, right away, then deleted) is written: deflating its ~12 MB Calc costs more than the
-    rest of writing it. Has no effect if XlsxWriter stops naming ZIP_DEFLATED in its module."""
-    import zipfile
-
-    import xlsxwriter.workbook as xw
-
-    if getattr(xw, "ZIP_DEFLATED", None) != zipfile.ZIP_DEFLATED:
-        yield
-        return
-    xw.ZIP_DEFLATED = zipfile.ZIP_STORED
-    try:
-        yield
-    finally:
-        xw.ZIP_DEFLATED = zipfile.ZIP_DEFLATED
-
-
 def patch_into(source: Path, target: Path, model, result: Result, resizing: Resizing | None,
                before: Snapshot | None, backup: Path | None,
                calibrated: tuple = ((), ())) -> list[str]:
@@ -389,9 +372,10 @@ def patch_into(source: Path, target: Path, model, result: Result, resizing: Resi
         fd, generated = tempfile.mkstemp(prefix=f".{target.stem}.", suffix=".tmp-gen.xlsx",
                                          dir=tmp.parent)
         os.close(fd)
+        spec.prefetch = SheetPrefetch(source, spec.computed_sheets)  # parsed meanwhile
         try:
-            with _uncompressed_xlsxwriter():
-                generator_of(model)(model, result, generated)
+            with uncompressed_xlsxwriter():  # read once, right away, then deleted
+                generator_of(model)(model, result, generated, blocks=spec.blocks)
             warnings += patch_package(source, Path(generated), tmp, spec)
         finally:
             with contextlib.suppress(OSError):

@@ -33,7 +33,7 @@ from .model import ResizingInputs
 from .compute import apply_resizing
 from .reader import (SheetReader, check_workbook_file, foreign_content, open_workbook,
                      read_map_sheet, require_sheets)
-from .writer import (CHECKS_PASSED, calc_rows, column_values, cycle_columns,
+from .writer import (CHECKS_PASSED, calc_rows, close_xlsx, column_values, cycle_columns,
                      cycle_name_validation, expected_block, expected_inputs, input_values,
                      new_xlsx, padded_columns, padded_cycle, results_title, write_block,
                      write_cycles_sheet, write_input_sheet, write_map_sheet, write_results_sheet)
@@ -224,10 +224,11 @@ def result_helper_values(model: ICVWorkbookModel, result: Result, baseline) -> d
 
 
 def write_icv_workbook(path: str | Path, model: ICVWorkbookModel, result: Result, baseline,
-                       vba_project: bytes | None = None) -> None:
-    """Write the whole ICV workbook to ``path`` (a new file; the caller makes it atomic)."""
+                       vba_project: bytes | None = None, blocks: dict | None = None) -> None:
+    """Write the whole ICV workbook to ``path`` (a new file; the caller makes it atomic);
+    ``blocks``: see :func:`xlsim.workbook.writer.new_xlsx`."""
     lay = IL.icv_layout(model.params.n_gears)
-    wb, fm = new_xlsx(path, vba_project)
+    wb, fm = new_xlsx(path, vba_project, blocks)
     names = dict(lay.defined_names_fixed())
     n_rows = calc_rows(model)
     _write_inputs(wb, fm, model)
@@ -260,7 +261,7 @@ def write_icv_workbook(path: str | Path, model: ICVWorkbookModel, result: Result
     wb.set_properties({"title": "xlsim ICV model workbook",
                        "comments": "Written by xlsim: Calc, Accel and Results are live formulas "
                                    "with cached values; edit Inputs, Cycles and EngineMap."})
-    wb.close()
+    close_xlsx(wb, fm)
 
 
 def _write_inputs(wb, fm, model: ICVWorkbookModel) -> None:

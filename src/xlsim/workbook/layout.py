@@ -832,6 +832,7 @@ def compile_template(template: str, col_of: dict[str, int], col_offset: int = 0)
     def f(row0: int) -> str:
         return fmt % tuple(row0 + o for o in offsets)
 
+    f.parts = tuple(parts)  # literals and (column letters, row offset): for the writer's XML
     return f
 
 

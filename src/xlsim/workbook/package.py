@@ -30,6 +30,7 @@ from __future__ import annotations
 import copy
 import gc
 import re
+import secrets
 import struct
 import zipfile
 from dataclasses import dataclass, field
@@ -135,8 +136,8 @@ def quote_sheet(name: str) -> str:
 class Package:
     """An open .xlsx/.xlsm package: its parts, and where each sheet lies."""
 
-    def __init__(self, path: Path):
-        self.path = Path(path)
+    def __init__(self, path):
+        self.path = Path(path) if isinstance(path, (str, Path)) else path  # or an open file
         self.zip = zipfile.ZipFile(self.path)
         self.infos = {i.filename: i for i in self.zip.infolist()}
         self.workbook_part = self._main_part()
@@ -222,8 +223,8 @@ class _ZipOut:
         z.start_dir = z.fp.tell()
         z._didModify = True
 
-    def write(self, name: str, data: bytes) -> None:
-        zi = zipfile.ZipInfo(name, date_time=(1980, 1, 1, 0, 0, 0))
+    def write(self, name: str, data: bytes, date_time=(1980, 1, 1, 0, 0, 0)) -> None:
+        zi = zipfile.ZipInfo(name, date_time=date_time)
         zi.compress_type = zipfile.ZIP_DEFLATED
         self.z.writestr(zi, data, compresslevel=6 if len(data) < (1 << 20) else 1)
 
@@ -351,6 +352,7 @@ class _Cells:
                 row.set("r", str(r + 1))
             self.rows[r] = row
             prev = r
+        self.last = max(self.rows, default=-1)
 
     @staticmethod
     def cells(row) -> dict[int, object]:
@@ -377,11 +379,12 @@ class _Cells:
             for a in ("ht", "customHeight", "hidden"):
                 if template.get(a) is not None:
                     row.set(a, template.get(a))
-        later = [k for k in self.rows if k > r]
+        later = [k for k in self.rows if k > r] if r < self.last else []
         if later:
             self.rows[min(later)].addprevious(row)
         else:
             self.data.append(row)
+            self.last = r
         self.rows[r] = row
         return row
 
@@ -412,10 +415,91 @@ def _is_formula(c) -> bool:
 
 @dataclass
 class _SheetPatch:
-    """What happened to one sheet: the new block, warnings."""
+    """What happened to one sheet: the new block, warnings, and the rows of formula cells that
+    :meth:`fill` splices into the serialised sheet (as text: ~10**5 cells would cost more as
+    elements)."""
 
     block: Rect | None = None
     warnings: list[str] = field(default_factory=list)
+    segments: list[str] = field(default_factory=list)
+    token: str = field(default_factory=lambda: "xlsim-splice-" + secrets.token_hex(8) + "-")
+
+    def marker(self, text: str) -> str:
+        """A place holder for ``text`` (unique in the sheet), set as an element's text or tail."""
+        self.segments.append(text)
+        return f"{self.token}{len(self.segments) - 1}!"
+
+    def fill(self, data: bytes) -> bytes:
+        """``data`` (the serialised sheet) with each place holder replaced by its text."""
+        if not self.segments:
+            return data
+        segs = [t.encode("utf-8") for t in self.segments]
+        pattern = re.compile(re.escape(self.token.encode()) + rb"(\d+)!")
+        return pattern.sub(lambda m: segs[int(m.group(1))], data)
+
+
+def _splice_block(u: "_Cells", block, old: Rect, new: Rect, rep: _SheetPatch,
+                  touched: set) -> None:
+    """The formula cells of ``block`` (:class:`xlsim.workbook.writer.BlockCells`) into the user's
+    rows: each replaces the user's cell at its place, keeping its style (``s``); the user's
+    other cells stay, except old-block cells outside the new block. The cells go in as text
+    (:meth:`_SheetPatch.marker`), between the user's cells kept in the row."""
+    for r in sorted(block.rows):
+        g_list = block.rows[r]
+        if block.unsorted:
+            g_list.sort(key=lambda t: t[0])
+        touched.add(r)
+        u_row = u.rows.get(r)
+        style_of: dict = {}
+        kept = []
+        if u_row is None:
+            u_row = u.row(r, None)
+        if len(u_row) == len(g_list):
+            # the usual case: the user's row holds exactly the block's cells (~10**5 cells)
+            text = []
+            for uc, (_c, ref, tail) in zip(u_row, g_list):
+                if uc.get("r") != ref:
+                    break
+                st = uc.get("s")
+                text.append(f'<c r="{ref}"{tail}' if st is None else
+                            f'<c r="{ref}" s="{st}"{tail}')
+            else:
+                del u_row[:]
+                u_row.attrib.pop("spans", None)
+                u_row.text = rep.marker("".join(text))
+                continue
+        if len(u_row):
+            cols = {t[0] for t in g_list}
+            others = [e for e in u_row if e.tag != CELL]  # a row's extLst, if any, stays last
+            for col, el in u.cells(u_row).items():
+                if col in cols:
+                    style_of[col] = el.get("s")
+                elif not (old.has(r, col) and not new.has(r, col)):
+                    kept.append((col, el))
+            u_row[:] = [el for _, el in kept] + others
+        u_row.attrib.pop("spans", None)
+        bounds = [col for col, _ in kept] + [1 << 30]
+        k, text = 0, []
+        for col, ref, tail in g_list:
+            while col > bounds[k]:
+                _flush(rep, u_row, kept, k, text)
+                k, text = k + 1, []
+            style = style_of.get(col)
+            text.append(f'<c r="{ref}"{tail}' if style is None else
+                        f'<c r="{ref}" s="{style}"{tail}')
+        _flush(rep, u_row, kept, k, text)
+
+
+def _flush(rep: _SheetPatch, u_row, kept: list, k: int, text: list) -> None:
+    """Cells ``text`` placed before the user's kept cell ``k`` of the row (after the last one
+    when ``k`` is past them): the row's text, or the previous kept cell's tail."""
+    if not text:
+        return
+    mark = rep.marker("".join(text))
+    if k == 0:
+        u_row.text = mark
+    else:
+        kept[k - 1][1].tail = mark
 
 
 def _block_of(cells: _Cells) -> Rect | None:
@@ -426,7 +510,9 @@ def _block_of(cells: _Cells) -> Rect | None:
         first = next(row.iterchildren(CELL), None)
         if first is None:
             continue
-        last = row.findall(CELL)[-1] if len(row) > 1 else first
+        last = row[-1]
+        if last.tag != CELL:
+            last = row.findall(CELL)[-1]
         if first.get("r") is None or last.get("r") is None:
             cs = cells.cells(row)
             lo, hi = min(cs), max(cs)
@@ -458,9 +544,10 @@ def _old_block(u: _Cells, new: Rect) -> Rect:
     r1, c1 = new.r1, new.c1
     rows_with_formula = {}
     for r, row in u.rows.items():
-        last = row.findall(CELL)
-        if not last or (r <= new.r1 and last[-1].get("r")
-                        and _ref_col(last[-1].get("r")) <= new.c1):
+        last = row[-1] if len(row) else None
+        if last is not None and last.tag != CELL:
+            last = (row.findall(CELL) or [None])[-1]
+        if last is None or (r <= new.r1 and last.get("r") and _ref_col(last.get("r")) <= new.c1):
             continue  # nothing outside the new block in this row
         cols = [c for c, cell in u.cells(row).items() if _is_formula(cell)
                 and (r > new.r1 or c > new.c1)]
@@ -480,27 +567,36 @@ _M = {"m": NS}
 
 
 def patch_sheet(u_root, g_root, sst: list[str], styles: StyleMerger,
-                old_block: Rect | None) -> _SheetPatch:
-    """Move every cell of the generated sheet ``g_root`` into the user's sheet ``u_root``.
+                old_block: Rect | None, block=None, shared: bool = True) -> _SheetPatch:
+    """Move every cell of the generated sheet ``g_root`` (and of its formula ``block``, a
+    :class:`xlsim.workbook.writer.BlockCells`) into the user's sheet ``u_root``; the block's cells
+    are spliced in as text when the sheet is serialised (:meth:`_SheetPatch.fill`).
 
     A user's cell at a generated cell's place keeps its style (``s``: a cell they coloured stays
     coloured); a new one gets xlsim's. Cells of ``old_block`` outside the new block are removed;
-    every other cell of the user's stays as it is.
+    every other cell of the user's stays as it is. ``shared``: False if the user's sheet holds
+    no shared formula (its XML does not say "shared"), so none need looking for.
     """
     u, g = _Cells(u_root), _Cells(g_root)
     rep = _SheetPatch()
     new = _dimension_of(g_root) or _block_of(g)  # XlsxWriter's dimension is exact
-    if new is None or not g.rows:
+    if block is not None and block.rows:
+        box = Rect(block.r0, block.c0, block.r1, block.c1)
+        new = box if new is None else _union(new, box)
+    if new is None or not (g.rows or (block is not None and block.rows)):
         return rep
     rep.block = new
     old = old_block if old_block is not None else _old_block(u, new)
-    masters = {f.get("si"): f for f in u_root.xpath("//m:f[@t='shared'][@ref]", namespaces=_M)}
+    masters = {f.get("si"): f for f in u_root.xpath("//m:f[@t='shared'][@ref]", namespaces=_M)
+               } if shared else {}
     touched = set()
     for r, g_row in g.rows.items():
         g_list = list(g_row.iterchildren(CELL))
         if g_list:
             _patch_row(u, r, g_row, g_list, sst, styles, old, new)
             touched.add(r)
+    if block is not None:
+        _splice_block(u, block, old, new, rep, touched)
     for r, u_row in list(u.rows.items()):  # old block rows the new block lacks
         if r in touched or not (old.r0 <= r <= old.r1):
             continue
@@ -515,9 +611,13 @@ def patch_sheet(u_root, g_root, sst: list[str], styles: StyleMerger,
                 del u.rows[r]
     if masters:
         _orphaned_shared_formulas(u_root, masters, rep)
-    _fix_dimension(u_root, u)
+    _fix_dimension(u_root, u, new if block is not None and block.rows else None)
     _merge_cols(u_root, g_root)
     return rep
+
+
+def _union(a: Rect, b: Rect) -> Rect:
+    return Rect(min(a.r0, b.r0), min(a.c0, b.c0), max(a.r1, b.r1), max(a.c1, b.c1))
 
 
 def _patch_row(u: _Cells, r: int, g_row, g_list, sst, styles: StyleMerger, old: Rect,
@@ -597,8 +697,12 @@ def _in_tree(el, root) -> bool:
     return False
 
 
-def _fix_dimension(root, cells: _Cells) -> None:
+def _fix_dimension(root, cells: _Cells, extra: Rect | None = None) -> None:
+    """The sheet's ``<dimension>``: the box of its cells (and ``extra``, cells spliced in as
+    text)."""
     box = _block_of(cells)
+    if extra is not None:
+        box = extra if box is None else _union(box, extra)
     dim = root.find(_Q + "dimension")
     ref = "A1" if box is None else (
         f"{col_letters(box.c0)}{box.r0 + 1}" if (box.r0, box.c0) == (box.r1, box.c1)
@@ -705,6 +809,46 @@ class PatchSpec:
     inputs_sheet: str
     set_names: tuple[str, ...] = ()
     drop_macros: bool = False
+    blocks: dict = field(default_factory=dict)
+    """The computed sheets' formula blocks, by sheet (:class:`xlsim.workbook.writer.BlockCells`):
+    the generated workbook leaves them out (:func:`xlsim.workbook.writer.new_xlsx`)."""
+    prefetch: "SheetPrefetch | None" = None
+    """The user's computed sheets, parsed while the generated workbook was written."""
+
+
+class SheetPrefetch:
+    """The user's computed sheets (``sheets`` of the package at ``path``) unpacked and parsed in a
+    background thread, while ``compute`` runs the engine and writes xlsim's cells: zlib and lxml
+    release the GIL, so on two cores the ~10**5-cell Calc costs little wall time. Whatever fails
+    here is read again by :func:`patch_package`, which reports it."""
+
+    def __init__(self, path: Path, sheets):
+        import threading
+
+        self._parts: dict[str, tuple] = {}
+        self._thread = threading.Thread(target=self._run, args=(Path(path), tuple(sheets)),
+                                        name="xlsim-prefetch", daemon=True)
+        self._thread.start()
+
+    def _run(self, path: Path, sheets) -> None:
+        try:
+            pkg = Package(path)
+            try:
+                for sheet in sheets:
+                    part = pkg.sheet_parts.get(sheet)
+                    if part is not None:
+                        raw = pkg.read(part)
+                        self._parts[part] = (b"shared" in raw, etree.fromstring(raw, _PARSER))
+                        del raw
+            finally:
+                pkg.close()
+        except Exception:  # noqa: BLE001 - patch_package reads it again and says what is wrong
+            self._parts.clear()
+
+    def take(self, part: str) -> tuple | None:
+        """(the sheet's XML says "shared", its parsed root) of ``part``, or None."""
+        self._thread.join()
+        return self._parts.pop(part, None)
 
 
 def patch_package(user_path: Path, generated_path: Path, out_path: Path,
@@ -749,23 +893,31 @@ def _patch(user: Package, gen: Package, out_path: Path, spec: PatchSpec) -> list
         if g_part is None:
             continue
         u_part = user.sheet_parts.get(sheet)
+        shared = False
         if u_part is None:
             u_part = _add_sheet(user, sheet, changed)
             u_root = etree.fromstring(
                 f'<worksheet xmlns="{NS}" xmlns:r="{R_NS}"><sheetData/></worksheet>'.encode())
         else:
-            u_root = user.xml(u_part)
+            got = spec.prefetch.take(u_part) if spec.prefetch is not None else None
+            if got is None:
+                raw = user.read(u_part)
+                got = (b"shared" in raw, etree.fromstring(raw, _PARSER))
+                del raw
+            shared, u_root = got
         marker = u_names.get(BLOCK_NAME.format(sheet))
         old = None
         if marker is not None and marker.text:
             parsed = _parse_area(marker.text)
             if parsed and parsed[0] == sheet:
                 old = parsed[1]
-        rep = patch_sheet(u_root, gen.xml(g_part), sst, styles, old)
+        rep = patch_sheet(u_root, gen.xml(g_part), sst, styles, old, spec.blocks.get(sheet),
+                          shared)
         warnings += [f"{sheet}: {w}" for w in rep.warnings]
         if rep.block is not None:
             blocks[sheet] = rep.block
-        changed[u_part] = _serialize(u_root)
+        changed[u_part] = rep.fill(_serialize(u_root))
+        del u_root
 
     _patch_inputs(user, gen, spec, u_names, g_names, sst, styles, changed, warnings)
 
@@ -928,4 +1080,35 @@ def _drop_macros(user: Package, dropped: set, changed: dict) -> None:
     _finish_xml_parts(changed)
 
 
-__all__ = ["PatchSpec", "patch_package", "patch_sheet", "BLOCK_NAME", "Rect", "WorkbookError"]
+def splice_blocks(source, out_path: Path, blocks: dict) -> None:
+    """Write ``out_path``: the package ``source`` (a path or an open file: a workbook XlsxWriter
+    just wrote) with the formula ``blocks`` (by sheet, :class:`xlsim.workbook.writer.BlockCells`)
+    spliced into their sheets, every part compressed."""
+    collect = gc.isenabled()
+    gc.disable()
+    pkg = Package(source)
+    try:
+        changed: dict[str, bytes] = {}
+        for sheet, block in blocks.items():
+            part = pkg.sheet_parts[sheet]
+            root = pkg.xml(part)
+            rep = _SheetPatch()
+            box = Rect(block.r0, block.c0, block.r1, block.c1)
+            _splice_block(_Cells(root), block, box, box, rep, set())
+            changed[part] = rep.fill(_serialize(root))
+        out = _ZipOut(Path(out_path))
+        try:
+            for name, info in pkg.infos.items():
+                data = changed.pop(name, None)
+                out.write(name, pkg.read(name) if data is None else data,
+                          info.date_time)
+        finally:
+            out.close()
+    finally:
+        pkg.close()
+        if collect:
+            gc.enable()
+
+
+__all__ = ["PatchSpec", "SheetPrefetch", "patch_package", "patch_sheet", "splice_blocks", "BLOCK_NAME", "Rect",
+           "WorkbookError"]

@@ -1,4 +1,5 @@
-"""Read a model workbook's inputs with openpyxl: Inputs, Cycles, MotorMap, GeneratorMap, Battery.
+"""Read a model workbook's inputs: Inputs, Cycles, MotorMap, GeneratorMap, Battery (streamed with
+lxml, :class:`xlsim.workbook.sheetxml.StreamWorkbook`, as openpyxl's read-only reading gives them).
 
 Every value is found through :mod:`xlsim.workbook.layout` (defined names for Inputs, the declared
 geometry for the other sheets) and validated by the same code as the command line's inputs
@@ -97,11 +98,11 @@ def check_workbook_file(path: str | Path) -> Path:
                             f"({MAX_PARTS}; a workbook has tens)", where=str(path),
                             hint="if this is your workbook, open it in Excel or LibreOffice and "
                                  "save it again")
-    try:
-        with zipfile.ZipFile(path) as z:
-            infos = z.infolist()
-            names = {i.filename for i in infos}
-            total = sum(i.file_size for i in infos)
+    try:  # one open file for every check: a save replacing the file meanwhile changes nothing
+        z = zipfile.ZipFile(path)
+        infos = z.infolist()
+        names = {i.filename for i in infos}
+        total = sum(i.file_size for i in infos)
     except zipfile.BadZipFile:
         raise WorkbookError("not a workbook: the file is not an .xlsx (zip) package; xlsim reads "
                             "Excel 2007+ .xlsx files (save .xls or .ods as .xlsx first)",
@@ -109,6 +110,13 @@ def check_workbook_file(path: str | Path) -> Path:
     except OSError as exc:
         raise WorkbookError(f"cannot read the file: {exc.strerror or exc}", where=str(path)) \
             from None
+    with z:
+        _check_parts(z, infos, names, total, path)
+    return path
+
+
+def _check_parts(z: zipfile.ZipFile, infos, names, total: int, path: Path) -> None:
+    """The checks of :func:`check_workbook_file` on the open package ``z``."""
     if "xl/workbook.xml" not in names:
         raise WorkbookError("not an Excel workbook: the package has no xl/workbook.xml",
                             where=str(path))
@@ -129,32 +137,31 @@ def check_workbook_file(path: str | Path) -> Path:
             raise WorkbookError(f"the part {name} unpacks to {info.file_size / 2**20:.0f} MiB, "
                                 f"more than xlsim parses ({MAX_PART_BYTES / 2**20:.0f} MiB): "
                                 f"refusing a possible zip bomb", where=str(path))
-    try:
-        with zipfile.ZipFile(path) as z:
-            for info in infos:
-                if _is_xml_part(info.filename):
-                    problem = _prolog_problem(z, info)
-                    if (not problem and _is_worksheet(info.filename)
-                            and info.file_size > MAX_UNDIMENSIONED_SHEET_BYTES
-                            and not _has_dimension(z, info)):
-                        raise WorkbookError(
-                            f"the sheet part {info.filename} is {info.file_size / 2**20:.0f} MiB "
-                            f"and has no <dimension> record before its data (every spreadsheet "
-                            f"program writes one): refused, reading it would take minutes",
-                            where=str(path),
-                            hint="open it in Excel or LibreOffice and save it again")
-                    if problem:
-                        raise WorkbookError(
-                            f"the part {info.filename} {problem}: refused as possibly hostile "
-                            f"(XML entity expansion or external entities); Excel and LibreOffice "
-                            f"never write one (Open Packaging Conventions forbid DTDs)",
-                            where=str(path),
-                            hint="if this is your workbook, open it in Excel or LibreOffice and "
-                                 "save it again")
-            sheet_of = _sheet_names_by_part(z)
-            for info in infos:
-                if _is_xml_part(info.filename):
-                    _scan_part(z, info, path, sheet_of.get(info.filename))
+    try:  # the package opened once, by check_workbook_file
+        for info in infos:
+            if _is_xml_part(info.filename):
+                problem = _prolog_problem(z, info)
+                if (not problem and _is_worksheet(info.filename)
+                        and info.file_size > MAX_UNDIMENSIONED_SHEET_BYTES
+                        and not _has_dimension(z, info)):
+                    raise WorkbookError(
+                        f"the sheet part {info.filename} is {info.file_size / 2**20:.0f} MiB "
+                        f"and has no <dimension> record before its data (every spreadsheet "
+                        f"program writes one): refused, reading it would take minutes",
+                        where=str(path),
+                        hint="open it in Excel or LibreOffice and save it again")
+                if problem:
+                    raise WorkbookError(
+                        f"the part {info.filename} {problem}: refused as possibly hostile "
+                        f"(XML entity expansion or external entities); Excel and LibreOffice "
+                        f"never write one (Open Packaging Conventions forbid DTDs)",
+                        where=str(path),
+                        hint="if this is your workbook, open it in Excel or LibreOffice and "
+                             "save it again")
+        sheet_of = _sheet_names_by_part(z)
+        for info in infos:
+            if _is_xml_part(info.filename):
+                _scan_part(z, info, path, sheet_of.get(info.filename))
     except XlsimError:
         raise
     except (zipfile.BadZipFile, zlib.error, EOFError, OSError, RuntimeError, ValueError,
@@ -163,7 +170,6 @@ def check_workbook_file(path: str | Path) -> Path:
                             where=str(path),
                             hint="restore the backup (<name>.backup.xlsx) or an earlier copy") \
             from None
-    return path
 
 
 def _central_directory_entries(path: Path) -> int | None:
@@ -200,8 +206,8 @@ def _central_directory_entries(path: Path) -> int | None:
 
 
 _NS = rb"(?:[A-Za-z_][\w.-]*:)?"
-_ROW_TAG = re.compile(rb"<" + _NS + rb"row[\s/>]")
-_ROW_NUMBER = re.compile(rb"<" + _NS + rb"row\s[^>]*?\br\s*=\s*[\"'](\d{1,15})")
+_ROW_RECORD = re.compile(rb"<" + _NS + rb"row(?=[\s/>])(?:\s[^>]*?\br\s*=\s*[\"'](\d{1,15}))?")
+"""A row record, and its number (empty when it has none)."""
 _CELL_TAG = re.compile(rb"<" + _NS + rb"c[\s/>]")
 _STRING_TAG = re.compile(rb"<" + _NS + rb"si[\s/>]")
 _WHITESPACE = b" \t\r\n"
@@ -277,7 +283,7 @@ def _scan_part(z: zipfile.ZipFile, info: zipfile.ZipInfo, path: Path,
             else:
                 carry = b""
             if data:
-                if max(map(len, data.split(b"<"))) > MAX_TEXT_BYTES + 1:
+                if _has_long_run(data, MAX_TEXT_BYTES + 1):
                     _too_long_text(what, where)
                 whitespace += len(data) - len(data.translate(None, _WHITESPACE))
                 if whitespace > MAX_WHITESPACE_BYTES:
@@ -288,8 +294,9 @@ def _scan_part(z: zipfile.ZipFile, info: zipfile.ZipInfo, path: Path,
                         hint="if this is your workbook, open it in Excel or LibreOffice and "
                              "save it again")
                 if worksheet:
-                    rows += len(_ROW_TAG.findall(data))
-                    numbers = _ROW_NUMBER.findall(data)
+                    records = _ROW_RECORD.findall(data)
+                    rows += len(records)
+                    numbers = [n for n in records if n]
                     if numbers:
                         max_row = max(max_row, max(map(int, numbers)))
                     if max(rows, max_row) > rows_limit:
@@ -312,6 +319,17 @@ def _scan_part(z: zipfile.ZipFile, info: zipfile.ZipInfo, path: Path,
                             f"workbook has a few hundred)", where=where)
             if not chunk:
                 break
+
+
+def _has_long_run(data: bytes, limit: int) -> bool:
+    """True if ``data`` holds more than ``limit`` bytes without a ``<``. A run that long covers a
+    whole aligned window of ``limit // 2`` bytes; only when some window has no ``<`` are the runs
+    measured (the usual part has a ``<`` every few dozen bytes)."""
+    half = max(1, limit // 2)
+    for k in range(0, len(data), half):
+        if data.find(b"<", k, k + half) < 0:
+            return max(map(len, data.split(b"<"))) > limit
+    return False
 
 
 def _too_long_text(what: str, where: str):
@@ -412,15 +430,12 @@ def _read_error(exc: BaseException, where: str, what: str) -> WorkbookError:
 
 
 def open_workbook(path: Path):
-    import warnings
-
-    import openpyxl
+    """The workbook for reading its input sheets: :class:`xlsim.workbook.sheetxml.StreamWorkbook`
+    (openpyxl's read-only reading, streamed with lxml: a few times faster)."""
+    from .sheetxml import StreamWorkbook
 
     try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            return openpyxl.load_workbook(path, read_only=True, data_only=False,
-                                          keep_links=False)
+        return StreamWorkbook(path)
     except XlsimError:
         raise
     except Exception as exc:  # noqa: BLE001 - openpyxl raises many types on broken packages
@@ -436,6 +451,8 @@ def _sheet_cells(ws, max_rows: int | None = None, sheet: str = "sheet",
     row at or beyond ``max_rows`` is an error (``too_long(row0)`` builds it), never silently cut.
     Errors of the XML parser or the zip inside are WorkbookErrors naming the sheet.
     """
+    if hasattr(ws, "stream_rows"):
+        return _stream_cells(ws, max_rows, sheet, too_long)
     out = {}
     scanned = 0
     try:
@@ -467,6 +484,42 @@ def _sheet_cells(ws, max_rows: int | None = None, sheet: str = "sheet",
     return out
 
 
+def _stream_cells(ws, max_rows: int | None, sheet: str, too_long) -> dict:
+    """:func:`_sheet_cells` of a :class:`xlsim.workbook.sheetxml.StreamSheet`: the same cells,
+    bounds and errors (rows between two row records count as the empty rows openpyxl gives)."""
+    out = {}
+    scanned = 0
+    last = -1
+    try:
+        for r, cells, width in ws.stream_rows():
+            scanned += r - last - 1  # the empty rows before this one
+            last = r
+            if max_rows is not None and r >= max_rows and any(v is not None
+                                                              for v in cells.values()):
+                raise too_long(r) if too_long else WorkbookError(
+                    f"the sheet has content beyond row {max_rows}, more than xlsim reads here",
+                    where=f"{sheet}!A{r + 1}")
+            scanned += width + 1
+            if scanned > MAX_SHEET_CELLS:
+                raise WorkbookError(f"the sheet is too large: more than {MAX_SHEET_CELLS} cells "
+                                    f"scanned by row {r + 1}", where=sheet,
+                                    hint="keep the input sheets to the model's tables; a "
+                                         "cycle holds at most "
+                                         f"{MAX_WORKBOOK_CYCLE_S} s in a workbook")
+            for c, v in cells.items():
+                if v is not None:
+                    if isinstance(v, str) and len(v) > MAX_TEXT_CHARS:
+                        raise WorkbookError(f"a text of {len(v)} characters, more than a cell "
+                                            f"holds ({MAX_TEXT_CHARS})", where=f"{sheet}!"
+                                            f"{_a1(r, c)}")
+                    out[(r, c)] = v
+    except XlsimError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - XML parser, zipfile, the shared strings
+        raise _read_error(exc, sheet, f"cannot read the sheet {sheet!r}") from None
+    return out
+
+
 def _cycles_too_long(r0: int, records: bool = False) -> CycleError:
     """The error for a Cycles row beyond the longest cycle: ``records`` for the up-front scan
     (it sees row records, empty or not, rather than values)."""
@@ -494,8 +547,6 @@ def require_sheets(wb, path: Path, sheets=L.INPUT_SHEETS) -> None:
 def _name_cell(wb, name: str, input_ref=None) -> tuple[str, int, int]:
     """(sheet, row0, col0) of a single-cell defined name; WorkbookError if missing or a range.
     ``input_ref(name)`` gives the cell the name should refer to (default: the BEV layout's)."""
-    from openpyxl.utils.cell import coordinate_from_string, column_index_from_string
-
     if input_ref is not None:
         expected = input_ref(name)
     else:
@@ -517,11 +568,13 @@ def _name_cell(wb, name: str, input_ref=None) -> tuple[str, int, int]:
     if len(dests) != 1 or ":" in dests[0][1]:
         raise bad
     sheet, coord = dests[0]
-    try:
-        col, row = coordinate_from_string(coord.replace("$", ""))
-        return sheet, row - 1, column_index_from_string(col) - 1
-    except Exception:  # noqa: BLE001 - not an A1 reference
-        raise bad from None
+    m = re.fullmatch(r"([A-Za-z]{1,3})([1-9][0-9]{0,6})", coord.replace("$", ""))
+    if not m:
+        raise bad
+    col = 0
+    for ch in m.group(1).upper():
+        col = col * 26 + ord(ch) - 64
+    return sheet, int(m.group(2)) - 1, col - 1
 
 
 def _a1(row0: int, col0: int) -> str:

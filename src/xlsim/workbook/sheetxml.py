@@ -177,3 +177,166 @@ def read_cells(path: str | Path, sheets: Iterable[str] | None = None, values: bo
         raise WorkbookError(f"cannot read the workbook's sheets: {type(exc).__name__}: {exc}",
                             where=str(path)) from None
     return out_values, out_formulas
+
+
+# -- the reader's workbook: openpyxl's read-only reading, streamed ----------------------------------
+_WB_NS = "{http://schemas.openxmlformats.org/spreadsheetml/2006/main}"
+_AREA = None
+
+
+class StreamDefinedName:
+    """A global defined name as the reader uses it: its text and the cells it refers to."""
+
+    def __init__(self, name: str, text: str):
+        self.name, self.attr_text = name, text
+
+    @property
+    def destinations(self):
+        """``(sheet, cells)`` of a reference ``Sheet!$A$1`` (or ``'My sheet'!$A$1:$B$2``); none
+        for anything else (a constant, ``#REF!``, a union)."""
+        import re
+
+        global _AREA
+        if _AREA is None:
+            _AREA = re.compile(r"^(?:'((?:[^']|'')+)'|([^'!,:()\s]+))!"
+                               r"(\$?[A-Za-z]{1,3}\$?\d+(?::\$?[A-Za-z]{1,3}\$?\d+)?)$")
+        m = _AREA.match((self.attr_text or "").strip())
+        if m:
+            yield (m.group(1) or "").replace("''", "'") or m.group(2), m.group(3)
+
+
+class StreamSheet:
+    """One sheet of a :class:`StreamWorkbook`: its rows read in one streaming pass."""
+
+    def __init__(self, book: "StreamWorkbook", name: str, part: str):
+        self.book, self.title, self.part = book, name, part
+
+    @property
+    def max_column(self) -> int | None:
+        """The last column (1-based) of the sheet's ``<dimension>`` record, None without one."""
+        import re
+
+        with self.book.zip.open(self.part) as fh:
+            head = fh.read(65536)
+        m = re.search(rb"<(?:\w+:)?dimension\s+ref\s*=\s*[\"']([^\"']*)[\"']", head)
+        if not m:
+            return None
+        last = m.group(1).decode("ascii", "replace").split(":")[-1]
+        return _split_ref(last.replace("$", ""))[1] or None
+
+    def reset_dimensions(self) -> None:  # the dimension record is never used for reading
+        pass
+
+    def stream_rows(self):
+        """``(row0, {col0: value})`` of each row record in order, as openpyxl's read-only
+        ``iter_rows(values_only=True)`` of a workbook opened with ``data_only=False`` gives
+        them: formulas as ``"=" + text`` (shared formulas translated), numbers as int or float
+        as written, shared and inline strings as text, booleans, error values as their text.
+        Unlike openpyxl, a number is never turned into a date by its cell's format (the
+        spreadsheet programs compute with the number). A row's cells past the last cell of the
+        row record are left out, as openpyxl leaves them."""
+        strings = None
+        shared: dict = {}
+        counter = 0
+        with self.book.zip.open(self.part) as fh:
+            for _, row in _iterparse(fh, _ROW):
+                r = row.get("r")
+                idx = int(r) if r else counter + 1
+                if idx < counter + 1 and r:  # a row record out of order: openpyxl skips it
+                    _free(row)
+                    continue
+                counter = idx
+                cells: dict = {}
+                col = 0
+                for el in row:
+                    if el.tag != _C:
+                        continue
+                    ref = el.get("r")
+                    col = _split_ref(ref)[1] if ref else col + 1
+                    t = el.get("t", "n")
+                    value = f = node = None
+                    for child in el:
+                        tag = child.tag
+                        if tag == _V:
+                            value = child.text or None
+                        elif tag == _F:
+                            f = child
+                        elif tag == _IS:
+                            node = child
+                    if t == "inlineStr":
+                        value = None
+                    if f is not None:
+                        value = "=" + (f.text or "")
+                        if f.get("t") == "shared":
+                            si = f.get("si")
+                            if si in shared:
+                                from openpyxl.formula.translate import Translator
+
+                                value = Translator(*shared[si]).translate_formula(
+                                    ref or _coordinate(idx, col))
+                            elif value != "=":
+                                shared[si] = (value, ref or _coordinate(idx, col))
+                    elif value is not None:
+                        if t == "n":
+                            value = _cast_number(value)
+                        elif t == "s":
+                            if strings is None:
+                                strings = self.book.strings()
+                            value = strings[int(value)]
+                        elif t == "b":
+                            value = bool(int(value))
+                    elif t == "inlineStr" and node is not None:
+                        value = _text_of(node)
+                    cells[col] = value
+                _free(row)
+                if cells:
+                    width = col  # openpyxl sizes the row by its last cell record
+                    yield idx - 1, {c - 1: v for c, v in cells.items() if c <= width}, width
+                else:
+                    yield idx - 1, {}, 0
+
+
+def _free(row) -> None:
+    row.clear()
+    parent = row.getparent() if hasattr(row, "getparent") else None
+    if parent is not None:  # free the rows already read (lxml)
+        while row.getprevious() is not None:
+            del parent[0]
+
+
+class StreamWorkbook:
+    """What :mod:`xlsim.workbook.reader` needs of a workbook (``sheetnames``, ``defined_names``,
+    ``wb[sheet]``, ``close``), read by streaming the parts with lxml instead of openpyxl: the
+    input sheets of a model workbook in one pass each, a few times faster."""
+
+    def __init__(self, path: str | Path):
+        from lxml import etree
+
+        from .recalc import sheet_parts
+
+        self.zip = zipfile.ZipFile(path)
+        try:
+            self._parts = sheet_parts(self.zip)
+            parser = etree.XMLParser(resolve_entities=False, no_network=True)
+            root = etree.fromstring(self.zip.read("xl/workbook.xml"), parser)
+            self.defined_names = {}
+            for e in root.iter(_WB_NS + "definedName"):
+                if e.get("localSheetId") is None and e.get("name"):
+                    self.defined_names[e.get("name")] = StreamDefinedName(e.get("name"),
+                                                                          e.text or "")
+        except BaseException:
+            self.zip.close()
+            raise
+        self.sheetnames = list(self._parts)
+        self._strings: list[str] | None = None
+
+    def __getitem__(self, name: str) -> StreamSheet:
+        return StreamSheet(self, name, self._parts[name])
+
+    def strings(self) -> list[str]:
+        if self._strings is None:
+            self._strings = _shared_strings(self.zip)
+        return self._strings
+
+    def close(self) -> None:
+        self.zip.close()

@@ -7,6 +7,7 @@ arithmetic the layout declares).
 
 from __future__ import annotations
 
+import contextlib
 import math
 
 from pathlib import Path
@@ -51,14 +52,16 @@ class Formats:
 
 
 def write_workbook(path: str | Path, model: WorkbookModel, result: Result,
-                   baseline: Acceleration, vba_project: bytes | None = None) -> None:
+                   baseline: Acceleration, vba_project: bytes | None = None,
+                   blocks: dict | None = None) -> None:
     """Write the whole model workbook to ``path`` (a new file; the caller makes it atomic).
 
     ``result`` is the engine's run of ``model`` (its parameters, chosen cycle and mode) and
     ``baseline`` the baseline vehicle's 0-60 run (Accel's right block). ``vba_project`` is the
-    ``xl/vbaProject.bin`` of an .xlsm whose macros are to be kept.
+    ``xl/vbaProject.bin`` of an .xlsm whose macros are to be kept. ``blocks``: see
+    :func:`new_xlsx` (compute's generated workbook leaves the formula blocks out).
     """
-    wb, fm = new_xlsx(path, vba_project)
+    wb, fm = new_xlsx(path, vba_project, blocks)
     names = dict(L.defined_names_fixed())
     n_rows = calc_rows(model)
     inputs_values = _write_inputs(wb, fm, model, result)
@@ -76,20 +79,68 @@ def write_workbook(path: str | Path, model: WorkbookModel, result: Result,
     wb.set_properties({"title": "xlsim model workbook",
                        "comments": "Written by xlsim: Calc, Accel and Results are live formulas "
                                    "with cached values; edit Inputs, Cycles and the map sheets."})
-    wb.close()
+    close_xlsx(wb, fm)
     return inputs_values
 
 
-def new_xlsx(path, vba_project: bytes | None = None):
-    """A new XlsxWriter workbook at ``path`` (texts stay texts, NaN is #N/A) with xlsim's formats,
-    and the VBA project of an .xlsm whose macros are kept: ``(workbook, formats)``."""
-    wb = xlsxwriter.Workbook(str(path), {"strings_to_numbers": False, "strings_to_formulas": False,
-                                         "strings_to_urls": False, "nan_inf_to_errors": True})
-    if vba_project is not None:
-        import io
+def new_xlsx(path, vba_project: bytes | None = None, blocks: dict | None = None):
+    """A new XlsxWriter workbook for ``path`` (texts stay texts, NaN is #N/A) with xlsim's formats,
+    and the VBA project of an .xlsm whose macros are kept: ``(workbook, formats)``; finish it
+    with :func:`close_xlsx`.
 
+    The formula blocks of the computed sheets (:func:`write_block`: ~10**5 cells) do not go
+    through XlsxWriter's cell table: they are written straight as sheet XML
+    (:class:`BlockCells`, formula text from the layout, cached values from the engine). With
+    ``blocks`` (a dict) they are left there, by sheet name, for ``xlsim compute`` to patch into
+    the user's package; without, :func:`close_xlsx` splices them into the file it writes.
+    """
+    import io
+
+    fm_blocks = {} if blocks is None else blocks
+    target = io.BytesIO() if blocks is None else str(path)
+    wb = xlsxwriter.Workbook(target, {"strings_to_numbers": False, "strings_to_formulas": False,
+                                      "strings_to_urls": False, "nan_inf_to_errors": True})
+    if vba_project is not None:
         wb.add_vba_project(io.BytesIO(vba_project), is_stream=True)
-    return wb, Formats(wb)
+    fm = Formats(wb)
+    fm.blocks = fm_blocks
+    fm.splice_to = None if blocks is not None else (Path(path), target)
+    return wb, fm
+
+
+def close_xlsx(wb, fm) -> None:
+    """Close a workbook of :func:`new_xlsx`: XlsxWriter's parts, then (for a workbook written
+    whole) the formula blocks spliced into their sheets (:func:`xlsim.workbook.package.
+    splice_blocks`)."""
+    if fm.splice_to is None:
+        wb.close()
+        return
+    from .package import splice_blocks
+
+    path, buffer = fm.splice_to
+    with uncompressed_xlsxwriter():  # its parts are inflated once more right away
+        wb.close()
+    splice_blocks(buffer, path, fm.blocks)
+
+
+@contextlib.contextmanager
+def uncompressed_xlsxwriter():
+    """XlsxWriter stores its parts without compressing them while a workbook that is read once,
+    right away, is written (compute's generated workbook, a new workbook before its formula
+    blocks are spliced in). Has no effect if XlsxWriter stops naming ZIP_DEFLATED in its
+    module."""
+    import zipfile
+
+    import xlsxwriter.workbook as xw
+
+    if getattr(xw, "ZIP_DEFLATED", None) != zipfile.ZIP_DEFLATED:
+        yield
+        return
+    xw.ZIP_DEFLATED = zipfile.ZIP_STORED
+    try:
+        yield
+    finally:
+        xw.ZIP_DEFLATED = zipfile.ZIP_DEFLATED
 
 
 # -- Calc rows: the longest cycle ----------------------------------------------------------------
@@ -400,23 +451,22 @@ def write_block(ws, fm, columns, col_of, values, first_row0, n, col_offset=0, he
         # NaN (or inf, which the engine refuses to produce: MODEL.md 10) shows #N/A
         vals = ["#N/A" if isinstance(v, float) and not math.isfinite(v) else v
                 for v in values[j].tolist()]
-        _write_formula_column(ws, col, first_row0, n, first, rest, vals)
+        _write_formula_column(ws, col, first_row0, n, first, rest, vals,
+                              getattr(fm, "blocks", None))
 
 
-def _write_formula_column(ws, col, first_row0, n, first, rest, vals):
-    """Write one column of formulas with cached values.
+def _write_formula_column(ws, col, first_row0, n, first, rest, vals, blocks=None):
+    """Write one column of formulas (no format) with cached values.
 
     Fast path: XlsxWriter's ``write_formula`` re-scans every formula for Excel 2010+ "future"
     functions; a column's formulas differ only in row numbers, so the scan is done once per
-    template and the cells are stored directly in the worksheet's table (the same tuple
-    ``write_formula`` stores). Falls back to ``write_formula`` if XlsxWriter's internals differ
-    or the template would be rewritten.
+    template, and the cells go straight into ``blocks[sheet]`` (:class:`BlockCells`, sheet XML
+    text) with the sheet's dimension extended over them. Falls back to ``write_formula`` if
+    XlsxWriter's internals differ or the template would be rewritten (a future function).
     """
     from xlsxwriter import worksheet as xw_ws
 
-    table = getattr(ws, "table", None)
-    tuple_type = getattr(xw_ws, "CellFormulaTuple", None)
-    fast = table is not None and tuple_type is not None and hasattr(ws, "_check_dimensions")
+    fast = blocks is not None and hasattr(ws, "_check_dimensions")
     if fast:
         for fn in {first, rest}:
             sample = fn(first_row0 + 1)
@@ -429,9 +479,74 @@ def _write_formula_column(ws, col, first_row0, n, first, rest, vals):
         return
     ws._check_dimensions(first_row0, col)
     ws._check_dimensions(first_row0 + n - 1, col)
-    for i in range(n):
-        row0 = first_row0 + i
-        table[row0][col] = tuple_type((first if i == 0 else rest)(row0)[1:], None, vals[i])
+    block = blocks.get(ws.name)
+    if block is None:
+        block = blocks[ws.name] = BlockCells()
+    block.add_column(col, first_row0, n, first, rest, vals)
+
+
+_FORMULA_ERRORS = frozenset(("#DIV/0!", "#N/A", "#NAME?", "#NULL!", "#NUM!", "#REF!", "#VALUE!"))
+
+
+def _xml_text(text: str) -> str:
+    return text.replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;")
+
+
+def _xml_format(fn) -> str | None:
+    """The formula text (without ``=``) of a :func:`layout.compile_template` function as XML
+    text for ``str.format(row0 + 1, row0)``; None if ``fn`` carries no parts."""
+    parts = getattr(fn, "parts", None)
+    if parts is None or any(not isinstance(p, str) and p[1] not in (0, -1) for p in parts):
+        return None
+    text = "".join(_xml_text(p).replace("{", "{{").replace("}", "}}") if isinstance(p, str)
+                   else p[0] + ("{0}" if p[1] == 0 else "{1}") for p in parts)
+    return text[1:] if text.startswith("=") else None
+
+
+class BlockCells:
+    """Formula cells of a computed sheet's block as sheet XML, by row: ``rows[row0]`` is a list of
+    ``(col0, reference, rest)``, the cell being ``'<c r="' + reference + '"' + style + rest``
+    (``style`` the ``s="..."`` attribute, empty for none). The XML is what XlsxWriter writes for
+    the same formula and cached value (number, ``t="e"`` for an error text, ``t="b"``, ``t="str"``).
+    """
+
+    def __init__(self):
+        self.rows: dict[int, list] = {}
+        self.r0 = self.c0 = 10 ** 9
+        self.r1 = self.c1 = -1
+        self.unsorted = False
+        """True if a row's cells were not added left to right."""
+
+    def add_column(self, col: int, first_row0: int, n: int, first, rest, vals) -> None:
+        """Column ``col`` from row ``first_row0``: ``n`` formulas (``first`` for the first row,
+        then ``rest``: :func:`layout.compile_template` functions) caching ``vals``. Columns are
+        added left to right."""
+        letters = L.col_letter(col)
+        rows = self.rows
+        fmts = [_xml_format(fn) for fn in (first, rest)]
+        for i in range(n):
+            row0 = first_row0 + i
+            fmt = fmts[i > 0]
+            text = fmt.format(row0 + 1, row0) if fmt is not None else \
+                _xml_text((first if i == 0 else rest)(row0)[1:])
+            v = vals[i]
+            if v.__class__ is float:
+                tail = f"><f>{text}</f><v>{v!r}</v></c>"
+            elif isinstance(v, bool):
+                tail = f' t="b"><f>{text}</f><v>{int(v)}</v></c>'
+            elif isinstance(v, str) and v:
+                t = "e" if v in _FORMULA_ERRORS else "str"
+                tail = f' t="{t}"><f>{text}</f><v>{_xml_text(v)}</v></c>'
+            else:
+                tail = f"><f>{text}</f><v>{'' if v is None else v}</v></c>"
+            cells = rows.get(row0)
+            if cells is None:
+                cells = rows[row0] = []
+            elif cells[-1][0] >= col:
+                self.unsorted = True
+            cells.append((col, f"{letters}{row0 + 1}", tail))
+        self.r0, self.r1 = min(self.r0, first_row0), max(self.r1, first_row0 + n - 1)
+        self.c0, self.c1 = min(self.c0, col), max(self.c1, col)
 
 
 def _write_calc(wb, fm, per_second: dict, ctx):
