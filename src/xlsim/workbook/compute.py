@@ -343,9 +343,11 @@ def patch_spec(model, resizing: Resizing | None, target: Path, source: Path,
         sheets, inputs = L.COMPUTED_SHEETS, L.INPUTS
     names = (model.SCALE, f"{model.SCALE}_before_resize") if resizing is not None else ()
     names += tuple(n for n in calibrated[0] if n not in names)
-    return PatchSpec(tuple(sheets) + tuple(calibrated[1]), inputs, names,
+    spec = PatchSpec(tuple(sheets) + tuple(calibrated[1]), inputs, names,
                      drop_macros=source.suffix.lower() == ".xlsm"
                      and target.suffix.lower() != ".xlsm")
+    spec.blocks.sheets = frozenset(spec.computed_sheets + (inputs,))  # the rest stays unwritten
+    return spec
 
 
 def patch_into(source: Path, target: Path, model, result: Result, resizing: Resizing | None,

@@ -228,8 +228,53 @@ class _ZipOut:
         zi.compress_type = zipfile.ZIP_DEFLATED
         self.z.writestr(zi, data, compresslevel=6 if len(data) < (1 << 20) else 1)
 
+    def write_deflated(self, name: str, part: "_Deflated") -> None:
+        """A part :class:`_Deflated` in the background: its compressed bytes as they are."""
+        done = part.result()
+        if done is None:  # the thread failed (memory): compress it here
+            self.write(name, part.data)
+            return
+        crc, raw = done
+        zi = zipfile.ZipInfo(name, date_time=(1980, 1, 1, 0, 0, 0))
+        zi.compress_type = zipfile.ZIP_DEFLATED
+        zi.CRC, zi.compress_size, zi.file_size = crc, len(raw), part.size
+        z = self.z
+        zi.header_offset = z.fp.tell()
+        z.fp.write(zi.FileHeader(zip64=False))
+        z.fp.write(raw)
+        z.filelist.append(zi)
+        z.NameToInfo[zi.filename] = zi
+        z.start_dir = z.fp.tell()
+        z._didModify = True
+
     def close(self) -> None:
         self.z.close()
+
+
+class _Deflated:
+    """A large patched part deflated (level 1, as :meth:`_ZipOut.write` would) in a background
+    thread while the other parts are patched (zlib releases the GIL)."""
+
+    def __init__(self, data: bytes):
+        import threading
+
+        self.data, self.size, self._done = data, len(data), None
+        self._thread = threading.Thread(target=self._run, name="xlsim-deflate", daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        import zlib
+
+        try:
+            c = zlib.compressobj(1, zlib.DEFLATED, -15)
+            self._done = (zlib.crc32(self.data), c.compress(self.data) + c.flush())
+        except MemoryError:  # pragma: no cover - written by the main thread then
+            self._done = None
+
+    def result(self) -> tuple[int, bytes] | None:
+        """(CRC-32, raw deflated bytes), or None if the thread could not make them."""
+        self._thread.join()
+        return self._done
 
 
 def _serialize(root) -> bytes:
@@ -444,35 +489,34 @@ def _splice_block(u: "_Cells", block, old: Rect, new: Rect, rep: _SheetPatch,
     rows: each replaces the user's cell at its place, keeping its style (``s``); the user's
     other cells stay, except old-block cells outside the new block. The cells go in as text
     (:meth:`_SheetPatch.marker`), between the user's cells kept in the row."""
-    for r in sorted(block.rows):
-        g_list = block.rows[r]
-        if block.unsorted:
-            g_list.sort(key=lambda t: t[0])
+    for r, cols, letters, rests in block.iter_rows():
+        rn = str(r + 1)
         touched.add(r)
         u_row = u.rows.get(r)
         style_of: dict = {}
         kept = []
         if u_row is None:
             u_row = u.row(r, None)
-        if len(u_row) == len(g_list):
+        if len(u_row) == len(rests):
             # the usual case: the user's row holds exactly the block's cells (~10**5 cells)
             text = []
-            for uc, (_c, ref, tail) in zip(u_row, g_list):
+            for uc, letter, rest in zip(u_row, letters, rests):
+                ref = letter + rn
                 if uc.get("r") != ref:
                     break
                 st = uc.get("s")
-                text.append(f'<c r="{ref}"{tail}' if st is None else
-                            f'<c r="{ref}" s="{st}"{tail}')
+                text.append(f'<c r="{ref}"{rest}' if st is None else
+                            f'<c r="{ref}" s="{st}"{rest}')
             else:
                 del u_row[:]
                 u_row.attrib.pop("spans", None)
                 u_row.text = rep.marker("".join(text))
                 continue
         if len(u_row):
-            cols = {t[0] for t in g_list}
+            in_block = set(cols)
             others = [e for e in u_row if e.tag != CELL]  # a row's extLst, if any, stays last
             for col, el in u.cells(u_row).items():
-                if col in cols:
+                if col in in_block:
                     style_of[col] = el.get("s")
                 elif not (old.has(r, col) and not new.has(r, col)):
                     kept.append((col, el))
@@ -480,13 +524,13 @@ def _splice_block(u: "_Cells", block, old: Rect, new: Rect, rep: _SheetPatch,
         u_row.attrib.pop("spans", None)
         bounds = [col for col, _ in kept] + [1 << 30]
         k, text = 0, []
-        for col, ref, tail in g_list:
+        for col, letter, rest in zip(cols, letters, rests):
             while col > bounds[k]:
                 _flush(rep, u_row, kept, k, text)
                 k, text = k + 1, []
             style = style_of.get(col)
-            text.append(f'<c r="{ref}"{tail}' if style is None else
-                        f'<c r="{ref}" s="{style}"{tail}')
+            text.append(f'<c r="{letter}{rn}"{rest}' if style is None else
+                        f'<c r="{letter}{rn}" s="{style}"{rest}')
         _flush(rep, u_row, kept, k, text)
 
 
@@ -580,10 +624,10 @@ def patch_sheet(u_root, g_root, sst: list[str], styles: StyleMerger,
     u, g = _Cells(u_root), _Cells(g_root)
     rep = _SheetPatch()
     new = _dimension_of(g_root) or _block_of(g)  # XlsxWriter's dimension is exact
-    if block is not None and block.rows:
+    if block is not None and block.columns:
         box = Rect(block.r0, block.c0, block.r1, block.c1)
         new = box if new is None else _union(new, box)
-    if new is None or not (g.rows or (block is not None and block.rows)):
+    if new is None or not (g.rows or (block is not None and block.columns)):
         return rep
     rep.block = new
     old = old_block if old_block is not None else _old_block(u, new)
@@ -611,7 +655,7 @@ def patch_sheet(u_root, g_root, sst: list[str], styles: StyleMerger,
                 del u.rows[r]
     if masters:
         _orphaned_shared_formulas(u_root, masters, rep)
-    _fix_dimension(u_root, u, new if block is not None and block.rows else None)
+    _fix_dimension(u_root, u, new if block is not None and block.columns else None)
     _merge_cols(u_root, g_root)
     return rep
 
@@ -809,11 +853,18 @@ class PatchSpec:
     inputs_sheet: str
     set_names: tuple[str, ...] = ()
     drop_macros: bool = False
-    blocks: dict = field(default_factory=dict)
+    blocks: dict = field(default_factory=lambda: GeneratedBlocks())
     """The computed sheets' formula blocks, by sheet (:class:`xlsim.workbook.writer.BlockCells`):
     the generated workbook leaves them out (:func:`xlsim.workbook.writer.new_xlsx`)."""
     prefetch: "SheetPrefetch | None" = None
     """The user's computed sheets, parsed while the generated workbook was written."""
+
+
+class GeneratedBlocks(dict):
+    """Formula blocks by sheet (:class:`xlsim.workbook.writer.BlockCells`), and ``sheets``: the
+    sheets whose cells the patch takes from the generated workbook (None: all)."""
+
+    sheets: "frozenset[str] | None" = None
 
 
 class SheetPrefetch:
@@ -916,8 +967,9 @@ def _patch(user: Package, gen: Package, out_path: Path, spec: PatchSpec) -> list
         warnings += [f"{sheet}: {w}" for w in rep.warnings]
         if rep.block is not None:
             blocks[sheet] = rep.block
-        changed[u_part] = rep.fill(_serialize(u_root))
+        data = rep.fill(_serialize(u_root))
         del u_root
+        changed[u_part] = _Deflated(data) if len(data) >= (1 << 22) else data
 
     _patch_inputs(user, gen, spec, u_names, g_names, sst, styles, changed, warnings)
 
@@ -945,11 +997,18 @@ def _patch(user: Package, gen: Package, out_path: Path, spec: PatchSpec) -> list
             if name in dropped:
                 continue
             if name in changed:
-                out.write(name, changed.pop(name))
+                data = changed.pop(name)
+                if isinstance(data, _Deflated):
+                    out.write_deflated(name, data)
+                else:
+                    out.write(name, data)
             else:
                 out.copy_raw(user.zip, info)
         for name, data in changed.items():  # parts the user's package did not have
-            out.write(name, data)
+            if isinstance(data, _Deflated):
+                out.write_deflated(name, data)
+            else:
+                out.write(name, data)
     finally:
         out.close()
     return warnings
@@ -1042,7 +1101,7 @@ def _content_types(user: Package, changed: dict):
 
 def _finish_xml_parts(changed: dict) -> None:
     for k, v in list(changed.items()):
-        if not isinstance(v, bytes):
+        if not isinstance(v, (bytes, _Deflated)):
             changed[k] = _serialize(v)
 
 

@@ -92,11 +92,13 @@ def new_xlsx(path, vba_project: bytes | None = None, blocks: dict | None = None)
     through XlsxWriter's cell table: they are written straight as sheet XML
     (:class:`BlockCells`, formula text from the layout, cached values from the engine). With
     ``blocks`` (a dict) they are left there, by sheet name, for ``xlsim compute`` to patch into
-    the user's package; without, :func:`close_xlsx` splices them into the file it writes.
+    the user's package; without, :func:`close_xlsx` splices them into the file it writes. A
+    ``blocks`` with a ``sheets`` attribute (:class:`xlsim.workbook.package.GeneratedBlocks`)
+    asks for the cells of those sheets only (the others are added empty).
     """
     import io
 
-    fm_blocks = {} if blocks is None else blocks
+    fm_blocks = {} if blocks is None else blocks  # blocks.sheets: see _unused
     target = io.BytesIO() if blocks is None else str(path)
     wb = xlsxwriter.Workbook(target, {"strings_to_numbers": False, "strings_to_formulas": False,
                                       "strings_to_urls": False, "nan_inf_to_errors": True})
@@ -364,6 +366,13 @@ def write_cycles_sheet(wb, fm, model: WorkbookModel) -> dict[str, str]:
     ws = wb.add_worksheet(L.CYCLES)
     cols = cycle_columns(model)
     n_max = max(v.size for *_, v in cols)
+    last = L.CYCLES_FIRST_COL + len(cols) + L.CYCLES_SPARE_COLUMNS - 1
+    last_row = L.CYCLES_FIRST_DATA_ROW + n_max  # one row more than Calc: see cycle_length_s
+    names = {"cycle_names": L.area(L.CYCLES, 0, L.CYCLES_FIRST_COL, 0, last),
+             "cycle_data": L.area(L.CYCLES, L.CYCLES_FIRST_DATA_ROW, L.CYCLES_FIRST_COL,
+                                  last_row, last)}
+    if _unused(fm, ws):
+        return names
     ws.write(L.CYCLES_NAME_ROW, 0, "t (s)", fm.head)
     ws.write(L.CYCLES_UNIT_ROW, 0, "cycle ->", fm.head)
     ws.write(L.CYCLES_SOURCE_ROW, 0, "source", fm.head)
@@ -374,17 +383,21 @@ def write_cycles_sheet(wb, fm, model: WorkbookModel) -> dict[str, str]:
         ws.write_string(L.CYCLES_UNIT_ROW, c, unit, fm.head)
         ws.write_string(L.CYCLES_SOURCE_ROW, c, _short_source(source), fm.note)
         ws.write_column(L.CYCLES_FIRST_DATA_ROW, c, [float(x) for x in values])
-    last = L.CYCLES_FIRST_COL + len(cols) + L.CYCLES_SPARE_COLUMNS - 1
     for c in range(L.CYCLES_FIRST_COL + len(cols), last + 1):
         ws.write_string(L.CYCLES_SOURCE_ROW, c, "(room for your own cycle: name in row 1, "
                                                 "v (m/s) in row 2, speeds from row 4 at 1 s)",
                         fm.note)
     ws.set_column(0, last, 14)
     ws.freeze_panes(L.CYCLES_FIRST_DATA_ROW, 1)
-    last_row = L.CYCLES_FIRST_DATA_ROW + n_max  # one row more than Calc: see cycle_length_s
-    return {"cycle_names": L.area(L.CYCLES, 0, L.CYCLES_FIRST_COL, 0, last),
-            "cycle_data": L.area(L.CYCLES, L.CYCLES_FIRST_DATA_ROW, L.CYCLES_FIRST_COL, last_row,
-                                 last)}
+    return names
+
+
+def _unused(fm, ws) -> bool:
+    """True if the cells of sheet ``ws`` are not wanted: compute's generated workbook (see
+    :func:`new_xlsx`) needs only the sheets it patches (``blocks.sheets``); the input sheets
+    stay empty there (their defined names are still written)."""
+    wanted = getattr(fm.blocks, "sheets", None)
+    return wanted is not None and ws.name not in wanted
 
 
 def _short_source(source: str) -> str:
@@ -403,6 +416,8 @@ def _write_matrix(ws, fm, r0: int, corner: str, col_axis, row_axis, table) -> No
 
 def write_map_sheet(wb, fm, sheet: L.MapSheet, mp) -> dict[str, str]:
     ws = wb.add_worksheet(sheet.sheet)
+    if _unused(fm, ws):
+        return sheet.names(mp.torque_Nm.size, mp.speed_rpm.size, mp.max_torque_speed_rpm.size)
     ws.write(0, 0, sheet.title, fm.title)
     ws.write(1, 0, f"source: {mp.name}", fm.note)
     r0 = L.MAP_AXIS_ROW
@@ -419,6 +434,8 @@ def write_map_sheet(wb, fm, sheet: L.MapSheet, mp) -> dict[str, str]:
 
 def _write_battery(wb, fm, table) -> dict[str, str]:
     ws = wb.add_worksheet(L.BATTERY)
+    if _unused(fm, ws):
+        return L.battery_names(table.power_W.size, table.soc.size)
     ws.write(0, 0, "Battery voltage drop / over-potential dV (V) by battery power |P| (rows, W) "
                    "and state of charge (columns) (paper 2.5)", fm.title)
     ws.write(1, 0, f"source: {table.name}", fm.note)
@@ -449,8 +466,13 @@ def write_block(ws, fm, columns, col_of, values, first_row0, n, col_offset=0, he
         rest = L.compile_template(c.formula, col_of, col_offset)
         first = L.compile_template(c.first, col_of, col_offset) if c.first else rest
         # NaN (or inf, which the engine refuses to produce: MODEL.md 10) shows #N/A
-        vals = ["#N/A" if isinstance(v, float) and not math.isfinite(v) else v
-                for v in values[j].tolist()]
+        arr = np.asarray(values[j])
+        vals = arr.tolist()
+        if arr.dtype.kind == "f":
+            for i in np.flatnonzero(~np.isfinite(arr)).tolist():
+                vals[i] = "#N/A"
+        else:
+            vals = ["#N/A" if isinstance(v, float) and not math.isfinite(v) else v for v in vals]
         _write_formula_column(ws, col, first_row0, n, first, rest, vals,
                               getattr(fm, "blocks", None))
 
@@ -504,49 +526,70 @@ def _xml_format(fn) -> str | None:
 
 
 class BlockCells:
-    """Formula cells of a computed sheet's block as sheet XML, by row: ``rows[row0]`` is a list of
-    ``(col0, reference, rest)``, the cell being ``'<c r="' + reference + '"' + style + rest``
-    (``style`` the ``s="..."`` attribute, empty for none). The XML is what XlsxWriter writes for
-    the same formula and cached value (number, ``t="e"`` for an error text, ``t="b"``, ``t="str"``).
-    """
+    """Formula cells of a computed sheet's block as sheet XML, by column: ``columns`` holds
+    ``(col0, first_row0, letters, rests)``, the cell of row ``first_row0 + i`` being
+    ``'<c r="' + letters + str(first_row0 + i + 1) + '"' + style + rests[i]`` (``style`` the
+    `` s="..."`` attribute, empty for none). The XML is what XlsxWriter writes for the same
+    formula and cached value (a number; ``t="e"`` for an error text, ``t="b"``, ``t="str"``)."""
 
     def __init__(self):
-        self.rows: dict[int, list] = {}
+        self.columns: list[tuple] = []
         self.r0 = self.c0 = 10 ** 9
         self.r1 = self.c1 = -1
-        self.unsorted = False
-        """True if a row's cells were not added left to right."""
 
     def add_column(self, col: int, first_row0: int, n: int, first, rest, vals) -> None:
         """Column ``col`` from row ``first_row0``: ``n`` formulas (``first`` for the first row,
-        then ``rest``: :func:`layout.compile_template` functions) caching ``vals``. Columns are
-        added left to right."""
-        letters = L.col_letter(col)
-        rows = self.rows
-        fmts = [_xml_format(fn) for fn in (first, rest)]
-        for i in range(n):
-            row0 = first_row0 + i
-            fmt = fmts[i > 0]
-            text = fmt.format(row0 + 1, row0) if fmt is not None else \
-                _xml_text((first if i == 0 else rest)(row0)[1:])
-            v = vals[i]
-            if v.__class__ is float:
-                tail = f"><f>{text}</f><v>{v!r}</v></c>"
-            elif isinstance(v, bool):
-                tail = f' t="b"><f>{text}</f><v>{int(v)}</v></c>'
-            elif isinstance(v, str) and v:
-                t = "e" if v in _FORMULA_ERRORS else "str"
-                tail = f' t="{t}"><f>{text}</f><v>{_xml_text(v)}</v></c>'
-            else:
-                tail = f"><f>{text}</f><v>{'' if v is None else v}</v></c>"
-            cells = rows.get(row0)
-            if cells is None:
-                cells = rows[row0] = []
-            elif cells[-1][0] >= col:
-                self.unsorted = True
-            cells.append((col, f"{letters}{row0 + 1}", tail))
+        then ``rest``: :func:`layout.compile_template` functions) caching ``vals``."""
+        fmt = _xml_format(rest)
+        rows = range(first_row0, first_row0 + n)
+        if fmt is not None:  # one str.format per cell: the formula and its (float) value
+            whole = "><f>" + fmt + "</f><v>{2!r}</v></c>"
+            rests = [whole.format(r + 1, r, v) for r, v in zip(rows, vals)]
+            redo = [i for i, v in enumerate(vals[:n]) if i == 0 or v.__class__ is not float]
+        else:
+            rests, redo = [None] * n, range(n)
+        for i in redo:  # the first row (its own template), values that are not floats
+            r = rows[i]
+            text = (fmt.format(r + 1, r) if fmt is not None and i else
+                    _xml_text((rest if i else first)(r)[1:]))
+            rests[i] = _cell_rest(text, vals[i])
+        self.columns.append((col, first_row0, L.col_letter(col), rests))
         self.r0, self.r1 = min(self.r0, first_row0), max(self.r1, first_row0 + n - 1)
         self.c0, self.c1 = min(self.c0, col), max(self.c1, col)
+
+    def iter_rows(self):
+        """``(row0, cols, letters, rests)`` of each row, in order: the row's columns (left to
+        right), their letters and the rest of each cell's XML."""
+        bands: dict = {}
+        for col, r0, letters, rests in sorted(self.columns, key=lambda t: t[0]):
+            bands.setdefault((r0, len(rests)), []).append((col, letters, rests))
+        if len(bands) == 1:  # every column over the same rows (Calc; Accel's two blocks)
+            (r0, _n), band = next(iter(bands.items()))
+            cols = [b[0] for b in band]
+            letters = [b[1] for b in band]
+            for i, rests in enumerate(zip(*[b[2] for b in band])):
+                yield r0 + i, cols, letters, rests
+            return
+        rows: dict[int, list] = {}
+        for (r0, _n), band in bands.items():
+            for col, letters, rests in band:
+                for i, rest in enumerate(rests):
+                    rows.setdefault(r0 + i, []).append((col, letters, rest))
+        for r in sorted(rows):
+            cells = sorted(rows[r], key=lambda t: t[0])
+            yield r, [c[0] for c in cells], [c[1] for c in cells], tuple(c[2] for c in cells)
+
+
+def _cell_rest(text: str, v) -> str:
+    """The rest of a formula cell's XML after its reference and style (XlsxWriter's types)."""
+    if v.__class__ is float:
+        return f"><f>{text}</f><v>{v!r}</v></c>"
+    if isinstance(v, bool):
+        return f' t="b"><f>{text}</f><v>{int(v)}</v></c>'
+    if isinstance(v, str) and v:
+        t = "e" if v in _FORMULA_ERRORS else "str"
+        return f' t="{t}"><f>{text}</f><v>{_xml_text(v)}</v></c>'
+    return f"><f>{text}</f><v>{'' if v is None else v}</v></c>"
 
 
 def _write_calc(wb, fm, per_second: dict, ctx):
