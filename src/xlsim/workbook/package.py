@@ -1,12 +1,16 @@
 """``xlsim compute`` in place: patch xlsim's own cells into the user's .xlsx/.xlsm package.
 
-The workbook is the user's document. ``compute`` therefore never rewrites it whole: it writes the
-workbook xlsim would write for the new model (XlsxWriter, into a temporary file) and then moves
-only xlsim's cells from that *generated* package into the *user's* package:
+The workbook is the user's document. ``compute`` therefore never rewrites it whole: it writes
+xlsim's cells for the new model (a *generated* package: XlsxWriter, into a temporary file, with
+the computed sheets' formula blocks beside it as sheet XML text, :class:`~xlsim.workbook.writer.
+BlockCells`, and the input sheets left empty) and then moves only those cells into the *user's*
+package:
 
 - on every computed sheet (Calc, Accel, Results): every cell the generated sheet holds (formula,
-  cached value, header and label texts); the cells of xlsim's previous block that the new block
-  lacks (a shorter Calc, an ICV gearbox with fewer gears) are removed;
+  cached value, header and label texts) and every cell of its formula block (spliced into the
+  serialised sheet as text, :func:`_splice_block`: ~10**5 cells cost too much as elements); the
+  cells of xlsim's previous block that the new block lacks (a shorter Calc, an ICV gearbox with
+  fewer gears) are removed;
 - on Inputs: the formula cells xlsim writes (the derived rows, found through their defined names)
   and the values compute sets (``motor_torque_scale`` after resizing ...), also by defined name;
 - xlsim's defined names (ranges on Cycles and the map sheets, the Results names); a name on Inputs
@@ -1169,5 +1173,5 @@ def splice_blocks(source, out_path: Path, blocks: dict) -> None:
             gc.enable()
 
 
-__all__ = ["PatchSpec", "SheetPrefetch", "patch_package", "patch_sheet", "splice_blocks", "BLOCK_NAME", "Rect",
-           "WorkbookError"]
+__all__ = ["PatchSpec", "SheetPrefetch", "patch_package", "patch_sheet", "splice_blocks",
+           "BLOCK_NAME", "Rect", "WorkbookError"]

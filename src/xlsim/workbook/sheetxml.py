@@ -179,7 +179,7 @@ def read_cells(path: str | Path, sheets: Iterable[str] | None = None, values: bo
     return out_values, out_formulas
 
 
-# -- the reader's workbook: openpyxl's read-only reading, streamed ----------------------------------
+# -- the reader's workbook: openpyxl's read-only reading, streamed --------------------------------
 _WB_NS = "{http://schemas.openxmlformats.org/spreadsheetml/2006/main}"
 _AREA = None
 

@@ -1,5 +1,8 @@
 """Write a model workbook with XlsxWriter: live formulas, each with the engine's value cached.
 
+The computed sheets' formula blocks (~10**5 cells) are written as sheet XML directly
+(:class:`BlockCells`), not through XlsxWriter's cell table.
+
 Knows no physics: every formula comes from :mod:`xlsim.workbook.layout`, every cached value from
 the engine's :class:`~xlsim.result.Result` (or, for the lookup helper columns, from the lookup
 arithmetic the layout declares).
