@@ -218,6 +218,10 @@ class _ZipOut:
         zi.CRC, zi.compress_size, zi.file_size = info.CRC, info.compress_size, info.file_size
         zi.external_attr, zi.create_system = info.external_attr, info.create_system
         zi.flag_bits = info.flag_bits & ~0x08
+        self._append_raw(zi, raw)
+
+    def _append_raw(self, zi: zipfile.ZipInfo, raw: bytes) -> None:
+        """An entry whose compressed bytes ``raw`` (and CRC and sizes, in ``zi``) are known."""
         z = self.z
         zi.header_offset = z.fp.tell()
         z.fp.write(zi.FileHeader(zip64=False))
@@ -242,14 +246,7 @@ class _ZipOut:
         zi = zipfile.ZipInfo(name, date_time=(1980, 1, 1, 0, 0, 0))
         zi.compress_type = zipfile.ZIP_DEFLATED
         zi.CRC, zi.compress_size, zi.file_size = crc, len(raw), part.size
-        z = self.z
-        zi.header_offset = z.fp.tell()
-        z.fp.write(zi.FileHeader(zip64=False))
-        z.fp.write(raw)
-        z.filelist.append(zi)
-        z.NameToInfo[zi.filename] = zi
-        z.start_dir = z.fp.tell()
-        z._didModify = True
+        self._append_raw(zi, raw)
 
     def close(self) -> None:
         self.z.close()

@@ -444,54 +444,20 @@ def open_workbook(path: Path):
 
 def _sheet_cells(ws, max_rows: int | None = None, sheet: str = "sheet",
                  too_long=None) -> dict[tuple[int, int], object]:
-    """All non-empty cells of a read-only sheet: {(row0, col0): value}, bounded in time and memory.
+    """All non-empty cells of a sheet: {(row0, col0): value}, bounded in time and memory.
 
+    ``ws`` is a :class:`xlsim.workbook.sheetxml.StreamSheet` (or an openpyxl read-only sheet).
     The sheet's ``<dimension>`` record is ignored (a hostile one, ``A1:XFD1048576``, would make
-    openpyxl pad every row to 16,384 cells); at most :data:`MAX_SHEET_CELLS` cells are scanned and a
-    row at or beyond ``max_rows`` is an error (``too_long(row0)`` builds it), never silently cut.
-    Errors of the XML parser or the zip inside are WorkbookErrors naming the sheet.
+    openpyxl pad every row to 16,384 cells); at most :data:`MAX_SHEET_CELLS` cells are scanned
+    (a row counting up to its last cell record, and one) and a row at or beyond ``max_rows`` is
+    an error (``too_long(row0)`` builds it), never silently cut. Errors of the XML parser or the
+    zip inside are WorkbookErrors naming the sheet.
     """
-    if hasattr(ws, "stream_rows"):
-        return _stream_cells(ws, max_rows, sheet, too_long)
-    out = {}
-    scanned = 0
-    try:
-        if hasattr(ws, "reset_dimensions"):
-            ws.reset_dimensions()
-        for r, row in enumerate(ws.iter_rows(values_only=True)):
-            if max_rows is not None and r >= max_rows and any(v is not None for v in row):
-                raise too_long(r) if too_long else WorkbookError(
-                    f"the sheet has content beyond row {max_rows}, more than xlsim reads here",
-                    where=f"{sheet}!A{r + 1}")
-            scanned += len(row) + 1
-            if scanned > MAX_SHEET_CELLS:
-                raise WorkbookError(f"the sheet is too large: more than {MAX_SHEET_CELLS} cells "
-                                    f"scanned by row {r + 1}", where=sheet,
-                                    hint="keep the input sheets to the model's tables; a "
-                                         "cycle holds at most "
-                                         f"{MAX_WORKBOOK_CYCLE_S} s in a workbook")
-            for c, v in enumerate(row):
-                if v is not None:
-                    if isinstance(v, str) and len(v) > MAX_TEXT_CHARS:
-                        raise WorkbookError(f"a text of {len(v)} characters, more than a cell "
-                                            f"holds ({MAX_TEXT_CHARS})", where=f"{sheet}!"
-                                            f"{_a1(r, c)}")
-                    out[(r, c)] = v
-    except XlsimError:
-        raise
-    except Exception as exc:  # noqa: BLE001 - XML parser, zipfile, openpyxl's cell parsing
-        raise _read_error(exc, sheet, f"cannot read the sheet {sheet!r}") from None
-    return out
-
-
-def _stream_cells(ws, max_rows: int | None, sheet: str, too_long) -> dict:
-    """:func:`_sheet_cells` of a :class:`xlsim.workbook.sheetxml.StreamSheet`: the same cells,
-    bounds and errors (rows between two row records count as the empty rows openpyxl gives)."""
     out = {}
     scanned = 0
     last = -1
     try:
-        for r, cells, width in ws.stream_rows():
+        for r, cells, width in _rows_of(ws):
             scanned += r - last - 1  # the empty rows before this one
             last = r
             if max_rows is not None and r >= max_rows and any(v is not None
@@ -515,9 +481,20 @@ def _stream_cells(ws, max_rows: int | None, sheet: str, too_long) -> dict:
                     out[(r, c)] = v
     except XlsimError:
         raise
-    except Exception as exc:  # noqa: BLE001 - XML parser, zipfile, the shared strings
+    except Exception as exc:  # noqa: BLE001 - XML parser, zipfile, the cells' parsing
         raise _read_error(exc, sheet, f"cannot read the sheet {sheet!r}") from None
     return out
+
+
+def _rows_of(ws):
+    """``(row0, {col0: value}, width)`` of each row of ``ws`` (see :func:`_sheet_cells`)."""
+    if hasattr(ws, "stream_rows"):
+        yield from ws.stream_rows()
+        return
+    if hasattr(ws, "reset_dimensions"):
+        ws.reset_dimensions()
+    for r, row in enumerate(ws.iter_rows(values_only=True)):
+        yield r, dict(enumerate(row)), len(row)
 
 
 def _cycles_too_long(r0: int, records: bool = False) -> CycleError:
