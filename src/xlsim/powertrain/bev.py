@@ -130,10 +130,11 @@ class BEV:
                             audit_cells=bev_book.audit_cells)
 
 
-def _generate(model, result, path) -> None:
-    """The whole BEV workbook of ``model`` and ``result`` written to the new file ``path``."""
+def _generate(model, result, path, blocks=None) -> None:
+    """The whole BEV workbook of ``model`` and ``result`` written to the new file ``path``
+    (``blocks``: :func:`xlsim.workbook.writer.write_workbook`'s, the formula blocks kept apart)."""
     from ..simulate import acceleration_for
     from ..workbook.writer import write_workbook
 
     write_workbook(path, model, result, acceleration_for(model.baseline_params(),
-                                                         model.data.motor))
+                                                         model.data.motor), blocks=blocks)

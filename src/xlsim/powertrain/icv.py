@@ -149,10 +149,11 @@ def _build(preset, cycle, mode=None, data=None, **kw):
     return build_icv_model(preset, cycle, **kw)
 
 
-def _generate(model, result, path) -> None:
-    """The whole ICV workbook of ``model`` and ``result`` written to the new file ``path``."""
+def _generate(model, result, path, blocks=None) -> None:
+    """The whole ICV workbook of ``model`` and ``result`` written to the new file ``path``
+    (``blocks``: :func:`xlsim.workbook.icv_book.write_icv_workbook`'s)."""
     from ..icv.simulate import acceleration_for
     from ..workbook.icv_book import write_icv_workbook
 
     write_icv_workbook(path, model, result, acceleration_for(model.baseline_params(),
-                                                             model.engine))
+                                                             model.engine), blocks=blocks)

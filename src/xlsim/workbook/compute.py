@@ -24,8 +24,9 @@ from ..simulate import Resizing
 from .bev_book import build_model, evaluate, write_model  # noqa: F401 - part of compute's API
 from .building import apply_resizing, workbook_cycles  # noqa: F401 - part of compute's API
 from .model import WorkbookModel
-from .package import PatchSpec, patch_package
+from .package import PatchSpec, SheetPrefetch, patch_package
 from .reader import MAX_WORKBOOK_CYCLE_S, lock_file_of
+from .writer import uncompressed_xlsxwriter
 
 WORKBOOK_SUFFIXES = (".xlsx", ".xlsm")
 MACROS = "macros (VBA project)"
@@ -182,9 +183,10 @@ def _refuse_locked(target: Path) -> None:
 
 
 def generator_of(model):
-    """``generate(model, result, path)``: write the whole workbook xlsim would write for
-    ``model`` (BEV or ICV: its powertrain's, :mod:`xlsim.powertrain`) to a new file ``path``
-    (XlsxWriter)."""
+    """``generate(model, result, path, blocks=None)``: write the whole workbook xlsim would write
+    for ``model`` (BEV or ICV: its powertrain's, :mod:`xlsim.powertrain`) to a new file ``path``
+    (XlsxWriter); with ``blocks`` (a dict), the computed sheets' formula blocks are left out of
+    the file and put there (:func:`xlsim.workbook.writer.new_xlsx`)."""
     return powertrain_registry.of_mode(model.mode).workbook().generate
 
 
@@ -214,28 +216,11 @@ def patch_spec(model, resizing: Resizing | None, target: Path, source: Path,
     sheets, inputs = book.computed_sheets, book.inputs_sheet
     names = (model.SCALE, f"{model.SCALE}_before_resize") if resizing is not None else ()
     names += tuple(n for n in calibrated[0] if n not in names)
-    return PatchSpec(tuple(sheets) + tuple(calibrated[1]), inputs, names,
+    spec = PatchSpec(tuple(sheets) + tuple(calibrated[1]), inputs, names,
                      drop_macros=source.suffix.lower() == ".xlsm"
                      and target.suffix.lower() != ".xlsm")
-
-
-@contextlib.contextmanager
-def _uncompressed_xlsxwriter():
-    """XlsxWriter stores its parts without compressing them while the generated workbook (read
-    once, right away, then deleted) is written: deflating its ~12 MB Calc costs more than the
-    rest of writing it. Has no effect if XlsxWriter stops naming ZIP_DEFLATED in its module."""
-    import zipfile
-
-    import xlsxwriter.workbook as xw
-
-    if getattr(xw, "ZIP_DEFLATED", None) != zipfile.ZIP_DEFLATED:
-        yield
-        return
-    xw.ZIP_DEFLATED = zipfile.ZIP_STORED
-    try:
-        yield
-    finally:
-        xw.ZIP_DEFLATED = zipfile.ZIP_DEFLATED
+    spec.blocks.sheets = frozenset(spec.computed_sheets + (inputs,))  # the rest stays unwritten
+    return spec
 
 
 def patch_into(source: Path, target: Path, model, result: Result, resizing: Resizing | None,
@@ -262,9 +247,10 @@ def patch_into(source: Path, target: Path, model, result: Result, resizing: Resi
         fd, generated = tempfile.mkstemp(prefix=f".{target.stem}.", suffix=".tmp-gen.xlsx",
                                          dir=tmp.parent)
         os.close(fd)
+        spec.prefetch = SheetPrefetch(source, spec.computed_sheets)  # parsed meanwhile
         try:
-            with _uncompressed_xlsxwriter():
-                generator_of(model)(model, result, generated)
+            with uncompressed_xlsxwriter():  # read once, right away, then deleted
+                generator_of(model)(model, result, generated, blocks=spec.blocks)
             warnings += patch_package(source, Path(generated), tmp, spec)
         finally:
             with contextlib.suppress(OSError):
