@@ -360,7 +360,7 @@ def recalc_libreoffice_many(srcs: Iterable[Path], out_dirs: Iterable[Path],
     if len(srcs) != len(out_dirs):
         raise ValueError("one out_dir per workbook")
     for src in srcs:
-        _check_is_xlsx(src)
+        check_is_xlsx(src)
     soffice = find_soffice()
     if soffice is None:
         raise WorkbookError("LibreOffice (soffice) is not installed, cannot recalculate the "
