@@ -21,11 +21,13 @@ SHARED_SCOPES = ("module", "package", "session")
 module fixtures (workbooks written, LibreOffice runs: seconds to minutes) are a group
 (``xdist_group``), run by one worker, so each is built once."""
 
-LONGEST_FIRST = ("test_icv_workbook.py", "test_workbook.py", "test_reliability.py",
-                 "test_fuzz.py", "test_dask_failures.py", "test_bounds.py", "test_excel.py",
-                 "test_batch.py", "test_recalc.py", "test_audit.py")
-"""Test files by their duration, longest first (measured on a 2-core machine); the others follow
-in their usual order."""
+LONGEST_FIRST = ("test_icv_workbook.py", "test_live_sheet.py", "test_workbook.py",
+                 "test_reliability.py", "test_fuzz.py", "test_uno.py", "test_package.py",
+                 "test_excel.py", "test_readme_commands.py", "test_bounds.py",
+                 "test_dask_failures.py", "test_audit_speed.py")
+"""Test files by their duration, longest first (CPU time measured on the 2-core machine, December
+2026; test_dask_failures waits on its clusters more than it computes); the others follow in their
+usual order."""
 
 
 LONGEST_GROUPS_FIRST = ("test_icv_workbook:icv_cases", "test_live_sheet:live",
