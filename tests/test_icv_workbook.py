@@ -24,7 +24,8 @@ import pytest
 
 from conftest import slow_beside_libreoffice
 from workbook_helpers import (CHECKED_SHEETS, SOFFICE_REASON, ParityCase, assert_parity,
-                              edit_cells, fast_cells, run_parities, short_cycle)
+                              bundled_head, edit_cells, fast_cells, run_parities,
+                              short_cycle)
 from xlsim.cli import main
 from xlsim.errors import DataError, ParameterError, WorkbookError
 from xlsim.icv import gearbox
@@ -105,6 +106,9 @@ CASES = {
                             "poison"),
 }
 SPECIAL = ["graded", "edited-mass", "resized", "flat-map", "edited-step-rule", "calibrated"]
+"""Special cases, on UDDS's first 340 s (``bundled_head``; the graded hill beside it): what each
+checks (a value typed over, resizing, the tie rule, a calibration) does not depend on the cycle's
+length, and the CASES above cover every engine state and the whole bundled cycles."""
 
 CALIBRATION = {"format": "xlsim-calibration", "format_version": 1, "name": "icvtest",
                "powertrain": "icv",
@@ -131,28 +135,30 @@ def flat_engine(eta: float = 0.3):
 
 def _special(name: str, folder: Path) -> ParityCase:
     path = folder / f"{name}.xlsx"
+    head = bundled_head()  # UDDS's first 340 s: the properties below do not need the whole cycle
+    short = dict(cycle=head.name, keep=(), extra_cycles=[head])
     if name == "graded":  # a custom cycle over a 5 % hill, up and down
         n = 200
         grade = 5.0 * np.sin(2 * np.pi * np.arange(n) / (n - 1))
         cyc = short_cycle(n, "hill", grade_percent=grade)
-        m, r = write_icv(path, small_icv("compact-icv", "hill", keep=("udds",),
-                                         extra_cycles=[cyc]))
+        m, r = write_icv(path, small_icv("compact-icv", "hill", keep=(head.name,),
+                                         extra_cycles=[cyc, head]))
         return _case(name, path, m, r, "remove")
     if name == "edited-mass":  # 1099 kg typed over with 1250 kg: the file's values are stale
         orig = folder / "mass-1099.xlsx"
-        write_icv(orig, small_icv())
+        write_icv(orig, small_icv(**short))
         edit_cells(orig, path, {(IL.INPUTS, icv_input("mass_kg")): 1250.0})
-        m = small_icv(mass_kg=1250.0)
+        m = small_icv(mass_kg=1250.0, **short)
         return _case(name, path, m, IB.simulate(m.params, m.cycle, m.engine), "stale")
     if name == "edited-step-rule":  # midpoint chosen over paper: the paper values are stale
         orig = folder / "step-paper.xlsx"
-        write_icv(orig, small_icv(cycle="hwfet", keep=("udds",)))
+        write_icv(orig, small_icv(**short))
         edit_cells(orig, path, {(IL.INPUTS, icv_input("step_rule")): "midpoint"})
-        m = small_icv(cycle="hwfet", keep=("udds",), step_rule="midpoint")
+        m = small_icv(step_rule="midpoint", **short)
         return _case(name, path, m, IB.simulate(m.params, m.cycle, m.engine), "stale")
     if name == "resized":  # baseline 1099 kg, this vehicle 1000 kg: compute resizes the engine
         src = folder / "resize-input.xlsx"
-        m = small_icv(mass_kg=1000.0)
+        m = small_icv(mass_kg=1000.0, **short)
         m.baseline_mass_kg = 1099.0
         write_icv(src, m)
         report = compute_workbook(src, out=path)
@@ -161,11 +167,11 @@ def _special(name: str, folder: Path) -> ParityCase:
     if name == "calibrated":  # an ICV calibration applied: its values and its engine map
         from xlsim.calibration.file import from_dict
 
-        m = from_dict(CALIBRATION).apply_to_icv_model(small_icv(cycle="udds"))
+        m = from_dict(CALIBRATION).apply_to_icv_model(small_icv(**short))
         m, r = write_icv(path, m)
         return _case(name, path, m, r, "poison")
     if name == "flat-map":  # ties between gears in every driving second
-        m = small_icv()
+        m = small_icv(**short)
         m.engine, m.sources = flat_engine(), {"engine_map_source": "flat 0.3"}
         m, r = write_icv(path, m)
         return _case(name, path, m, r, "poison")
