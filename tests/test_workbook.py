@@ -26,7 +26,8 @@ import pytest
 from conftest import slow_beside_libreoffice
 from workbook_helpers import (CHECKED_SHEETS, SOFFICE_REASON, ParityCase, assert_parity,
                               calc_cell, edit_cells, engine_cells, input_cell, openpyxl_edit,
-                              result_cell, run_parities, short_cycle, small_model, write_small)
+                              bundled_head, result_cell, run_parities, short_cycle, small_model,
+                              write_small)
 from xlsim.cli import main
 from xlsim.simulate import simulate
 from xlsim.workbook import layout as L
@@ -63,10 +64,21 @@ def _matrix_case(name: str, i: int, folder: Path) -> ParityCase:
                       "poison" if i % 2 == 0 else "remove", model, result)
 
 
+def short_head(chosen=None) -> dict:
+    """small_model's cycle arguments for a special case: UDDS's first 340 s on Cycles
+    (``bundled_head``), chosen, or beside ``chosen`` (a custom cycle). What the special cases
+    check (a small battery recharging, a hill, coast-down coefficients, a value typed over,
+    resizing, grip) does not depend on the cycle's length; the MATRIX has the whole cycles."""
+    head = bundled_head()
+    if chosen is None:
+        return dict(cycle=head.name, keep=[], extra_cycles=[head])
+    return dict(cycle=chosen.name, keep=[head.name], extra_cycles=[chosen, head])
+
+
 def _resized_case(name: str, src: Path, path: Path, poison: str, **overrides) -> ParityCase:
     """The compact BEV at 1400 kg asking on Inputs for the 1500-kg baseline's 0-60 time, written
     to ``src`` and computed (resized) into ``path``."""
-    m = small_model("compact", "udds", "cd", keep=["hwfet"], mass_kg=1400.0, **overrides)
+    m = small_model("compact", mode="cd", **short_head(), mass_kg=1400.0, **overrides)
     m.baseline_mass_kg = 1500.0
     write_small(src, m)
     report = compute_workbook(src, out=path)
@@ -78,18 +90,17 @@ def _resized_case(name: str, src: Path, path: Path, poison: str, **overrides) ->
 def _special_case(name: str, folder: Path) -> ParityCase:
     path = folder / f"{name}.xlsx"
     if name == "small-battery":  # 1 Ah: the battery is recharged several times within UDDS
-        m, r, _ = write_small(path, small_model("compact", "udds", "cd", keep=["hwfet"],
+        m, r, _ = write_small(path, small_model("compact", mode="cd", **short_head(),
                                                 battery_capacity_Ah=1.0))
         return ParityCase(name, path, engine_cells(m, r), "poison", m, r)
     if name == "graded":  # a custom cycle with a grade column (up, then down a 4 % hill)
         n = 240
         grade = 4.0 * np.sin(2 * np.pi * np.arange(n) / (n - 1))
         cyc = short_cycle(n, "hill", grade_percent=grade)
-        m, r, _ = write_small(path, small_model("midsize", "hill", "cd", keep=["udds"],
-                                                extra_cycles=[cyc]))
+        m, r, _ = write_small(path, small_model("midsize", mode="cd", **short_head(cyc)))
         return ParityCase(name, path, engine_cells(m, r), "remove", m, r)
     if name == "road-load":  # coast-down A/B/C instead of f_R, c_spin and c_D A_F
-        m, r, _ = write_small(path, small_model("compact", "hwfet", "cs", keep=["udds"],
+        m, r, _ = write_small(path, small_model("compact", mode="cs", **short_head(),
                                                 road_load_A_N=150.0, road_load_B_N_per_mps=1.8,
                                                 road_load_C_N_per_mps2=0.42))
         return ParityCase(name, path, engine_cells(m, r), "poison", m, r)
@@ -97,26 +108,26 @@ def _special_case(name: str, folder: Path) -> ParityCase:
         # what a user does in the spreadsheet program: type 1600 over mass_kg = 1500. The file then
         # holds the 1500-kg cached values (stale): they are the poison, nothing else is changed
         orig = folder / "mass-1500.xlsx"
-        write_small(orig, small_model("compact", "udds", "cd", keep=["hwfet"]))
+        write_small(orig, small_model("compact", mode="cd", **short_head()))
         edit_cells(orig, path, {(L.INPUTS, input_cell("mass_kg")): 1600.0})
-        m = small_model("compact", "udds", "cd", keep=["hwfet"], mass_kg=1600.0)
+        m = small_model("compact", mode="cd", **short_head(), mass_kg=1600.0)
         r = simulate(m.params, m.cycle, m.data, m.mode)
         return ParityCase(name, path, engine_cells(m, r), "stale", m, r)
     if name == "midpoint-graded":  # step_rule midpoint (MODEL.md 0) on a hill, small battery, CD
         n = 300
         grade = 3.0 * np.sin(2 * np.pi * np.arange(n) / (n - 1))
         cyc = short_cycle(n, "hill", grade_percent=grade)
-        m, r, _ = write_small(path, small_model("compact", "hill", "cd", keep=["udds"],
-                                                extra_cycles=[cyc], step_rule="midpoint",
+        m, r, _ = write_small(path, small_model("compact", mode="cd", **short_head(cyc),
+                                                step_rule="midpoint",
                                                 battery_capacity_Ah=2.0))
         return ParityCase(name, path, engine_cells(m, r), "remove", m, r)
     if name == "edited-step-rule":
         # the user picks midpoint in the step_rule list over a workbook written with paper: the
         # stale paper values are the poison, and LibreOffice must give the engine's midpoint values
         orig = folder / "step-paper.xlsx"
-        write_small(orig, small_model("compact", "us06", "cs", keep=["udds"]))
+        write_small(orig, small_model("compact", mode="cs", **short_head()))
         edit_cells(orig, path, {(L.INPUTS, input_cell("step_rule")): "midpoint"})
-        m = small_model("compact", "us06", "cs", keep=["udds"], step_rule="midpoint")
+        m = small_model("compact", mode="cs", **short_head(), step_rule="midpoint")
         r = simulate(m.params, m.cycle, m.data, m.mode)
         return ParityCase(name, path, engine_cells(m, r), "stale", m, r)
     if name == "resized":
