@@ -274,10 +274,18 @@ def fast_cells(path: Path, sheets, formulas_only: bool = False) -> dict:
     about 5x faster, by regular expressions on the sheet XML. ``formulas_only``: the set-like dict
     {cell: True} of formula cells instead. ``test_fast_cells_equal_openpyxl`` holds it to
     ``read_values``."""
-    out: dict = {}
+    values, formulas = cells_and_formulas(path, sheets, values=not formulas_only)
+    return formulas if formulas_only else values
+
+
+def cells_and_formulas(path: Path, sheets, values: bool = True) -> tuple[dict | None, dict]:
+    """``(fast_cells(path, sheets), fast_cells(path, sheets, formulas_only=True))`` in one pass
+    over the sheet XML (the values None when ``values`` is false)."""
+    out: dict | None = {} if values else None
+    formulas: dict = {}
     with zipfile.ZipFile(path) as zf:
         parts = sheet_parts(zf)
-        strings = None if formulas_only else _shared_strings(zf)
+        strings = _shared_strings(zf) if values else None
         for sheet in sheets:
             text = zf.read(parts[sheet]).decode("utf-8")
             for m in _C.finditer(text):
@@ -285,9 +293,9 @@ def fast_cells(path: Path, sheets, formulas_only: bool = False) -> dict:
                 if not body:
                     continue
                 ref = _REF.search(m.group(1)).group(1)
-                if formulas_only:
-                    if "<f" in body:
-                        out[(sheet, ref)] = True
+                if "<f" in body:
+                    formulas[(sheet, ref)] = True
+                if out is None:
                     continue
                 t = _TYP.search(m.group(1))
                 t = t.group(1) if t else "n"
@@ -311,7 +319,7 @@ def fast_cells(path: Path, sheets, formulas_only: bool = False) -> dict:
                 if value == "":
                     continue
                 out[(sheet, ref)] = value
-    return out
+    return out, formulas
 
 
 # -- LibreOffice parity ----------------------------------------------------------------------------
@@ -338,11 +346,10 @@ class ParityCase:
 
 def _poisoned_copy(case: ParityCase, workdir: Path, poison_sheets) -> Path | None:
     """The case's copy with its cached values poisoned, removed or (mode "stale") left as they
-    are; its formula cells and values before recalculation read. None (the error stored on the
+    are; its formula cells and values before recalculation read (from the copy, in one pass). None (the error stored on the
     case) when that fails."""
     try:
         workdir.mkdir(parents=True, exist_ok=True)
-        case.formula_cells = set(fast_cells(case.path, CHECKED_SHEETS, formulas_only=True))
         bad = workdir / f"{case.name}.poisoned.xlsx"
         if case.poison_mode == "stale":  # the stale cached values are the poison
             shutil.copyfile(case.path, bad)
@@ -350,7 +357,10 @@ def _poisoned_copy(case: ParityCase, workdir: Path, poison_sheets) -> Path | Non
             case.poisoned_changed = poison_cached_values(  # stored: only LibreOffice reads it
                 case.path, bad, poison_sheets, mode=case.poison_mode,
                 compress_type=zipfile.ZIP_STORED)
-        case.before = fast_cells(bad, CHECKED_SHEETS)
+        # the poisoned copy's formulas are the workbook's (only cached values are changed): its
+        # formula cells and its values in one pass
+        case.before, formulas = cells_and_formulas(bad, CHECKED_SHEETS)
+        case.formula_cells = set(formulas)
         return bad
     except BaseException as exc:  # noqa: BLE001 - re-raised by the test of this case
         case.error = exc
