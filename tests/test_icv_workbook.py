@@ -98,13 +98,27 @@ CASES = {
     "four-gears-idle-fuel": ("midsize-icv", "nedc", {**NO_GEARS_ABOVE(4), "gear_ratio_4": 1.0,
                                                      "idle_fuel_power_W": 1500.0,
                                                      "mass_kg": 2400.0}, "remove"),
-    "road-load": ("compact-icv", "hwfet", {"road_load_A_N": 140.0, "road_load_B_N_per_mps": 1.5,
+    "road-load": ("compact-icv", "hwfet_300", {"road_load_A_N": 140.0, "road_load_B_N_per_mps": 1.5,
                                            "road_load_C_N_per_mps2": 0.40}, "poison"),
     # step_rule midpoint (MODEL.md 0): every speed-dependent column follows Calc's v_s
-    "midpoint-us06": ("compact-icv", "us06", {"step_rule": "midpoint"}, "remove"),
-    "midpoint-stop-start": ("midsize-icv", "udds", {"step_rule": "midpoint", "stop_start": 1.0},
+    "midpoint-us06": ("compact-icv", "us06_300", {"step_rule": "midpoint"}, "remove"),
+    "midpoint-stop-start": ("midsize-icv", "udds340", {"step_rule": "midpoint", "stop_start": 1.0},
                             "poison"),
 }
+HEADS = {"hwfet_300": ("hwfet", 300), "us06_300": ("us06", 300), "udds340": ("udds", 340)}
+"""Cycles of CASES that are a bundled cycle's first seconds (``bundled_head``, alone on Cycles):
+coast-down coefficients and the midpoint rule do not depend on the cycle's length, and each of
+these cycles has a whole-cycle case above."""
+
+
+def cycle_args(cycle: str) -> dict:
+    """small_icv's cycle arguments for a CASES cycle: a bundled name, or one of HEADS."""
+    if cycle not in HEADS:
+        return {"cycle": cycle}
+    head = bundled_head(*HEADS[cycle], as_name=cycle)
+    return {"cycle": head.name, "keep": (), "extra_cycles": [head]}
+
+
 SPECIAL = ["graded", "edited-mass", "resized", "flat-map", "edited-step-rule", "calibrated"]
 """Special cases, on UDDS's first 340 s (``bundled_head``; the graded hill beside it): what each
 checks (a value typed over, resizing, the tie rule, a calibration) does not depend on the cycle's
@@ -185,7 +199,7 @@ def icv_cases(tmp_path_factory) -> dict[str, ParityCase]:
     folder = tmp_path_factory.mktemp("icv-parity")
     cases = []
     for name, (preset, cycle, ov, mode) in CASES.items():
-        m, r = write_icv(folder / f"{name}.xlsx", small_icv(preset, cycle, **ov))
+        m, r = write_icv(folder / f"{name}.xlsx", small_icv(preset, **cycle_args(cycle), **ov))
         cases.append(_case(name, folder / f"{name}.xlsx", m, r, mode))
     cases += [_special(n, folder) for n in SPECIAL]
     return run_parities(cases, folder)

@@ -76,7 +76,7 @@ def short60_workbook(folder: Path, beside: str = "hwfet") -> Path:
     return path
 
 
-def bundled_head(name: str = "udds", n: int = 340):
+def bundled_head(name: str = "udds", n: int = 340, as_name: str | None = None):
     """The first ``n`` seconds of a bundled cycle, named e.g. ``udds340`` (UDDS's first two hills:
     idling, launches, cruising, braking to a stop at 333-346 s; Calc n rows, not 1370): for the
     parity cases whose property (a value typed over, resizing, a tie rule, a calibration) does
@@ -84,7 +84,7 @@ def bundled_head(name: str = "udds", n: int = 340):
     from xlsim.cycles import bundled_cycle
 
     v = np.asarray(bundled_cycle(name).speed_mps[:n], dtype=float)
-    return cycle_from_arrays(np.arange(float(n)), v, "m/s", name=f"{name}{n}")
+    return cycle_from_arrays(np.arange(float(n)), v, "m/s", name=as_name or f"{name}{n}")
 
 
 SHORT_PAIR = ("short", "short45")
