@@ -30,11 +30,11 @@ LONGEST_FIRST = ("test_icv_workbook.py", "test_live_sheet.py", "test_workbook.py
 usual order."""
 
 
-LONGEST_GROUPS_FIRST = ("test_icv_workbook:icv_cases", "test_live_sheet:live",
+LONGEST_GROUPS_FIRST = ("test_live_sheet:live", "test_icv_workbook:icv_cases",
                         "test_workbook:lo_cases")
-"""The longest groups, longest first (the LibreOffice parity cases: about 135, 115 and 95 s of
-CPU, LibreOffice's included): handed out first, one to each worker, the third to whichever is
-free first."""
+"""The longest groups, longest first (the LibreOffice parity cases: about 95, 55-80 and 50 s of
+wall time in the full suite, LibreOffice's included): handed out first, one to each worker, the
+third to whichever is free first."""
 
 
 @pytest.hookimpl(tryfirst=True)

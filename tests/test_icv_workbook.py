@@ -98,8 +98,9 @@ CASES = {
     "four-gears-idle-fuel": ("midsize-icv", "nedc", {**NO_GEARS_ABOVE(4), "gear_ratio_4": 1.0,
                                                      "idle_fuel_power_W": 1500.0,
                                                      "mass_kg": 2400.0}, "remove"),
-    "road-load": ("compact-icv", "hwfet_300", {"road_load_A_N": 140.0, "road_load_B_N_per_mps": 1.5,
-                                           "road_load_C_N_per_mps2": 0.40}, "poison"),
+    "road-load": ("compact-icv", "hwfet_300", {"road_load_A_N": 140.0,
+                                               "road_load_B_N_per_mps": 1.5,
+                                               "road_load_C_N_per_mps2": 0.40}, "poison"),
     # step_rule midpoint (MODEL.md 0): every speed-dependent column follows Calc's v_s
     "midpoint-us06": ("compact-icv", "us06_300", {"step_rule": "midpoint"}, "remove"),
     "midpoint-stop-start": ("midsize-icv", "udds340", {"step_rule": "midpoint", "stop_start": 1.0},

@@ -346,7 +346,7 @@ class ParityCase:
 
 def _poisoned_copy(case: ParityCase, workdir: Path, poison_sheets) -> Path | None:
     """The case's copy with its cached values poisoned, removed or (mode "stale") left as they
-    are; its formula cells and values before recalculation read (from the copy, in one pass). None (the error stored on the
+    are; its formula cells and values before recalculation read (from the copy, one pass). None (the error stored on the
     case) when that fails."""
     try:
         workdir.mkdir(parents=True, exist_ok=True)
