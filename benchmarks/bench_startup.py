@@ -93,26 +93,6 @@ def verdict(ok: bool) -> str:
     return "met" if ok else "MISSED"
 
 
-def console_script(py: str, env: dict) -> list[str] | None:
-    """The installed ``xlsim`` command beside ``py`` (what a user types; it skips ``-m``'s runpy,
-    about 5 ms), when it imports this same xlsim; None otherwise (then ``python -m xlsim``)."""
-    import subprocess
-    from pathlib import Path
-
-    script = Path(py).with_name("xlsim")
-    if not script.is_file():
-        return None
-    here = str(Path(__file__).resolve().parents[1] / "src" / "xlsim")
-    probe = subprocess.run([py, "-c", "import xlsim, os; print(os.path.dirname(xlsim.__file__))"],
-                           env=env, capture_output=True, text=True)
-    head = script.read_text(errors="replace").splitlines()[:1]
-    same_python = bool(head) and Path(head[0].lstrip("#!").strip()).resolve() == Path(py).resolve()
-    if probe.returncode != 0 or Path(probe.stdout.strip()).resolve() != Path(here).resolve() \
-            or not same_python:
-        return None
-    return [str(script)]
-
-
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=9, help="rounds of the process timings")
@@ -142,8 +122,7 @@ def main() -> int:
 
     # -- whole processes -------------------------------------------------------------------------
     py, env = sys.executable, env_with()
-    x = console_script(py, env) or [py, "-m", "xlsim"]
-    print(f"the xlsim command: {' '.join(x)}")
+    x = [py, "-m", "xlsim"]
     cases = {
         "python -c pass": ([py, "-c", "pass"], env),
         "python -c 'import numpy'": ([py, "-c", "import numpy"], env),
