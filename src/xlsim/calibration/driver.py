@@ -96,20 +96,29 @@ def calibrate(vehicles: VehicleSet, names=DEFAULT_FIT, *, name: str = "calibrati
     """
     from .. import __version__
 
-    step_rules = list(dict.fromkeys(step_rules))
-    if folds == 0 and len(step_rules) > 1:
-        raise ParameterError("choosing between step rules needs a cross-validation",
-                             where="--folds", hint="give --folds 2 or more")
-    say = progress or (lambda text: None)
-    problems = {r: make_problem(vehicles, names, preset=preset, sets=sets, step_rule=r,
-                                bounds=bounds, initial=initial, cycles=cycles)
-                for r in step_rules}
-    cvs, chosen, prob, res, unc_errors = cross_validated_fit(problems, folds, seed, loss, f_scale,
-                                                             say)
+    cvs, chosen, prob, res, unc_errors = fit_step_rules(
+        lambda r: make_problem(vehicles, names, preset=preset, sets=sets, step_rule=r,
+                               bounds=bounds, initial=initial, cycles=cycles),
+        step_rules, folds, seed, loss, f_scale, progress)
     cal = _calibration(name, prob, res, cvs, chosen, loss, f_scale, folds, seed, preset,
                        dict(sets or {}), description, protocol_notes, __version__, unc_errors)
     return CalibrationRun(cal, prob, res, cvs, chosen, F.statistics_by_cycle(unc_errors),
                           unc_errors)
+
+
+def fit_step_rules(make: Callable[[str], "F.Problem"], step_rules, folds: int, seed: int,
+                   loss: str, f_scale: float, progress: Callable[[str], None] | None = None,
+                   max_nfev: int | None = 200):
+    """The problem of each step rule (``make(rule)``, each rule once), cross-validated and the
+    best fitted (:func:`cross_validated_fit`, its returns); several rules without folds are
+    refused. The BEV's :func:`calibrate` and the ICV's ``icv_fit.calibrate_icv``."""
+    step_rules = list(dict.fromkeys(step_rules))
+    if folds == 0 and len(step_rules) > 1:
+        raise ParameterError("choosing between step rules needs a cross-validation",
+                             where="--folds", hint="give --folds 2 or more")
+    problems = {r: make(r) for r in step_rules}
+    return cross_validated_fit(problems, folds, seed, loss, f_scale,
+                               progress or (lambda text: None), max_nfev)
 
 
 def cross_validated_fit(problems: dict, folds: int, seed: int, loss: str, f_scale: float,

@@ -313,15 +313,34 @@ def usable_vehicles(problem: Problem) -> Problem:
     from ..params import Parameters
 
     v = problem.vehicles
-    reasons: dict[int, str] = {}
     names = list(v.columns)
-    for i in range(v.n):
+
+    def check(i: int) -> None:
         row = {k: float(v.columns[k][i]) for k in names if not math.isnan(v.columns[k][i])}
         for f in problem.fitted:
             if f.kind == "parameter":
                 row[f.name] = f.initial
+        Parameters.from_mapping(row, base=problem.base)
+
+    return usable_rows(problem, check)
+
+
+def usable_rows(problem: Problem, check_row: Callable[[int], None],
+                first_reason: Callable[[int], str | None] | None = None, machine: str = "motor",
+                cycle_name: Callable[[str], str] = str) -> Problem:
+    """The problem without the rows that ``first_reason(i)`` names a reason for, whose
+    ``check_row(i)`` raises ParameterError (``refused: ...``), or that have no measurement on the
+    fitted cycles, each recorded with why; then :func:`without_over_capability`. The BEV's
+    (:func:`usable_vehicles`) and the ICV's (``icv_fit.usable_icv_vehicles``) row filter."""
+    v = problem.vehicles
+    reasons: dict[int, str] = {}
+    for i in range(v.n):
+        why = first_reason(i) if first_reason is not None else None
+        if why:
+            reasons[i] = why
+            continue
         try:
-            Parameters.from_mapping(row, base=problem.base)
+            check_row(i)
         except ParameterError as exc:
             reasons[i] = f"refused: {exc.one_line()}"
             continue
@@ -329,7 +348,7 @@ def usable_vehicles(problem: Problem) -> Problem:
             reasons[i] = "no measurement on the fitted cycles"
     if reasons:
         v = v.exclude(sorted(reasons), reasons.__getitem__)
-    return without_over_capability(problem.with_vehicles(v))
+    return without_over_capability(problem.with_vehicles(v), machine, cycle_name)
 
 
 def without_over_capability(problem: Problem, machine: str = "motor",

@@ -226,23 +226,9 @@ def usable_icv_vehicles(problem: ICVProblem) -> ICVProblem:
     parameters, hybrids (:func:`is_hybrid`), no measurement on the fitted cycles, over capability
     at the initial values."""
     v = problem.vehicles
-    reasons: dict[int, str] = {}
     init = problem.initial()
-    for i in range(v.n):
-        why = is_hybrid(v, i)
-        if why:
-            reasons[i] = why
-            continue
-        try:
-            problem.base.replace(**problem.row_values(v, i, init))
-        except ParameterError as exc:
-            reasons[i] = f"refused: {exc.one_line()}"
-            continue
-        if all(math.isnan(v.measured_kWh_per_100km[c][i]) for c in problem.cycles):
-            reasons[i] = "no measurement on the fitted cycles"
-    if reasons:
-        v = v.exclude(sorted(reasons), reasons.__getitem__)
-    return F.without_over_capability(problem.with_vehicles(v), "engine", model_cycle)
+    return F.usable_rows(problem, lambda i: problem.base.replace(**problem.row_values(v, i, init)),
+                         lambda i: is_hybrid(v, i), "engine", model_cycle)
 
 
 def make_icv_problem(vehicles: VehicleSet, names, *, preset: str = "compact-icv",
@@ -292,18 +278,12 @@ def calibrate_icv(vehicles: VehicleSet, names=DEFAULT_FIT_ICV, *, name: str = "c
     """Fit ``names`` to the measured fuel of ``vehicles`` and build the ICV calibration (the
     BEV driver's steps, :func:`xlsim.calibration.driver.calibrate`)."""
     from .. import __version__
-    from .driver import CalibrationRun, cross_validated_fit
+    from .driver import CalibrationRun, fit_step_rules
 
-    step_rules = list(dict.fromkeys(step_rules))
-    if folds == 0 and len(step_rules) > 1:
-        raise ParameterError("choosing between step rules needs a cross-validation",
-                             where="--folds", hint="give --folds 2 or more")
-    say = progress or (lambda text: None)
-    problems = {r: make_icv_problem(vehicles, names, preset=preset, sets=sets, step_rule=r,
-                                    bounds=bounds, initial=initial, cycles=cycles)
-                for r in step_rules}
-    cvs, chosen, prob, res, unc_errors = cross_validated_fit(problems, folds, seed, loss,
-                                                             f_scale, say, max_nfev)
+    cvs, chosen, prob, res, unc_errors = fit_step_rules(
+        lambda r: make_icv_problem(vehicles, names, preset=preset, sets=sets, step_rule=r,
+                                   bounds=bounds, initial=initial, cycles=cycles),
+        step_rules, folds, seed, loss, f_scale, progress, max_nfev)
     cal = _icv_calibration(name, prob, res, cvs, chosen, loss, f_scale, folds, seed, preset,
                            dict(sets or {}), description, protocol_notes, __version__,
                            unc_errors)
