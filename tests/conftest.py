@@ -76,6 +76,31 @@ WARM_LOCK_ENV = "XLSIM_TEST_KERNEL_LOCK"
 """The lock file held while :data:`WARM_KERNELS` runs (set for the workers)."""
 
 
+JIT_ON_IGNORED = None
+"""The value of ``XLSIM_JIT`` taken out of the environment when it asked for the compiled path
+(see :func:`pytest_configure`), shown in the report header."""
+
+
+def _single_runs_on_their_default_path():
+    """``XLSIM_JIT=1`` in the environment would switch every single run of the suite to the
+    compiled path, and the tests of the numpy path that compare bit for bit (one gear against a
+    never-chosen second gear, the CLI's silent stderr, ...) would then test something else. The
+    suite tests both paths explicitly (tests/test_jit.py, tests/test_fused.py: equal to 1e-12),
+    so the variable is taken out; ``XLSIM_JIT=0`` (numba absent or off) stays meaningful."""
+    import os
+
+    global JIT_ON_IGNORED
+    if os.environ.get("XLSIM_JIT", "").strip() == "1":
+        JIT_ON_IGNORED = os.environ.pop("XLSIM_JIT")
+
+
+def pytest_report_header(config):
+    if JIT_ON_IGNORED is not None:
+        return ("XLSIM_JIT=1 in the environment ignored: single runs take their default path; "
+                "the compiled path is tested explicitly (tests/test_jit.py, tests/test_fused.py)")
+    return None
+
+
 def pytest_configure(config):
     """With pytest-xdist, each worker would compile numba's kernels for itself when its first
     batch test runs (from a fresh clone the cache is empty; each compiles about 6 s of CPU).
@@ -84,6 +109,8 @@ def pytest_configure(config):
     an exclusive lock on a file until it exits; a worker's first kernel waits for that lock,
     then loads the kernels from numba's cache. Nothing changes what is compiled or run."""
     import os
+
+    _single_runs_on_their_default_path()
 
     if hasattr(config, "workerinput"):  # a worker: wait for the controller's compile
         path = os.environ.get(WARM_LOCK_ENV)
