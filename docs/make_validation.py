@@ -145,9 +145,9 @@ def generated_block(run, seconds: float) -> str:
     return "\n".join(lines)
 
 
-def all_wheel_by_line(path=DATA) -> dict[int, float]:
-    """File line number (1-based, as ``VehicleSet.lines``) -> 1.0 for an all-wheel-drive car
-    (``drive`` A, 4 or P), 0.0 otherwise: the only technology feature of the file."""
+def column_by_line(name: str, path=DATA) -> dict[int, str]:
+    """File line number (1-based, as ``VehicleSet.lines``) -> the text of column ``name`` ("" where
+    the file has no such column)."""
     import csv
 
     header, out = None, {}
@@ -158,8 +158,14 @@ def all_wheel_by_line(path=DATA) -> dict[int, float]:
         if header is None:
             header = cells
             continue
-        out[n] = float(dict(zip(header, cells)).get("drive", "").strip() in ALL_WHEEL)
+        out[n] = dict(zip(header, cells)).get(name, "").strip()
     return out
+
+
+def all_wheel_by_line(path=DATA) -> dict[int, float]:
+    """File line number (1-based, as ``VehicleSet.lines``) -> 1.0 for an all-wheel-drive car
+    (``drive`` A, 4 or P), 0.0 otherwise: the only technology feature of the file."""
+    return {n: float(text in ALL_WHEEL) for n, text in column_by_line("drive", path).items()}
 
 
 def replace_block(begin: str, end: str, text: str, what: str) -> None:
