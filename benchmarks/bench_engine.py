@@ -10,6 +10,7 @@ this one process, and the ratio is printed.
 
 from __future__ import annotations
 
+import argparse
 import os
 import platform
 import statistics
@@ -90,6 +91,7 @@ def verdict(ms, path):
 
 
 def main():
+    argparse.ArgumentParser(description=__doc__.split("\n\n")[0]).parse_args()
     p = Parameters()
     data = default_data()
     udds, wltc = load_cycle("udds"), load_cycle("wltc_3b")

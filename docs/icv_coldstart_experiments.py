@@ -37,6 +37,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
 sys.path.insert(0, str(ROOT / "docs"))
+from script_args import check_args  # noqa: E402 (docs/script_args.py)
 
 from make_validation_icv import DATA, DOC, FOLDS, IMG, MAX_NFEV, SEED, replace_block  # noqa: E402
 
@@ -163,7 +164,7 @@ def block(vehicles, cv: dict, full: dict) -> str:
 def main(argv=None) -> int:
     from xlsim.calibration.vehicles import read_vehicles
 
-    argv = list(sys.argv[1:] if argv is None else argv)
+    argv = check_args(__doc__, ("--part", "--combine"), argv)
     t0 = time.perf_counter()
     vehicles = read_vehicles(DATA)
     if "--part" in argv:

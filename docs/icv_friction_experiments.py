@@ -28,6 +28,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
 sys.path.insert(0, str(ROOT / "docs"))
+from script_args import check_args  # noqa: E402 (docs/script_args.py)
 
 from make_validation_icv import DATA, DOC, FOLDS, MAX_NFEV, SEED, replace_block  # noqa: E402
 
@@ -162,7 +163,7 @@ def block(results: dict) -> str:
 def main(argv=None) -> int:
     from xlsim.calibration.vehicles import read_vehicles
 
-    argv = list(sys.argv[1:] if argv is None else argv)
+    argv = check_args(__doc__, ("--part", "--combine", "--write"), argv)
     t0 = time.perf_counter()
     if "--part" in argv:
         i = argv.index("--part")

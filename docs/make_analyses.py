@@ -17,6 +17,8 @@ import pandas as pd
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.join(os.path.dirname(HERE), "src"))
+sys.path.insert(0, HERE)
+from script_args import check_args  # noqa: E402 (docs/script_args.py)
 
 from xlsim.analysis import erv, mass_sweep, sensitivity, slopes  # noqa: E402
 from xlsim.analysis.erv import ERV_UNIT  # noqa: E402
@@ -58,6 +60,7 @@ def verdict(ok: bool | None) -> str:
 
 
 def main() -> None:
+    check_args(__doc__)
     os.makedirs(IMG, exist_ok=True)
     ervs = {p: erv(p, progress=False) for p in PRESETS}
     fig4 = {p: sensitivity(p, cycles=FIG4_CYCLES, progress=False) for p in PRESETS}

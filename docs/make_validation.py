@@ -24,6 +24,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
+from script_args import check_args  # noqa: E402 (docs/script_args.py)
 
 DATA = ROOT / "docs" / "data" / "epa2022_calibration.csv"
 OUT = ROOT / "src" / "xlsim" / "data" / "calibrations" / "epa2022.json"
@@ -284,7 +285,7 @@ def main_trends() -> int:
 
 
 def main() -> int:
-    if "--trends" in sys.argv[1:]:
+    if "--trends" in check_args(__doc__, ("--trends",)):
         return main_trends()
     from xlsim.calibration import report
     from xlsim.calibration.driver import DEFAULT_FIT, calibrate, step_rule_available

@@ -30,6 +30,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
 sys.path.insert(0, str(ROOT / "docs"))
+from script_args import check_args  # noqa: E402 (docs/script_args.py)
 
 DATA = ROOT / "docs" / "data" / "epa2022_gasoline_calibration.csv"
 OUT = ROOT / "src" / "xlsim" / "data" / "calibrations" / "epa2022-icv.json"
@@ -226,7 +227,7 @@ def erv_block() -> str:
 
 
 def main(argv=None) -> int:
-    argv = list(sys.argv[1:] if argv is None else argv)
+    argv = check_args(__doc__, ("--erv-only", "--part", "--combine"), argv)
     if "--erv-only" in argv:
         replace_block(ICV_DOC, ERV_BEGIN, ERV_END, erv_block())
         return 0
