@@ -124,23 +124,33 @@ def _integrate_charge(dQ_Ah, capacity_Ah, soc_initial, soc_min):
 
 def _integrate_charge_rows(dQ_Ah, capacity_Ah, soc_initial, soc_min):
     """:func:`_integrate_charge` of every row of ``dQ_Ah`` (n, N); the per-variant values are
-    (n, 1). Rows without a recharge in one cumulative sum, the others one by one."""
+    (n, 1). Rows without a recharge in one cumulative sum, the others one by one. Returns
+    ``(q_start, recharge, recharged)``: Q_i and the recharge flags, (n, N) each, and whether any
+    row was recharged."""
     q_full = soc_initial * capacity_Ah
-    q_end = dQ_Ah.cumsum(axis=1)
-    np.subtract(q_full, q_end, out=q_end)
-    q_start = np.concatenate([q_full if np.shape(q_full) == (dQ_Ah.shape[0], 1) else
-                              np.broadcast_to(q_full, (dQ_Ah.shape[0], 1)), q_end[:, :-1]], axis=1)
+    # Q_0 .. Q_N in one buffer: q_full - 0 (= q_full) and q_full - the cumulative sums, so that
+    # Q_i (the start of second i) is q[:, :N] and Q_end,i = q[:, 1:], the values of
+    # q_full - cumsum(dQ) either way
+    n, N = dQ_Ah.shape
+    q = np.empty((n, N + 1))
+    q[:, 0] = 0.0
+    np.cumsum(dQ_Ah, axis=1, out=q[:, 1:])
+    np.subtract(q_full, q, out=q)
+    q_start, q_end = q[:, :N], q[:, 1:]
     recharge = np.zeros(dQ_Ah.shape)
-    if dQ_Ah.shape[0] == 1:  # one variant (a single run): the same test on floats
-        if dQ_Ah.shape[1] and float(q_end.min()) / float(capacity_Ah[0, 0]) < float(soc_min[0, 0]):
+    recharged = False
+    if n == 1:  # one variant (a single run): the same test on floats
+        if N and float(q_end.min()) / float(capacity_Ah[0, 0]) < float(soc_min[0, 0]):
             q_start[0], recharge[0] = _integrate_charge(dQ_Ah[0], capacity_Ah[0, 0],
                                                         soc_initial[0, 0], soc_min[0, 0])
+            recharged = True
     elif dQ_Ah.shape[1]:
         # any(Q_end / Q_0 < SOC_min) <=> min(Q_end) / Q_0 < SOC_min: division by Q_0 > 0 is monotone
         for r in np.flatnonzero(q_end.min(axis=1) / capacity_Ah[:, 0] < soc_min[:, 0]):
             q_start[r], recharge[r] = _integrate_charge(dQ_Ah[r], capacity_Ah[r, 0],
                                                         soc_initial[r, 0], soc_min[r, 0])
-    return q_start, recharge
+            recharged = True
+    return q_start, recharge, recharged
 
 
 class _DropLookup:
@@ -195,9 +205,10 @@ class _DropLookup:
     def _point(self, j):
         """dV(|P_i|, SOC axis point j) for every second, interpolated along the power axis
         (the points k and k + ns of the flat table, k = base + j); kept."""
-        if j not in self.points:
-            T, k = self.T, self.base + j
-            self.points[j] = lerp(T.take(k, mode=WRAP), T[self.ns:].take(k, mode=WRAP), self.fp)
+        if j not in self.points:  # T[k] and T[k + ns] taken at base from views shifted by j
+            T, base, j_up = self.T, self.base, j + self.ns
+            self.points[j] = lerp(T[j:].take(base, mode=WRAP), T[j_up:].take(base, mode=WRAP),
+                                  self.fp)
         return self.points[j]
 
     def _row_columns(self, jl, two):
@@ -240,6 +251,23 @@ class _DropLookup:
                                         np.inf))
         self.rows = (key, (z0a, dza, z0b, dzb) + points, bounds)
         return self.rows[1]
+
+    def drop_constant(self, soc_rows):
+        """:meth:`drop` of a SOC that is the same every second, ``soc_rows`` (n, 1) (the first
+        guess of the fixed point: SOC_0): one row inside the axis in the cell's arithmetic with
+        its fraction a scalar (the same numbers), otherwise :meth:`drop` of the full array."""
+        n, N = self.base.shape
+        if n == 1 and N:
+            s = float(soc_rows[0, 0])
+            ax, points = self.soc_axis, self.soc_points
+            if points[0] <= s <= points[-1]:
+                j = min(bisect.bisect_right(points, s) - 1, ax.size - 2)  # MATCH - 1, as drop's
+                z0a, dza, _, _, x0, w, _, _ = self._row_columns(np.array([j]), np.array([False]))
+                fs = (s - x0) / w
+                return fs * dza + z0a
+        full = np.empty((n, N))
+        full[...] = soc_rows  # a writable copy
+        return self.drop(full)
 
     def drop(self, soc):
         ax = self.soc_axis
@@ -369,9 +397,12 @@ def simulate_battery(power_W, table: VoltageDropTable, nominal_voltage_V, capaci
     P, V, cap, soc0, smin = _rows(power_W, nominal_voltage_V, capacity_Ah, soc_initial, soc_min)
     out, iterations = _fixed_point(P, table, V, cap, soc0, smin, max_iterations, True)
     soc_eos = (out["q"] - out["dQ"]) / cap
-    soc_next = np.where(out["rc"] > 0, soc0, soc_eos)
-    arrays = (out["soc"], out["q"], out["dV"], out["V"], current_A(P, out["V"]), out["dQ"],
-              soc_eos, out["rc"], soc_next)
+    # SOC_0 after a recharge (none: SOC_end itself, a copy: the trace's arrays are its own)
+    soc_next = np.where(out["rc"] > 0, soc0, soc_eos) if out.get("recharged", True) else (
+        soc_eos.copy())
+    current = out["A"] if "A" in out else current_A(P, out["V"])  # the pass's, where kept
+    arrays = (out["soc"], out["q"], out["dV"], out["V"], current, out["dQ"], soc_eos, out["rc"],
+              soc_next)
     return BatteryTrace(*(a.reshape(shape) for a in arrays), iterations)
 
 
@@ -403,20 +434,20 @@ def _fixed_point(P, table, V, cap, soc0, smin, max_iterations, trace):
     lookup = _DropLookup(table, P)
     rows = np.arange(n)
     Pa, Va, capa, s0a, sma = P, V, cap, soc0, smin
-    start = np.empty((n, N))
-    start[...] = s0a  # SOC_0 every second (a writable copy)
-    dV = lookup.drop(start)
+    dV = lookup.drop_constant(s0a)  # SOC_0 every second
     for iteration in range(1, max_iterations + 1):
         v = terminal_voltage_V(Pa, dV, Va)
-        dQ = charge_Ah(current_A(Pa, v))
-        q_start, recharge = _integrate_charge_rows(dQ, capa, s0a, sma)
+        current = current_A(Pa, v)
+        dQ = charge_Ah(current)
+        q_start, recharge, recharged = _integrate_charge_rows(dQ, capa, s0a, sma)
         soc = q_start / capa
         dV_new = lookup.drop(soc)
         # this pass's trace is consistent where dV_i = dV(P_i, SOC_i) to 1e-13 V
         change = dV_new - dV
         if n == 1 and trace:  # one variant: the same test, on a float
             if float(np.abs(change, out=change).max(initial=0.0)) <= 1e-13:
-                out.update(soc=soc, q=q_start, dV=dV, V=v, dQ=dQ, rc=recharge)
+                out.update(soc=soc, q=q_start, dV=dV, V=v, A=current, dQ=dQ, rc=recharge,
+                           recharged=recharged)
                 iterations[:] = iteration
                 break
             dV = dV_new
