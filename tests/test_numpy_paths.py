@@ -233,3 +233,112 @@ def test_one_run_summary_in_floats_is_the_array_arithmetic(distance_km, dq_Ah, m
         assert bool(one_ok[key]) == bool(np.all(many_ok[key])), key
         if one_ok[key]:
             assert np.array_equal(np.float64(value), np.reshape(many[key], -1)[0]), key
+
+
+def _flow_targets(p):
+    """Each target column of simulate.FLOWS_INTO from the columns of a run's table ``c``, by the
+    physics function the engine computes it with (one gear)."""
+    from xlsim.physics import driveline, regen, road_load
+
+    ratio = driveline.overall_ratio(p.differential_ratio, p.transmission_ratio)
+    eff = driveline.overall_efficiency(p.differential_efficiency, p.transmission_efficiency)
+    return {
+        "v_s_mps": lambda c: road_load.evaluation_speed_mps(c["v_mps"], p.step_rule),
+        "F_S_N": lambda c: road_load.spin_loss_force_N(p.spin_loss_used_N_per_mps, c["v_s_mps"]),
+        "F_A_N": lambda c: road_load.inertial_force_N(p.mass_kg, p.rotational_inertia_factor,
+                                                      c["a_mps2"]),
+        "F_T_N": lambda c: road_load.tractive_force_N(c["F_R_N"], c["F_D_N"], c["F_A_N"],
+                                                      c["F_S_N"]),
+        "T_T_Nm": lambda c: road_load.wheel_torque_Nm(c["F_T_N"], p.tire_radius_m),
+        "T_B_Nm": lambda c: driveline.machine_torque_Nm(c["T_T_Nm"], ratio, eff),
+        "Omega_B_rad_per_s": lambda c: driveline.machine_speed_rad_per_s(
+            c["Omega_T_rad_per_s"], ratio),
+        "E_regen_W": lambda c: regen.regen_power_W(c["Omega_B_rad_per_s"], c["T_reg_Nm"],
+                                                   c["eta_gen"]),
+        "A_A": lambda c: bat.current_A(c["P_W"], c["V_V"]),
+        "dQ_Ah": lambda c: bat.charge_Ah(c["A_A"]),
+        "V_V": lambda c: bat.terminal_voltage_V(c["P_W"], c["dV_V"], p.battery_voltage_V),
+    }
+
+
+@pytest.mark.parametrize("values", [{}, {"step_rule": "midpoint", "spin_loss_N_per_mps": 0.0},
+                                    {"road_load_A_N": 120.0, "road_load_B_N_per_mps": -1.5,
+                                     "road_load_C_N_per_mps2": 0.4, "differential_ratio": 9.0}])
+def test_every_flow_of_check_finite_propagates_non_finite_values(values):
+    """check_finite sums only SINK_COLUMNS first: each column of FLOWS_INTO makes its target
+    non-finite in the same second for NaN, inf and -inf, whatever the other operands there
+    (0, negative, tiny, huge, non-finite), computed by the physics function that gives the
+    engine's column (checked bit for bit on the run's own table first)."""
+    from xlsim.runs.simulate import FINITE_COLUMNS, FLOWS_INTO, SINK_COLUMNS
+    from xlsim.core.result import PER_SECOND_KEYS
+
+    p = Parameters(**values)
+    table = simulate(p, load_cycle("us06"), default_data()).per_second
+    targets = _flow_targets(p)
+    assert set(targets) == {t for t, _ in FLOWS_INTO.values()}
+    for target, fn in targets.items():
+        assert np.array_equal(fn(table), table[target]), target
+    # every chain ends in a sink
+    for key in FLOWS_INTO:
+        seen = key
+        while seen in FLOWS_INTO:
+            seen = FLOWS_INTO[seen][0]
+        assert seen in SINK_COLUMNS, key
+    assert set(SINK_COLUMNS) | set(FLOWS_INTO) | FINITE_COLUMNS == set(PER_SECOND_KEYS)
+    others = [0.0, -0.0, -3.5, 2.0, 5e-324, 1e308, -1e308, np.inf, -np.inf, np.nan]
+    i = 200
+    with np.errstate(all="ignore"):
+        for source, (target, _) in FLOWS_INTO.items():
+            fn = targets[target]
+            for bad in (np.nan, np.inf, -np.inf):
+                for other in others:
+                    c = {k: np.array(a, dtype=float) for k, a in table.items()}
+                    for k in c:  # every other operand at second i (and before it) set to other
+                        if k != source:
+                            c[k][i - 1:i + 1] = other
+                    c[source][i] = bad
+                    assert not np.isfinite(fn(c)[i]), (source, target, bad, other)
+
+
+@pytest.mark.parametrize("key", ["F_R_N", "v_s_mps", "T_T_Nm", "T_B_Nm", "eta_gen", "dV_V", "SOC",
+                                 "SOC_next", "Q_Ah", "A_A"])
+def test_check_finite_names_the_column_when_only_sinks_are_summed(key):
+    """A table whose non-finite values follow FLOWS_INTO (the value and each column it flows
+    into) is refused naming the first of them in table order, as the full scan names it."""
+    from xlsim.core.errors import ParameterError
+    from xlsim.runs.simulate import FLOWS_INTO, NON_FINITE_CULPRITS, check_finite
+
+    p = Parameters()
+    r = simulate(p, load_cycle("udds"), default_data())
+    cols = {k: np.array(a, dtype=float) for k, a in r.per_second.items()}
+    seen = key
+    while True:
+        cols[seen][33] = np.inf
+        if seen not in FLOWS_INTO:
+            break
+        seen = FLOWS_INTO[seen][0]
+    first = next(k for k in cols if not np.isfinite(cols[k]).all())
+    with pytest.raises(ParameterError) as exc:
+        check_finite(cols, r.summary, p)
+    assert f"make {first} non-finite (inf) at second 33" in str(exc.value)
+    assert exc.value.where == (NON_FINITE_CULPRITS.get(first) or exc.value.where)
+
+
+def test_kept_charging_drops_follow_a_writable_table():
+    """The recharge's over-potentials kept per parameter set are kept only for a table whose
+    arrays are read-only: a table changed in place gives the SCL of a fresh table."""
+    from xlsim.runs.simulate import VehicleData
+
+    d = default_data()
+    t = d.battery
+    mine = bat.VoltageDropTable(t.power_W.copy(), t.soc.copy(), t.voltage_drop_V.copy(), "mine")
+    data = VehicleData(d.motor, d.generator, mine)
+    p = Parameters()
+    before = simulate(p, load_cycle("udds"), data).summary["SCL_kWh"]
+    assert before == simulate(p, load_cycle("udds"), d).summary["SCL_kWh"]
+    mine.voltage_drop_V[...] *= 2.0
+    after = simulate(p, load_cycle("udds"), data).summary["SCL_kWh"]
+    fresh = bat.VoltageDropTable(t.power_W.copy(), t.soc.copy(), 2.0 * t.voltage_drop_V, "fresh")
+    assert after != before
+    assert after == simulate(p, load_cycle("udds"),
+                             VehicleData(d.motor, d.generator, fresh)).summary["SCL_kWh"]

@@ -25,7 +25,7 @@ from ..physics.performance import (INCREMENTS_MPH, MEAN_SPEED_MPS, Acceleration,
                                    GearedAcceleration, acceleration_run, grip_force_of,
                                    increment_forces)
 from ..core.records import frozen_record
-from ..core.result import SUMMARY_KEYS, Result
+from ..core.result import PER_SECOND_KEYS, SUMMARY_KEYS, Result
 
 MODES = ("cd", "cs")
 """Charge depleting (plug electricity, BEV or PHEV on its battery) and charge sustaining (PHEV)."""
@@ -509,14 +509,50 @@ def summarise(p: Parameters, cycle, cols, trace, acc: Acceleration, data: Vehicl
     p_max = float(np.abs(power).max()) if power.size else 0.0
     edge = data.battery.power_W[-1]
     # the arrays' own sum and max (np.sum's and np.max's, without their wrappers)
-    totals = {"distance_km": float(road_load.cycle_distance_km(cols["v_s_mps"])),  # MODEL.md 0
+    totals = {"distance_km": _distance_km_of(cols["v_s_mps"]),  # MODEL.md 0
               "P_T_W": cols["P_T_W"].sum(), "ED_m_W": cols["ED_m_W"].sum(),
               "E_regen_W": cols["E_regen_W"].sum(), "dQ_Ah": float(trace.dQ_Ah.sum()),
               "recharges": trace.recharges, "soc_end": trace.soc_end,
               "over": int(cols["over_capability"].sum()), "max_abs_power_W": p_max,
               "seconds_beyond_table": int(np.sum(np.abs(power) > edge)) if p_max > edge else 0,
-              "soc_max": float(trace.soc_next.max()) if trace.soc_next.size else 0.0}
+              "soc_max": float(trace.soc_next.max()) if trace.soc_next.size else 0.0,
+              "charging_drops_V": _charging_drops_of(p, data.battery)}
     return summarise_totals(p, cycle, totals, acc, data, mode)
+
+
+_KEPT: dict[tuple, tuple] = {}  # a single run's values of read-only or frozen inputs (below)
+
+
+def _distance_km_of(v_s) -> float:
+    """L_DC of the evaluation speeds (:func:`xlsim.physics.road_load.cycle_distance_km`, km),
+    kept for a read-only array (a cycle's speeds under the paper's step rule)."""
+    key = ("distance", id(v_s))
+    hit = _KEPT.get(key)
+    if hit is not None and hit[0] is v_s:
+        return hit[1]
+    distance = float(road_load.cycle_distance_km(v_s))
+    if unchangeable(v_s):
+        if len(_KEPT) >= 64:
+            _KEPT.clear()
+        _KEPT[key] = (v_s, distance)
+    return distance
+
+
+def _charging_drops_of(p, table: VoltageDropTable):
+    """:func:`xlsim.physics.battery.charging_drops_V` of a parameter set and battery table (V),
+    kept for a frozen :class:`~xlsim.core.params.Parameters` and a table whose arrays are
+    read-only (they do not depend on the cycle: several cycles, both modes)."""
+    key = ("drops", id(p), id(table))
+    hit = _KEPT.get(key)
+    if hit is not None and hit[0] is p and hit[1] is table:
+        return hit[2]
+    drops = bat.charging_drops_V(table, p.charging_power_W, p.soc_initial, p.soc_min)
+    if isinstance(p, Parameters) and all(unchangeable(x) for x in (
+            table.power_W, table.soc, table.voltage_drop_V)):
+        if len(_KEPT) >= 64:
+            _KEPT.clear()
+        _KEPT[key] = (p, table, drops)
+    return drops
 
 
 def summarise_totals(p: Parameters, cycle, totals: dict, acc: Acceleration, data: VehicleData,
@@ -675,6 +711,38 @@ NON_FINITE_CULPRITS = {
 FINITE_COLUMNS = frozenset({"t_s", "gear", "over_capability", "recharge"})
 """Per-second columns finite whatever the inputs: times, gear numbers and 0/1 flags."""
 
+FLOWS_INTO = {
+    "v_mps": ("v_s_mps", "v_s,i = v_i, or (v_{i-1} + v_i) / 2"),
+    "v_s_mps": ("F_S_N", "F_S = c_spin v_s"),
+    "a_mps2": ("F_A_N", "F_A = M (1 + k_rot) a"),
+    "F_R_N": ("F_T_N", "F_T = F_R + F_D + F_A + F_S"),
+    "F_D_N": ("F_T_N", "F_T = F_R + F_D + F_A + F_S"),
+    "F_S_N": ("F_T_N", "F_T = F_R + F_D + F_A + F_S"),
+    "F_A_N": ("F_T_N", "F_T = F_R + F_D + F_A + F_S"),
+    "F_T_N": ("T_T_Nm", "T_T = r F_T"),
+    "T_T_Nm": ("T_B_Nm", "T_B = T_T / (eta R) where T_T > 0, else T_T eta / R"),
+    "Omega_T_rad_per_s": ("Omega_B_rad_per_s", "Omega_B = R Omega_T"),
+    "Omega_B_rad_per_s": ("E_regen_W", "E_regen = Omega_B |T_reg| eta_gen"),
+    "T_reg_Nm": ("E_regen_W", "E_regen = Omega_B |T_reg| eta_gen"),
+    "eta_gen": ("E_regen_W", "E_regen = Omega_B |T_reg| eta_gen"),
+    "P_W": ("A_A", "A = P / V"),
+    "A_A": ("dQ_Ah", "dQ = A / 3600 s/h"),
+    "dV_V": ("V_V", "V = V_nominal - sign(P) dV"),
+}
+"""Per-second columns of a one-gear BEV run whose every non-finite value makes the column named
+non-finite in the same second, whatever the other operands: the formula given takes it through
+a sum, a difference, a product or the numerator of a quotient (NaN and +-inf always give NaN or
++-inf there: inf - inf and 0 inf are NaN; only a divisor can turn inf into 0). Following them
+every chain ends in a column of :data:`SINK_COLUMNS`, so :func:`check_finite` sums only those
+on its first look (tests/test_numpy_paths.py checks each flow with the physics function that
+computes it)."""
+
+SINK_COLUMNS = tuple(k for k in PER_SECOND_KEYS if k not in FLOWS_INTO and k not in FINITE_COLUMNS)
+"""The per-second columns of a one-gear BEV run that :func:`check_finite` looks at first: finite
+there means finite everywhere (:data:`FLOWS_INTO`)."""
+
+_BEV_KEYS = frozenset(PER_SECOND_KEYS)
+
 SUMMARY_CULPRITS = {
     "ED_m_MJ_per_100km": ("differential_efficiency", "transmission_efficiency"),
     "E_regen_MJ_per_100km": ("differential_ratio", "motor_torque_scale"),
@@ -756,9 +824,18 @@ def _specs_of(p):
     return PARAMETERS
 
 
-def _non_finite_suspects(cols) -> list:
-    """The columns of ``cols`` whose sum is not finite (:func:`check_finite`)."""
+def _non_finite_suspects(cols, one_gear=False) -> list:
+    """The columns of ``cols`` whose sum is not finite (:func:`check_finite`). ``one_gear``: a
+    one-gear BEV run's table, whose :data:`SINK_COLUMNS` are summed first (every other column
+    is finite when they are, :data:`FLOWS_INTO`)."""
     with np.errstate(over="ignore", invalid="ignore"):
+        if one_gear and len(cols) == len(_BEV_KEYS) and cols.keys() == _BEV_KEYS:
+            try:
+                sinks = np.concatenate([cols[k] for k in SINK_COLUMNS])  # the engine's 1-D arrays
+            except ValueError:  # arrays of several dimensions: the full look below
+                sinks = None
+            if sinks is not None and sinks.dtype.kind == "f" and math.isfinite(sinks.sum()):
+                return []
         # a finite sum means every value is finite (inf and NaN propagate); only a column whose
         # sum is not (a non-finite value, or an overflow of finite ones) is looked at closely.
         # First all columns of one shape at once (one sum, the usual case: nothing to find)
@@ -782,7 +859,7 @@ def check_finite(cols, summary, p) -> None:
     if not cols:  # the summary only (a compiled run's loop checked every per-second value)
         suspects = ()
     else:
-        suspects = _non_finite_suspects(cols)
+        suspects = _non_finite_suspects(cols, getattr(p, "n_gears", 0) == 1)
     for key in suspects:
         a = np.asarray(cols[key])
         if not np.isfinite(a).all():
