@@ -342,3 +342,29 @@ def test_kept_charging_drops_follow_a_writable_table():
     assert after != before
     assert after == simulate(p, load_cycle("udds"),
                              VehicleData(d.motor, d.generator, fresh)).summary["SCL_kWh"]
+
+
+@pytest.mark.parametrize("shift_Nm, writable", [(0.0, True), (5.0, False), (-10.0, False)])
+def test_zero_torque_rows_are_each_maps_lookup_at_zero(shift_Nm, writable):
+    """Where a second uses the other map, its efficiency is that map's zero-torque row at the
+    speed (simulate._zero_torque_rows): bit for bit each map's own lookup, for a torque axis
+    starting at 0, above 0 (0 clamped to its first point) and below 0 (then the lookups)."""
+    from xlsim.runs.simulate import VehicleData
+
+    d = default_data()
+
+    def moved(m):
+        arrays = [np.array(x, dtype=float) for x in (m.torque_Nm + shift_Nm, m.speed_rpm,
+                                                     m.efficiency, m.max_torque_speed_rpm,
+                                                     m.max_torque_Nm)]
+        for x in arrays:
+            x.flags.writeable = writable
+        return MachineMap(*arrays, name="moved")
+
+    data = VehicleData(moved(d.motor), moved(d.generator), d.battery)
+    r = simulate(Parameters(motor_torque_scale=1.3), load_cycle("us06"), data)
+    ps = r.per_second
+    assert np.array_equal(ps["eta_m"], data.motor.efficiency_at(np.maximum(ps["T_B_Nm"], 0.0),
+                                                                ps["n_B_rpm"], 1.3))
+    assert np.array_equal(ps["eta_gen"], data.generator.efficiency_at(ps["T_reg_Nm"],
+                                                                      ps["n_B_rpm"], 1.3))

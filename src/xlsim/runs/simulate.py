@@ -304,7 +304,10 @@ def _machine(p: Parameters, cols, data: VehicleData, ratio, eff, lean: bool = Fa
     ``lean``: ED_m uses eta_m only where T_B > 0 and E_regen eta_gen only where T_reg > 0 (then
     T_B < 0), so when the two maps share their axes one lookup in both tables
     (:meth:`~xlsim.physics.maps.MachineMap.efficiency_with`) gives each second the efficiency it
-    uses, the same numbers; ``eta_m`` and ``eta_gen`` are then that one array.
+    uses, the same numbers; ``eta_m`` and ``eta_gen`` are then that one array. Otherwise (both
+    maps everywhere, a scalar torque scale) the same one lookup, and each map's value elsewhere
+    is its value at torque 0 (T_reg = 0 where T_B > 0, max(T_B, 0) = 0 elsewhere): its
+    zero-torque row at the speed (:func:`_zero_torque_rows`), bit for bit its lookup at 0.
     """
     k = p.motor_torque_scale
     v, t_t, w_t = cols["v_s_mps"], cols["T_T_Nm"], cols["Omega_T_rad_per_s"]
@@ -324,17 +327,20 @@ def _machine(p: Parameters, cols, data: VehicleData, ratio, eff, lean: bool = Fa
     sf = regen.speed_factor(v, p.regen_max_fraction, p.regen_a, p.regen_b)
     t_max_gen = g.max_torque_at(n_b, k, g.curve_cell(n_b, gcell))
     t_reg = regen.regen_torque_Nm(t_b, sf, t_max_gen)
-    if lean and m.shares_axes(g):
+    if (lean or np.ndim(k) == 0 and np.ndim(t_b)) and m.shares_axes(g):
+        # the efficiency each second's electricity uses: the motor's at T_B where T_B > 0, the
+        # generator's at T_reg elsewhere (one lookup of both tables stacked)
         drive = t_b > 0
         eta_m = eta_gen = m.efficiency_with(g, drive, np.where(drive, t_b, t_reg), n_b, k, cell)
-    elif np.ndim(k) == 0 and np.ndim(t_b) and m.shares_axes(g):
-        # both maps everywhere, in one lookup of the seconds twice over (motor's, generator's)
-        N = t_b.shape[-1]
-        motor_half = _first_half(2 * N)
-        both = m.efficiency_with(
-            g, motor_half, np.concatenate([np.maximum(t_b, 0.0), t_reg], axis=-1), None, k,
-            tuple(np.concatenate([x, x], axis=-1) for x in cell))  # cell: both of n_B's shape
-        eta_m, eta_gen = both[..., :N], both[..., N:]
+        if not lean:  # both maps everywhere: the other one is at torque 0 there (T_reg = 0
+            # where T_B > 0, max(T_B, 0) = 0 elsewhere), its zero-torque row at the speed
+            zero_m, zero_g = _zero_torque_rows(m, g)
+            if zero_m is not None:
+                eta_m = np.where(drive, eta_m, linear(None, zero_m, None, cell))
+                eta_gen = np.where(drive, linear(None, zero_g, None, cell), eta_gen)
+            else:
+                eta_m = m.efficiency_at(np.maximum(t_b, 0.0), n_b, k, cell)
+                eta_gen = g.efficiency_at(t_reg, n_b, k, gcell)
     else:
         eta_m = m.efficiency_at(np.maximum(t_b, 0.0), n_b, k, cell)
         eta_gen = g.efficiency_at(t_reg, n_b, k, gcell)
@@ -346,19 +352,26 @@ def _machine(p: Parameters, cols, data: VehicleData, ratio, eff, lean: bool = Fa
             "E_regen_W": e_regen}
 
 
-_HALVES: dict[int, np.ndarray] = {}
-
-
-def _first_half(size: int) -> np.ndarray:
-    """True on the first half of ``size`` values, False on the second (cached, read-only)."""
-    mask = _HALVES.get(size)
-    if mask is None:
-        if len(_HALVES) > 32:
-            _HALVES.clear()
-        mask = np.arange(size) < size // 2
-        mask.flags.writeable = False
-        _HALVES[size] = mask
-    return mask
+def _zero_torque_rows(m: MachineMap, g: MachineMap):
+    """The efficiency rows of two maps at torque 0 (their first rows), where a lookup at torque 0
+    gives them bit for bit: the torque axis starts at 0 or above (0 is clamped to its first
+    point: the cell's fraction is 0), and every efficiency is finite and within [-1e300, 1e300]
+    (so z00 + 0 (z10 - z00) = z00, :func:`xlsim.physics.maps.interpolate_cell`). ``(None,
+    None)`` otherwise. Kept for maps whose arrays are read-only."""
+    key = ("zero rows", id(m), id(g))
+    hit = _KEPT.get(key)
+    if hit is not None and hit[0] is m and hit[1] is g:
+        return hit[2]
+    rows = (None, None)
+    tables = [np.asarray(x.efficiency, dtype=float) for x in (m, g)]
+    if all(float(x.torque_Nm[0]) >= 0.0 for x in (m, g)) and all(
+            np.all(np.abs(t) <= 1e300) for t in tables):
+        rows = tuple(np.ascontiguousarray(t[0]) for t in tables)
+    if all(unchangeable(x.efficiency) and unchangeable(x.torque_Nm) for x in (m, g)):
+        if len(_KEPT) >= 64:
+            _KEPT.clear()
+        _KEPT[key] = (m, g, rows)
+    return rows
 
 
 def choose_gears(p_all_W, feasible, speed_ok, torque_margin_Nm) -> tuple[np.ndarray, np.ndarray]:
