@@ -58,7 +58,13 @@ def battery_power_W(motor_power_W, regen_power_W, aux_power_W=0.0):
 
 def terminal_voltage_V(power_W, voltage_drop_V, nominal_voltage_V):
     """V_i = V_nominal - sign(P_i) dV_i (paper 2.5 step 3), V."""
-    return nominal_voltage_V - np.sign(power_W) * voltage_drop_V
+    return signed_terminal_voltage_V(np.sign(power_W), voltage_drop_V, nominal_voltage_V)
+
+
+def signed_terminal_voltage_V(power_sign, voltage_drop_V, nominal_voltage_V):
+    """:func:`terminal_voltage_V` from sign(P_i) (-1, 0 or 1) where the caller has it (the
+    fixed point's passes over the same powers), V."""
+    return nominal_voltage_V - power_sign * voltage_drop_V
 
 
 def current_A(power_W, voltage_V):
@@ -134,7 +140,7 @@ def _integrate_charge_rows(dQ_Ah, capacity_Ah, soc_initial, soc_min):
     n, N = dQ_Ah.shape
     q = np.empty((n, N + 1))
     q[:, 0] = 0.0
-    np.cumsum(dQ_Ah, axis=1, out=q[:, 1:])
+    np.add.accumulate(dQ_Ah, axis=1, out=q[:, 1:])  # cumsum's sums (without its wrapper)
     np.subtract(q_full, q, out=q)
     q_start, q_end = q[:, :N], q[:, 1:]
     recharge = np.zeros(dQ_Ah.shape)
@@ -173,13 +179,14 @@ class _DropLookup:
         self.columns: dict = {}  # SOC cell j, or (jl, jh): (dV at point j, step to j + 1)
         self.points: dict = {}  # SOC grid point j: dV there (see _point)
         self.rows = None  # (cells of the rows, their columns): see _row_columns
+        self.one_row = None  # one row: the SOC range of its cells in self.rows (_row_columns)
 
     def subset(self, rows) -> "_DropLookup":
         out = object.__new__(_DropLookup)
         out.soc_axis, out.ns, out.T, out.width = self.soc_axis, self.ns, self.T, self.width
         out.soc_points = self.soc_points
         out.fp, out.base, out.columns, out.points = self.fp[rows], self.base[rows], {}, {}
-        out.rows = None
+        out.rows = out.one_row = None
         if self.rows is not None:
             (jl, two), arrays, bounds = self.rows
             jl, two = np.frombuffer(jl, dtype=np.intp)[rows], np.frombuffer(two, dtype=bool)[rows]
@@ -231,6 +238,10 @@ class _DropLookup:
             points = (ax[j], width[j], ax[jb] if up else np.inf, width[jb])
             bounds = (ax[j:j + 1], np.array([ax[end] if end < ax.size - 1 else np.inf]))
             self.rows = (key, (z0a, dza, z0b, dzb) + points, bounds)
+            # the SOC range these cells serve, as floats: [x_j, x_end), or [x_j, x_top] at the
+            # axis' top (SOC beyond the axis is clamped: not these cells' arithmetic)
+            top = end >= ax.size - 1
+            self.one_row = (self.soc_points[j], self.soc_points[min(end, ax.size - 1)], top)
             return self.rows[1]
         else:
             z0a, dza = np.empty((n, N)), np.empty((n, N))
@@ -270,6 +281,11 @@ class _DropLookup:
         return self.drop(full)
 
     def drop(self, soc):
+        one = self.one_row  # one row's last cells: (SOC from, SOC below, last cell at the top)
+        if one is not None and soc.shape == self.base.shape:
+            lo, hi = float(soc.min()), float(soc.max())
+            if one[0] <= lo and (hi < one[1] or one[2] and hi == one[1]):
+                return self._drop_rows(soc, None, None)  # in the cells of the last call
         ax = self.soc_axis
         if soc.size:
             if soc.ndim == 2 and soc.shape[0] == self.base.shape[0]:
@@ -329,7 +345,7 @@ class _DropLookup:
             fs += z0a
             return fs
         up = soc >= xb
-        if np.ndim(x0):  # rows: the cells' values per operand (a row without an upper cell has
+        if isinstance(x0, np.ndarray):  # rows: the cells' values per operand (a row without an upper cell has
             fs = soc - np.where(up, xb, x0)  # none to compute: its columns are not set)
             fs /= np.where(up, wb, w)
             fs *= np.where(up, dzb, dza)
@@ -435,8 +451,9 @@ def _fixed_point(P, table, V, cap, soc0, smin, max_iterations, trace):
     rows = np.arange(n)
     Pa, Va, capa, s0a, sma = P, V, cap, soc0, smin
     dV = lookup.drop_constant(s0a)  # SOC_0 every second
+    sign = np.sign(P)  # sign(P_i) of every pass
     for iteration in range(1, max_iterations + 1):
-        v = terminal_voltage_V(Pa, dV, Va)
+        v = signed_terminal_voltage_V(sign, dV, Va)
         current = current_A(Pa, v)
         dQ = charge_Ah(current)
         q_start, recharge, recharged = _integrate_charge_rows(dQ, capa, s0a, sma)
@@ -467,7 +484,8 @@ def _fixed_point(P, table, V, cap, soc0, smin, max_iterations, trace):
                 break
             keep = np.flatnonzero(~conv)
             rows, lookup = rows[keep], lookup.subset(keep)
-            Pa, Va, capa, s0a, sma, dV_new = (x[keep] for x in (Pa, Va, capa, s0a, sma, dV_new))
+            Pa, Va, capa, s0a, sma, dV_new, sign = (x[keep] for x in (Pa, Va, capa, s0a, sma,
+                                                                     dV_new, sign))
         dV = dV_new
     else:
         if trace:
