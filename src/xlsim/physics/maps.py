@@ -98,8 +98,11 @@ class Axis:
             # the guess (NaN: the last cell, as searchsorted) may sit one cell beside MATCH's
             # where x is within rounding of a grid point: corrected both ways (rarely needed,
             # so looked at first: fewer passes over the values)
-            u = xc - self.lo
-            u *= self.inv_step
+            if self.lo == 0.0:  # (x - x_0) / bin width in one product: x - 0 = x
+                u = xc * self.inv_step
+            else:
+                u = xc - self.lo
+                u *= self.inv_step
             i = np.fmin(u, self.top, out=u).astype(np.intp)
             if self.bins is not None:
                 i = self.bins.take(i, mode=WRAP)

@@ -468,10 +468,9 @@ def simulate_modes(params: Parameters, cycle, data: VehicleData | None = None,
         finite = False  # not known: check_finite looks at every column
         with np.errstate(all="ignore"):  # non-finite values are found and named below
             cols = per_second(p, v, grade, data)
-        gears = {k: cols.pop(k) for k in GEAR_ARRAY_KEYS if k in cols}
-        # 2.5 battery
-        power = bat.battery_power_W(cols["ED_m_W"], cols["E_regen_W"], p.aux_power_W)
-        with np.errstate(all="ignore"):
+            gears = {k: cols.pop(k) for k in GEAR_ARRAY_KEYS if k in cols}
+            # 2.5 battery
+            power = bat.battery_power_W(cols["ED_m_W"], cols["E_regen_W"], p.aux_power_W)
             trace = bat.simulate_battery(power, data.battery, p.battery_voltage_V,
                                          p.battery_capacity_Ah, p.soc_initial, p.soc_min,
                                          compiled=compiled)
@@ -801,8 +800,9 @@ def check_terminal_voltage(p, power_W, trace) -> None:
     voltage V_i = V_nom - dV_i must stay positive while discharging, else current and charge are
     meaningless (a 5 V pack on the 363-V voltage-drop table). ParameterError naming
     battery_voltage_V, the second and the drop."""
-    positive = np.asarray(trace.voltage_V) > 0
-    if not positive.all():
+    v = np.asarray(trace.voltage_V)
+    if v.size and not v.min() > 0:  # (NaN too)
+        positive = v > 0
         i = int(np.argmax(~positive))
         raise ParameterError(
             f"the voltage drop {trace.voltage_drop_V[i]:.4g} V at {power_W[i] / 1000:.4g} kW "
