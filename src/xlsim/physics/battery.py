@@ -345,8 +345,8 @@ class _DropLookup:
             fs += z0a
             return fs
         up = soc >= xb
-        if isinstance(x0, np.ndarray):  # rows: the cells' values per operand (a row without an upper cell has
-            fs = soc - np.where(up, xb, x0)  # none to compute: its columns are not set)
+        if isinstance(x0, np.ndarray):  # rows: the cells' values per operand (a row without
+            fs = soc - np.where(up, xb, x0)  # an upper cell has none to compute: not set)
             fs /= np.where(up, wb, w)
             fs *= np.where(up, dzb, dza)
             fs += np.where(up, z0b, z0a)

@@ -327,20 +327,19 @@ def _machine(p: Parameters, cols, data: VehicleData, ratio, eff, lean: bool = Fa
     sf = regen.speed_factor(v, p.regen_max_fraction, p.regen_a, p.regen_b)
     t_max_gen = g.max_torque_at(n_b, k, g.curve_cell(n_b, gcell))
     t_reg = regen.regen_torque_Nm(t_b, sf, t_max_gen)
-    if (lean or np.ndim(k) == 0 and np.ndim(t_b)) and m.shares_axes(g):
+    shared = m.shares_axes(g)
+    # both maps everywhere (not lean): where a second uses one map, the other is at torque 0
+    # (T_reg = 0 where T_B > 0, max(T_B, 0) = 0 elsewhere): its zero-torque row at the speed
+    zero_m, zero_g = _zero_torque_rows(m, g) if (
+        not lean and shared and np.ndim(k) == 0 and np.ndim(t_b)) else (None, None)
+    if (lean and shared) or zero_m is not None:
         # the efficiency each second's electricity uses: the motor's at T_B where T_B > 0, the
         # generator's at T_reg elsewhere (one lookup of both tables stacked)
         drive = t_b > 0
         eta_m = eta_gen = m.efficiency_with(g, drive, np.where(drive, t_b, t_reg), n_b, k, cell)
-        if not lean:  # both maps everywhere: the other one is at torque 0 there (T_reg = 0
-            # where T_B > 0, max(T_B, 0) = 0 elsewhere), its zero-torque row at the speed
-            zero_m, zero_g = _zero_torque_rows(m, g)
-            if zero_m is not None:
-                eta_m = np.where(drive, eta_m, linear(None, zero_m, None, cell))
-                eta_gen = np.where(drive, linear(None, zero_g, None, cell), eta_gen)
-            else:
-                eta_m = m.efficiency_at(np.maximum(t_b, 0.0), n_b, k, cell)
-                eta_gen = g.efficiency_at(t_reg, n_b, k, gcell)
+        if zero_m is not None:
+            eta_m = np.where(drive, eta_m, linear(None, zero_m, None, cell))
+            eta_gen = np.where(drive, linear(None, zero_g, None, cell), eta_gen)
     else:
         eta_m = m.efficiency_at(np.maximum(t_b, 0.0), n_b, k, cell)
         eta_gen = g.efficiency_at(t_reg, n_b, k, gcell)
