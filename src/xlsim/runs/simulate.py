@@ -330,16 +330,19 @@ def _machine(p: Parameters, cols, data: VehicleData, ratio, eff, lean: bool = Fa
     shared = m.shares_axes(g)
     # both maps everywhere (not lean): where a second uses one map, the other is at torque 0
     # (T_reg = 0 where T_B > 0, max(T_B, 0) = 0 elsewhere): its zero-torque row at the speed
-    zero_m, zero_g = _zero_torque_rows(m, g) if (
-        not lean and shared and np.ndim(k) == 0 and np.ndim(t_b)) else (None, None)
-    if (lean and shared) or zero_m is not None:
+    zero = _zero_torque_rows(m, g) if (
+        not lean and shared and np.ndim(k) == 0 and np.ndim(t_b)) else None
+    if (lean and shared) or zero is not None:
         # the efficiency each second's electricity uses: the motor's at T_B where T_B > 0, the
         # generator's at T_reg elsewhere (one lookup of both tables stacked)
         drive = t_b > 0
         eta_m = eta_gen = m.efficiency_with(g, drive, np.where(drive, t_b, t_reg), n_b, k, cell)
-        if zero_m is not None:
-            eta_m = np.where(drive, eta_m, linear(None, zero_m, None, cell))
-            eta_gen = np.where(drive, linear(None, zero_g, None, cell), eta_gen)
+        if zero is not None:  # the other map's: the generator's row where T_B > 0 (second half)
+            rows, size = zero
+            j, f = cell
+            other = linear(None, rows, None, (j + drive * size, f))
+            eta_m = np.where(drive, eta_m, other)
+            eta_gen = np.where(drive, other, eta_gen)
     else:
         eta_m = m.efficiency_at(np.maximum(t_b, 0.0), n_b, k, cell)
         eta_gen = g.efficiency_at(t_reg, n_b, k, gcell)
@@ -352,20 +355,21 @@ def _machine(p: Parameters, cols, data: VehicleData, ratio, eff, lean: bool = Fa
 
 
 def _zero_torque_rows(m: MachineMap, g: MachineMap):
-    """The efficiency rows of two maps at torque 0 (their first rows), where a lookup at torque 0
-    gives them bit for bit: the torque axis starts at 0 or above (0 is clamped to its first
-    point: the cell's fraction is 0), and every efficiency is finite and within [-1e300, 1e300]
-    (so z00 + 0 (z10 - z00) = z00, :func:`xlsim.physics.maps.interpolate_cell`). ``(None,
-    None)`` otherwise. Kept for maps whose arrays are read-only."""
+    """The efficiency rows of two maps at torque 0 (their first rows) one after the other, and
+    the length of one, where a lookup at torque 0 gives them bit for bit: the torque axis starts
+    at 0 or above (0 is clamped to its first point: the cell's fraction is 0), and every
+    efficiency is finite and within [-1e300, 1e300] (so z00 + 0 (z10 - z00) = z00,
+    :func:`xlsim.physics.maps.interpolate_cell`). None otherwise. Kept for maps whose arrays are
+    read-only."""
     key = ("zero rows", id(m), id(g))
     hit = _KEPT.get(key)
     if hit is not None and hit[0] is m and hit[1] is g:
         return hit[2]
-    rows = (None, None)
+    rows = None
     tables = [np.asarray(x.efficiency, dtype=float) for x in (m, g)]
     if all(float(x.torque_Nm[0]) >= 0.0 for x in (m, g)) and all(
             np.all(np.abs(t) <= 1e300) for t in tables):
-        rows = tuple(np.ascontiguousarray(t[0]) for t in tables)
+        rows = (np.concatenate([t[0] for t in tables]), tables[0].shape[1])
     if all(unchangeable(x.efficiency) and unchangeable(x.torque_Nm) for x in (m, g)):
         if len(_KEPT) >= 64:
             _KEPT.clear()
