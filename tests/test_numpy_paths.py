@@ -368,3 +368,24 @@ def test_zero_torque_rows_are_each_maps_lookup_at_zero(shift_Nm, writable):
                                                                 ps["n_B_rpm"], 1.3))
     assert np.array_equal(ps["eta_gen"], data.generator.efficiency_at(ps["T_reg_Nm"],
                                                                       ps["n_B_rpm"], 1.3))
+
+
+@pytest.mark.parametrize("factor", [1.0, 0.8])
+def test_generator_curve_is_its_own_lookup(factor):
+    """T_max,gen: the motor's values copied where both curves are the same (the default maps),
+    the generator's own lookup otherwise: bit for bit MachineMap.max_torque_at either way, and an
+    array of its own."""
+    from xlsim.runs.simulate import VehicleData
+
+    d = default_data()
+    g = d.generator
+    curve = np.array(g.max_torque_Nm, dtype=float) * factor
+    curve.flags.writeable = False
+    gen = MachineMap(g.torque_Nm, g.speed_rpm, g.efficiency, g.max_torque_speed_rpm, curve,
+                     name="scaled")
+    data = VehicleData(d.motor, gen, d.battery)
+    ps = simulate(Parameters(motor_torque_scale=1.2), load_cycle("us06"), data).per_second
+    assert np.array_equal(ps["T_max_gen_Nm"], gen.max_torque_at(ps["n_B_rpm"], 1.2))
+    assert np.array_equal(ps["T_max_Nm"], d.motor.max_torque_at(ps["n_B_rpm"], 1.2))
+    assert not np.shares_memory(ps["T_max_gen_Nm"], ps["T_max_Nm"])
+    assert (factor == 1.0) == np.array_equal(ps["T_max_gen_Nm"], ps["T_max_Nm"])

@@ -325,7 +325,11 @@ def _machine(p: Parameters, cols, data: VehicleData, ratio, eff, lean: bool = Fa
     g = data.generator
     gcell = cell if shares_axis(g.speed_rpm, m.speed_rpm) else g.speed_cell(n_b)
     sf = regen.speed_factor(v, p.regen_max_fraction, p.regen_a, p.regen_b)
-    t_max_gen = g.max_torque_at(n_b, k, g.curve_cell(n_b, gcell))
+    if shares_axis(g.max_torque_speed_rpm, m.max_torque_speed_rpm) and shares_axis(
+            g.max_torque_Nm, m.max_torque_Nm):  # the same curve (the default maps): its values
+        t_max_gen = t_max.copy()
+    else:
+        t_max_gen = g.max_torque_at(n_b, k, g.curve_cell(n_b, gcell))
     t_reg = regen.regen_torque_Nm(t_b, sf, t_max_gen)
     shared = m.shares_axes(g)
     # both maps everywhere (not lean): where a second uses one map, the other is at torque 0
