@@ -58,7 +58,13 @@ def battery_power_W(motor_power_W, regen_power_W, aux_power_W=0.0):
 
 def terminal_voltage_V(power_W, voltage_drop_V, nominal_voltage_V):
     """V_i = V_nominal - sign(P_i) dV_i (paper 2.5 step 3), V."""
-    return nominal_voltage_V - np.sign(power_W) * voltage_drop_V
+    return signed_terminal_voltage_V(np.sign(power_W), voltage_drop_V, nominal_voltage_V)
+
+
+def signed_terminal_voltage_V(power_sign, voltage_drop_V, nominal_voltage_V):
+    """:func:`terminal_voltage_V` from sign(P_i) (-1, 0 or 1) where the caller has it (the
+    fixed point's passes over the same powers), V."""
+    return nominal_voltage_V - power_sign * voltage_drop_V
 
 
 def current_A(power_W, voltage_V):
@@ -124,23 +130,33 @@ def _integrate_charge(dQ_Ah, capacity_Ah, soc_initial, soc_min):
 
 def _integrate_charge_rows(dQ_Ah, capacity_Ah, soc_initial, soc_min):
     """:func:`_integrate_charge` of every row of ``dQ_Ah`` (n, N); the per-variant values are
-    (n, 1). Rows without a recharge in one cumulative sum, the others one by one."""
+    (n, 1). Rows without a recharge in one cumulative sum, the others one by one. Returns
+    ``(q_start, recharge, recharged)``: Q_i and the recharge flags, (n, N) each, and whether any
+    row was recharged."""
     q_full = soc_initial * capacity_Ah
-    q_end = dQ_Ah.cumsum(axis=1)
-    np.subtract(q_full, q_end, out=q_end)
-    q_start = np.concatenate([q_full if np.shape(q_full) == (dQ_Ah.shape[0], 1) else
-                              np.broadcast_to(q_full, (dQ_Ah.shape[0], 1)), q_end[:, :-1]], axis=1)
+    # Q_0 .. Q_N in one buffer: q_full - 0 (= q_full) and q_full - the cumulative sums, so that
+    # Q_i (the start of second i) is q[:, :N] and Q_end,i = q[:, 1:], the values of
+    # q_full - cumsum(dQ) either way
+    n, N = dQ_Ah.shape
+    q = np.empty((n, N + 1))
+    q[:, 0] = 0.0
+    np.add.accumulate(dQ_Ah, axis=1, out=q[:, 1:])  # cumsum's sums (without its wrapper)
+    np.subtract(q_full, q, out=q)
+    q_start, q_end = q[:, :N], q[:, 1:]
     recharge = np.zeros(dQ_Ah.shape)
-    if dQ_Ah.shape[0] == 1:  # one variant (a single run): the same test on floats
-        if dQ_Ah.shape[1] and float(q_end.min()) / float(capacity_Ah[0, 0]) < float(soc_min[0, 0]):
+    recharged = False
+    if n == 1:  # one variant (a single run): the same test on floats
+        if N and float(q_end.min()) / float(capacity_Ah[0, 0]) < float(soc_min[0, 0]):
             q_start[0], recharge[0] = _integrate_charge(dQ_Ah[0], capacity_Ah[0, 0],
                                                         soc_initial[0, 0], soc_min[0, 0])
+            recharged = True
     elif dQ_Ah.shape[1]:
         # any(Q_end / Q_0 < SOC_min) <=> min(Q_end) / Q_0 < SOC_min: division by Q_0 > 0 is monotone
         for r in np.flatnonzero(q_end.min(axis=1) / capacity_Ah[:, 0] < soc_min[:, 0]):
             q_start[r], recharge[r] = _integrate_charge(dQ_Ah[r], capacity_Ah[r, 0],
                                                         soc_initial[r, 0], soc_min[r, 0])
-    return q_start, recharge
+            recharged = True
+    return q_start, recharge, recharged
 
 
 class _DropLookup:
@@ -163,13 +179,14 @@ class _DropLookup:
         self.columns: dict = {}  # SOC cell j, or (jl, jh): (dV at point j, step to j + 1)
         self.points: dict = {}  # SOC grid point j: dV there (see _point)
         self.rows = None  # (cells of the rows, their columns): see _row_columns
+        self.one_row = None  # one row: the SOC range of its cells in self.rows (_row_columns)
 
     def subset(self, rows) -> "_DropLookup":
         out = object.__new__(_DropLookup)
         out.soc_axis, out.ns, out.T, out.width = self.soc_axis, self.ns, self.T, self.width
         out.soc_points = self.soc_points
         out.fp, out.base, out.columns, out.points = self.fp[rows], self.base[rows], {}, {}
-        out.rows = None
+        out.rows = out.one_row = None
         if self.rows is not None:
             (jl, two), arrays, bounds = self.rows
             jl, two = np.frombuffer(jl, dtype=np.intp)[rows], np.frombuffer(two, dtype=bool)[rows]
@@ -195,9 +212,10 @@ class _DropLookup:
     def _point(self, j):
         """dV(|P_i|, SOC axis point j) for every second, interpolated along the power axis
         (the points k and k + ns of the flat table, k = base + j); kept."""
-        if j not in self.points:
-            T, k = self.T, self.base + j
-            self.points[j] = lerp(T.take(k, mode=WRAP), T[self.ns:].take(k, mode=WRAP), self.fp)
+        if j not in self.points:  # T[k] and T[k + ns] taken at base from views shifted by j
+            T, base, j_up = self.T, self.base, j + self.ns
+            self.points[j] = lerp(T[j:].take(base, mode=WRAP), T[j_up:].take(base, mode=WRAP),
+                                  self.fp)
         return self.points[j]
 
     def _row_columns(self, jl, two):
@@ -220,6 +238,10 @@ class _DropLookup:
             points = (ax[j], width[j], ax[jb] if up else np.inf, width[jb])
             bounds = (ax[j:j + 1], np.array([ax[end] if end < ax.size - 1 else np.inf]))
             self.rows = (key, (z0a, dza, z0b, dzb) + points, bounds)
+            # the SOC range these cells serve, as floats: [x_j, x_end), or [x_j, x_top] at the
+            # axis' top (SOC beyond the axis is clamped: not these cells' arithmetic)
+            top = end >= ax.size - 1
+            self.one_row = (self.soc_points[j], self.soc_points[min(end, ax.size - 1)], top)
             return self.rows[1]
         else:
             z0a, dza = np.empty((n, N)), np.empty((n, N))
@@ -241,7 +263,29 @@ class _DropLookup:
         self.rows = (key, (z0a, dza, z0b, dzb) + points, bounds)
         return self.rows[1]
 
+    def drop_constant(self, soc_rows):
+        """:meth:`drop` of a SOC that is the same every second, ``soc_rows`` (n, 1) (the first
+        guess of the fixed point: SOC_0): one row inside the axis in the cell's arithmetic with
+        its fraction a scalar (the same numbers), otherwise :meth:`drop` of the full array."""
+        n, N = self.base.shape
+        if n == 1 and N:
+            s = float(soc_rows[0, 0])
+            ax, points = self.soc_axis, self.soc_points
+            if points[0] <= s <= points[-1]:
+                j = min(bisect.bisect_right(points, s) - 1, ax.size - 2)  # MATCH - 1, as drop's
+                z0a, dza, _, _, x0, w, _, _ = self._row_columns(np.array([j]), np.array([False]))
+                fs = (s - x0) / w
+                return fs * dza + z0a
+        full = np.empty((n, N))
+        full[...] = soc_rows  # a writable copy
+        return self.drop(full)
+
     def drop(self, soc):
+        one = self.one_row  # one row's last cells: (SOC from, SOC below, last cell at the top)
+        if one is not None and soc.shape == self.base.shape:
+            lo, hi = float(soc.min()), float(soc.max())
+            if one[0] <= lo and (hi < one[1] or one[2] and hi == one[1]):
+                return self._drop_rows(soc, None, None)  # in the cells of the last call
         ax = self.soc_axis
         if soc.size:
             if soc.ndim == 2 and soc.shape[0] == self.base.shape[0]:
@@ -301,8 +345,8 @@ class _DropLookup:
             fs += z0a
             return fs
         up = soc >= xb
-        if np.ndim(x0):  # rows: the cells' values per operand (a row without an upper cell has
-            fs = soc - np.where(up, xb, x0)  # none to compute: its columns are not set)
+        if isinstance(x0, np.ndarray):  # rows: the cells' values per operand (a row without
+            fs = soc - np.where(up, xb, x0)  # an upper cell has none to compute: not set)
             fs /= np.where(up, wb, w)
             fs *= np.where(up, dzb, dza)
             fs += np.where(up, z0b, z0a)
@@ -369,9 +413,12 @@ def simulate_battery(power_W, table: VoltageDropTable, nominal_voltage_V, capaci
     P, V, cap, soc0, smin = _rows(power_W, nominal_voltage_V, capacity_Ah, soc_initial, soc_min)
     out, iterations = _fixed_point(P, table, V, cap, soc0, smin, max_iterations, True)
     soc_eos = (out["q"] - out["dQ"]) / cap
-    soc_next = np.where(out["rc"] > 0, soc0, soc_eos)
-    arrays = (out["soc"], out["q"], out["dV"], out["V"], current_A(P, out["V"]), out["dQ"],
-              soc_eos, out["rc"], soc_next)
+    # SOC_0 after a recharge (none: SOC_end itself, a copy: the trace's arrays are its own)
+    soc_next = np.where(out["rc"] > 0, soc0, soc_eos) if out.get("recharged", True) else (
+        soc_eos.copy())
+    current = out["A"] if "A" in out else current_A(P, out["V"])  # the pass's, where kept
+    arrays = (out["soc"], out["q"], out["dV"], out["V"], current, out["dQ"], soc_eos, out["rc"],
+              soc_next)
     return BatteryTrace(*(a.reshape(shape) for a in arrays), iterations)
 
 
@@ -403,20 +450,21 @@ def _fixed_point(P, table, V, cap, soc0, smin, max_iterations, trace):
     lookup = _DropLookup(table, P)
     rows = np.arange(n)
     Pa, Va, capa, s0a, sma = P, V, cap, soc0, smin
-    start = np.empty((n, N))
-    start[...] = s0a  # SOC_0 every second (a writable copy)
-    dV = lookup.drop(start)
+    dV = lookup.drop_constant(s0a)  # SOC_0 every second
+    sign = np.sign(P)  # sign(P_i) of every pass
     for iteration in range(1, max_iterations + 1):
-        v = terminal_voltage_V(Pa, dV, Va)
-        dQ = charge_Ah(current_A(Pa, v))
-        q_start, recharge = _integrate_charge_rows(dQ, capa, s0a, sma)
+        v = signed_terminal_voltage_V(sign, dV, Va)
+        current = current_A(Pa, v)
+        dQ = charge_Ah(current)
+        q_start, recharge, recharged = _integrate_charge_rows(dQ, capa, s0a, sma)
         soc = q_start / capa
         dV_new = lookup.drop(soc)
         # this pass's trace is consistent where dV_i = dV(P_i, SOC_i) to 1e-13 V
         change = dV_new - dV
         if n == 1 and trace:  # one variant: the same test, on a float
             if float(np.abs(change, out=change).max(initial=0.0)) <= 1e-13:
-                out.update(soc=soc, q=q_start, dV=dV, V=v, dQ=dQ, rc=recharge)
+                out.update(soc=soc, q=q_start, dV=dV, V=v, A=current, dQ=dQ, rc=recharge,
+                           recharged=recharged)
                 iterations[:] = iteration
                 break
             dV = dV_new
@@ -436,7 +484,8 @@ def _fixed_point(P, table, V, cap, soc0, smin, max_iterations, trace):
                 break
             keep = np.flatnonzero(~conv)
             rows, lookup = rows[keep], lookup.subset(keep)
-            Pa, Va, capa, s0a, sma, dV_new = (x[keep] for x in (Pa, Va, capa, s0a, sma, dV_new))
+            Pa, Va, capa, s0a, sma, dV_new, sign = (x[keep] for x in (Pa, Va, capa, s0a, sma,
+                                                                     dV_new, sign))
         dV = dV_new
     else:
         if trace:

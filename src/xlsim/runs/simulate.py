@@ -25,7 +25,7 @@ from ..physics.performance import (INCREMENTS_MPH, MEAN_SPEED_MPS, Acceleration,
                                    GearedAcceleration, acceleration_run, grip_force_of,
                                    increment_forces)
 from ..core.records import frozen_record
-from ..core.result import SUMMARY_KEYS, Result
+from ..core.result import PER_SECOND_KEYS, SUMMARY_KEYS, Result
 
 MODES = ("cd", "cs")
 """Charge depleting (plug electricity, BEV or PHEV on its battery) and charge sustaining (PHEV)."""
@@ -304,7 +304,10 @@ def _machine(p: Parameters, cols, data: VehicleData, ratio, eff, lean: bool = Fa
     ``lean``: ED_m uses eta_m only where T_B > 0 and E_regen eta_gen only where T_reg > 0 (then
     T_B < 0), so when the two maps share their axes one lookup in both tables
     (:meth:`~xlsim.physics.maps.MachineMap.efficiency_with`) gives each second the efficiency it
-    uses, the same numbers; ``eta_m`` and ``eta_gen`` are then that one array.
+    uses, the same numbers; ``eta_m`` and ``eta_gen`` are then that one array. Otherwise (both
+    maps everywhere, a scalar torque scale) the same one lookup, and each map's value elsewhere
+    is its value at torque 0 (T_reg = 0 where T_B > 0, max(T_B, 0) = 0 elsewhere): its
+    zero-torque row at the speed (:func:`_zero_torque_rows`), bit for bit its lookup at 0.
     """
     k = p.motor_torque_scale
     v, t_t, w_t = cols["v_s_mps"], cols["T_T_Nm"], cols["Omega_T_rad_per_s"]
@@ -322,19 +325,28 @@ def _machine(p: Parameters, cols, data: VehicleData, ratio, eff, lean: bool = Fa
     g = data.generator
     gcell = cell if shares_axis(g.speed_rpm, m.speed_rpm) else g.speed_cell(n_b)
     sf = regen.speed_factor(v, p.regen_max_fraction, p.regen_a, p.regen_b)
-    t_max_gen = g.max_torque_at(n_b, k, g.curve_cell(n_b, gcell))
+    if shares_axis(g.max_torque_speed_rpm, m.max_torque_speed_rpm) and shares_axis(
+            g.max_torque_Nm, m.max_torque_Nm):  # the same curve (the default maps): its values
+        t_max_gen = t_max.copy()
+    else:
+        t_max_gen = g.max_torque_at(n_b, k, g.curve_cell(n_b, gcell))
     t_reg = regen.regen_torque_Nm(t_b, sf, t_max_gen)
-    if lean and m.shares_axes(g):
+    shared = m.shares_axes(g)
+    # both maps everywhere (not lean): where a second uses one map, the other is at torque 0
+    # (T_reg = 0 where T_B > 0, max(T_B, 0) = 0 elsewhere): its zero-torque row at the speed
+    zero = _zero_torque_rows(m, g) if (
+        not lean and shared and np.ndim(k) == 0 and np.ndim(t_b)) else None
+    if (lean and shared) or zero is not None:
+        # the efficiency each second's electricity uses: the motor's at T_B where T_B > 0, the
+        # generator's at T_reg elsewhere (one lookup of both tables stacked)
         drive = t_b > 0
         eta_m = eta_gen = m.efficiency_with(g, drive, np.where(drive, t_b, t_reg), n_b, k, cell)
-    elif np.ndim(k) == 0 and np.ndim(t_b) and m.shares_axes(g):
-        # both maps everywhere, in one lookup of the seconds twice over (motor's, generator's)
-        N = t_b.shape[-1]
-        motor_half = _first_half(2 * N)
-        both = m.efficiency_with(
-            g, motor_half, np.concatenate([np.maximum(t_b, 0.0), t_reg], axis=-1), None, k,
-            tuple(np.concatenate([x, x], axis=-1) for x in cell))  # cell: both of n_B's shape
-        eta_m, eta_gen = both[..., :N], both[..., N:]
+        if zero is not None:  # the other map's: the generator's row where T_B > 0 (second half)
+            rows, size = zero
+            j, f = cell
+            other = linear(None, rows, None, (j + drive * size, f))
+            eta_m = np.where(drive, eta_m, other)
+            eta_gen = np.where(drive, other, eta_gen)
     else:
         eta_m = m.efficiency_at(np.maximum(t_b, 0.0), n_b, k, cell)
         eta_gen = g.efficiency_at(t_reg, n_b, k, gcell)
@@ -346,19 +358,27 @@ def _machine(p: Parameters, cols, data: VehicleData, ratio, eff, lean: bool = Fa
             "E_regen_W": e_regen}
 
 
-_HALVES: dict[int, np.ndarray] = {}
-
-
-def _first_half(size: int) -> np.ndarray:
-    """True on the first half of ``size`` values, False on the second (cached, read-only)."""
-    mask = _HALVES.get(size)
-    if mask is None:
-        if len(_HALVES) > 32:
-            _HALVES.clear()
-        mask = np.arange(size) < size // 2
-        mask.flags.writeable = False
-        _HALVES[size] = mask
-    return mask
+def _zero_torque_rows(m: MachineMap, g: MachineMap):
+    """The efficiency rows of two maps at torque 0 (their first rows) one after the other, and
+    the length of one, where a lookup at torque 0 gives them bit for bit: the torque axis starts
+    at 0 or above (0 is clamped to its first point: the cell's fraction is 0), and every
+    efficiency is finite and within [-1e300, 1e300] (so z00 + 0 (z10 - z00) = z00,
+    :func:`xlsim.physics.maps.interpolate_cell`). None otherwise. Kept for maps whose arrays are
+    read-only."""
+    key = ("zero rows", id(m), id(g))
+    hit = _KEPT.get(key)
+    if hit is not None and hit[0] is m and hit[1] is g:
+        return hit[2]
+    rows = None
+    tables = [np.asarray(x.efficiency, dtype=float) for x in (m, g)]
+    if all(float(x.torque_Nm[0]) >= 0.0 for x in (m, g)) and all(
+            np.all(np.abs(t) <= 1e300) for t in tables):
+        rows = (np.concatenate([t[0] for t in tables]), tables[0].shape[1])
+    if all(unchangeable(x.efficiency) and unchangeable(x.torque_Nm) for x in (m, g)):
+        if len(_KEPT) >= 64:
+            _KEPT.clear()
+        _KEPT[key] = (m, g, rows)
+    return rows
 
 
 def choose_gears(p_all_W, feasible, speed_ok, torque_margin_Nm) -> tuple[np.ndarray, np.ndarray]:
@@ -455,10 +475,9 @@ def simulate_modes(params: Parameters, cycle, data: VehicleData | None = None,
         finite = False  # not known: check_finite looks at every column
         with np.errstate(all="ignore"):  # non-finite values are found and named below
             cols = per_second(p, v, grade, data)
-        gears = {k: cols.pop(k) for k in GEAR_ARRAY_KEYS if k in cols}
-        # 2.5 battery
-        power = bat.battery_power_W(cols["ED_m_W"], cols["E_regen_W"], p.aux_power_W)
-        with np.errstate(all="ignore"):
+            gears = {k: cols.pop(k) for k in GEAR_ARRAY_KEYS if k in cols}
+            # 2.5 battery
+            power = bat.battery_power_W(cols["ED_m_W"], cols["E_regen_W"], p.aux_power_W)
             trace = bat.simulate_battery(power, data.battery, p.battery_voltage_V,
                                          p.battery_capacity_Ah, p.soc_initial, p.soc_min,
                                          compiled=compiled)
@@ -509,14 +528,50 @@ def summarise(p: Parameters, cycle, cols, trace, acc: Acceleration, data: Vehicl
     p_max = float(np.abs(power).max()) if power.size else 0.0
     edge = data.battery.power_W[-1]
     # the arrays' own sum and max (np.sum's and np.max's, without their wrappers)
-    totals = {"distance_km": float(road_load.cycle_distance_km(cols["v_s_mps"])),  # MODEL.md 0
+    totals = {"distance_km": _distance_km_of(cols["v_s_mps"]),  # MODEL.md 0
               "P_T_W": cols["P_T_W"].sum(), "ED_m_W": cols["ED_m_W"].sum(),
               "E_regen_W": cols["E_regen_W"].sum(), "dQ_Ah": float(trace.dQ_Ah.sum()),
               "recharges": trace.recharges, "soc_end": trace.soc_end,
               "over": int(cols["over_capability"].sum()), "max_abs_power_W": p_max,
               "seconds_beyond_table": int(np.sum(np.abs(power) > edge)) if p_max > edge else 0,
-              "soc_max": float(trace.soc_next.max()) if trace.soc_next.size else 0.0}
+              "soc_max": float(trace.soc_next.max()) if trace.soc_next.size else 0.0,
+              "charging_drops_V": _charging_drops_of(p, data.battery)}
     return summarise_totals(p, cycle, totals, acc, data, mode)
+
+
+_KEPT: dict[tuple, tuple] = {}  # a single run's values of read-only or frozen inputs (below)
+
+
+def _distance_km_of(v_s) -> float:
+    """L_DC of the evaluation speeds (:func:`xlsim.physics.road_load.cycle_distance_km`, km),
+    kept for a read-only array (a cycle's speeds under the paper's step rule)."""
+    key = ("distance", id(v_s))
+    hit = _KEPT.get(key)
+    if hit is not None and hit[0] is v_s:
+        return hit[1]
+    distance = float(road_load.cycle_distance_km(v_s))
+    if unchangeable(v_s):
+        if len(_KEPT) >= 64:
+            _KEPT.clear()
+        _KEPT[key] = (v_s, distance)
+    return distance
+
+
+def _charging_drops_of(p, table: VoltageDropTable):
+    """:func:`xlsim.physics.battery.charging_drops_V` of a parameter set and battery table (V),
+    kept for a frozen :class:`~xlsim.core.params.Parameters` and a table whose arrays are
+    read-only (they do not depend on the cycle: several cycles, both modes)."""
+    key = ("drops", id(p), id(table))
+    hit = _KEPT.get(key)
+    if hit is not None and hit[0] is p and hit[1] is table:
+        return hit[2]
+    drops = bat.charging_drops_V(table, p.charging_power_W, p.soc_initial, p.soc_min)
+    if isinstance(p, Parameters) and all(unchangeable(x) for x in (
+            table.power_W, table.soc, table.voltage_drop_V)):
+        if len(_KEPT) >= 64:
+            _KEPT.clear()
+        _KEPT[key] = (p, table, drops)
+    return drops
 
 
 def summarise_totals(p: Parameters, cycle, totals: dict, acc: Acceleration, data: VehicleData,
@@ -675,6 +730,38 @@ NON_FINITE_CULPRITS = {
 FINITE_COLUMNS = frozenset({"t_s", "gear", "over_capability", "recharge"})
 """Per-second columns finite whatever the inputs: times, gear numbers and 0/1 flags."""
 
+FLOWS_INTO = {
+    "v_mps": ("v_s_mps", "v_s,i = v_i, or (v_{i-1} + v_i) / 2"),
+    "v_s_mps": ("F_S_N", "F_S = c_spin v_s"),
+    "a_mps2": ("F_A_N", "F_A = M (1 + k_rot) a"),
+    "F_R_N": ("F_T_N", "F_T = F_R + F_D + F_A + F_S"),
+    "F_D_N": ("F_T_N", "F_T = F_R + F_D + F_A + F_S"),
+    "F_S_N": ("F_T_N", "F_T = F_R + F_D + F_A + F_S"),
+    "F_A_N": ("F_T_N", "F_T = F_R + F_D + F_A + F_S"),
+    "F_T_N": ("T_T_Nm", "T_T = r F_T"),
+    "T_T_Nm": ("T_B_Nm", "T_B = T_T / (eta R) where T_T > 0, else T_T eta / R"),
+    "Omega_T_rad_per_s": ("Omega_B_rad_per_s", "Omega_B = R Omega_T"),
+    "Omega_B_rad_per_s": ("E_regen_W", "E_regen = Omega_B |T_reg| eta_gen"),
+    "T_reg_Nm": ("E_regen_W", "E_regen = Omega_B |T_reg| eta_gen"),
+    "eta_gen": ("E_regen_W", "E_regen = Omega_B |T_reg| eta_gen"),
+    "P_W": ("A_A", "A = P / V"),
+    "A_A": ("dQ_Ah", "dQ = A / 3600 s/h"),
+    "dV_V": ("V_V", "V = V_nominal - sign(P) dV"),
+}
+"""Per-second columns of a one-gear BEV run whose every non-finite value makes the column named
+non-finite in the same second, whatever the other operands: the formula given takes it through
+a sum, a difference, a product or the numerator of a quotient (NaN and +-inf always give NaN or
++-inf there: inf - inf and 0 inf are NaN; only a divisor can turn inf into 0). Following them
+every chain ends in a column of :data:`SINK_COLUMNS`, so :func:`check_finite` sums only those
+on its first look (tests/test_numpy_paths.py checks each flow with the physics function that
+computes it)."""
+
+SINK_COLUMNS = tuple(k for k in PER_SECOND_KEYS if k not in FLOWS_INTO and k not in FINITE_COLUMNS)
+"""The per-second columns of a one-gear BEV run that :func:`check_finite` looks at first: finite
+there means finite everywhere (:data:`FLOWS_INTO`)."""
+
+_BEV_KEYS = frozenset(PER_SECOND_KEYS)
+
 SUMMARY_CULPRITS = {
     "ED_m_MJ_per_100km": ("differential_efficiency", "transmission_efficiency"),
     "E_regen_MJ_per_100km": ("differential_ratio", "motor_torque_scale"),
@@ -720,8 +807,9 @@ def check_terminal_voltage(p, power_W, trace) -> None:
     voltage V_i = V_nom - dV_i must stay positive while discharging, else current and charge are
     meaningless (a 5 V pack on the 363-V voltage-drop table). ParameterError naming
     battery_voltage_V, the second and the drop."""
-    positive = np.asarray(trace.voltage_V) > 0
-    if not positive.all():
+    v = np.asarray(trace.voltage_V)
+    if v.size and not v.min() > 0:  # (NaN too)
+        positive = v > 0
         i = int(np.argmax(~positive))
         raise ParameterError(
             f"the voltage drop {trace.voltage_drop_V[i]:.4g} V at {power_W[i] / 1000:.4g} kW "
@@ -756,9 +844,18 @@ def _specs_of(p):
     return PARAMETERS
 
 
-def _non_finite_suspects(cols) -> list:
-    """The columns of ``cols`` whose sum is not finite (:func:`check_finite`)."""
+def _non_finite_suspects(cols, one_gear=False) -> list:
+    """The columns of ``cols`` whose sum is not finite (:func:`check_finite`). ``one_gear``: a
+    one-gear BEV run's table, whose :data:`SINK_COLUMNS` are summed first (every other column
+    is finite when they are, :data:`FLOWS_INTO`)."""
     with np.errstate(over="ignore", invalid="ignore"):
+        if one_gear and len(cols) == len(_BEV_KEYS) and cols.keys() == _BEV_KEYS:
+            try:
+                sinks = np.concatenate([cols[k] for k in SINK_COLUMNS])  # the engine's 1-D arrays
+            except ValueError:  # arrays of several dimensions: the full look below
+                sinks = None
+            if sinks is not None and sinks.dtype.kind == "f" and math.isfinite(sinks.sum()):
+                return []
         # a finite sum means every value is finite (inf and NaN propagate); only a column whose
         # sum is not (a non-finite value, or an overflow of finite ones) is looked at closely.
         # First all columns of one shape at once (one sum, the usual case: nothing to find)
@@ -782,7 +879,7 @@ def check_finite(cols, summary, p) -> None:
     if not cols:  # the summary only (a compiled run's loop checked every per-second value)
         suspects = ()
     else:
-        suspects = _non_finite_suspects(cols)
+        suspects = _non_finite_suspects(cols, getattr(p, "n_gears", 0) == 1)
     for key in suspects:
         a = np.asarray(cols[key])
         if not np.isfinite(a).all():
