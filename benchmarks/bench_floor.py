@@ -37,7 +37,7 @@ Every figure is given as wall time and as CPU time of this process (``time.proce
 loaded machine the CPU time is the steadier), each with its ratio to the floor measured in the
 same rounds. The first call of the fused loop says whether it compiled or loaded numba's cache.
 
-    PYTHONPATH=src python benchmarks/bench_floor.py [--repeat 5] [--quick]
+    PYTHONPATH=src python benchmarks/bench_floor.py [--repeat 5] [--quick | --single]
 """
 
 from __future__ import annotations
@@ -240,6 +240,8 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=5, help="rounds (medians of them), default 5")
     ap.add_argument("--quick", action="store_true", help="a batch of 1,000 (a smoke test)")
+    ap.add_argument("--single", action="store_true",
+                    help="the one-run figures only (no batch): for iterating on the single run")
     args = ap.parse_args(argv)
     if not jit.available():
         raise SystemExit(f"the compiled path is off: {jit.reason()}")
@@ -325,6 +327,9 @@ def main(argv=None) -> int:
     for name, (w, c) in zip(names, res):
         print(f"  {name:32s} {w * 1e6:9.1f} us  x{w / res[0][0]:5.2f}   {c * 1e6:9.1f} us CPU  "
               f"x{c / res[0][1]:5.2f} the floor")
+
+    if args.single:
+        return 0
 
     # -- batch: equal to xlsim, then timed ----------------------------------------------------
     n = 1000 if args.quick else 10_000

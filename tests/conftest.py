@@ -69,8 +69,13 @@ from xlsim.runs.simulate import default_data
 for mode in ("cd", "cs"):
     summaries({"mass_kg": [1500.0, 1600.0]}, "udds", mode=mode, jit=True)
 bat.simulate_battery(np.ones(5), default_data().battery, 363.0, 60.0, 0.95, 0.1, compiled=True)
+from xlsim.core.cycles import load_cycle
+from xlsim.core.params import Parameters
+from xlsim.runs import fused
+fused.summary_run(Parameters(), load_cycle("udds").speed_mps, None, default_data())
 """
-"""Compiles the fused loop and the compiled battery (about 6 s of CPU) into numba's cache
+"""Compiles the fused loops (the batch's and the single run's) and the compiled battery (about
+10 s of CPU) into numba's cache
 (``cache=True``: ``__pycache__`` beside the sources, shared by every process of the suite)."""
 WARM_LOCK_ENV = "XLSIM_TEST_KERNEL_LOCK"
 """The lock file held while :data:`WARM_KERNELS` runs (set for the workers)."""

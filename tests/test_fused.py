@@ -285,30 +285,39 @@ def test_speed_side_shared_by_variants_gives_the_same_bits(varied):
 
 def test_a_second_process_loads_the_one_axis_loop_from_the_cache():
     """The loop compiled for maps on one speed axis (``jit.compiled``'s bind) has a cache entry
-    of its own: a second process loads it from numba's cache instead of compiling."""
+    of its own: a second process loads it from numba's cache instead of compiling (the single
+    run's loop ``run_one``, compiled without reference counting, and the batch's, whose
+    interleaved loop is compiled likewise)."""
     v = load_cycle("udds").speed_mps
     assert fused.summary_run(Parameters(), v, None, default_data()) is not None  # fills it
+    assert fused.totals(Parameters(), 2, v, None, default_data()) is not None  # and the batch's
     code = ("from xlsim.runs import fused\n"
             "from xlsim.core.params import Parameters\n"
             "from xlsim.core.cycles import load_cycle\n"
             "from xlsim.runs.simulate import default_data\n"
             "d = default_data()\n"
             "fused.summary_run(Parameters(), load_cycle('udds').speed_mps, None, d)\n"
-            "s = fused.loop_for(d).stats\n"
-            "print(fused.loop_for(d) is not fused.loop_for(), sum(s.cache_hits.values()),"
-            " sum(s.cache_misses.values()))")
-    other, hits, misses = _fresh(code).split()
-    assert other == "True" and int(hits) >= 1 and int(misses) == 0
+            "fused.totals(Parameters(), 2, load_cycle('udds').speed_mps, None, d)\n"
+            "for s in (fused.loop_for(d, fused.run_one).stats, fused.loop_for(d).stats):\n"
+            "    print(sum(s.cache_hits.values()), sum(s.cache_misses.values()))\n"
+            "print(fused.loop_for(d) is not fused.loop_for())")
+    *counts, other = _fresh(code).split()
+    assert other == "True"
+    for hits, misses in zip(counts[::2], counts[1::2]):
+        assert int(hits) >= 1 and int(misses) == 0, counts
 
 
 def test_the_loop_calls_the_physics_functions():
-    """The compiled loop's globals are the physics modules' own functions (compiled), not
-    functions of its own: every function it and its helpers (``machine_speed``, ``_alike``)
-    name comes from xlsim.physics, and the helpers name no other function of the loop's
-    module."""
+    """The compiled loops' globals are the physics modules' own functions (compiled), not
+    functions of their own: every function they and their helpers (``variant_second``, one
+    second of one variant, ``machine_speed``, ``_alike`` and the bookkeeping) name comes from
+    xlsim.physics, and the helpers name no other function of the loops' module."""
     loop = jit.compiled(fused.run_variants)
-    helpers = (fused.machine_speed, fused.machine_speed_one_axis, fused._alike)
-    names = set(fused.run_variants.__code__.co_names)
+    helpers = (fused.variant_second, fused.machine_speed, fused.machine_speed_one_axis,
+               fused._alike, fused._row, fused._add_exactly, fused._seen, fused._put)
+    names = set()
+    for driver in (fused.run_variants, fused.run_interleaved, fused.run_one):
+        names |= set(driver.__code__.co_names)
     for helper in helpers:
         names |= set(helper.__code__.co_names)
         assert not {n for n in helper.__code__.co_names

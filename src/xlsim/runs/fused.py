@@ -139,6 +139,139 @@ def _alike(prm, c):
     return x == x
 
 
+def variant_second(i, speed_mps, accel_mps2, grade_rad, row, q, side, sf_given, sf_pre, full,
+                   m_torque, m_eff, g_torque, g_eff, max_speed_rpm, b_power, b_soc, b_drop,
+                   per_unit):
+    """Paper 2.1-2.5 of one variant in second i, floats, by the physics functions: what
+    :func:`run_variants` and :func:`run_one` repeat for each variant and second.
+
+    ``row``: the variant's values in the order of :data:`PARAMS` (:func:`_row`); ``q``: Q_i (Ah,
+    the charge at the start of the second); ``side``: the second's speed side
+    (:func:`machine_speed`'s tuple); ``sf_pre``: SF where ``sf_given`` (looked up once for all
+    variants sharing it). Untraced (``full`` False), SF is computed only where braking and
+    each efficiency only where its electricity uses it (1.0 elsewhere, which gives those the
+    same zeros; :func:`summary_run` says why the checks hold all the same). The other arguments
+    as :func:`run_variants`'s. Returns ``(values, Q_{i+1})``: ``values`` the second's columns
+    in the order of :data:`TRACE`, floats (the two flags 1.0 or 0.0)."""
+    (mass, f_r, rho, cda, c_spin, k_rot, radius, ratio, eff, k, sf_max, reg_a, reg_b, aux,
+     v_nom, cap, soc0, soc_min) = row
+    w_t, w_b, n_b, j, fj, curve_m, gj, fg, curve_g = side
+    v = speed_mps[i]
+    # 2.1 tire patch
+    if grade_rad is None:
+        f_roll = road_load.rolling_resistance_force_N(mass, f_r, v)
+    else:
+        f_roll = road_load.rolling_resistance_force_N(mass, f_r, v, grade_rad[i])
+    f_drag = road_load.aerodynamic_drag_force_N(rho, cda, v)
+    f_spin = road_load.spin_loss_force_N(c_spin, v)
+    f_acc = road_load.inertial_force_N(mass, k_rot, accel_mps2[i])
+    f_t = road_load.tractive_force_N(f_roll, f_drag, f_acc, f_spin)
+    p_t = road_load.traction_power_W(f_t, v)
+    t_t = road_load.wheel_torque_Nm(f_t, radius)
+    # 2.2 driveline
+    t_b = driveline.machine_torque_Nm(t_t, ratio, eff)
+    # 2.3 motor
+    t_max = k * curve_m  # linear() at n_B
+    over = motor.over_capability(t_b, t_max, n_b, max_speed_rpm)
+    # 2.4 regeneration
+    sf = 0.0  # untraced, only where braking (T_reg is 0 elsewhere whatever SF is)
+    if sf_given:
+        sf = sf_pre
+    elif full or t_b < 0:
+        sf = regen.speed_factor(v, sf_max, reg_a, reg_b)
+    t_max_gen = k * curve_g
+    t_reg = regen.regen_torque_Nm(t_b, sf, t_max_gen)
+    # the efficiencies: untraced, only where ED_m or E_regen uses them
+    eta_m = 1.0
+    if full or t_b > 0:
+        ti, tf = cell_of(m_torque, np.maximum(t_b, 0.0) / k, per_unit[6])
+        eta_m = interpolate_cell(m_eff[ti, j], m_eff[ti, j + 1], m_eff[ti + 1, j],
+                                 m_eff[ti + 1, j + 1], tf, fj)
+    eta_gen = 1.0
+    if full or t_reg > 0:
+        ti, tf = cell_of(g_torque, t_reg / k, per_unit[7])
+        eta_gen = interpolate_cell(g_eff[ti, gj], g_eff[ti, gj + 1], g_eff[ti + 1, gj],
+                                   g_eff[ti + 1, gj + 1], tf, fg)
+    ed_m = motor.motor_power_W(w_b, t_b, eta_m)
+    e_regen = regen.regen_power_W(w_b, t_reg, eta_gen)
+    # 2.5 battery
+    power = battery_power_W(ed_m, e_regen, aux)
+    soc, dv, volt, current, dq, soc_end, recharged, q_next = battery_second(
+        power, q, cap, v_nom, soc_min, soc0 * cap, b_power, b_soc, b_drop, per_unit[4],
+        per_unit[5])
+    last = soc0 if recharged else soc_end
+    return ((f_roll, f_drag, f_spin, f_acc, f_t, p_t, t_t, w_t, w_b, n_b, t_b, t_max,
+             1.0 if over else 0.0, eta_m, ed_m, sf, t_max_gen, t_reg, eta_gen, e_regen, power,
+             soc, q, dv, volt, current, dq, soc_end, 1.0 if recharged else 0.0, last), q_next)
+
+
+def _row(prm, r):
+    """Row ``r`` of the parameter matrix as a tuple of floats (no row view ``prm[r]``: a view
+    costs a reference count each time)."""
+    return (prm[r, 0], prm[r, 1], prm[r, 2], prm[r, 3], prm[r, 4], prm[r, 5], prm[r, 6],
+            prm[r, 7], prm[r, 8], prm[r, 9], prm[r, 10], prm[r, 11], prm[r, 12], prm[r, 13],
+            prm[r, 14], prm[r, 15], prm[r, 16], prm[r, 17])
+
+
+def _add_exactly(total, compensation, x):
+    """``total + x`` and the compensation plus its rounding error (Knuth's two-sum, an
+    error-free transformation: the new total plus the error is exactly ``total + x``)."""
+    s = total + x
+    bb = s - total
+    return s, compensation + ((total - (s - bb)) + (x - bb))
+
+
+SEEN_START = (-np.inf, 0.0, -np.inf, np.inf, 0.0)
+"""What an untraced single run has seen before its first second (:func:`_seen`)."""
+
+
+def _seen(seen, values, speed_mps, accel_mps2, grade_rad, i, p_edge):
+    """The running checks of an untraced single run after second i (``values`` its columns,
+    :func:`variant_second`): the largest |P_i| (W), the seconds with |P_i| beyond ``p_edge``
+    (the voltage-drop table's last |P|), the largest SOC_{i+1}, the smallest V_i, and the sum
+    of every value computed (not finite if one is not, or if the finite ones overflow: then the
+    traced run decides). Starts from :data:`SEEN_START`."""
+    (f_roll, f_drag, f_spin, f_acc, f_t, p_t, t_t, w_t, w_b, n_b, t_b, t_max, _, _, ed_m, _,
+     t_max_gen, t_reg, _, e_regen, power, soc, q, dv, volt, current, dq, soc_end, _,
+     last) = values
+    p_abs = abs(power)
+    every = seen[4] + ((((speed_mps[i] + accel_mps2[i]) + (f_roll + f_drag))
+                        + ((f_spin + f_acc) + (f_t + p_t)))
+                       + (((t_t + w_t) + (w_b + n_b)) + ((t_b + t_max) + (ed_m + t_max_gen))))
+    every += ((((t_reg + e_regen) + (power + soc)) + ((q + dv) + (current + dq)))
+              + (soc_end + last))
+    if grade_rad is not None:
+        every += grade_rad[i]
+    return (max(seen[0], p_abs), seen[1] + 1.0 if p_abs > p_edge else seen[1],
+            max(seen[2], last), min(seen[3], volt), every)
+
+
+def _put(r, counts_out, last_out, sums_out, over, recharges, last, peak, seen, stats, sums,
+         summed, n_seconds, b_power, b_soc, b_drop, per_unit):
+    """Writes variant r's results (see :func:`run_variants`): the counts, the last SOC and the
+    peak P_i; where ``stats`` the checks of :func:`_seen` (``seen``) and dV(P_chg, SOC_end);
+    where ``summed`` the four sums along time (``sums``: P_T, ED_m, E_regen and dQ, and dQ's
+    compensation, added unless it is not finite)."""
+    counts_out[r, 0] = over
+    counts_out[r, 1] = recharges
+    last_out[r, 0] = last
+    last_out[r, 1] = peak
+    if stats:
+        for c in range(3):
+            last_out[r, 2 + c] = seen[c]
+        total = seen[4]
+        clean = total - total == 0.0 and (n_seconds == 0 or seen[3] > 0)
+        last_out[r, 5] = 0.0 if clean else 1.0
+        # VoltageDropTable.drop_at(P_chg, SOC_end): the same lookup, compiled
+        last_out[r, 6] = bilinear_value(b_power, b_soc, b_drop, abs(last_out[r, 6]), last,
+                                        per_unit[4], per_unit[5])
+    if summed:
+        for c in range(3):
+            sums_out[c, r] = sums[c]
+        e = sums[4]
+        sums_out[3, r] = sums[3] + e if e - e == 0.0 else sums[3]
+
+
 def run_variants(prm, speed_mps, accel_mps2, grade_rad, m_torque, m_speed, m_eff, m_curve_speed,
                  m_curve, g_torque, g_speed, g_eff, g_curve_speed, g_curve, max_speed_rpm,
                  b_power, b_soc, b_drop, per_unit, sums_out, counts_out, last_out,
@@ -163,10 +296,13 @@ def run_variants(prm, speed_mps, accel_mps2, grade_rad, m_torque, m_speed, m_eff
     of second i (one variant). The sums are added in the order of the seconds, in the loop (no
     per-second array is written): P_T, ED_m and E_regen are never negative, so their rounding
     error is at most N eps relative (1.5e-13 for UDDS); dQ, of either sign, is summed with an
-    error-free transformation (Knuth's two-sum, the compensation added at the end unless it is
-    not finite), so all four are within 1e-12 relative of numpy's pairwise sums. :data:`~xlsim.physics.battery.INTERLEAVE` variants advance together, second
-    by second (their recursions are independent, so the CPU overlaps them; the same operations
-    per variant, so the same numbers as one after the other).
+    error-free transformation (:func:`_add_exactly`, the compensation added at the end unless
+    it is not finite), so all four are within 1e-12 relative of numpy's pairwise sums.
+    :data:`~xlsim.physics.battery.INTERLEAVE` variants advance together, second by second
+    (their recursions are independent, so the CPU overlaps them; the same operations per
+    variant, so the same numbers as one after the other). Each second of each variant is
+    :func:`variant_second`; an untraced single run is :func:`run_one` (the same seconds and
+    checks, its state in local variables).
 
     What depends on the speed only is looked up once per second for all variants when they
     share it (untraced, more than one variant): :func:`machine_speed` where every row has the
@@ -179,9 +315,36 @@ def run_variants(prm, speed_mps, accel_mps2, grade_rad, m_torque, m_speed, m_eff
     # the speed side of each second, once for all variants where they share it
     speed_alike = not full and n > 1 and _alike(prm, 6) and _alike(prm, 7)
     sf_alike = not full and n > 1 and _alike(prm, 10) and _alike(prm, 11) and _alike(prm, 12)
-    pre = np.empty((N if speed_alike else 0, 7))
-    pre_cell = np.empty((N if speed_alike else 0, 2), dtype=np.int64)
-    pre_sf = np.empty(N if sf_alike else 0)
+    n_pre = N if speed_alike else 0
+    n_sf = N if sf_alike else 0
+    B = INTERLEAVE
+    run_interleaved(prm, speed_mps, accel_mps2, grade_rad, m_torque, m_speed, m_eff,
+                    m_curve_speed, m_curve, g_torque, g_speed, g_eff, g_curve_speed, g_curve,
+                    max_speed_rpm, b_power, b_soc, b_drop, per_unit, sums_out, counts_out,
+                    last_out, trace_out, np.empty((n_pre, 7)),
+                    np.empty((n_pre, 2), dtype=np.int64), np.empty(n_sf), np.empty(B),
+                    np.empty(B, dtype=np.int64), np.empty(B, dtype=np.int64), np.empty(B),
+                    np.empty(B), np.empty((5, B)), np.empty((5, B)))
+
+
+def run_interleaved(prm, speed_mps, accel_mps2, grade_rad, m_torque, m_speed, m_eff,
+                    m_curve_speed, m_curve, g_torque, g_speed, g_eff, g_curve_speed, g_curve,
+                    max_speed_rpm, b_power, b_soc, b_drop, per_unit, sums_out, counts_out,
+                    last_out, trace_out, pre, pre_cell, pre_sf, qs, over_counts,
+                    recharge_counts, lasts, peaks, acc, seen):
+    """The loop of :func:`run_variants`, which gives it its work arrays: ``pre`` (N, 7) and
+    ``pre_cell`` (N, 2), the speed side of each second where the variants share it (else
+    (0, 7) and (0, 2)), ``pre_sf`` (N,) their SF (else (0,)), and the interleaved variants'
+    state, each (:data:`~xlsim.physics.battery.INTERLEAVE`,): Q_i, the seconds over
+    capability, the recharges, the last SOC, the peak P_i, and (5, INTERLEAVE) the sums (those
+    of :data:`SUMS`, then dQ's compensation) and the checks (:func:`_seen`). Compiled without
+    numba's reference counting (``no_nrt``, see :func:`xlsim.runs.jit.compiled`): it makes no
+    array, and the arrays it hands to :func:`variant_second` are borrowed for the call."""
+    n = prm.shape[0]
+    N = speed_mps.shape[0]
+    full = trace_out.shape[1] > 0
+    speed_alike = pre.shape[0] > 0
+    sf_alike = pre_sf.shape[0] > 0
     for i in range(pre.shape[0]):
         w_t, w_b, n_b, j, fj, curve_m, gj, fg, curve_g = _speed_side(
             speed_mps[i], prm[0, 6], prm[0, 7], m_speed, m_curve_speed, m_curve, g_speed,
@@ -191,16 +354,8 @@ def run_variants(prm, speed_mps, accel_mps2, grade_rad, m_torque, m_speed, m_eff
         pre_cell[i, 0], pre_cell[i, 1] = j, gj
     for i in range(pre_sf.shape[0]):
         pre_sf[i] = regen.speed_factor(speed_mps[i], prm[0, 10], prm[0, 11], prm[0, 12])
-    B = INTERLEAVE
-    qs = np.empty(B)
-    over_counts = np.zeros(B, dtype=np.int64)
-    recharge_counts = np.zeros(B, dtype=np.int64)
-    lasts = np.empty(B)
-    peaks = np.empty(B)
-    acc = np.zeros((4, B))
-    comp = np.zeros(B)
+    B = INTERLEAVE  # (qs.shape[0]; a constant to the compiler)
     stats = not full and last_out.shape[1] >= len(LAST)  # a single run's checks, untraced
-    seen = np.zeros((5, B))
     p_edge = b_power[b_power.shape[0] - 1]
     for r0 in range(0, n, B):
         nb = min(B, n - r0)
@@ -210,143 +365,91 @@ def run_variants(prm, speed_mps, accel_mps2, grade_rad, m_torque, m_speed, m_eff
             recharge_counts[kk] = 0
             lasts[kk] = np.nan
             peaks[kk] = -np.inf
-            for c in range(4):
+            for c in range(5):
                 acc[c, kk] = 0.0
-            seen[0, kk] = -np.inf  # largest |P|
-            seen[1, kk] = 0.0  # seconds beyond the table
-            seen[2, kk] = -np.inf  # largest SOC_{i+1}
-            seen[3, kk] = np.inf  # smallest V
-            seen[4, kk] = 0.0  # the sum of every value
-            comp[kk] = 0.0
+                seen[c, kk] = SEEN_START[c]
         for i in range(N):
-            v = speed_mps[i]
             for kk in range(nb):
                 r = r0 + kk
-                # (no row view prm[r]: a view costs a reference count each time)
-                mass, f_r, rho, cda = prm[r, 0], prm[r, 1], prm[r, 2], prm[r, 3]
-                c_spin, k_rot, radius, ratio = prm[r, 4], prm[r, 5], prm[r, 6], prm[r, 7]
-                eff, k, sf_max, reg_a = prm[r, 8], prm[r, 9], prm[r, 10], prm[r, 11]
-                reg_b, aux, v_nom, cap = prm[r, 12], prm[r, 13], prm[r, 14], prm[r, 15]
-                soc0, soc_min = prm[r, 16], prm[r, 17]
-                q_full = soc0 * cap
-                q = qs[kk]
-                # 2.1 tire patch
-                if grade_rad is None:
-                    f_roll = road_load.rolling_resistance_force_N(mass, f_r, v)
-                else:
-                    f_roll = road_load.rolling_resistance_force_N(mass, f_r, v, grade_rad[i])
-                f_drag = road_load.aerodynamic_drag_force_N(rho, cda, v)
-                f_spin = road_load.spin_loss_force_N(c_spin, v)
-                f_acc = road_load.inertial_force_N(mass, k_rot, accel_mps2[i])
-                f_t = road_load.tractive_force_N(f_roll, f_drag, f_acc, f_spin)
-                p_t = road_load.traction_power_W(f_t, v)
-                t_t = road_load.wheel_torque_Nm(f_t, radius)
                 if speed_alike:
-                    w_t, w_b, n_b, fj = pre[i, 0], pre[i, 1], pre[i, 2], pre[i, 3]
-                    curve_m, fg, curve_g = pre[i, 4], pre[i, 5], pre[i, 6]
-                    j, gj = pre_cell[i, 0], pre_cell[i, 1]
+                    side = (pre[i, 0], pre[i, 1], pre[i, 2], pre_cell[i, 0], pre[i, 3],
+                            pre[i, 4], pre_cell[i, 1], pre[i, 5], pre[i, 6])
                 else:
-                    w_t, w_b, n_b, j, fj, curve_m, gj, fg, curve_g = _speed_side(
-                        v, radius, ratio, m_speed, m_curve_speed, m_curve, g_speed,
-                        g_curve_speed, g_curve, per_unit)
-                # 2.2 driveline
-                t_b = driveline.machine_torque_Nm(t_t, ratio, eff)
-                # 2.3 motor
-                t_max = k * curve_m  # linear() at n_B
-                over = motor.over_capability(t_b, t_max, n_b, max_speed_rpm)
-                # 2.4 regeneration
-                sf = 0.0  # untraced, only where braking (T_reg is 0 elsewhere whatever SF is)
-                if sf_alike:
-                    sf = pre_sf[i]
-                elif full or t_b < 0:
-                    sf = regen.speed_factor(v, sf_max, reg_a, reg_b)
-                t_max_gen = k * curve_g
-                t_reg = regen.regen_torque_Nm(t_b, sf, t_max_gen)
-                # the efficiencies: untraced, only where ED_m or E_regen uses them (else 1.0, which
-                # gives those the same zeros)
-                eta_m = 1.0
-                if full or t_b > 0:
-                    ti, tf = cell_of(m_torque, np.maximum(t_b, 0.0) / k, per_unit[6])
-                    eta_m = interpolate_cell(m_eff[ti, j], m_eff[ti, j + 1], m_eff[ti + 1, j],
-                                             m_eff[ti + 1, j + 1], tf, fj)
-                eta_gen = 1.0
-                if full or t_reg > 0:
-                    ti, tf = cell_of(g_torque, t_reg / k, per_unit[7])
-                    eta_gen = interpolate_cell(g_eff[ti, gj], g_eff[ti, gj + 1], g_eff[ti + 1, gj],
-                                               g_eff[ti + 1, gj + 1], tf, fg)
-                ed_m = motor.motor_power_W(w_b, t_b, eta_m)
-                e_regen = regen.regen_power_W(w_b, t_reg, eta_gen)
-                # 2.5 battery
-                power = battery_power_W(ed_m, e_regen, aux)
-                soc, dv, volt, current, dq, soc_end, recharged, q_next = battery_second(
-                    power, q, cap, v_nom, soc_min, q_full, b_power, b_soc, b_drop, per_unit[4],
-                    per_unit[5])
-                if over:
+                    side = _speed_side(speed_mps[i], prm[r, 6], prm[r, 7], m_speed,
+                                       m_curve_speed, m_curve, g_speed, g_curve_speed, g_curve,
+                                       per_unit)
+                values, q_next = variant_second(
+                    i, speed_mps, accel_mps2, grade_rad, _row(prm, r), qs[kk], side, sf_alike,
+                    pre_sf[i] if sf_alike else 0.0, full, m_torque, m_eff, g_torque, g_eff,
+                    max_speed_rpm, b_power, b_soc, b_drop, per_unit)
+                if values[12] != 0.0:
                     over_counts[kk] += 1
-                if recharged:
+                if values[28] != 0.0:
                     recharge_counts[kk] += 1
-                last = soc0 if recharged else soc_end
-                lasts[kk] = last
-                peaks[kk] = max(peaks[kk], power)
+                lasts[kk] = values[29]
+                peaks[kk] = max(peaks[kk], values[20])
                 if full:
-                    finite = (v - v == 0.0) & (accel_mps2[i] - accel_mps2[i] == 0.0)
-                    for c, x in enumerate((f_roll, f_drag, f_spin, f_acc, f_t, p_t, t_t, w_t, w_b,
-                                           n_b, t_b, t_max, 1.0 if over else 0.0, eta_m, ed_m, sf,
-                                           t_max_gen, t_reg, eta_gen, e_regen, power, soc, q, dv,
-                                           volt, current, dq, soc_end,
-                                           1.0 if recharged else 0.0, last)):
+                    finite = ((speed_mps[i] - speed_mps[i] == 0.0)
+                              & (accel_mps2[i] - accel_mps2[i] == 0.0))
+                    for c, x in enumerate(values):
                         trace_out[c, i] = x
                         finite &= x - x == 0.0  # False for inf and NaN (no branch)
                     if not finite:
                         counts_out[r, 2] += 1
                 else:
-                    acc[0, kk] += p_t
-                    acc[1, kk] += ed_m
-                    acc[2, kk] += e_regen
-                    s0 = acc[3, kk]  # two-sum: s1 + err == s0 + dq exactly
-                    s1 = s0 + dq
-                    bb = s1 - s0
-                    comp[kk] += (s0 - (s1 - bb)) + (dq - bb)
-                    acc[3, kk] = s1
+                    acc[0, kk] += values[5]
+                    acc[1, kk] += values[14]
+                    acc[2, kk] += values[19]
+                    acc[3, kk], acc[4, kk] = _add_exactly(acc[3, kk], acc[4, kk], values[26])
                     if stats:
-                        p_abs = abs(power)
-                        seen[0, kk] = max(seen[0, kk], p_abs)
-                        if p_abs > p_edge:
-                            seen[1, kk] += 1.0
-                        seen[2, kk] = max(seen[2, kk], last)
-                        seen[3, kk] = min(seen[3, kk], volt)
-                        # every value computed, added up: not finite if one is not (or if
-                        # the finite ones overflow; then the traced run decides)
-                        seen[4, kk] += ((((v + accel_mps2[i]) + (f_roll + f_drag))
-                                         + ((f_spin + f_acc) + (f_t + p_t)))
-                                        + (((t_t + w_t) + (w_b + n_b))
-                                           + ((t_b + t_max) + (ed_m + t_max_gen))))
-                        seen[4, kk] += ((((t_reg + e_regen) + (power + soc))
-                                         + ((q + dv) + (current + dq)))
-                                        + (soc_end + last))
-                        if grade_rad is not None:
-                            seen[4, kk] += grade_rad[i]
+                        seen[0, kk], seen[1, kk], seen[2, kk], seen[3, kk], seen[4, kk] = _seen(
+                            (seen[0, kk], seen[1, kk], seen[2, kk], seen[3, kk], seen[4, kk]),
+                            values, speed_mps, accel_mps2, grade_rad, i, p_edge)
                 qs[kk] = q_next
         for kk in range(nb):
-            counts_out[r0 + kk, 0] = over_counts[kk]
-            counts_out[r0 + kk, 1] = recharge_counts[kk]
-            last_out[r0 + kk, 0] = lasts[kk]
-            last_out[r0 + kk, 1] = peaks[kk]
-            if stats:
-                for c in range(3):
-                    last_out[r0 + kk, 2 + c] = seen[c, kk]
-                total = seen[4, kk]
-                clean = total - total == 0.0 and (N == 0 or seen[3, kk] > 0)
-                last_out[r0 + kk, 5] = 0.0 if clean else 1.0
-                # VoltageDropTable.drop_at(P_chg, SOC_end): the same lookup, compiled
-                last_out[r0 + kk, 6] = bilinear_value(b_power, b_soc, b_drop,
-                                                      abs(last_out[r0 + kk, 6]), lasts[kk],
-                                                      per_unit[4], per_unit[5])
-            if not full:
-                for c in range(3):
-                    sums_out[c, r0 + kk] = acc[c, kk]
-                e = comp[kk]
-                sums_out[3, r0 + kk] = acc[3, kk] + e if e - e == 0.0 else acc[3, kk]
+            _put(r0 + kk, counts_out, last_out, sums_out, over_counts[kk], recharge_counts[kk],
+                 lasts[kk], peaks[kk], (seen[0, kk], seen[1, kk], seen[2, kk], seen[3, kk],
+                                        seen[4, kk]), stats,
+                 (acc[0, kk], acc[1, kk], acc[2, kk], acc[3, kk], acc[4, kk]), not full, N,
+                 b_power, b_soc, b_drop, per_unit)
+
+
+def run_one(prm, speed_mps, accel_mps2, grade_rad, m_torque, m_speed, m_eff, m_curve_speed,
+            m_curve, g_torque, g_speed, g_eff, g_curve_speed, g_curve, max_speed_rpm, b_power,
+            b_soc, b_drop, per_unit, sums_out, counts_out, last_out, trace_out):
+    """:func:`run_variants` of one variant (``prm`` (1, len(:data:`PARAMS`))), untraced, with
+    the checks of a single run (``last_out`` (1, len(:data:`LAST`)); ``trace_out`` is not
+    written): :func:`summary_run`'s loop. The same seconds (:func:`variant_second`), sums
+    (:func:`_add_exactly`) and checks (:func:`_seen`), so the same numbers, bit for bit; its
+    state (Q_i, the sums, the counts, the checks) in local variables instead of
+    :func:`run_variants`'s interleaved arrays, which the compiler keeps in registers (about 8 %
+    of the loop's time on UDDS)."""
+    N = speed_mps.shape[0]
+    row = _row(prm, 0)
+    radius, ratio = row[6], row[7]
+    q = row[16] * row[15]  # SOC_0 Q_0
+    over = recharges = 0
+    last, peak = np.nan, -np.inf
+    p_t = ed_m = e_regen = dq = dq_error = 0.0
+    seen = SEEN_START
+    p_edge = b_power[b_power.shape[0] - 1]
+    for i in range(N):
+        side = _speed_side(speed_mps[i], radius, ratio, m_speed, m_curve_speed, m_curve,
+                           g_speed, g_curve_speed, g_curve, per_unit)
+        values, q = variant_second(i, speed_mps, accel_mps2, grade_rad, row, q, side, False,
+                                   0.0, False, m_torque, m_eff, g_torque, g_eff, max_speed_rpm,
+                                   b_power, b_soc, b_drop, per_unit)
+        over += values[12] != 0.0
+        recharges += values[28] != 0.0
+        last = values[29]
+        peak = max(peak, values[20])
+        p_t += values[5]
+        ed_m += values[14]
+        e_regen += values[19]
+        dq, dq_error = _add_exactly(dq, dq_error, values[26])
+        seen = _seen(seen, values, speed_mps, accel_mps2, grade_rad, i, p_edge)
+    _put(0, counts_out, last_out, sums_out, over, recharges, last, peak, seen, True,
+         (p_t, ed_m, e_regen, dq, dq_error), True, N, b_power, b_soc, b_drop, per_unit)
 
 
 # ------------------------------------------------------------------------------------------------
@@ -421,16 +524,18 @@ def parameter_matrix(params, n: int) -> np.ndarray:
     return out
 
 
-def loop_for(data=None):
-    """The compiled :func:`run_variants` (numba, ``cache=True``) for the tables of ``data`` (a
+def loop_for(data=None, loop=None):
+    """The compiled :func:`run_variants` (numba, ``cache=True``; ``loop``: the loop to compile
+    instead, :func:`run_one`, which takes the same arguments) for the tables of ``data`` (a
     :class:`xlsim.runs.simulate.VehicleData`; None: any tables), or None without numba. Maps on
     one speed axis get the loop compiled with :func:`machine_speed_one_axis`."""
+    loop = run_variants if loop is None else loop
     if data is not None:
         _tables(data)  # (cached) finds whether the maps are on one speed axis
     if data is not None and _ONE_AXIS.get((id(data.motor), id(data.generator),
                                            id(data.battery))):
-        return _jit.compiled(run_variants, (("_speed_side", machine_speed_one_axis),))
-    return _jit.compiled(run_variants)
+        return _jit.compiled(loop, (("_speed_side", machine_speed_one_axis),))
+    return _jit.compiled(loop)
 
 
 _SINGLE: dict = {}  # the last parameter sets' rows and cycles' speeds of summary_run
@@ -571,7 +676,7 @@ def _single_call(params, speed_mps, grade_rad, data):
         return hit[1]
     p = params
     tables = _tables(data) if covers(p) else None
-    loop = None if tables is None else loop_for(data)
+    loop = None if tables is None else loop_for(data, run_one)
     if loop is None:
         return None
     k, a, b, sf_max = p.motor_torque_scale, p.regen_a, p.regen_b, p.regen_max_fraction
@@ -719,3 +824,7 @@ def single_run(params, speed_mps, grade_rad, data):
                            rows["dQ_Ah"], rows["SOC_end"], rows["recharge"], rows["SOC_next"], 0)
     finite = counts[0, 2] == 0 and (grade_rad is None or bool(np.isfinite(grade_rad).all()))
     return cols, battery, finite
+
+
+run_one.no_nrt = True
+run_interleaved.no_nrt = True

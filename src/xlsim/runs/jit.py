@@ -128,7 +128,10 @@ def _njit(numba, fn, inline=False, bind=()):
         obj = glob.get(name)
         if isinstance(obj, types.FunctionType) and (
                 obj.__module__.startswith("xlsim.physics.") or obj.__module__ == fn.__module__):
-            glob[name] = _njit(numba, obj, True)  # a physics function, or the loop's helper
+            if getattr(obj, "no_nrt", False):  # a loop of its own, called once (see below)
+                glob[name] = _njit(numba, obj, False, bind)
+            else:
+                glob[name] = _njit(numba, obj, True)  # a physics function, or a loop's helper
         elif isinstance(obj, types.ModuleType) and obj.__name__.startswith("xlsim.physics."):
             # a physics module used as ``road_load.f(...)``: its functions that are named here
             view = types.ModuleType(obj.__name__)
@@ -145,8 +148,16 @@ def _njit(numba, fn, inline=False, bind=()):
     bound = "".join(f"_{f.__name__}" for _, f in bind)
     clone.__qualname__ = f"{fn.__qualname__}{bound}_{_source_digest()}{'_i' if inline else ''}"
     # the functions it calls are inlined into it by numba (a call would pass its arrays with a
-    # reference count each time); one function compiled on its own is a function
-    opts = dict(_OPTS, inline="always") if inline else _OPTS
+    # reference count each time); one function compiled on its own is a function. A loop
+    # marked ``no_nrt`` (it makes no array) is compiled without numba's reference counting:
+    # the arrays it hands to the functions inlined into it are then not counted each time
+    # (numba counts them where an inlined function's array lives across branches of others)
+    if inline:
+        opts = dict(_OPTS, inline="always")
+    elif getattr(fn, "no_nrt", False):
+        opts = dict(_OPTS, _nrt=False)
+    else:
+        opts = _OPTS
     _compiled[fn, inline, bind] = dispatcher = numba.njit(**opts)(clone)
     return dispatcher
 
@@ -239,7 +250,11 @@ def _compile():
 def compiled(fn, bind=()):
     """The numba dispatcher of a physics function (``cache=True``), compiled with the functions
     it calls, e.g. :func:`xlsim.physics.battery.sequential_battery`; None if numba cannot be
-    loaded. ``bind``: globals of the function replaced in the compiled one (see :func:`_njit`)."""
+    loaded. ``bind``: globals of the function replaced in the compiled one (see :func:`_njit`).
+    A function with the attribute ``no_nrt`` set (a loop that makes no array:
+    :func:`xlsim.runs.fused.run_one`, :func:`xlsim.runs.fused.run_interleaved`) is compiled
+    without numba's reference counting, and called, not inlined, by the functions that name it
+    (with the same ``bind``)."""
     numba = _compile()
     if numba is None:
         return None
