@@ -651,11 +651,11 @@ def summary_run(params, speed_mps, grade_rad, data):
     last = np.empty((1, len(LAST)))
     last[0, 6] = params.charging_power_W  # in: P_chg; out: dV(P_chg, SOC_end)
     loop(*args, sums, counts, last, _NO_TRACE)
-    soc_end, _, p_abs, beyond, soc_max, not_clean, drop_end = last[0].tolist()
+    (soc_end, _, p_abs, beyond, soc_max, not_clean, drop_end), = last.tolist()
     if not_clean:
         return None
-    p_t, ed_m, e_regen, dq = sums[:, 0].tolist()
-    over, recharges, _ = counts[0].tolist()
+    (p_t,), (ed_m,), (e_regen,), (dq,) = sums.tolist()
+    (over, recharges, _), = counts.tolist()
     return {"distance_km": distance_km, "P_T_W": p_t, "ED_m_W": ed_m, "E_regen_W": e_regen,
             "dQ_Ah": dq, "recharges": recharges, "soc_end": soc_end, "over": over,
             "max_abs_power_W": p_abs if n_seconds else 0.0, "seconds_beyond_table": int(beyond),
@@ -671,9 +671,11 @@ def _single_call(params, speed_mps, grade_rad, data):
     m, g, bt = data.motor, data.generator, data.battery
     key = ("call", id(params), id(speed_mps), id(grade_rad), id(m), id(g), id(bt))
     hit = _SINGLE.get(key)
-    if hit is not None and all(x is y for x, y in zip(hit[0], (params, speed_mps, grade_rad,
-                                                                m, g, bt))):
-        return hit[1]
+    if hit is not None:
+        was = hit[0]
+        if (was[0] is params and was[1] is speed_mps and was[2] is grade_rad and was[3] is m
+                and was[4] is g and was[5] is bt):
+            return hit[1]
     p = params
     tables = _tables(data) if covers(p) else None
     loop = None if tables is None else loop_for(data, run_one)
@@ -692,6 +694,11 @@ def _single_call(params, speed_mps, grade_rad, data):
     if kept and isinstance(p, Parameters) and ("drops", id(p), id(bt)) in _SINGLE and (
             grade_rad is None or (isinstance(grade_rad, np.ndarray)
                                   and not grade_rad.flags.writeable)):
+        # kept: the compiled function for these arguments' types, called without numba's
+        # dispatch (the types of ~23 arguments resolved on each call, about 1.3 us)
+        outputs = (np.empty((len(SUMS), 1)), np.zeros((1, 3), dtype=np.int64),
+                   np.empty((1, len(LAST))), _NO_TRACE)
+        call = (_jit.entry_point(loop, call[1] + outputs),) + call[1:]
         if len(_SINGLE) > 32:
             _SINGLE.clear()
         _SINGLE[key] = ((params, speed_mps, grade_rad, m, g, bt), call)

@@ -261,6 +261,21 @@ def compiled(fn, bind=()):
     return _njit(numba, fn, bind=tuple(bind))
 
 
+def entry_point(dispatcher, args):
+    """The compiled function of ``dispatcher`` for the types of ``args`` (compiled, or loaded
+    from numba's cache, now), to be called with arguments of exactly these types: numba's
+    dispatcher resolves the type of every argument on each call (about 60 ns each), which a
+    caller that keeps its arguments (:func:`xlsim.runs.fused.summary_run`) need not repeat.
+    The dispatcher itself where that fails."""
+    numba = _compile()
+    if numba is None:
+        return dispatcher
+    try:
+        return dispatcher.compile(tuple(numba.typeof(a) for a in args))
+    except Exception:  # pragma: no cover - numba's internals; the dispatcher does the same
+        return dispatcher
+
+
 def readonly(x, dtype=np.float64):
     """A C-contiguous, read-only view (so that every call has the same numba signature: one
     compilation, one cache entry, whether the caller's array was writable or not)."""

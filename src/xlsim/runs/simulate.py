@@ -110,11 +110,14 @@ _T_0_60: dict[int, tuple] = {}
 
 def _t_0_60_of(acc: Acceleration):
     """``acc.t_0_60_rows_s()``, kept with a run kept by :func:`_acceleration_of` (its arrays are
-    read-only: the time cannot change)."""
+    read-only: the time cannot change); one time (a 0-d array) as a Python float (the same
+    value: the summary's arithmetic on it then stays in floats)."""
     hit = _T_0_60.get(id(acc))
     if hit is not None and hit[0] is acc:
         return hit[1]
     t = acc.t_0_60_rows_s()
+    if isinstance(t, np.ndarray) and t.ndim == 0:
+        t = float(t)
     if unchangeable(acc.net_force_N) and unchangeable(acc.dt_s):
         if isinstance(t, np.ndarray):
             t.flags.writeable = False
@@ -554,11 +557,12 @@ def summarise_totals(p: Parameters, cycle, totals: dict, acc: Acceleration, data
     values, defined = summary_columns(
         p, distance, totals["P_T_W"], totals["ED_m_W"], totals["E_regen_W"], dq_total, n,
         soc_end, over, t_0_60, data.battery, mode, totals.get("charging_drops_V"))
-    vals = {k: (int(v) if k in _COUNT_KEYS else float(v)) if defined[k] else None
-            for k, v in values.items()}
+    summary = {"cycle": getattr(cycle, "name", "cycle")}
+    for k, v in values.items():
+        summary[k] = (int(v) if k in _COUNT_KEYS else float(v)) if defined[k] else None
     if distance <= 0:
         warnings.append("the cycle covers no distance: values per 100 km are undefined (null)")
-    ed = vals["ED_el_MJ_per_100km" if mode == "cd" else "ED_f_MJ_per_100km"]
+    ed = summary["ED_el_MJ_per_100km" if mode == "cd" else "ED_f_MJ_per_100km"]
     if ed is not None and ed < 0:
         warnings.append(
             f"the energy demand is negative ({ed:.4g} MJ/100 km): the cycle recovers more than the "
@@ -569,12 +573,13 @@ def summarise_totals(p: Parameters, cycle, totals: dict, acc: Acceleration, data
         warnings.append(
             f"the state of charge rises above 1 (to {soc_max:.4g}): regeneration puts in more "
             f"charge than the battery holds (MODEL.md 5 does not cap SOC)")
-    summary = {"cycle": getattr(cycle, "name", "cycle"), **vals}
     return summary, warnings
 
 
 _COUNT_KEYS = frozenset(("recharges", "seconds_over_capability"))  # integers in a summary
 _PER_100KM = frozenset(k for k in SUMMARY_KEYS if k.endswith("per_100km"))
+_DEFINED_SCALAR = {d: {k: d if k in _PER_100KM else True for k in SUMMARY_KEYS[1:]}
+                   for d in (True, False)}  # _summary_columns' defined, one run, by L_DC > 0
 
 
 def summary_columns(p, distance_km, traction_W_s, motor_W_s, regen_W_s, dQ_total_Ah, recharges,
@@ -651,7 +656,10 @@ def _summary_columns(p, distance_km, traction_W_s, motor_W_s, regen_W_s, dQ_tota
               "ED_f_MJ_per_100km": ed_f, "efficiency": efficiency, "traction_efficiency": traction,
               "range_km": range_km, "seconds_over_capability": seconds_over_capability,
               "t_0_60_s": t_0_60_s}
-    defined = {k: with_distance if k in _PER_100KM else always for k in values}
+    if scalar:  # the same as below, from a kept dict (one run: Python bools)
+        defined = dict(_DEFINED_SCALAR[bool(has_distance)])
+    else:
+        defined = {k: with_distance if k in _PER_100KM else always for k in values}
     defined.update(efficiency=with_distance & (ed != 0),
                    traction_efficiency=with_distance & (ed_m != 0),
                    range_km=with_distance & (mode == "cd") & (dQ_total_Ah > 0),
