@@ -50,7 +50,7 @@ import numpy as np
 from ..core.params import Parameters
 from ..physics import driveline, motor, regen, road_load
 from . import jit as _jit
-from ..physics.battery import (INTERLEAVE, BatteryTrace, battery_power_W, battery_second,
+from ..physics.battery import (BatteryTrace, battery_power_W, battery_second,
                                charging_drops_V)
 from ..physics.maps import (bilinear_value, cell_of, interpolate_cell, lerp, rpm_from_rad_per_s,
                             shares_axis)
@@ -82,6 +82,12 @@ power P_chg (W) there before the call)."""
 
 SUMS = ("P_T_W", "ED_m_W", "E_regen_W", "dQ_Ah")
 """The per-second values an untraced run sums along time (rows of ``sums_out``)."""
+
+INTERLEAVE = 16
+"""Variants :func:`run_variants` advances together, second by second (their recursions are
+independent, so the CPU overlaps them; :data:`xlsim.physics.battery.INTERLEAVE`, 8, is the
+compiled battery's): 16 measured 1.5 % faster than 8 on 10,000 x UDDS with the loop's seconds
+in :func:`variant_second` (the same numbers: the same operations per variant)."""
 
 _NO_TRACE = np.empty((len(TRACE), 0))  # ``trace_out`` of an untraced run
 _NO_SUMS = np.empty((len(SUMS), 0))  # ``sums_out`` of a traced run
@@ -290,19 +296,19 @@ def run_variants(prm, speed_mps, accel_mps2, grade_rad, m_torque, m_speed, m_eff
     Writes, per variant r: ``counts_out[r]`` = (seconds over capability, recharges, traced
     seconds with a value that is not finite; the caller sets the last to 0),
     ``last_out[r]`` = (SOC at the end of the cycle, largest P_i in W: the peak discharge when
-    positive), and where ``last_out`` has the width of :data:`LAST` (an untraced single run)
-    the checks after them; ``sums_out[:, r]`` (len(:data:`SUMS`), n) the sums along time of the per-second
+    positive; an untraced single run with the checks of :data:`LAST` after them is
+    :func:`run_one`); ``sums_out[:, r]`` (len(:data:`SUMS`), n) the sums along time of the per-second
     values when ``trace_out`` is (len(:data:`TRACE`), 0), else ``trace_out[:, i]`` every column
     of second i (one variant). The sums are added in the order of the seconds, in the loop (no
     per-second array is written): P_T, ED_m and E_regen are never negative, so their rounding
     error is at most N eps relative (1.5e-13 for UDDS); dQ, of either sign, is summed with an
     error-free transformation (:func:`_add_exactly`, the compensation added at the end unless
     it is not finite), so all four are within 1e-12 relative of numpy's pairwise sums.
-    :data:`~xlsim.physics.battery.INTERLEAVE` variants advance together, second by second
+    :data:`INTERLEAVE` variants advance together, second by second
     (their recursions are independent, so the CPU overlaps them; the same operations per
     variant, so the same numbers as one after the other). Each second of each variant is
-    :func:`variant_second`; an untraced single run is :func:`run_one` (the same seconds and
-    checks, its state in local variables).
+    :func:`variant_second`; an untraced single run is :func:`run_one` (the same seconds, its
+    state in local variables, and the single run's checks).
 
     What depends on the speed only is looked up once per second for all variants when they
     share it (untraced, more than one variant): :func:`machine_speed` where every row has the
@@ -324,20 +330,20 @@ def run_variants(prm, speed_mps, accel_mps2, grade_rad, m_torque, m_speed, m_eff
                     last_out, trace_out, np.empty((n_pre, 7)),
                     np.empty((n_pre, 2), dtype=np.int64), np.empty(n_sf), np.empty(B),
                     np.empty(B, dtype=np.int64), np.empty(B, dtype=np.int64), np.empty(B),
-                    np.empty(B), np.empty((5, B)), np.empty((5, B)))
+                    np.empty(B), np.empty((5, B)))
 
 
 def run_interleaved(prm, speed_mps, accel_mps2, grade_rad, m_torque, m_speed, m_eff,
                     m_curve_speed, m_curve, g_torque, g_speed, g_eff, g_curve_speed, g_curve,
                     max_speed_rpm, b_power, b_soc, b_drop, per_unit, sums_out, counts_out,
                     last_out, trace_out, pre, pre_cell, pre_sf, qs, over_counts,
-                    recharge_counts, lasts, peaks, acc, seen):
+                    recharge_counts, lasts, peaks, acc):
     """The loop of :func:`run_variants`, which gives it its work arrays: ``pre`` (N, 7) and
     ``pre_cell`` (N, 2), the speed side of each second where the variants share it (else
     (0, 7) and (0, 2)), ``pre_sf`` (N,) their SF (else (0,)), and the interleaved variants'
-    state, each (:data:`~xlsim.physics.battery.INTERLEAVE`,): Q_i, the seconds over
+    state, each (:data:`INTERLEAVE`,): Q_i, the seconds over
     capability, the recharges, the last SOC, the peak P_i, and (5, INTERLEAVE) the sums (those
-    of :data:`SUMS`, then dQ's compensation) and the checks (:func:`_seen`). Compiled without
+    of :data:`SUMS`, then dQ's compensation). Compiled without
     numba's reference counting (``no_nrt``, see :func:`xlsim.runs.jit.compiled`): it makes no
     array, and the arrays it hands to :func:`variant_second` are borrowed for the call."""
     n = prm.shape[0]
@@ -355,8 +361,6 @@ def run_interleaved(prm, speed_mps, accel_mps2, grade_rad, m_torque, m_speed, m_
     for i in range(pre_sf.shape[0]):
         pre_sf[i] = regen.speed_factor(speed_mps[i], prm[0, 10], prm[0, 11], prm[0, 12])
     B = INTERLEAVE  # (qs.shape[0]; a constant to the compiler)
-    stats = not full and last_out.shape[1] >= len(LAST)  # a single run's checks, untraced
-    p_edge = b_power[b_power.shape[0] - 1]
     for r0 in range(0, n, B):
         nb = min(B, n - r0)
         for kk in range(nb):
@@ -367,19 +371,19 @@ def run_interleaved(prm, speed_mps, accel_mps2, grade_rad, m_torque, m_speed, m_
             peaks[kk] = -np.inf
             for c in range(5):
                 acc[c, kk] = 0.0
-                seen[c, kk] = SEEN_START[c]
         for i in range(N):
             for kk in range(nb):
                 r = r0 + kk
+                row = _row(prm, r)
                 if speed_alike:
                     side = (pre[i, 0], pre[i, 1], pre[i, 2], pre_cell[i, 0], pre[i, 3],
                             pre[i, 4], pre_cell[i, 1], pre[i, 5], pre[i, 6])
                 else:
-                    side = _speed_side(speed_mps[i], prm[r, 6], prm[r, 7], m_speed,
+                    side = _speed_side(speed_mps[i], row[6], row[7], m_speed,
                                        m_curve_speed, m_curve, g_speed, g_curve_speed, g_curve,
                                        per_unit)
                 values, q_next = variant_second(
-                    i, speed_mps, accel_mps2, grade_rad, _row(prm, r), qs[kk], side, sf_alike,
+                    i, speed_mps, accel_mps2, grade_rad, row, qs[kk], side, sf_alike,
                     pre_sf[i] if sf_alike else 0.0, full, m_torque, m_eff, g_torque, g_eff,
                     max_speed_rpm, b_power, b_soc, b_drop, per_unit)
                 if values[12] != 0.0:
@@ -401,15 +405,10 @@ def run_interleaved(prm, speed_mps, accel_mps2, grade_rad, m_torque, m_speed, m_
                     acc[1, kk] += values[14]
                     acc[2, kk] += values[19]
                     acc[3, kk], acc[4, kk] = _add_exactly(acc[3, kk], acc[4, kk], values[26])
-                    if stats:
-                        seen[0, kk], seen[1, kk], seen[2, kk], seen[3, kk], seen[4, kk] = _seen(
-                            (seen[0, kk], seen[1, kk], seen[2, kk], seen[3, kk], seen[4, kk]),
-                            values, speed_mps, accel_mps2, grade_rad, i, p_edge)
                 qs[kk] = q_next
         for kk in range(nb):
             _put(r0 + kk, counts_out, last_out, sums_out, over_counts[kk], recharge_counts[kk],
-                 lasts[kk], peaks[kk], (seen[0, kk], seen[1, kk], seen[2, kk], seen[3, kk],
-                                        seen[4, kk]), stats,
+                 lasts[kk], peaks[kk], SEEN_START, False,
                  (acc[0, kk], acc[1, kk], acc[2, kk], acc[3, kk], acc[4, kk]), not full, N,
                  b_power, b_soc, b_drop, per_unit)
 
