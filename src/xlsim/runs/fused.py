@@ -1,7 +1,8 @@
 """The fused per-second loop of the compiled path (issue 13): paper 2.1-2.5 of one variant, one
 second after the other, by the physics functions themselves.
 
-For each variant and each second the loop :func:`run_variants` calls the functions of
+For each variant and each second the loop :func:`run_variants` calls
+:func:`variant_second`, which calls the functions of
 :mod:`xlsim.physics` on that second's floats, in the order of :func:`xlsim.runs.simulate.per_second`
 and :func:`xlsim.runs.simulate.simulate_modes`: 2.1 :mod:`~xlsim.physics.road_load`, 2.2
 :mod:`~xlsim.physics.driveline`, 2.3 :mod:`~xlsim.physics.motor` with the map lookups of
@@ -25,7 +26,7 @@ Not covered (the callers use the numpy per-second path there, with the compiled 
 gearboxes (the shift strategy :func:`xlsim.runs.simulate.choose_gears` compares gears across a
 second's arrays) and the ICV.
 
-Three things make it fast without changing a number (tests/test_fused.py):
+Four things make it fast without changing a number (tests/test_fused.py):
 
 * variants sharing the tire radius and ratio share the speed side of each second
   (:func:`machine_speed`: tire and machine speed, the speed cells, the max-torque curves), and
@@ -37,7 +38,11 @@ Three things make it fast without changing a number (tests/test_fused.py):
 * a single run (:func:`xlsim.runs.simulate.simulate` with the compiled path) takes its
   summary from the loop's totals (:func:`summary_run`, which also answers the checks of
   MODEL.md 10 that the table would) and makes the per-second table when it is first read
-  (:class:`LazyColumns`, by :func:`single_run`).
+  (:class:`LazyColumns`, by :func:`single_run`);
+* that single run has a loop of its own, :func:`run_one`: the same seconds
+  (:func:`variant_second`) with its state in local variables, not in the interleaved arrays
+  of :func:`run_interleaved` (the batch's); both loops are compiled without numba's reference
+  counting (``no_nrt``, :func:`xlsim.runs.jit.compiled`).
 
 The results equal the numpy path to rounding (tests/test_fused.py asks 1e-12 relative; most
 values are bit-for-bit: the same operations in the same order on the same floats).
