@@ -171,8 +171,17 @@ def test_kept_charging_drops_follow_the_parameter_set_and_table():
     b = data.battery
     writable = type(b)(b.power_W.copy(), b.soc.copy(), b.voltage_drop_V.copy(), "copy")
     p = Parameters()
-    assert fused._single_drops(p, writable) == fused._single_drops(p, b)
+    assert fused.kept_charging_drops_V(p, writable) == fused.kept_charging_drops_V(p, b)
     assert ("drops", id(p), id(writable)) not in fused._SINGLE
+    # a read-only view of arrays that can change is not kept either (numpy's path and the
+    # compiled one share this function)
+    base = b.voltage_drop_V.copy()
+    view = base.view()
+    view.flags.writeable = False
+    viewed = type(b)(b.power_W, b.soc, view, "view")
+    assert fused.kept_charging_drops_V(p, viewed) == fused.kept_charging_drops_V(p, b)
+    assert ("drops", id(p), id(viewed)) not in fused._SINGLE
+    assert ("drops", id(p), id(b)) in fused._SINGLE
 
 
 @pytest.mark.parametrize("rule", ["paper", "midpoint"])

@@ -58,7 +58,7 @@ from . import jit as _jit
 from ..physics.battery import (BatteryTrace, battery_power_W, battery_second,
                                charging_drops_V)
 from ..physics.maps import (bilinear_value, cell_of, interpolate_cell, lerp, rpm_from_rad_per_s,
-                            shares_axis)
+                            shares_axis, unchangeable)
 
 PARAMS = ("mass_kg", "rolling_resistance_used", "air_density_kg_per_m3", "drag_area_m2",
           "spin_loss_used_N_per_mps", "rotational_inertia_factor", "tire_radius_m", "ratio",
@@ -560,18 +560,18 @@ def _single_row(params) -> np.ndarray:
     return row
 
 
-def _single_drops(params, table):
+def kept_charging_drops_V(params, table):
     """:func:`xlsim.physics.battery.charging_drops_V` of one run's parameter set and battery
-    table, kept for the same (frozen) :class:`~xlsim.core.params.Parameters` and table objects
-    whose arrays are read-only (they do not depend on the cycle)."""
+    table (V), kept for the same frozen :class:`~xlsim.core.params.Parameters` and table objects
+    whose arrays cannot change (:func:`~xlsim.physics.maps.unchangeable`): they do not depend
+    on the cycle, so several cycles and both modes share them. Used by both single-run paths."""
     key = ("drops", id(params), id(table))
     hit = _SINGLE.get(key)
     if hit is not None and hit[0] is params and hit[1] is table:
         return hit[2]
     drops = charging_drops_V(table, params.charging_power_W, params.soc_initial, params.soc_min)
-    if isinstance(params, Parameters) and not any(
-            np.asarray(x).flags.writeable
-            for x in (table.power_W, table.soc, table.voltage_drop_V)):
+    if isinstance(params, Parameters) and all(
+            unchangeable(x) for x in (table.power_W, table.soc, table.voltage_drop_V)):
         if len(_SINGLE) > 32:
             _SINGLE.clear()
         _SINGLE[key] = (params, table, drops)
@@ -693,7 +693,7 @@ def _single_call(params, speed_mps, grade_rad, data):
     v_s, acc, distance_km = _single_cycle(p, speed_mps)
     grade = None if grade_rad is None else _jit.readonly(grade_rad)
     call = (loop, (_single_row(p), v_s, acc, grade, *tables), v_s.size, distance_km,
-            _single_drops(p, bt))
+            kept_charging_drops_V(p, bt))
     kept = ("cycle", id(speed_mps), getattr(p, "step_rule", "paper")) in _SINGLE  # read-only
     if kept and isinstance(p, Parameters) and ("drops", id(p), id(bt)) in _SINGLE and (
             grade_rad is None or (isinstance(grade_rad, np.ndarray)

@@ -538,7 +538,7 @@ def summarise(p: Parameters, cycle, cols, trace, acc: Acceleration, data: Vehicl
               "over": int(cols["over_capability"].sum()), "max_abs_power_W": p_max,
               "seconds_beyond_table": int(np.sum(np.abs(power) > edge)) if p_max > edge else 0,
               "soc_max": float(trace.soc_next.max()) if trace.soc_next.size else 0.0,
-              "charging_drops_V": _charging_drops_of(p, data.battery)}
+              "charging_drops_V": _fused.kept_charging_drops_V(p, data.battery)}
     return summarise_totals(p, cycle, totals, acc, data, mode)
 
 
@@ -558,23 +558,6 @@ def _distance_km_of(v_s) -> float:
             _KEPT.clear()
         _KEPT[key] = (v_s, distance)
     return distance
-
-
-def _charging_drops_of(p, table: VoltageDropTable):
-    """:func:`xlsim.physics.battery.charging_drops_V` of a parameter set and battery table (V),
-    kept for a frozen :class:`~xlsim.core.params.Parameters` and a table whose arrays are
-    read-only (they do not depend on the cycle: several cycles, both modes)."""
-    key = ("drops", id(p), id(table))
-    hit = _KEPT.get(key)
-    if hit is not None and hit[0] is p and hit[1] is table:
-        return hit[2]
-    drops = bat.charging_drops_V(table, p.charging_power_W, p.soc_initial, p.soc_min)
-    if isinstance(p, Parameters) and all(unchangeable(x) for x in (
-            table.power_W, table.soc, table.voltage_drop_V)):
-        if len(_KEPT) >= 64:
-            _KEPT.clear()
-        _KEPT[key] = (p, table, drops)
-    return drops
 
 
 def summarise_totals(p: Parameters, cycle, totals: dict, acc: Acceleration, data: VehicleData,
