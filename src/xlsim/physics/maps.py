@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..core.kept import MISSING, KeptByIdentity
 from ..core.records import frozen_record
 
 RAD_PER_S_PER_RPM = 2.0 * np.pi / 60.0
@@ -136,21 +137,19 @@ class Axis:
         return i, xc
 
 
-_AXES: dict[int, tuple[np.ndarray, Axis]] = {}
+_AXES = KeptByIdentity(65)  # an axis array -> its Axis (cleared above 64)
 
 
 def prepared_axis(axis) -> Axis:
     """The :class:`Axis` of an axis array (cached while the array lives; an Axis is returned as is)."""
     if isinstance(axis, Axis):
         return axis
-    hit = _AXES.get(id(axis))
-    if hit is not None and hit[0] is axis:
-        return hit[1]
+    ax = _AXES.get(axis)
+    if ax is not MISSING:
+        return ax
     ax = Axis(axis)
     if isinstance(axis, np.ndarray):
-        if len(_AXES) > 64:
-            _AXES.clear()
-        _AXES[id(axis)] = (axis, ax)
+        _AXES.keep(ax, axis)
     return ax
 
 
@@ -338,23 +337,20 @@ def _unscaled(torque_Nm, torque_scale):
     return t if _is_one(torque_scale) else t / torque_scale
 
 
-_STACKED: dict[tuple[int, int], tuple[MachineMap, MachineMap, np.ndarray]] = {}
+_STACKED = KeptByIdentity(17)  # two maps -> their stacked efficiency tables (cleared above 16)
 
 
 def _stacked(first: MachineMap, second: MachineMap) -> np.ndarray:
     """The efficiency tables of two maps on the same axes, one above the other (cached)."""
-    key = (id(first), id(second))
-    hit = _STACKED.get(key)
-    if hit is None or hit[0] is not first or hit[1] is not second:
-        if len(_STACKED) > 16:
-            _STACKED.clear()
-        hit = (first, second, np.concatenate([np.asarray(first.efficiency, dtype=float),
-                                              np.asarray(second.efficiency, dtype=float)]))
-        _STACKED[key] = hit
-    return hit[2]
+    table = _STACKED.get2(first, second)
+    if table is MISSING:
+        table = _STACKED.keep2(np.concatenate([np.asarray(first.efficiency, dtype=float),
+                                               np.asarray(second.efficiency, dtype=float)]),
+                               first, second)
+    return table
 
 
-_SHARED: dict[tuple[int, int], tuple[np.ndarray, np.ndarray, bool]] = {}
+_SHARED = KeptByIdentity(65)  # two read-only axes -> whether they are the same points (above 64)
 
 
 def unchangeable(a) -> bool:
@@ -373,13 +369,10 @@ def shares_axis(a, b) -> bool:
     while both live, so the comparison is made once, not on every run."""
     if a is b:
         return True
-    key = (id(a), id(b))
-    hit = _SHARED.get(key)
-    if hit is not None and hit[0] is a and hit[1] is b:
-        return hit[2]
+    same = _SHARED.get2(a, b)
+    if same is not MISSING:
+        return same
     same = a.shape == b.shape and bool(np.array_equal(a, b))
     if unchangeable(a) and unchangeable(b):
-        if len(_SHARED) > 64:
-            _SHARED.clear()
-        _SHARED[key] = (a, b, same)
+        _SHARED.keep2(same, a, b)
     return same
