@@ -59,6 +59,7 @@ import numpy as np
 
 from ..core.cycles import cycle_arrays
 from ..core.errors import ParameterError, PerformanceError, XlsimError
+from ..core.kept import MISSING, KeptByIdentity
 from ..core.params import (EXTRA_GEAR_NAMES, GEAR_EFFICIENCY_NAMES, GEAR_RATIO_NAMES, NAMES,
                            ROAD_LOAD_NAMES, SPECS, Parameters, RoadLoadMixin, ParameterMethods,
                            check_bev_gears)
@@ -783,18 +784,14 @@ def summaries(table, cycle, *, preset: str = "compact", mode: str = "cd", data=N
     return out
 
 
-_MACHINES: dict[int, tuple[Any, _Machines]] = {}
+_MACHINES = KeptByIdentity(16)  # bounded: a calibration fit makes new data at every step
 
 
 def _machines_for(data) -> _Machines:
-    key = id(data)
-    hit = _MACHINES.get(key)
-    if hit is None or hit[0] is not data:
-        if len(_MACHINES) >= 16:  # bounded: a calibration fit makes new data at every step
-            _MACHINES.clear()
-        hit = (data, _Machines(data.motor, data.generator))
-        _MACHINES[key] = hit
-    return hit[1]
+    machines = _MACHINES.get(data)
+    if machines is MISSING:
+        machines = _MACHINES.keep(_Machines(data.motor, data.generator), data)
+    return machines
 
 
 def _frame(pt: ParameterTable, cycle_names: list[str], per_cycle: list[dict], as_frame: bool):
