@@ -13,6 +13,7 @@ import numpy as np
 
 from ..core.cycles import cycle_arrays
 from ..core.errors import ParameterError, XlsimError
+from ..core.kept import MISSING, KeptByIdentity
 from ..core.params import MJ_PER_KWH, Parameters
 from ..physics import battery as bat
 from ..physics import driveline, motor, regen, road_load
@@ -80,7 +81,7 @@ def acceleration_for(params: Parameters, motor_map: MachineMap, torque_scale: fl
         p.motor_torque_scale if torque_scale is None else torque_scale, grip_force_of(p))
 
 
-_ACCELERATIONS: dict[tuple[int, int], tuple] = {}
+_ACCELERATIONS = KeptByIdentity(32)
 
 
 def _acceleration_of(params: Parameters, motor_map: MachineMap) -> Acceleration:
@@ -88,10 +89,9 @@ def _acceleration_of(params: Parameters, motor_map: MachineMap) -> Acceleration:
     same parameter set and motor map objects: several cycles, both modes). Both are immutable
     (frozen; a map whose arrays are writable is not kept), and the run's arrays are made
     read-only, so what a caller is handed cannot change a later result."""
-    key = (id(params), id(motor_map))
-    hit = _ACCELERATIONS.get(key)
-    if hit is not None and hit[0] is params and hit[1] is motor_map:
-        return hit[2]
+    acc = _ACCELERATIONS.get2(params, motor_map)
+    if acc is not MISSING:
+        return acc
     acc = acceleration_for(params, motor_map)
     if isinstance(params, Parameters) and not any(
             np.asarray(getattr(motor_map, k)).flags.writeable
@@ -99,31 +99,27 @@ def _acceleration_of(params: Parameters, motor_map: MachineMap) -> Acceleration:
         for value in vars(acc).values():
             if isinstance(value, np.ndarray):
                 value.flags.writeable = False
-        if len(_ACCELERATIONS) >= 32:
-            _ACCELERATIONS.clear()
-        _ACCELERATIONS[key] = (params, motor_map, acc)
+        _ACCELERATIONS.keep2(acc, params, motor_map)
     return acc
 
 
-_T_0_60: dict[int, tuple] = {}
+_T_0_60 = KeptByIdentity(32)
 
 
 def _t_0_60_of(acc: Acceleration):
     """``acc.t_0_60_rows_s()``, kept with a run kept by :func:`_acceleration_of` (its arrays are
     read-only: the time cannot change); one time (a 0-d array) as a Python float (the same
     value: the summary's arithmetic on it then stays in floats)."""
-    hit = _T_0_60.get(id(acc))
-    if hit is not None and hit[0] is acc:
-        return hit[1]
+    t = _T_0_60.get(acc)
+    if t is not MISSING:
+        return t
     t = acc.t_0_60_rows_s()
     if isinstance(t, np.ndarray) and t.ndim == 0:
         t = float(t)
     if unchangeable(acc.net_force_N) and unchangeable(acc.dt_s):
         if isinstance(t, np.ndarray):
             t.flags.writeable = False
-        if len(_T_0_60) >= 32:
-            _T_0_60.clear()
-        _T_0_60[id(acc)] = (acc, t)
+        _T_0_60.keep(t, acc)
     return t
 
 
@@ -219,27 +215,25 @@ def tire_patch(params, speed_mps, grade_rad=None) -> dict[str, np.ndarray]:
             "Omega_T_rad_per_s": road_load.wheel_speed_rad_per_s(v_s, p.tire_radius_m)}
 
 
-_CYCLES: dict[int, tuple] = {}
+_CYCLES = KeptByIdentity(32)
 
 
 def _cycle_inputs(cycle):
     """:func:`xlsim.core.cycles.cycle_arrays` of a cycle and its top speed (m/s): kept for a
     cycle whose arrays are read-only (a bundled or loaded cycle: frozen, they cannot change)."""
-    hit = _CYCLES.get(id(cycle))
-    if hit is not None and hit[0] is cycle:
-        return hit[1]
+    out = _CYCLES.get(cycle)
+    if out is not MISSING:
+        return out
     v, grade = cycle_arrays(cycle)
     out = (v, grade, float(np.max(v)) if v.size else 0.0)
     if unchangeable(v) and v is getattr(cycle, "speed_mps", None) and (
             grade is None or unchangeable(grade)) and unchangeable(
             getattr(cycle, "grade_rad", None)):
-        if len(_CYCLES) >= 32:
-            _CYCLES.clear()
-        _CYCLES[id(cycle)] = (cycle, out)
+        _CYCLES.keep(out, cycle)
     return out
 
 
-_SPEED_CONSTANTS: dict[int, tuple] = {}
+_SPEED_CONSTANTS = KeptByIdentity(32)
 
 
 def _speed_constants(v: np.ndarray) -> tuple[np.ndarray, ...]:
@@ -248,17 +242,15 @@ def _speed_constants(v: np.ndarray) -> tuple[np.ndarray, ...]:
     everywhere (one gear). Kept for
     a read-only trace (a cycle's speeds, which a result's ``v_mps`` already shares), then made
     read-only themselves and shared by the results of every run on that trace."""
-    hit = _SPEED_CONSTANTS.get(id(v))
-    if hit is not None and hit[0] is v:
-        return hit[1]
+    const = _SPEED_CONSTANTS.get(v)
+    if const is not MISSING:
+        return const
     const = (road_load.acceleration_mps2(v), np.arange(v.size, dtype=float), np.zeros(v.size),
              np.ones(v.size))
     if unchangeable(v):
         for x in const:
             x.flags.writeable = False
-        if len(_SPEED_CONSTANTS) >= 32:
-            _SPEED_CONSTANTS.clear()
-        _SPEED_CONSTANTS[id(v)] = (v, const)
+        _SPEED_CONSTANTS.keep(const, v)
     return const
 
 
@@ -368,19 +360,16 @@ def _zero_torque_rows(m: MachineMap, g: MachineMap):
     efficiency is finite and within [-1e300, 1e300] (so z00 + 0 (z10 - z00) = z00,
     :func:`xlsim.physics.maps.interpolate_cell`). None otherwise. Kept for maps whose arrays are
     read-only."""
-    key = ("zero rows", id(m), id(g))
-    hit = _KEPT.get(key)
-    if hit is not None and hit[0] is m and hit[1] is g:
-        return hit[2]
+    rows = _KEPT.get2(m, g)
+    if rows is not MISSING:
+        return rows
     rows = None
     tables = [np.asarray(x.efficiency, dtype=float) for x in (m, g)]
     if all(float(x.torque_Nm[0]) >= 0.0 for x in (m, g)) and all(
             np.all(np.abs(t) <= 1e300) for t in tables):
         rows = (np.concatenate([t[0] for t in tables]), tables[0].shape[1])
     if all(unchangeable(x.efficiency) and unchangeable(x.torque_Nm) for x in (m, g)):
-        if len(_KEPT) >= 64:
-            _KEPT.clear()
-        _KEPT[key] = (m, g, rows)
+        _KEPT.keep2(rows, m, g)
     return rows
 
 
@@ -542,21 +531,20 @@ def summarise(p: Parameters, cycle, cols, trace, acc: Acceleration, data: Vehicl
     return summarise_totals(p, cycle, totals, acc, data, mode)
 
 
-_KEPT: dict[tuple, tuple] = {}  # a single run's values of read-only or frozen inputs (below)
+# a single run's values of read-only inputs (below): a map pair's zero-torque rows (get2) and a
+# speed array's distance (get) in one store, forgotten together
+_KEPT = KeptByIdentity(64)
 
 
 def _distance_km_of(v_s) -> float:
     """L_DC of the evaluation speeds (:func:`xlsim.physics.road_load.cycle_distance_km`, km),
     kept for a read-only array (a cycle's speeds under the paper's step rule)."""
-    key = ("distance", id(v_s))
-    hit = _KEPT.get(key)
-    if hit is not None and hit[0] is v_s:
-        return hit[1]
+    distance = _KEPT.get(v_s)
+    if distance is not MISSING:
+        return distance
     distance = float(road_load.cycle_distance_km(v_s))
     if unchangeable(v_s):
-        if len(_KEPT) >= 64:
-            _KEPT.clear()
-        _KEPT[key] = (v_s, distance)
+        _KEPT.keep(distance, v_s)
     return distance
 
 
