@@ -30,6 +30,21 @@ def test_two_objects_are_matched_in_order_and_both_by_identity():
     assert kept.get(a) is MISSING  # one object is not the pair
 
 
+def test_a_tuple_of_objects_is_matched_element_by_element_by_identity():
+    kept = KeptByIdentity(8)
+    a, b, c = object(), object(), object()
+    kept.keep_tuple("abc", (a, b, c))
+    kept.keep2("ab", a, b)
+    assert kept.get_tuple((a, b, c)) == "abc"
+    assert kept.get_tuple((a, c, b)) is MISSING and kept.get_tuple((a, b)) is MISSING
+    assert kept.get_tuple((a, b, object())) is MISSING
+    kept.keep_tuple("pair", (a, b))  # a pair by tuple and by get2: two entries, not one
+    assert kept.get2(a, b) == "ab" and kept.get_tuple((a, b)) == "pair"
+    x = np.zeros(2)
+    x.flags.writeable = False
+    assert kept.get_tuple((x.view(), b, c)) is MISSING  # an equal object is not it
+
+
 def test_none_and_falsy_values_are_kept_values_not_misses():
     kept = KeptByIdentity(8)
     a, b = object(), object()
@@ -56,6 +71,8 @@ def test_a_dead_objects_reused_id_is_a_miss():
     assert kept.get(new) is MISSING
     kept._kept[(id(new), id(old))] = (_Thing(), old, "the dead object's value")
     assert kept.get2(new, old) is MISSING
+    kept._kept[(None, id(old), id(new))] = ((old, _Thing()), "the dead object's value")
+    assert kept.get_tuple((old, new)) is MISSING
     kept.keep("new", new)  # a new value replaces the stale entry
     assert kept.get(new) == "new" and kept.get(old) == "old"
 
@@ -89,8 +106,12 @@ def test_bounded_forgets_all_when_full():
     pairs.keep2("ba", objs[1], objs[0])
     pairs.keep2("ac", objs[0], objs[2])
     assert len(pairs) == 1 and pairs.get2(objs[0], objs[1]) is MISSING
+    pairs.keep_tuple("abc", tuple(objs[:3]))  # every arity counts toward the bound
+    pairs.keep_tuple("bcd", tuple(objs[1:]))
+    assert len(pairs) == 1 and pairs.get2(objs[0], objs[2]) is MISSING
+    assert pairs.get_tuple(tuple(objs[1:])) == "bcd"
     pairs.clear()
-    assert len(pairs) == 0 and pairs.get2(objs[0], objs[2]) is MISSING
+    assert len(pairs) == 0 and pairs.get_tuple(tuple(objs[1:])) is MISSING
 
 
 def test_a_bound_below_one_is_refused():

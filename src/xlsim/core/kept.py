@@ -14,12 +14,15 @@ or inlined by hand where a method call would slow a hot path; such a copy says s
 - **Bounded.** At most ``most`` values are held; keeping one more when full first forgets
   them all (a calibration fit or a batch makes new inputs at every step).
 
-A store keeps values of one kind for one or two objects (:meth:`KeptByIdentity.get`,
-:meth:`KeptByIdentity.get2`): plain methods of fixed arity, so that a lookup costs about what the
-hand-written dict lookup did (a hot path of a single run makes several).
+A store keeps values for one or two objects (:meth:`KeptByIdentity.get`,
+:meth:`KeptByIdentity.get2`: plain methods of fixed arity, so that a lookup costs about what the
+hand-written dict lookup did; a numpy single run makes 18) or for a tuple of any length
+(:meth:`KeptByIdentity.get_tuple`, slower: for lookups off the hot paths).
 """
 
 from __future__ import annotations
+
+from operator import is_
 
 __all__ = ["KeptByIdentity", "MISSING"]
 
@@ -29,9 +32,10 @@ MISSING = object()  # what a lookup returns for objects with nothing kept
 class KeptByIdentity:
     """A bounded store of values kept for objects that cannot change (the rule: this module).
 
-    ``get(obj)`` / ``get2(a, b)`` return the value kept for these very objects, or
-    :data:`MISSING`; ``keep(value, obj)`` / ``keep2(value, a, b)`` keep it (the caller has
-    decided that the objects cannot change) and return it. ``most``: the most values held."""
+    ``get(obj)`` / ``get2(a, b)`` / ``get_tuple(objects)`` return the value kept for these very
+    objects, or :data:`MISSING`; ``keep(value, obj)`` / ``keep2(value, a, b)`` /
+    ``keep_tuple(value, objects)`` keep it (the caller has decided that the objects cannot
+    change) and return it. ``most``: the most values held (of every arity together)."""
 
     __slots__ = ("_kept", "most")
 
@@ -70,6 +74,22 @@ class KeptByIdentity:
         if len(kept) >= self.most:
             kept.clear()
         kept[(id(a), id(b))] = (a, b, value)
+        return value
+
+    def get_tuple(self, objects: tuple):
+        """The value kept for these very objects (a tuple, each compared with ``is``), or
+        :data:`MISSING`."""
+        hit = self._kept.get((None, *map(id, objects)))
+        if hit is not None and all(map(is_, hit[0], objects)):
+            return hit[1]
+        return MISSING
+
+    def keep_tuple(self, value, objects: tuple):
+        """Keep ``value`` for the tuple ``objects`` (none may change); as :meth:`keep`."""
+        kept = self._kept
+        if len(kept) >= self.most:
+            kept.clear()
+        kept[(None, *map(id, objects))] = (objects, value)
         return value
 
     def clear(self) -> None:
