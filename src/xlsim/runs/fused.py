@@ -52,6 +52,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..core.kept import MISSING, KeptByIdentity
 from ..core.params import Parameters
 from ..physics import driveline, motor, regen, road_load
 from . import jit as _jit
@@ -465,17 +466,24 @@ def covers(params) -> bool:
     return getattr(params, "n_gears", 2) == 1
 
 
-_TABLES: dict[tuple, tuple] = {}
+# the three tables of a VehicleData -> (the loop's table arguments, both efficiency maps finite,
+# the maps on one speed axis); cleared above 16
+_TABLES = KeptByIdentity(17)
 
 
 def _tables(data) -> tuple:
     """The loop's table arguments of a :class:`xlsim.runs.simulate.VehicleData` (cached by the
     identity of its three tables: the batch makes a VehicleData per chunk)."""
+    return _table_facts(data)[0]
+
+
+def _table_facts(data) -> tuple:
+    """``(`` :func:`_tables` ``, both efficiency maps finite, the maps on one speed axis)`` of a
+    :class:`xlsim.runs.simulate.VehicleData`, kept by the identity of its three tables."""
     m, g, b = data.motor, data.generator, data.battery
-    key = (id(m), id(g), id(b))
-    hit = _TABLES.get(key)
-    if hit is not None and all(x is y for x, y in zip(hit[0], (m, g, b))):
-        return hit[1]
+    facts = _TABLES.get_tuple((m, g, b))
+    if facts is not MISSING:
+        return facts
     ro = _jit.readonly
     args = (ro(m.torque_Nm), ro(m.speed_rpm), ro(m.efficiency), ro(m.max_torque_speed_rpm),
             ro(m.max_torque_Nm), ro(g.torque_Nm), ro(g.speed_rpm), ro(g.efficiency),
@@ -484,20 +492,11 @@ def _tables(data) -> tuple:
             ro([_per_unit(x) for x in (m.speed_rpm, m.max_torque_speed_rpm, g.speed_rpm,
                                        g.max_torque_speed_rpm, b.power_W, b.soc, m.torque_Nm,
                                        g.torque_Nm)]))
-    if len(_TABLES) > 16:
-        _TABLES.clear()
-        _FINITE_MAPS.clear()
-        _ONE_AXIS.clear()
-    _TABLES[key] = ((m, g, b), args)
-    _FINITE_MAPS[key] = bool(np.isfinite(m.efficiency).all() and np.isfinite(g.efficiency).all())
-    _ONE_AXIS[key] = (shares_axis(m.max_torque_speed_rpm, m.speed_rpm)
-                      and shares_axis(g.speed_rpm, m.speed_rpm)
-                      and shares_axis(g.max_torque_speed_rpm, g.speed_rpm))
-    return args
-
-
-_FINITE_MAPS: dict[tuple, bool] = {}  # by the key of _TABLES: both efficiency maps finite
-_ONE_AXIS: dict[tuple, bool] = {}  # by the key of _TABLES: the maps on one speed axis
+    finite = bool(np.isfinite(m.efficiency).all() and np.isfinite(g.efficiency).all())
+    one_axis = (shares_axis(m.max_torque_speed_rpm, m.speed_rpm)
+                and shares_axis(g.speed_rpm, m.speed_rpm)
+                and shares_axis(g.max_torque_speed_rpm, g.speed_rpm))
+    return _TABLES.keep_tuple((args, finite, one_axis), (m, g, b))
 
 
 def _per_unit(axis) -> float:
@@ -534,15 +533,18 @@ def loop_for(data=None, loop=None):
     :class:`xlsim.runs.simulate.VehicleData`; None: any tables), or None without numba. Maps on
     one speed axis get the loop compiled with :func:`machine_speed_one_axis`."""
     loop = run_variants if loop is None else loop
-    if data is not None:
-        _tables(data)  # (cached) finds whether the maps are on one speed axis
-    if data is not None and _ONE_AXIS.get((id(data.motor), id(data.generator),
-                                           id(data.battery))):
+    if data is not None and _table_facts(data)[2]:  # the maps on one speed axis (kept)
         return _jit.compiled(loop, (("_speed_side", machine_speed_one_axis),))
     return _jit.compiled(loop)
 
 
-_SINGLE: dict = {}  # the last parameter sets' rows and cycles' speeds of summary_run
+# The last parameter sets' rows and cycles' speeds of summary_run: the rule of
+# xlsim.core.kept.KeptByIdentity inlined by hand (identity, not equality; kept only for a frozen
+# Parameters and read-only arrays; cleared above 32), for two reasons: one store holds four kinds
+# of value under tagged keys (a row, charging drops, a cycle's speeds under a step rule, a whole
+# call), which _single_call's membership tests read together; and the call's lookup, six
+# identities, is the compiled single run's hot path (inline ~0.35 us, get_tuple ~0.75 us).
+_SINGLE: dict = {}
 
 
 def _single_row(params) -> np.ndarray:
@@ -688,7 +690,7 @@ def _single_call(params, speed_mps, grade_rad, data):
     k, a, b, sf_max = p.motor_torque_scale, p.regen_a, p.regen_b, p.regen_max_fraction
     if not (0 < k < np.inf and 0 <= a < np.inf and 0 <= b < np.inf and abs(sf_max) < np.inf):
         return None
-    if not _FINITE_MAPS.get((id(m), id(g), id(bt)), False):
+    if not _table_facts(data)[1]:  # both efficiency maps finite (kept)
         return None
     v_s, acc, distance_km = _single_cycle(p, speed_mps)
     grade = None if grade_rad is None else _jit.readonly(grade_rad)
