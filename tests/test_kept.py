@@ -117,3 +117,47 @@ def test_bounded_forgets_all_when_full():
 def test_a_bound_below_one_is_refused():
     with pytest.raises(ValueError, match="most must be at least 1"):
         KeptByIdentity(0)
+
+
+def _writable_copy(data):
+    """The vehicle's tables with every array a writable copy (as a user builds them)."""
+    from dataclasses import replace
+
+    def copies(record):
+        return replace(record, **{f: np.array(getattr(record, f)) for f in
+                                  ("torque_Nm", "speed_rpm", "efficiency",
+                                   "max_torque_speed_rpm", "max_torque_Nm", "power_W", "soc",
+                                   "voltage_drop_V") if hasattr(record, f)})
+
+    return type(data)(copies(data.motor), copies(data.generator), copies(data.battery))
+
+
+@pytest.mark.parametrize("compiled", [False, True])
+def test_tables_changed_in_place_are_not_served_from_a_kept_value(compiled):
+    """A map or battery table whose arrays can change is never kept: edited in place between
+    two runs, the second run gives what a new table with the edited values gives (on the numpy
+    and the compiled path: the kept axes, stacked maps and loop tables of physics/maps.py and
+    runs/fused.py)."""
+    from xlsim.core.cycles import load_cycle
+    from xlsim.core.params import Parameters
+    from xlsim.runs import jit
+    from xlsim.runs.simulate import default_data, simulate
+
+    if compiled and not jit.available():
+        pytest.skip("numba is not installed: the compiled path is not tested")
+    p, cycle = Parameters(), load_cycle("udds")
+    data = _writable_copy(default_data())
+    was = jit.enabled()
+    jit.enable(compiled)
+    try:
+        before = simulate(p, cycle, data).summary["ED_el_kWh_per_100km"]
+        data.motor.efficiency[...] *= 0.9
+        data.generator.efficiency[...] *= 0.9
+        data.battery.voltage_drop_V[...] *= 2.0
+        data.motor.speed_rpm[1:] *= 1.05  # an axis too (still increasing)
+        after = simulate(p, cycle, data).summary["ED_el_kWh_per_100km"]
+        fresh = simulate(p, cycle, _writable_copy(data)).summary["ED_el_kWh_per_100km"]
+    finally:
+        jit.enable(was)
+    assert after == fresh
+    assert after > before * 1.05  # the edit matters (10 % lower efficiencies, doubled drops)

@@ -148,7 +148,7 @@ def prepared_axis(axis) -> Axis:
     if ax is not MISSING:
         return ax
     ax = Axis(axis)
-    if isinstance(axis, np.ndarray):
+    if isinstance(axis, np.ndarray) and unchangeable(axis):  # an array that can change: made anew
         _AXES.keep(ax, axis)
     return ax
 
@@ -344,9 +344,10 @@ def _stacked(first: MachineMap, second: MachineMap) -> np.ndarray:
     """The efficiency tables of two maps on the same axes, one above the other (cached)."""
     table = _STACKED.get2(first, second)
     if table is MISSING:
-        table = _STACKED.keep2(np.concatenate([np.asarray(first.efficiency, dtype=float),
-                                               np.asarray(second.efficiency, dtype=float)]),
-                               first, second)
+        table = np.concatenate([np.asarray(first.efficiency, dtype=float),
+                                np.asarray(second.efficiency, dtype=float)])
+        if unchangeable(first.efficiency) and unchangeable(second.efficiency):
+            _STACKED.keep2(table, first, second)
     return table
 
 
@@ -354,7 +355,8 @@ _SHARED = KeptByIdentity(65)  # two read-only axes -> whether they are the same 
 
 
 def unchangeable(a) -> bool:
-    """True for an array that cannot change: read-only, and so is every array it views."""
+    """True for an array that cannot change: read-only, and so is every array it views (the
+    rule for every kept value derived from arrays, :mod:`xlsim.core.kept`)."""
     while isinstance(a, np.ndarray):
         if a.flags.writeable:
             return False

@@ -496,7 +496,12 @@ def _table_facts(data) -> tuple:
     one_axis = (shares_axis(m.max_torque_speed_rpm, m.speed_rpm)
                 and shares_axis(g.speed_rpm, m.speed_rpm)
                 and shares_axis(g.max_torque_speed_rpm, g.speed_rpm))
-    return _TABLES.keep_tuple((args, finite, one_axis), (m, g, b))
+    facts = (args, finite, one_axis)
+    if all(unchangeable(x) for t in (m, g) for x in (t.torque_Nm, t.speed_rpm, t.efficiency,
+                                                      t.max_torque_speed_rpm, t.max_torque_Nm)) \
+            and all(unchangeable(x) for x in (b.power_W, b.soc, b.voltage_drop_V)):
+        _TABLES.keep_tuple(facts, (m, g, b))  # maps and table that cannot change (else made anew)
+    return facts
 
 
 def _per_unit(axis) -> float:
@@ -591,7 +596,7 @@ def _single_cycle(params, speed_mps):
         return hit[1]
     _, v_s, a, _ = _cycle(params, speed_mps, None)
     out = (_jit.readonly(v_s), _jit.readonly(a), float(road_load.cycle_distance_km(v_s)))
-    if isinstance(speed_mps, np.ndarray) and not speed_mps.flags.writeable:
+    if isinstance(speed_mps, np.ndarray) and unchangeable(speed_mps):
         if len(_SINGLE) > 32:
             _SINGLE.clear()
         _SINGLE[key] = (speed_mps, out)
@@ -696,10 +701,14 @@ def _single_call(params, speed_mps, grade_rad, data):
     grade = None if grade_rad is None else _jit.readonly(grade_rad)
     call = (loop, (_single_row(p), v_s, acc, grade, *tables), v_s.size, distance_km,
             kept_charging_drops_V(p, bt))
-    kept = ("cycle", id(speed_mps), getattr(p, "step_rule", "paper")) in _SINGLE  # read-only
-    if kept and isinstance(p, Parameters) and ("drops", id(p), id(bt)) in _SINGLE and (
-            grade_rad is None or (isinstance(grade_rad, np.ndarray)
-                                  and not grade_rad.flags.writeable)):
+    # kept only where every input was kept above (the same objects, not only their ids: an id
+    # is reused once its object dies) and the grade cannot change either
+    seen = _SINGLE.get(("cycle", id(speed_mps), getattr(p, "step_rule", "paper")))
+    drops = _SINGLE.get(("drops", id(p), id(bt)))
+    if (seen is not None and seen[0] is speed_mps and drops is not None and drops[0] is p
+            and drops[1] is bt and isinstance(p, Parameters) and (
+                grade_rad is None or (isinstance(grade_rad, np.ndarray)
+                                      and unchangeable(grade_rad)))):
         # kept: the compiled function for these arguments' types, called without numba's
         # dispatch (the types of ~23 arguments resolved on each call, about 1.3 us)
         outputs = (np.empty((len(SUMS), 1)), np.zeros((1, 3), dtype=np.int64),
