@@ -150,14 +150,18 @@ def test_tables_changed_in_place_are_not_served_from_a_kept_value(compiled):
     was = jit.enabled()
     jit.enable(compiled)
     try:
-        before = simulate(p, cycle, data).summary["ED_el_kWh_per_100km"]
+        first = simulate(p, cycle, data).summary
+        before = first["ED_el_kWh_per_100km"]
+        data.motor.max_torque_Nm[...] *= 0.8  # the 0-60 run's curve (kept per map elsewhere)
         data.motor.efficiency[...] *= 0.9
         data.generator.efficiency[...] *= 0.9
         data.battery.voltage_drop_V[...] *= 2.0
         data.motor.speed_rpm[1:] *= 1.05  # an axis too (still increasing)
-        after = simulate(p, cycle, data).summary["ED_el_kWh_per_100km"]
-        fresh = simulate(p, cycle, _writable_copy(data)).summary["ED_el_kWh_per_100km"]
+        second = simulate(p, cycle, data).summary
+        new = simulate(p, cycle, _writable_copy(data)).summary
     finally:
         jit.enable(was)
+    after, fresh = second["ED_el_kWh_per_100km"], new["ED_el_kWh_per_100km"]
     assert after == fresh
+    assert second["t_0_60_s"] == new["t_0_60_s"] > first["t_0_60_s"]
     assert after > before * 1.05  # the edit matters (10 % lower efficiencies, doubled drops)

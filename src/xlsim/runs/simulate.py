@@ -93,9 +93,8 @@ def _acceleration_of(params: Parameters, motor_map: MachineMap) -> Acceleration:
     if acc is not MISSING:
         return acc
     acc = acceleration_for(params, motor_map)
-    if isinstance(params, Parameters) and not any(
-            np.asarray(getattr(motor_map, k)).flags.writeable
-            for k in ("max_torque_speed_rpm", "max_torque_Nm")):
+    if isinstance(params, Parameters) and all(
+            unchangeable(getattr(motor_map, k)) for k in ("max_torque_speed_rpm", "max_torque_Nm")):
         for value in vars(acc).values():
             if isinstance(value, np.ndarray):
                 value.flags.writeable = False
