@@ -148,11 +148,11 @@ def test_importtime_of_run_has_no_heavy_module():
 def test_run_says_when_the_compiled_path_is_in_use():
     pytest.importorskip("numba")
     on = _loaded("run", "--cycle", "udds", "--json", env_extra={"XLSIM_JIT": "1"})
-    assert "compiled battery path in use" in on["err"]
+    assert "compiled path in use" in on["err"]
     assert "numba" in on["loaded"]
     assert json.loads(on["out"])["cycle"] == "udds"  # stdout stays one JSON object
     table = _loaded("run", "--cycle", "udds", env_extra={"XLSIM_JIT": "1"})
-    assert table["out"].rstrip().splitlines()[-1].startswith("compiled battery path in use")
+    assert table["out"].rstrip().splitlines()[-1].startswith("compiled path in use")
     off = _loaded("run", "--cycle", "udds")
     assert "compiled" not in off["out"] + off["err"]
 

@@ -70,7 +70,7 @@ def cmd_run(args) -> int:
     from ..runs import jit
 
     compiled = pt.has_battery and jit.in_use() and (
-        "compiled battery path in use (numba, XLSIM_JIT=1; docs/performance.md)")
+        "compiled path in use (numba, XLSIM_JIT=1; docs/performance.md)")
     if args.json:
         if compiled:
             print(f"xlsim: note: {compiled}", file=sys.stderr)

@@ -286,5 +286,5 @@ def readonly(x, dtype=np.float64):
 
 def in_use() -> bool:
     """Single runs of this process use the compiled battery: enabled and numba loaded (the
-    CLI's note "compiled battery path in use"). Does not import numba."""
+    CLI's note "compiled path in use"). Does not import numba."""
     return _kernels is not None and enabled()
