@@ -46,10 +46,7 @@ def assert_one_line_error(rc, out, err, culprit):
     return lines[0]
 
 
-def test_run_json_has_exactly_the_summary_keys(capsys, monkeypatch):
-    # the default path (XLSIM_JIT=1 in the environment adds a note on stderr, by design:
-    # tests/test_lazy_imports.py checks that note)
-    monkeypatch.delenv("XLSIM_JIT", raising=False)
+def test_run_json_has_exactly_the_summary_keys(capsys):
     rc, out, err = run_cli(capsys, "run", "--cycle", "udds", "--json")
     assert rc == 0
     lines = out.strip().splitlines()

@@ -76,6 +76,12 @@ TRACE = ("F_R_N", "F_D_N", "F_S_N", "F_A_N", "F_T_N", "P_T_W", "T_T_Nm", "Omega_
 """The per-second columns a traced run writes (rows of ``trace_out``), named as in
 :data:`xlsim.core.result.PER_SECOND`."""
 
+# where the loops find the values they count and sum in a second's columns (variant_second's
+# order, TRACE's): compile-time constants to the compiled loops
+(_OVER, _P_T, _ED_M, _E_REGEN, _POWER, _DQ, _RECHARGE, _SOC_NEXT) = (
+    TRACE.index(k) for k in ("over_capability", "P_T_W", "ED_m_W", "E_regen_W", "P_W", "dQ_Ah",
+                             "recharge", "SOC_next"))
+
 LAST = ("soc_end", "peak_power_W", "max_abs_power_W", "seconds_beyond_table", "soc_max",
         "seconds_not_clean", "drop_end_V")
 """Per variant, the columns of ``last_out``: SOC at the end of the cycle, the largest P_i (W);
@@ -392,12 +398,12 @@ def run_interleaved(prm, speed_mps, accel_mps2, grade_rad, m_torque, m_speed, m_
                     i, speed_mps, accel_mps2, grade_rad, row, qs[kk], side, sf_alike,
                     pre_sf[i] if sf_alike else 0.0, full, m_torque, m_eff, g_torque, g_eff,
                     max_speed_rpm, b_power, b_soc, b_drop, per_unit)
-                if values[12] != 0.0:
+                if values[_OVER] != 0.0:
                     over_counts[kk] += 1
-                if values[28] != 0.0:
+                if values[_RECHARGE] != 0.0:
                     recharge_counts[kk] += 1
-                lasts[kk] = values[29]
-                peaks[kk] = max(peaks[kk], values[20])
+                lasts[kk] = values[_SOC_NEXT]
+                peaks[kk] = max(peaks[kk], values[_POWER])
                 if full:
                     finite = ((speed_mps[i] - speed_mps[i] == 0.0)
                               & (accel_mps2[i] - accel_mps2[i] == 0.0))
@@ -407,10 +413,10 @@ def run_interleaved(prm, speed_mps, accel_mps2, grade_rad, m_torque, m_speed, m_
                     if not finite:
                         counts_out[r, 2] += 1
                 else:
-                    acc[0, kk] += values[5]
-                    acc[1, kk] += values[14]
-                    acc[2, kk] += values[19]
-                    acc[3, kk], acc[4, kk] = _add_exactly(acc[3, kk], acc[4, kk], values[26])
+                    acc[0, kk] += values[_P_T]
+                    acc[1, kk] += values[_ED_M]
+                    acc[2, kk] += values[_E_REGEN]
+                    acc[3, kk], acc[4, kk] = _add_exactly(acc[3, kk], acc[4, kk], values[_DQ])
                 qs[kk] = q_next
         for kk in range(nb):
             _put(r0 + kk, counts_out, last_out, sums_out, over_counts[kk], recharge_counts[kk],
@@ -444,14 +450,14 @@ def run_one(prm, speed_mps, accel_mps2, grade_rad, m_torque, m_speed, m_eff, m_c
         values, q = variant_second(i, speed_mps, accel_mps2, grade_rad, row, q, side, False,
                                    0.0, False, m_torque, m_eff, g_torque, g_eff, max_speed_rpm,
                                    b_power, b_soc, b_drop, per_unit)
-        over += values[12] != 0.0
-        recharges += values[28] != 0.0
-        last = values[29]
-        peak = max(peak, values[20])
-        p_t += values[5]
-        ed_m += values[14]
-        e_regen += values[19]
-        dq, dq_error = _add_exactly(dq, dq_error, values[26])
+        over += values[_OVER] != 0.0
+        recharges += values[_RECHARGE] != 0.0
+        last = values[_SOC_NEXT]
+        peak = max(peak, values[_POWER])
+        p_t += values[_P_T]
+        ed_m += values[_ED_M]
+        e_regen += values[_E_REGEN]
+        dq, dq_error = _add_exactly(dq, dq_error, values[_DQ])
         seen = _seen(seen, values, speed_mps, accel_mps2, grade_rad, i, p_edge)
     _put(0, counts_out, last_out, sums_out, over, recharges, last, peak, seen, True,
          (p_t, ed_m, e_regen, dq, dq_error), True, N, b_power, b_soc, b_drop, per_unit)
