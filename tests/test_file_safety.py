@@ -242,6 +242,97 @@ def test_without_exchange_the_check_still_guards(work, tmp_path, monkeypatch):
     _no_temp(work.parent)
 
 
+@needs_exchange
+def test_backup_is_the_replaced_file_and_one_temp_at_a_time(work, monkeypatch):
+    """The version replaced becomes the backup by the exchange itself (same inode, no copy), so
+    a killed compute never leaves two temporary files (CI's kill trial 7 found the backup's
+    temporary copy beside the workbook's before this)."""
+    import tempfile
+
+    real = tempfile.mkstemp
+    most = []
+
+    def counting_mkstemp(*args, **kwargs):
+        out = real(*args, **kwargs)
+        most.append(len(list(work.parent.glob(f".{work.stem}.*.tmp.xlsx"))))
+        return out
+    monkeypatch.setattr(tempfile, "mkstemp", counting_mkstemp)
+    old = work.read_bytes()
+    inode = work.stat().st_ino
+    assert main(["compute", str(work)]) == 0
+    backup = backup_path_of(work)
+    assert backup.read_bytes() == old and backup.stat().st_ino == inode
+    assert work.read_bytes() != old
+    assert most and max(most) == 1, most  # never a second temporary file beside the first
+    _no_temp(work.parent)
+    # a second compute: the first one's result becomes the backup, replacing the old backup
+    first = work.read_bytes()
+    assert main(["compute", str(work)]) == 0
+    assert backup.read_bytes() == first
+    _no_temp(work.parent)
+
+
+def test_backup_without_exchange_is_a_copy_of_the_version_replaced(work, monkeypatch):
+    import xlsim.io.files as F
+    from xlsim.workbook.reader import read_workbook
+
+    monkeypatch.setattr(F, "_EXCHANGE", None)
+    old = work.read_bytes()
+    assert main(["compute", str(work)]) == 0
+    assert backup_path_of(work).read_bytes() == old
+    assert read_workbook(work).params.mass_kg > 0
+    _no_temp(work.parent)
+
+
+@needs_exchange
+def test_backup_that_cannot_be_renamed_keeps_the_previous_version(work, capsys, monkeypatch):
+    """The workbook is replaced, then moving the version replaced onto the backup's name fails:
+    the error says so and where that version lies; nothing is lost."""
+    real = os.replace
+    backup = backup_path_of(work)
+
+    def failing_replace(src, dst, *a, **k):
+        if Path(dst) == backup.resolve():
+            raise OSError(errno.EIO, os.strerror(errno.EIO), str(dst))
+        return real(src, dst, *a, **k)
+    monkeypatch.setattr(os, "replace", failing_replace)
+    old = work.read_bytes()
+    capsys.readouterr()
+    assert main(["compute", str(work)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "was computed and written" in err and "Traceback" not in err, err
+    kept = [p for p in work.parent.iterdir() if p.name.startswith(f".{work.stem}.")]
+    assert len(kept) == 1 and kept[0].read_bytes() == old and kept[0].name in err, (kept, err)
+    assert work.read_bytes() != old and not backup.exists()
+
+
+@needs_exchange
+def test_save_after_the_last_check_keeps_the_old_backup(work, tmp_path, capsys, monkeypatch):
+    """As above, with a backup asked for: their save stays in place and the backup of an
+    earlier compute is untouched (compute wrote nothing)."""
+    import xlsim.io.files as F
+
+    backup = backup_path_of(work)
+    backup.write_bytes(b"an earlier backup")
+    real = F.check_unchanged
+    saved = {}
+
+    def save_right_after_the_check(snap, shown=None):
+        real(snap, shown)
+        if not saved and Path(snap.path) == work.resolve():
+            part = tmp_path / "their.part"
+            part.write_bytes(b"PK" + b"their save" * 50)
+            os.replace(part, work)
+            saved["data"] = work.read_bytes()
+    monkeypatch.setattr(F, "check_unchanged", save_right_after_the_check)
+    capsys.readouterr()
+    assert main(["compute", str(work)]) == 2
+    assert "changed since xlsim read it" in capsys.readouterr().err
+    assert work.read_bytes() == saved["data"]
+    assert backup.read_bytes() == b"an earlier backup"
+    _no_temp(work.parent)
+
+
 def test_snapshot_detects_same_size_same_mtime_edit(tmp_path):
     p = tmp_path / "f.bin"
     p.write_bytes(b"aaaa")

@@ -26,6 +26,7 @@ import contextlib
 import errno
 import hashlib
 import os
+import shutil
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -151,14 +152,21 @@ def check_output_file(target: str | os.PathLike, suffixes: tuple[str, ...] = ())
 
 @contextlib.contextmanager
 def atomic_path(target: str | os.PathLike, suffix: str | None = None,
-                expect: Snapshot | None = None) -> Iterator[Path]:
+                expect: Snapshot | None = None,
+                backup: str | os.PathLike | None = None) -> Iterator[Path]:
     """``with atomic_path(p) as tmp: <write tmp>``: on success ``tmp`` replaces ``p`` atomically.
 
     ``p`` may be a symlink (its target is replaced); a hard-linked or read-only ``p`` is refused;
-    with ``expect`` (a :func:`snapshot` of ``p``) ``p`` is replaced only if it is unchanged. An
-    OSError becomes a :class:`FileWriteError` naming ``p`` and the cause."""
+    with ``expect`` (a :func:`snapshot` of ``p``) ``p`` is replaced only if it is unchanged. With
+    ``backup`` (needs ``expect``), the version replaced becomes that file (see
+    :func:`_replace_if_unchanged`). An OSError becomes a :class:`FileWriteError` naming ``p`` and
+    the cause."""
     shown = Path(target)
     target = writable_target(check_output_file(target))
+    if backup is not None:
+        if expect is None:
+            raise ValueError("atomic_path: a backup needs the snapshot (expect) it keeps")
+        backup = writable_target(check_output_file(backup))  # refused before any work
     folder = target.parent if str(target.parent) else Path(".")
     suffix = target.suffix.lower() if suffix is None else suffix
     tmp = None
@@ -179,7 +187,7 @@ def atomic_path(target: str | os.PathLike, suffix: str | None = None,
             os.replace(tmp, target)
         else:
             check_unchanged(expect, shown)  # the cheap refusal, before touching the target
-            _replace_if_unchanged(Path(tmp), target, expect, shown)
+            _replace_if_unchanged(Path(tmp), target, expect, shown, backup)
         with contextlib.suppress(OSError):
             dfd = os.open(folder, os.O_RDONLY)
             try:
@@ -236,20 +244,28 @@ def exchange(a: str | os.PathLike, b: str | os.PathLike) -> bool:
     raise OSError(err, os.strerror(err), os.fspath(b))
 
 
-def _replace_if_unchanged(tmp: Path, target: Path, expect: Snapshot, shown: Path) -> None:
+def _replace_if_unchanged(tmp: Path, target: Path, expect: Snapshot, shown: Path,
+                          backup: Path | None = None) -> None:
     """Rename ``tmp`` over ``target`` only if ``target`` is still what ``expect`` recorded, with
     no window in which another program's save can be lost: the two files are exchanged
     atomically (:func:`exchange`), and the one taken out (now at ``tmp``) is checked; if it is
     not the expected one, it is exchanged back, so the other save stays in place, and
     FileWriteError says so (``tmp``, now ours again, is removed by the caller). Where the system
     cannot exchange, the check just before the rename (:func:`atomic_path`) is the guard: a save
-    in the few milliseconds between that check and the rename would be lost there."""
+    in the few milliseconds between that check and the rename would be lost there.
+
+    ``backup``: where the version replaced is kept. After an exchange it is that very file,
+    renamed (no copy, and no second temporary file: a killed run leaves at most ``tmp``, which
+    then holds the version read); where the system cannot exchange, a copy of ``target`` written
+    (atomically) just before the rename."""
     try:
         swapped = exchange(tmp, target)
     except FileNotFoundError:
         raise FileWriteError("was removed or renamed since xlsim read it: nothing was written",
                              where=str(shown)) from None
     if not swapped:
+        if backup is not None:
+            atomic_write(backup, lambda b: shutil.copyfile(target, b), suffix=backup.suffix.lower())
         os.replace(tmp, target)
         return
     try:
@@ -266,8 +282,19 @@ def _replace_if_unchanged(tmp: Path, target: Path, expect: Snapshot, shown: Path
             err.keep_temp = True
             raise err from None
         raise
-    with contextlib.suppress(FileNotFoundError):
-        os.unlink(tmp)  # the version that was read: replaced, as on a plain rename
+    if backup is None:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)  # the version that was read: replaced, as on a plain rename
+        return
+    try:
+        os.replace(tmp, backup)  # the version that was read becomes the backup
+    except OSError as exc:
+        err = FileWriteError(
+            f"was computed and written, but its previous version could not be kept as "
+            f"{backup.name} ({os_error_cause(exc)}): it is kept as {tmp}", where=str(shown),
+            hint=f"move it where you want it: mv '{tmp}' '{backup}'")
+        err.keep_temp = True
+        raise err from None
 
 
 def _about_target(exc: OSError, target: Path, tmp: str | None) -> bool:

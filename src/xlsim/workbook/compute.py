@@ -4,21 +4,19 @@ The user's workbook is their data. ``new`` writes a fresh file with XlsxWriter; 
 patches only xlsim's own cells into the user's package (:mod:`xlsim.workbook.package`), so their
 sheets, charts, comments, formats and macros stay. The result is written beside the file, flushed
 to disk and renamed over it (:mod:`xlsim.io.files`: never over a save made meanwhile, never through a
-hard link or a read-only file), after a backup copy of the version it replaces.
+hard link or a read-only file), the version it replaces kept as the backup.
 """
 
 from __future__ import annotations
 
 import contextlib
-import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from .. import powertrain as powertrain_registry
 from ..core.cycles import Cycle
 from ..core.errors import WorkbookError
-from ..io.files import (Snapshot, atomic_path, atomic_write, check_unchanged, snapshot,
-                        writable_target)
+from ..io.files import Snapshot, atomic_path, snapshot, writable_target
 from ..core.result import Result
 from ..runs.simulate import Resizing
 from .bev_book import build_model, evaluate, write_model  # noqa: F401 - part of compute's API
@@ -229,8 +227,8 @@ def patch_into(source: Path, target: Path, model, result: Result, resizing: Resi
     """Replace ``target`` by ``source`` with xlsim's cells for ``model`` and ``result`` patched in.
 
     ``before``: the snapshot of ``target`` taken before reading (it is replaced only if still the
-    same); ``backup``: where to keep ``target``'s current version, written last, just before the
-    replacement. Returns the patcher's warnings.
+    same); ``backup``: where to keep ``target``'s current version (the very file replaced, moved
+    there by the replacement: :func:`xlsim.io.files.atomic_path`). Returns the patcher's warnings.
     """
     import os
     import tempfile
@@ -241,7 +239,8 @@ def patch_into(source: Path, target: Path, model, result: Result, resizing: Resi
                             where=str(target))
     spec = patch_spec(model, resizing, target, source, calibrated)
     warnings: list[str] = []
-    with atomic_path(target, suffix=target.suffix.lower(), expect=before) as tmp:
+    keep = backup if before is not None else None
+    with atomic_path(target, suffix=target.suffix.lower(), expect=before, backup=keep) as tmp:
         # the generated workbook lies beside the target too (named like the temporary file,
         # so that one left by a killed run is reported by stale_temp_files)
         fd, generated = tempfile.mkstemp(prefix=f".{target.stem}.", suffix=".tmp-gen.xlsx",
@@ -255,8 +254,4 @@ def patch_into(source: Path, target: Path, model, result: Result, resizing: Resi
         finally:
             with contextlib.suppress(OSError):
                 os.unlink(generated)
-        if backup is not None and before is not None:
-            check_unchanged(before, target)
-            atomic_write(backup, lambda b: shutil.copyfile(before.path, b),
-                         suffix=target.suffix.lower())
     return warnings
