@@ -333,6 +333,41 @@ def test_save_after_the_last_check_keeps_the_old_backup(work, tmp_path, capsys, 
     _no_temp(work.parent)
 
 
+@needs_exchange
+def test_save_put_back_failing_keeps_their_save_and_says_where(work, tmp_path, capsys,
+                                                               monkeypatch):
+    """The branch never seen in use: another program saved after the last check, and putting
+    its save back (the second exchange) fails. Their save is then the temporary file, and the
+    error names it and says how to move it back; nothing is deleted."""
+    import xlsim.io.files as F
+
+    real_exchange, real_check = F.exchange, F.check_unchanged
+    calls, saved = [], {}
+
+    def exchange_once(a, b):
+        calls.append((a, b))
+        if len(calls) > 1:
+            raise OSError(errno.EIO, os.strerror(errno.EIO), os.fspath(b))
+        return real_exchange(a, b)
+
+    def save_right_after_the_check(snap, shown=None):
+        real_check(snap, shown)
+        if not saved and Path(snap.path) == work.resolve():
+            part = tmp_path / "their.part"
+            part.write_bytes(b"PK" + b"their save" * 50)
+            os.replace(part, work)
+            saved["data"] = work.read_bytes()
+    monkeypatch.setattr(F, "exchange", exchange_once)
+    monkeypatch.setattr(F, "check_unchanged", save_right_after_the_check)
+    capsys.readouterr()
+    assert main(["compute", str(work), "--no-backup"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(calls) == 2 and "putting the other program's save back failed" in err, err
+    kept = [p for p in work.parent.iterdir() if p.name.startswith(f".{work.stem}.")]
+    assert len(kept) == 1 and kept[0].read_bytes() == saved["data"], kept
+    assert f"mv '{kept[0]}' '{work.resolve()}'" in err and "Traceback" not in err
+
+
 def test_snapshot_detects_same_size_same_mtime_edit(tmp_path):
     p = tmp_path / "f.bin"
     p.write_bytes(b"aaaa")

@@ -265,3 +265,31 @@ def test_report():
     """Say in the test log which path ran (visible with -rA or -s)."""
     print(json.dumps({"numba": HAVE_NUMBA, "available": jit.available(),
                       "reason": jit.reason()}))
+
+
+def _a_loop(x):
+    return x + 1.0
+
+
+_a_loop.no_nrt = True
+
+
+@pytest.mark.parametrize("has_option", [True, False])
+def test_no_nrt_loops_fall_back_where_numba_lacks_the_private_option(monkeypatch, has_option):
+    """``_nrt=False`` is a private numba option: asked for only where this numba declares it
+    (the installed one does), else the loop compiles with the ordinary options."""
+    pytest.importorskip("numba")
+    import numba
+
+    assert jit._accepts_no_nrt(numba)  # the numba installed here (CI's too) has it
+    asked = []
+
+    class FakeNumba:
+        @staticmethod
+        def njit(**opts):
+            asked.append(opts)
+            return lambda f: f
+    monkeypatch.setattr(jit, "_accepts_no_nrt", lambda _numba: has_option)
+    monkeypatch.setattr(jit, "_compiled", {})
+    assert jit._njit(FakeNumba, _a_loop)(1.0) == 2.0
+    assert asked == [dict(jit._OPTS, _nrt=False) if has_option else jit._OPTS]

@@ -154,12 +154,24 @@ def _njit(numba, fn, inline=False, bind=()):
     # (numba counts them where an inlined function's array lives across branches of others)
     if inline:
         opts = dict(_OPTS, inline="always")
-    elif getattr(fn, "no_nrt", False):
+    elif getattr(fn, "no_nrt", False) and _accepts_no_nrt(numba):
         opts = dict(_OPTS, _nrt=False)
     else:
         opts = _OPTS
     _compiled[fn, inline, bind] = dispatcher = numba.njit(**opts)(clone)
     return dispatcher
+
+
+def _accepts_no_nrt(numba) -> bool:
+    """Whether this numba takes the private option ``_nrt`` (compile without reference
+    counting): numba 0.5x-0.6x declare it on ``numba.core.cpu.CPUTargetOptions``. Without it
+    (a numba that dropped or renamed it) the ``no_nrt`` loops compile as every other loop:
+    the same numbers, a few per cent slower (:mod:`xlsim.runs.fused`)."""
+    try:
+        from numba.core import cpu
+    except ImportError:
+        return False
+    return hasattr(getattr(cpu, "CPUTargetOptions", None), "_nrt")
 
 
 _SCALAR_NP = None
