@@ -242,8 +242,15 @@ def test_dask_local_cluster_two_workers_equals_serial():
                       dashboard_address=None) as cluster, Client(cluster) as client:
         dist = run_batch_dask(table, ["udds", "hwfet"], client=client, chunk_size=7,
                               as_frame=False)
+    # equal to 1e-12, not bit for bit: a worker that compiles while the machine is loaded may
+    # run the numpy path where this process runs the compiled one (the two agree to ~1e-15);
+    # a chunk misplaced or mixed up differs by far more
     for key in list(table) + ["cycle"] + list(RESULT_KEYS):
-        np.testing.assert_array_equal(serial[key], dist[key])
+        a, b = np.asarray(serial[key]), np.asarray(dist[key])
+        if a.dtype.kind == "f":
+            np.testing.assert_allclose(b, a, rtol=1e-12, atol=0.0, err_msg=key)
+        else:
+            np.testing.assert_array_equal(b, a, err_msg=key)
 
 
 # -- Monte Carlo ----------------------------------------------------------------------------
