@@ -244,9 +244,10 @@ def test_without_exchange_the_check_still_guards(work, tmp_path, monkeypatch):
 
 @needs_exchange
 def test_backup_is_the_replaced_file_and_one_temp_at_a_time(work, monkeypatch):
-    """The version replaced becomes the backup by the exchange itself (same inode, no copy), so
-    a killed compute never leaves two temporary files (CI's kill trial 7 found the backup's
-    temporary copy beside the workbook's before this)."""
+    """The version replaced becomes the backup by the exchange itself (same inode, no copy), and
+    the generated workbook is made in memory, so a killed compute never leaves two temporary
+    files (CI's kill trial 7 found the backup's temporary copy beside the workbook's; the
+    generated workbook was a second file beside it too)."""
     import tempfile
 
     real = tempfile.mkstemp
@@ -254,7 +255,7 @@ def test_backup_is_the_replaced_file_and_one_temp_at_a_time(work, monkeypatch):
 
     def counting_mkstemp(*args, **kwargs):
         out = real(*args, **kwargs)
-        most.append(len(list(work.parent.glob(f".{work.stem}.*.tmp.xlsx"))))
+        most.append(len(list(work.parent.glob(f".{work.stem}.*.tmp*"))))  # tmp-gen too
         return out
     monkeypatch.setattr(tempfile, "mkstemp", counting_mkstemp)
     old = work.read_bytes()

@@ -9,7 +9,6 @@ hard link or a read-only file), the version it replaces kept as the backup.
 
 from __future__ import annotations
 
-import contextlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -230,8 +229,7 @@ def patch_into(source: Path, target: Path, model, result: Result, resizing: Resi
     same); ``backup``: where to keep ``target``'s current version (the very file replaced, moved
     there by the replacement: :func:`xlsim.io.files.atomic_path`). Returns the patcher's warnings.
     """
-    import os
-    import tempfile
+    import io
 
     if model.cycle.duration_s > MAX_WORKBOOK_CYCLE_S:  # the reader refuses it earlier
         raise WorkbookError(f"the cycle {model.cycle_name!r} has {model.cycle.duration_s} points, "
@@ -241,17 +239,11 @@ def patch_into(source: Path, target: Path, model, result: Result, resizing: Resi
     warnings: list[str] = []
     keep = backup if before is not None else None
     with atomic_path(target, suffix=target.suffix.lower(), expect=before, backup=keep) as tmp:
-        # the generated workbook lies beside the target too (named like the temporary file,
-        # so that one left by a killed run is reported by stale_temp_files)
-        fd, generated = tempfile.mkstemp(prefix=f".{target.stem}.", suffix=".tmp-gen.xlsx",
-                                         dir=tmp.parent)
-        os.close(fd)
+        # the generated workbook (xlsim's sheets without their formula blocks: tens of kB) is
+        # written in memory, so a killed run leaves at most the one temporary file ``tmp``
+        generated = io.BytesIO()
         spec.prefetch = SheetPrefetch(source, spec.computed_sheets)  # parsed meanwhile
-        try:
-            with uncompressed_xlsxwriter():  # read once, right away, then deleted
-                generator_of(model)(model, result, generated, blocks=spec.blocks)
-            warnings += patch_package(source, Path(generated), tmp, spec)
-        finally:
-            with contextlib.suppress(OSError):
-                os.unlink(generated)
+        with uncompressed_xlsxwriter():  # read once, right away
+            generator_of(model)(model, result, generated, blocks=spec.blocks)
+        warnings += patch_package(source, generated, tmp, spec)
     return warnings

@@ -1,7 +1,7 @@
 """``xlsim compute`` in place: patch xlsim's own cells into the user's .xlsx/.xlsm package.
 
 The workbook is the user's document. ``compute`` therefore never rewrites it whole: it writes
-xlsim's cells for the new model (a *generated* package: XlsxWriter, into a temporary file, with
+xlsim's cells for the new model (a *generated* package: XlsxWriter, in memory, with
 the computed sheets' formula blocks beside it as sheet XML text, :class:`~xlsim.workbook.writer.
 BlockCells`, and the input sheets left empty) and then moves only those cells into the *user's*
 package:
@@ -904,9 +904,10 @@ class SheetPrefetch:
         return self._parts.pop(part, None)
 
 
-def patch_package(user_path: Path, generated_path: Path, out_path: Path,
+def patch_package(user_path: Path, generated_path, out_path: Path,
                   spec: PatchSpec) -> list[str]:
-    """Write ``out_path``: the user's package with xlsim's cells taken from the generated one.
+    """Write ``out_path``: the user's package with xlsim's cells taken from the generated one
+    (``generated_path``: a path, or an open binary file such as compute's in-memory one).
 
     Returns warnings (one line each) for anything of the user's that could not be kept.
     """

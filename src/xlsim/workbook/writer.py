@@ -101,7 +101,10 @@ def new_xlsx(path, vba_project: bytes | None = None, blocks: dict | None = None)
     import xlsxwriter  # here, not at the top: audit uses this module's expected cells only
 
     fm_blocks = {} if blocks is None else blocks  # blocks.sheets: see _unused
-    target = io.BytesIO() if blocks is None else str(path)
+    if blocks is None:
+        target = io.BytesIO()  # spliced, then written to ``path`` (close_xlsx)
+    else:  # compute's generated workbook: a file, or an open binary file (compute: in memory)
+        target = path if hasattr(path, "write") else str(path)
     wb = xlsxwriter.Workbook(target, {"strings_to_numbers": False, "strings_to_formulas": False,
                                       "strings_to_urls": False, "nan_inf_to_errors": True})
     if vba_project is not None:
