@@ -205,10 +205,9 @@ def test_exchange_swaps_two_files(tmp_path):
     assert a.read_bytes() == b"B"
 
 
-@needs_exchange
-def test_save_after_the_last_check_is_not_overwritten(work, tmp_path, capsys, monkeypatch):
-    """The race CI met once in 20 trials: another program's save lands after compute's last
-    check and before its rename. The atomic exchange puts the save back; compute refuses."""
+def save_after_the_last_check(monkeypatch, work: Path, tmp_path: Path) -> dict:
+    """Make another program's save land right after compute's last check of ``work`` (the
+    check just before the rename); the returned dict gets that save's bytes as ``"data"``."""
     import xlsim.io.files as F
 
     real = F.check_unchanged
@@ -216,12 +215,20 @@ def test_save_after_the_last_check_is_not_overwritten(work, tmp_path, capsys, mo
 
     def save_right_after_the_check(snap, shown=None):
         real(snap, shown)
-        if not saved and Path(snap.path) == work.resolve():  # the check just before the rename
+        if not saved and Path(snap.path) == work.resolve():
             part = tmp_path / "their.part"
             part.write_bytes(b"PK" + b"their save" * 50)
             os.replace(part, work)
             saved["data"] = work.read_bytes()
     monkeypatch.setattr(F, "check_unchanged", save_right_after_the_check)
+    return saved
+
+
+@needs_exchange
+def test_save_after_the_last_check_is_not_overwritten(work, tmp_path, capsys, monkeypatch):
+    """The race CI met once in 20 trials: another program's save lands after compute's last
+    check and before its rename. The atomic exchange puts the save back; compute refuses."""
+    saved = save_after_the_last_check(monkeypatch, work, tmp_path)
     capsys.readouterr()
     assert main(["compute", str(work), "--no-backup"]) == 2
     err = capsys.readouterr().err
@@ -311,21 +318,9 @@ def test_backup_that_cannot_be_renamed_keeps_the_previous_version(work, capsys, 
 def test_save_after_the_last_check_keeps_the_old_backup(work, tmp_path, capsys, monkeypatch):
     """As above, with a backup asked for: their save stays in place and the backup of an
     earlier compute is untouched (compute wrote nothing)."""
-    import xlsim.io.files as F
-
     backup = backup_path_of(work)
     backup.write_bytes(b"an earlier backup")
-    real = F.check_unchanged
-    saved = {}
-
-    def save_right_after_the_check(snap, shown=None):
-        real(snap, shown)
-        if not saved and Path(snap.path) == work.resolve():
-            part = tmp_path / "their.part"
-            part.write_bytes(b"PK" + b"their save" * 50)
-            os.replace(part, work)
-            saved["data"] = work.read_bytes()
-    monkeypatch.setattr(F, "check_unchanged", save_right_after_the_check)
+    saved = save_after_the_last_check(monkeypatch, work, tmp_path)
     capsys.readouterr()
     assert main(["compute", str(work)]) == 2
     assert "changed since xlsim read it" in capsys.readouterr().err
@@ -342,8 +337,8 @@ def test_save_put_back_failing_keeps_their_save_and_says_where(work, tmp_path, c
     error names it and says how to move it back; nothing is deleted."""
     import xlsim.io.files as F
 
-    real_exchange, real_check = F.exchange, F.check_unchanged
-    calls, saved = [], {}
+    real_exchange = F.exchange
+    calls = []
 
     def exchange_once(a, b):
         calls.append((a, b))
@@ -351,15 +346,8 @@ def test_save_put_back_failing_keeps_their_save_and_says_where(work, tmp_path, c
             raise OSError(errno.EIO, os.strerror(errno.EIO), os.fspath(b))
         return real_exchange(a, b)
 
-    def save_right_after_the_check(snap, shown=None):
-        real_check(snap, shown)
-        if not saved and Path(snap.path) == work.resolve():
-            part = tmp_path / "their.part"
-            part.write_bytes(b"PK" + b"their save" * 50)
-            os.replace(part, work)
-            saved["data"] = work.read_bytes()
     monkeypatch.setattr(F, "exchange", exchange_once)
-    monkeypatch.setattr(F, "check_unchanged", save_right_after_the_check)
+    saved = save_after_the_last_check(monkeypatch, work, tmp_path)
     capsys.readouterr()
     assert main(["compute", str(work), "--no-backup"]) == 2
     err = capsys.readouterr().err.strip()

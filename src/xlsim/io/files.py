@@ -275,12 +275,9 @@ def _replace_if_unchanged(tmp: Path, target: Path, expect: Snapshot, shown: Path
             if not exchange(tmp, target):
                 os.replace(tmp, target)
         except OSError as exc:  # never seen: then their save is kept where it lies now
-            err = FileWriteError(
-                f"changed since xlsim read it, and putting the other program's save back failed "
-                f"({os_error_cause(exc)}): that save is kept as {tmp}", where=str(shown),
-                hint=f"move it back: mv '{tmp}' '{target}'")
-            err.keep_temp = True
-            raise err from None
+            raise _kept_at(tmp, target, shown, f"changed since xlsim read it, and putting the "
+                           f"other program's save back failed ({os_error_cause(exc)}): that "
+                           f"save", "move it back") from None
         raise
     if backup is None:
         with contextlib.suppress(FileNotFoundError):
@@ -289,12 +286,18 @@ def _replace_if_unchanged(tmp: Path, target: Path, expect: Snapshot, shown: Path
     try:
         os.replace(tmp, backup)  # the version that was read becomes the backup
     except OSError as exc:
-        err = FileWriteError(
-            f"was computed and written, but its previous version could not be kept as "
-            f"{backup.name} ({os_error_cause(exc)}): it is kept as {tmp}", where=str(shown),
-            hint=f"move it where you want it: mv '{tmp}' '{backup}'")
-        err.keep_temp = True
-        raise err from None
+        raise _kept_at(tmp, backup, shown, f"was computed and written, but its previous version "
+                       f"could not be kept as {backup.name} ({os_error_cause(exc)}): it",
+                       "move it where you want it") from None
+
+
+def _kept_at(tmp: Path, where_to: Path, shown: Path, what: str, how: str) -> FileWriteError:
+    """The error for a file xlsim leaves at ``tmp`` on purpose (the caller does not remove it):
+    ``what`` "is kept as" ``tmp``, and the hint ``how``: the ``mv`` to ``where_to``."""
+    err = FileWriteError(f"{what} is kept as {tmp}", where=str(shown),
+                         hint=f"{how}: mv '{tmp}' '{where_to}'")
+    err.keep_temp = True
+    return err
 
 
 def _about_target(exc: OSError, target: Path, tmp: str | None) -> bool:
