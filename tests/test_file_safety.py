@@ -315,6 +315,26 @@ def test_backup_that_cannot_be_renamed_keeps_the_previous_version(work, capsys, 
 
 
 @needs_exchange
+def test_backup_on_another_file_system_is_copied(work, monkeypatch):
+    """A symlinked workbook on another file system: its backup (beside the link) cannot be
+    renamed there (EXDEV), so the version replaced is copied and its temporary file removed."""
+    real = os.replace
+    backup = backup_path_of(work)
+    refused = []
+
+    def cross_device_replace(src, dst, *a, **k):
+        if Path(dst) == backup.resolve() and ".tmp" in Path(src).name and not refused:
+            refused.append(src)
+            raise OSError(errno.EXDEV, os.strerror(errno.EXDEV), str(dst))
+        return real(src, dst, *a, **k)
+    monkeypatch.setattr(os, "replace", cross_device_replace)
+    old = work.read_bytes()
+    assert main(["compute", str(work)]) == 0
+    assert refused and backup.read_bytes() == old and work.read_bytes() != old
+    _no_temp(work.parent)
+
+
+@needs_exchange
 def test_save_after_the_last_check_keeps_the_old_backup(work, tmp_path, capsys, monkeypatch):
     """As above, with a backup asked for: their save stays in place and the backup of an
     earlier compute is untouched (compute wrote nothing)."""

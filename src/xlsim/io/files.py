@@ -284,7 +284,14 @@ def _replace_if_unchanged(tmp: Path, target: Path, expect: Snapshot, shown: Path
             os.unlink(tmp)  # the version that was read: replaced, as on a plain rename
         return
     try:
-        os.replace(tmp, backup)  # the version that was read becomes the backup
+        try:
+            os.replace(tmp, backup)  # the version that was read becomes the backup
+        except OSError as exc:
+            if exc.errno != errno.EXDEV:
+                raise
+            # another file system (a symlinked workbook whose backup lies beside the link): copied
+            atomic_write(backup, lambda b: shutil.copyfile(tmp, b), suffix=backup.suffix.lower())
+            os.unlink(tmp)
     except OSError as exc:
         raise _kept_at(tmp, backup, shown, f"was computed and written, but its previous version "
                        f"could not be kept as {backup.name} ({os_error_cause(exc)}): it",
