@@ -2,7 +2,8 @@
 parts and workbook cells. The only acceptable outcomes are success or a clean one-line error of
 xlsim's own type (:class:`xlsim.core.errors.XlsimError`); anything else is a bug.
 
-CI runs ~1,100 cases (about 40 s on one core). The longer run multiplies every count:
+CI runs ~1,100 cases (about 13 s on one core), the same ones every time. The longer run
+multiplies every count and draws them at random:
 ``python benchmarks/fuzz_long.py 20`` (or
 ``XLSIM_FUZZ_SCALE=20 python -m pytest tests/test_fuzz.py``);
 ``XLSIM_FUZZ_STATS=out.json`` writes the outcome counts (docs/reliability.md quotes a real run).
@@ -61,7 +62,12 @@ def n(count: int) -> int:
 
 
 def fuzz_settings(count: int):
+    """``count`` cases (times XLSIM_FUZZ_SCALE). At the default scale they are derandomized, so
+    CI runs the same cases every time and its verdict does not depend on chance (as in
+    tests/test_properties.py and tests/test_finite.py); a longer run (scale > 1) searches at
+    random, which is where new bugs are to be found."""
     return settings(max_examples=n(count), deadline=None, database=None, print_blob=True,
+                    derandomize=SCALE <= 1,
                     suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large,
                                            HealthCheck.function_scoped_fixture,
                                            HealthCheck.filter_too_much])
