@@ -59,7 +59,6 @@ import numpy as np
 
 from ..core.cycles import cycle_arrays
 from ..core.errors import ParameterError, PerformanceError, XlsimError
-from ..core.kept import MISSING, KeptByIdentity
 from ..core.params import (EXTRA_GEAR_NAMES, GEAR_EFFICIENCY_NAMES, GEAR_RATIO_NAMES, NAMES,
                            ROAD_LOAD_NAMES, SPECS, Parameters, RoadLoadMixin, ParameterMethods,
                            check_bev_gears)
@@ -745,7 +744,7 @@ def summaries(table, cycle, *, preset: str = "compact", mode: str = "cd", data=N
     pt = parameter_table(table, preset)
     data = _data_for(preset, data)
     cyc = cycle if isinstance(cycle, _PreparedCycle) else prepare_cycle(_cycles(cycle)[0])
-    machines = _machines_for(data)
+    machines = _Machines(data.motor, data.generator)
     r_all = _resolved(pt.columns)
     _check_road_load_positive(r_all, cyc.top_speed_mps)
     from .simulate import tire_radius_overflows
@@ -782,16 +781,6 @@ def summaries(table, cycle, *, preset: str = "compact", mode: str = "cd", data=N
             if progress is not None:
                 progress(min(step, rows.size - s))
     return out
-
-
-_MACHINES = KeptByIdentity(16)  # bounded: a calibration fit makes new data at every step
-
-
-def _machines_for(data) -> _Machines:
-    machines = _MACHINES.get(data)
-    if machines is MISSING:
-        machines = _MACHINES.keep(_Machines(data.motor, data.generator), data)
-    return machines
 
 
 def _frame(pt: ParameterTable, cycle_names: list[str], per_cycle: list[dict], as_frame: bool):

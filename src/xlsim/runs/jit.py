@@ -297,6 +297,6 @@ def readonly(x, dtype=np.float64):
 
 
 def in_use() -> bool:
-    """Single runs of this process use the compiled battery: enabled and numba loaded (the
+    """Single runs of this process use the compiled path: enabled and numba loaded (the
     CLI's note "compiled path in use"). Does not import numba."""
     return _kernels is not None and enabled()
